@@ -1,0 +1,20 @@
+"""clegg: reset control systems with describing functions, H_beta stability and
+sampled-data simulation under quantization and time regularization."""
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
+from .describing import (DescribingResponse, LoopMargins, describing_response, df_validity, hosidf,
+                         loop_margins, open_loop, sidf, sidf_frd, theta)
+from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
+
+try:
+    __version__ = _version("clegg")
+except PackageNotFoundError:  # pragma: no cover
+    __version__ = "0.0.0"
+
+__all__ = [
+    "ResetElement", "clegg_integrator", "gfore", "gsore", "pi_ci", "cglp", "cglp2",
+    "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
+    "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "open_loop", "LoopMargins",
+    "describing_response", "DescribingResponse",
+]

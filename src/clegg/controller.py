@@ -1,0 +1,188 @@
+"""Reset controllers: a reset element with linear parts around it (SPEC section 2).
+
+::
+
+    e -> C_pre -> v -> [ R  (+)  C_par ] -> C_post -> u
+
+``v`` (the output of ``C_pre``) drives ``R`` and is also its reset trigger.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from . import _validate as V
+from .elements import ResetElement, cglp
+from .lti import abcd, as_ss
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerRealization:
+    """State-space realisation of a reset controller.
+
+    States are ordered ``[non-resetting; resetting]``. ``A_rho`` is the full
+    ``n x n`` jump map (identity on the non-resetting states). The reset trigger
+    is ``v = Ct x + Dt e``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    A_rho: np.ndarray
+    Ct: np.ndarray
+    Dt: np.ndarray
+    n_reset: int
+
+    @property
+    def nstates(self):
+        return self.A.shape[0]
+
+    @property
+    def reset_mask(self):
+        m = np.zeros(self.nstates, bool)
+        m[self.nstates - self.n_reset:] = True
+        return m
+
+    @property
+    def A_rho_r(self):
+        """Jump map of the resetting states only (``n_r x n_r``)."""
+        k = self.nstates - self.n_reset
+        return self.A_rho[k:, k:]
+
+
+class ResetController:
+    """A reset element with linear blocks before, in parallel with and after it.
+
+    Parameters
+    ----------
+    reset : ResetElement
+        The reset element R.
+    pre, parallel, post : linear block, optional
+        python-control LTI objects, numbers, ``(num, den)`` pairs or ``(A, B, C, D)``.
+        Defaults: ``pre = 1``, ``parallel = 0``, ``post = 1``.
+    name : str, optional
+
+    Examples
+    --------
+    >>> import clegg, control
+    >>> C = clegg.ResetController(clegg.gfore(10.0, 0.0), post=control.tf([2.0], [1.0]))
+    >>> C.realization().n_reset
+    1
+    """
+
+    def __init__(self, reset, pre=1.0, parallel=0.0, post=1.0, name=None, params=None):
+        if not isinstance(reset, ResetElement):
+            raise TypeError(f"reset must be a ResetElement (e.g. clegg.gfore(...)), got {type(reset).__name__}")
+        self.reset = reset
+        self.pre = as_ss(pre, "pre")
+        self.parallel = as_ss(parallel, "parallel")
+        self.post = as_ss(post, "post")
+        self.name = name or f"{reset.name} controller"
+        self.params = dict(params or {})
+
+    # ---------------------------------------------------------------- realisation
+    def realization(self) -> ControllerRealization:
+        """Realisation with states ordered ``[non-resetting; resetting]``."""
+        Ap, Bp, Cp, Dp = abcd(self.pre)
+        Ar, Br, Cr, Dr = self.reset.abcd()
+        Aq, Bq, Cq, Dq = abcd(self.parallel)
+        Ao, Bo, Co, Do = abcd(self.post)
+        n1, n2, n3, n4 = Ap.shape[0], Ar.shape[0], Aq.shape[0], Ao.shape[0]
+        Z = np.zeros
+        Dm = Dr + Dq  # direct term of the middle (R + C_par)
+        A = np.block([
+            [Ap, Z((n1, n2)), Z((n1, n3)), Z((n1, n4))],
+            [Br @ Cp, Ar, Z((n2, n3)), Z((n2, n4))],
+            [Bq @ Cp, Z((n3, n2)), Aq, Z((n3, n4))],
+            [Bo @ Dm @ Cp, Bo @ Cr, Bo @ Cq, Ao],
+        ])
+        B = np.vstack([Bp, Br @ Dp, Bq @ Dp, Bo @ Dm @ Dp])
+        C = np.hstack([Do @ Dm @ Cp, Do @ Cr, Do @ Cq, Co])
+        D = Do @ Dm @ Dp
+        Ct = np.hstack([Cp, Z((1, n2 + n3 + n4))])
+        Dt = Dp.copy()
+        n = n1 + n2 + n3 + n4
+        J = np.eye(n)
+        J[n1:n1 + n2, n1:n1 + n2] = self.reset.A_rho
+        resets = np.zeros(n, bool)
+        resets[n1:n1 + n2] = self.reset.reset_mask
+        perm = np.concatenate([np.flatnonzero(~resets), np.flatnonzero(resets)])
+        return ControllerRealization(A[np.ix_(perm, perm)], B[perm], C[:, perm], D, J[np.ix_(perm, perm)],
+                                     Ct[:, perm], Dt, int(resets.sum()))
+
+    def base_linear(self) -> control.StateSpace:
+        """The base-linear controller (``A_rho = I``) as a ``control.StateSpace``."""
+        r = self.realization()
+        return control.ss(r.A, r.B, r.C, r.D)
+
+    @property
+    def nstates(self):
+        return self.pre.nstates + self.reset.nstates + self.parallel.nstates + self.post.nstates
+
+    def with_reset(self, reset):
+        """Copy with another reset element (same linear parts)."""
+        return ResetController(reset, self.pre, self.parallel, self.post, self.name, self.params)
+
+    def with_gamma(self, gamma):
+        """Copy with the reset coefficient of R replaced by ``gamma``."""
+        return self.with_reset(self.reset.with_gamma(gamma))
+
+    def scaled(self, gain):
+        """Copy with the output multiplied by ``gain``."""
+        g = V.real_scalar("gain", gain)
+        return ResetController(self.reset, self.pre, self.parallel, g * self.post, self.name, self.params)
+
+    def __repr__(self):
+        return f"ResetController({self.name}, reset={self.reset!r}, n={self.nstates})"
+
+
+def pid(K, wi, wd, wt):
+    """``K (1 + wi/s) (s/wd + 1)/(s/wt + 1)`` as a ``control.TransferFunction`` (rad/s)."""
+    K = V.real_scalar("K", K)
+    wi = V.real_scalar("wi", wi, nonnegative=True)
+    wd = V.real_scalar("wd", wd, positive=True)
+    wt = V.real_scalar("wt", wt, positive=True)
+    pi_part = control.tf([K, K * wi], [1.0, 0.0]) if wi > 0 else control.tf([K], [1.0])
+    return pi_part * control.tf([1.0 / wd, 1.0], [1.0 / wt, 1.0])
+
+
+CGLP_ORDERS = ("cglp-first", "pid-first")
+
+
+def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first"):
+    """CgLp-PID of paper eq. (6) (all frequencies in rad/s).
+
+    ``C(s) = K (1 + wi/s) (s/wd + 1)/(s/wt + 1) * CgLp(wr_alpha, wr, wf, gamma)``
+
+    Parameters
+    ----------
+    order : {"cglp-first", "pid-first"}
+        ``"cglp-first"`` (default) puts the CgLp first so that its reset is
+        triggered by the loop error; ``"pid-first"`` puts the PID in ``pre``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> C = clegg.cglp_pid(16.41, 94.25, 529.2, 1679, 697.6, 812.1, 9420, 0.0)
+    >>> C.nstates
+    4
+    """
+    V.choice("order", order, CGLP_ORDERS)
+    R = cglp(wr_alpha, wr, wf, gamma)
+    P = pid(K, wi, wd, wt)
+    params = {"K": float(K), "wi": float(wi), "wd": float(wd), "wt": float(wt), **R.params, "order": order}
+    if order == "cglp-first":
+        return ResetController(R, pre=1.0, post=P, name="CgLp-PID", params=params)
+    return ResetController(R, pre=P, post=1.0, name="CgLp-PID", params=params)
+
+
+def as_controller(obj, name="controller"):
+    """Accept a ResetController, or a bare ResetElement (wrapped with unit linear parts)."""
+    if isinstance(obj, ResetController):
+        return obj
+    if isinstance(obj, ResetElement):
+        return ResetController(obj, name=obj.name)
+    raise TypeError(f"{name} must be a ResetController or ResetElement, got {type(obj).__name__}")

@@ -1,0 +1,110 @@
+"""Linear blocks: conversion of user input to state space, and frequency responses.
+
+Anything ``control.ss`` accepts is a linear block: python-control LTI objects,
+scalars (static gains), ``(num, den)`` pairs and ``(A, B, C, D)`` tuples.
+"""
+from __future__ import annotations
+
+import numbers
+
+import control
+import numpy as np
+
+
+def as_ss(block, name="block"):
+    """Return a continuous-time SISO ``control.StateSpace`` for ``block``.
+
+    Parameters
+    ----------
+    block : control.LTI, float, (num, den) or (A, B, C, D)
+        The linear block. A transfer function must be proper.
+    name : str
+        Argument name used in error messages.
+    """
+    if isinstance(block, bool):
+        raise TypeError(f"{name} must be a linear block (LTI object, number or (num, den)), got {block!r}")
+    try:
+        if isinstance(block, (numbers.Real, np.floating, np.integer)):
+            if not np.isfinite(block):
+                raise ValueError(f"{name} must be finite, got {block!r}")
+            sys = control.ss([], [], [], [[float(block)]])
+        elif isinstance(block, control.StateSpace):
+            sys = block
+        elif isinstance(block, control.TransferFunction):
+            if block.ninputs != 1 or block.noutputs != 1:
+                raise ValueError(f"{name} must be SISO, got {block.noutputs} outputs x {block.ninputs} inputs")
+            sys = _tf_to_ss(block, name)
+        elif isinstance(block, tuple) and len(block) == 2:
+            sys = _tf_to_ss(control.tf(*block), name)
+        elif isinstance(block, tuple) and len(block) == 4:
+            sys = control.ss(*block)
+        elif isinstance(block, control.LTI):
+            sys = control.ss(block)
+        else:
+            raise TypeError(f"{name} must be a linear block (python-control LTI object, number, "
+                            f"(num, den) or (A, B, C, D)), got {type(block).__name__}")
+    except (ValueError, TypeError) as exc:
+        if str(exc).startswith(name):
+            raise
+        raise ValueError(f"{name} is not a valid linear block: {exc}") from exc
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"{name} must be SISO, got {sys.noutputs} outputs x {sys.ninputs} inputs")
+    if not sys.isctime():
+        raise ValueError(f"{name} must be continuous time (dt=0), got dt={sys.dt}")
+    for m in (sys.A, sys.B, sys.C, sys.D):
+        if not np.all(np.isfinite(m)):
+            raise ValueError(f"{name} has non-finite matrix entries")
+    return sys
+
+
+def _tf_to_ss(tf, name):
+    num = np.trim_zeros(np.atleast_1d(np.asarray(tf.num[0][0], dtype=float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(tf.den[0][0], dtype=float)), "f")
+    if den.size == 0:
+        raise ValueError(f"{name} has a zero denominator")
+    if num.size > den.size:
+        raise ValueError(f"{name} is improper (numerator degree {num.size - 1} > denominator "
+                         f"degree {den.size - 1}); add a taming pole")
+    return control.ss(tf)
+
+
+def abcd(sys):
+    """Return the (A, B, C, D) float arrays of a ``control.StateSpace``."""
+    return (np.asarray(sys.A, float).reshape(sys.nstates, sys.nstates),
+            np.asarray(sys.B, float).reshape(sys.nstates, 1),
+            np.asarray(sys.C, float).reshape(1, sys.nstates),
+            np.asarray(sys.D, float).reshape(1, 1))
+
+
+def freqresp(A, B, C, D, omega):
+    """Frequency response ``C (j w I - A)^-1 B + D`` of a SISO realisation.
+
+    Parameters
+    ----------
+    omega : array_like
+        Angular frequencies in rad/s.
+
+    Returns
+    -------
+    ndarray of complex, same shape as ``omega``.
+    """
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    n = A.shape[0]
+    if n == 0:
+        return np.full(omega.shape, complex(D[0, 0]))
+    eye = np.eye(n)
+    M = 1j * omega[:, None, None] * eye - A[None]
+    x = np.linalg.solve(M, np.broadcast_to(B, (omega.size, n, 1)))
+    return (C[None] @ x)[:, 0, 0] + D[0, 0]
+
+
+def series_abcd(first, second):
+    """Realisation of ``second * first`` (signal passes ``first`` then ``second``)."""
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    n1, n2 = A1.shape[0], A2.shape[0]
+    A = np.block([[A1, np.zeros((n1, n2))], [B2 @ C1, A2]])
+    B = np.vstack([B1, B2 @ D1])
+    C = np.hstack([D2 @ C1, C2])
+    D = D2 @ D1
+    return A, B, C, D

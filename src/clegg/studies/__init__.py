@@ -1,0 +1,1 @@
+"""The paper's studies, each a small declarative recipe."""

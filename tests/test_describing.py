@@ -1,0 +1,159 @@
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import clegg
+from oracles import periodic_harmonics
+
+# Oracle tolerance: the time-domain Fourier integrals are computed by 80 graded
+# Gauss-Legendre panels of order 20 on an exactly propagated orbit; their own
+# error is ~1e-12, so 1e-6 relative leaves six orders of headroom for the
+# conditioning of expm at high omega/wr ratios.
+RTOL = 1e-6
+
+ELEMENTS = {
+    "CI": lambda g: clegg.clegg_integrator(g),
+    "GFORE": lambda g: clegg.gfore(50.0, g),
+    "GSORE": lambda g: clegg.gsore(80.0, 0.6, g),
+    "GSORE_light": lambda g: clegg.gsore(30.0, 0.2, g),
+    "PI+CI": lambda g: clegg.pi_ci(2.0, 0.05, 0.4, g),
+    "CgLp": lambda g: clegg.cglp(160.0, 172.0, 9420.0, g),
+    "CgLp2": lambda g: clegg.cglp2(150.0, 0.7, 170.0, 2000.0, g),
+}
+GAMMAS = [-0.5, 0.0, 0.5, 0.9]
+
+
+def _check(el, omegas, harmonics=(1, 3, 5)):
+    for w in omegas:
+        ref = periodic_harmonics(el.A, el.B, el.C, el.D, el.A_rho, w, harmonics)
+        for n in harmonics:
+            got = clegg.hosidf(el, w, n)[0]
+            # plus a round-off floor relative to the fundamental, for harmonics that vanish
+            tol = RTOL * abs(ref[n]) + 1e-12 * abs(ref[1])
+            assert abs(got - ref[n]) <= tol, (el, w, n, got, ref[n])
+
+
+@pytest.mark.parametrize("name", list(ELEMENTS))
+@pytest.mark.parametrize("gamma", GAMMAS)
+def test_hosidf_matches_time_domain_periodic_orbit(name, gamma):
+    el = ELEMENTS[name](gamma)
+    _check(el, np.logspace(0, 3.5, 8) * (1 if name != "CgLp2" else 1.0))
+
+
+@pytest.mark.parametrize("name", list(ELEMENTS))
+def test_even_harmonics_are_zero(name):
+    el = ELEMENTS[name](0.2)
+    assert np.all(clegg.hosidf(el, [1.0, 10.0], 2) == 0)
+    assert np.all(clegg.hosidf(el, [1.0, 10.0], 4) == 0)
+
+
+def test_clegg_integrator_analytic():
+    w = np.logspace(-2, 4, 30)
+    H = clegg.sidf(clegg.clegg_integrator(), w)
+    np.testing.assert_allclose(H, (4 / np.pi - 1j) / w, rtol=1e-13)
+    np.testing.assert_allclose(np.abs(H) * w, 1.619, atol=5e-4)
+    np.testing.assert_allclose(np.degrees(np.angle(H)), -38.15, atol=5e-3)
+    for n in (3, 5, 7):
+        np.testing.assert_allclose(clegg.hosidf(clegg.clegg_integrator(), w, n), 4 / (n * np.pi * w), rtol=1e-13)
+
+
+@pytest.mark.parametrize("gamma", [-1.0, -0.3, 0.0, 0.5, 1.0])
+def test_gfore_closed_form(gamma):
+    wr = 25.0
+    w = np.logspace(-1, 4, 40)
+    e = np.exp(-np.pi * wr / w)
+    th = (2 / np.pi) * (1 + e) * (1 - gamma) / (1 + gamma * e) / (1 + (wr / w) ** 2)
+    expected = wr / (1j * w + wr) * (1 + 1j * th)
+    np.testing.assert_allclose(clegg.sidf(clegg.gfore(wr, gamma), w), expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("el", [clegg.gfore(10.0, 1.0), clegg.gsore(40.0, 0.3, 1.0), clegg.cglp(160, 172, 9420, 1.0),
+                                clegg.cglp2(150, 0.7, 170, 2000, 1.0), clegg.pi_ci(2.0, 0.1, 0.5, 1.0)])
+def test_linear_limit_equals_python_control(el):
+    w = np.logspace(-1, 4, 50)
+    ref = el.base_linear()(1j * w)
+    np.testing.assert_allclose(clegg.sidf(el, w), ref, rtol=1e-10)
+    assert np.all(clegg.hosidf(el, w, 3) == 0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(gamma=st.floats(-1.0, 1.0), wr=st.floats(1.0, 1e3), ratio=st.floats(1e-2, 1e2))
+def test_gfore_property_against_oracle(gamma, wr, ratio):
+    el = clegg.gfore(wr, gamma)
+    _check(el, [wr * ratio], harmonics=(1, 3))
+
+
+@settings(max_examples=20, deadline=None)
+@given(gamma=st.floats(-0.9, 1.0), ratio=st.floats(3e-2, 3e1))
+def test_cglp_property_against_oracle(gamma, ratio):
+    el = clegg.cglp(100.0, 110.0, 3000.0, gamma)
+    _check(el, [100.0 * ratio], harmonics=(1, 3))
+
+
+def test_controller_sidf_is_product_and_matches_oracle(mass_controller):
+    C = mass_controller
+    w = np.logspace(0, 3.5, 6)
+    pid = C.post(1j * w)
+    np.testing.assert_allclose(clegg.sidf(C, w), clegg.sidf(C.reset, w) * pid, rtol=1e-12)
+    # the full realisation behaves as one reset element (pre = 1, so trigger = e)
+    r = C.realization()
+    for wi in w:
+        ref = periodic_harmonics(r.A, r.B, r.C, r.D, r.A_rho, wi, (1, 3))
+        for n in (1, 3):
+            got = clegg.hosidf(C, wi, n)[0]
+            assert abs(got - ref[n]) <= 1e-6 * abs(ref[n])
+
+
+def test_controller_harmonic_passes_post_filter_at_n_omega(mass_controller):
+    w = np.array([10.0, 200.0])
+    h3 = clegg.hosidf(mass_controller, w, 3)
+    np.testing.assert_allclose(h3, clegg.hosidf(mass_controller.reset, w, 3) * mass_controller.post(3j * w), rtol=1e-12)
+
+
+def test_pid_first_order_puts_pid_before_reset():
+    C = clegg.cglp_pid(2.0, 1.0, 5.0, 20.0, 8.0, 9.0, 100.0, 0.0, order="pid-first")
+    assert C.pre.nstates == 2 and C.post.nstates == 0
+    w = np.logspace(-1, 2, 5)
+    np.testing.assert_allclose(clegg.sidf(C, w), C.pre(1j * w) * clegg.sidf(C.reset, w), rtol=1e-12)
+
+
+def test_sidf_frd_view():
+    el = clegg.gfore(10.0, 0.0)
+    w = np.logspace(0, 2, 5)
+    frd = clegg.sidf_frd(el, w)
+    assert isinstance(frd, control.FrequencyResponseData)
+    np.testing.assert_allclose(frd.frdata[0, 0], clegg.sidf(el, w))
+
+
+def test_precision_stage_crossover_150hz_pm_40(stage_controller, stage_plant):
+    m = clegg.loop_margins(stage_controller, stage_plant)
+    # the paper's table is rounded to 4 digits: 0.1 Hz and 0.2 deg cover that rounding
+    assert abs(m.fc_hz - 150.0) < 0.1
+    assert abs(m.pm_deg - 40.0) < 0.2
+    assert np.isfinite(m.ms) and m.ms > 1
+
+
+def test_loop_margins_equal_python_control_for_linear_controller(stage_plant):
+    C = clegg.cglp_pid(16.41, 94.25, 529.2, 1679.0, 697.6, 812.1, 9420.0, 1.0)
+    m = clegg.loop_margins(C, stage_plant)
+    gm, pm, sm, w_pc, w_gc, w_sm = control.stability_margins(C.base_linear() * stage_plant)
+    assert m.wc == pytest.approx(w_gc, rel=1e-6)
+    assert m.pm_deg == pytest.approx(pm, abs=1e-4)
+
+
+def test_loop_margins_gain_margin_on_known_loop():
+    # L = K * CI-free linear loop: 1/(s(s+1)(s+2)) scaled; phase crossover at sqrt(2), GM = 6/K
+    el = clegg.gfore(1e6, 1.0)  # linear, flat up to 1e6 rad/s
+    K = 2.0
+    P = control.tf([K], [1, 3, 2, 0])
+    m = clegg.loop_margins(el, P, omega=np.logspace(-2, 3, 3000))
+    assert m.w_gm == pytest.approx(np.sqrt(2), rel=1e-4)
+    assert m.gm == pytest.approx(6 / K, rel=1e-4)
+
+
+def test_df_validity():
+    assert clegg.df_validity(1e-3) == pytest.approx(np.pi * 1e3)
+    assert clegg.df_validity(0) == np.inf
+    with pytest.raises(ValueError, match="rho"):
+        clegg.df_validity(-1.0)
