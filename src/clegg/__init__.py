@@ -6,6 +6,11 @@ from .controller import ControllerRealization, ResetController, as_controller, c
 from .describing import (DescribingResponse, LoopMargins, describing_response, df_validity, hosidf,
                          loop_margins, open_loop, sidf, sidf_frd, theta)
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
+from .loop import Loop, TimeRegularization, rho_for
+from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
+                      quantization_floor_db)
+from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
+from .simulate import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
 try:
     __version__ = _version("clegg")
@@ -17,4 +22,8 @@ __all__ = [
     "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
     "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "open_loop", "LoopMargins",
     "describing_response", "DescribingResponse",
+    "Loop", "TimeRegularization", "rho_for", "Sensor", "Quantizer", "Noise", "quantize", "white_noise",
+    "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
+    "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
+    "CumulativePSD",
 ]

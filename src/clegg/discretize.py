@@ -1,0 +1,74 @@
+"""Discretization of the loop and the coordinates in which the reset acts (SPEC section 7).
+
+Controller: Tustin (bilinear). With ``W = I - A T/2`` the discrete state is
+``xi_k = W x_k - (T/2) B e_k`` and::
+
+    xi_{k+1} = Ad xi_k + Bd e_k,    u_k = Cd xi_k + Dd e_k
+    Ad = W^-1 (I + A T/2),  Bd = W^-1 B T,  Cd = C W^-1,  Dd = D + C W^-1 B T/2
+
+A reset is the affine map ``xi <- Rm xi + Rn e_k``:
+
+* ``"tustin"`` (default): reset the Tustin state, ``Rm = A_rho``, ``Rn = 0`` — what a
+  Simulink or FPGA implementation of discretized blocks does;
+* ``"physical"``: reset the continuous-time state ``x_k`` (trapezoidal update),
+  ``Rm = W A_rho W^-1``, ``Rn = (Rm - I) (T/2) B``.
+
+Plant: exact zero-order-hold discretization.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+COORDINATES = ("tustin", "physical")
+
+
+@dataclass(frozen=True)
+class DiscreteController:
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cd: np.ndarray
+    Dd: float
+    Rm: np.ndarray
+    Rn: np.ndarray
+    Ctd: np.ndarray
+    Dtd: float
+    coordinates: str
+
+
+def tustin_controller(real, T, coordinates="tustin"):
+    """Discretize a ``ControllerRealization`` with Tustin at sample time ``T`` (s)."""
+    A, B, C, D = real.A, real.B, real.C, real.D
+    n = A.shape[0]
+    h = T / 2.0
+    eye = np.eye(n)
+    W = eye - A * h
+    Winv = np.linalg.inv(W)
+    Ad = Winv @ (eye + A * h)
+    Bd = Winv @ B * T
+    Cd = C @ Winv
+    Dd = float(D[0, 0] + (C @ Winv @ B)[0, 0] * h)
+    # trigger v = Ct x + Dt e with x = W^-1 (xi + h B e)
+    Ctd = real.Ct @ Winv
+    Dtd = float(real.Dt[0, 0] + (real.Ct @ Winv @ B)[0, 0] * h)
+    if coordinates == "tustin":
+        Rm = real.A_rho.copy()
+        Rn = np.zeros(n)
+    elif coordinates == "physical":
+        Rm = W @ real.A_rho @ Winv
+        Rn = ((Rm - eye) @ B * h)[:, 0]
+    else:
+        raise ValueError(f"reset_coordinates must be one of {COORDINATES}, got {coordinates!r}")
+    return DiscreteController(Ad, Bd[:, 0], Cd[0], Dd, Rm, Rn, Ctd[0], Dtd, coordinates)
+
+
+def zoh(A, B, T):
+    """Exact ZOH discretization ``(e^{A T}, int_0^T e^{A s} ds B)``."""
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = A
+    M[:n, n] = B[:, 0]
+    E = scipy.linalg.expm(M * T)
+    return E[:n, :n], E[:n, n]

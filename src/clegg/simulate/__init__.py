@@ -1,0 +1,217 @@
+"""Time-domain simulation of reset control loops.
+
+``simulate(loop, t, r, mode="sampled")`` runs the realistic sampled-data loop
+(numba kernel); ``mode="continuous"`` the exact hybrid reference mode.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _validate as V
+from ..controller import as_controller
+from ..lti import abcd
+from ..loop import Loop
+from . import batch
+from .continuous import propagate_hybrid
+
+MODES = ("sampled", "continuous")
+
+
+class DivergenceWarning(RuntimeWarning):
+    """A simulation left every plausible bound: its values after that are NaN."""
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time traces of one closed-loop run (lengths in the plant output's unit).
+
+    ``e = r - y_meas`` is the measured error (what the controller and an
+    experiment see); ``e_true = r - y``. After a divergence every trace is NaN
+    from ``diverged_at`` (s) on.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    y_meas: np.ndarray
+    u: np.ndarray
+    reset_times: np.ndarray
+    mode: str
+    reset_coordinates: str
+    diverged: bool = False
+    diverged_at: float = np.nan
+    diverged_value: float = np.nan
+    settings: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def e_meas(self):
+        return self.r - self.y_meas
+
+    @property
+    def e(self):
+        """Measured error ``r - y_meas`` (the controller's input)."""
+        return self.e_meas
+
+    @property
+    def e_true(self):
+        return self.r - self.y
+
+    @property
+    def n_resets(self):
+        return int(self.reset_times.size)
+
+    def to_dict(self):
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in vars(self).items()}
+
+    def save(self, path):
+        """Save the traces and settings as ``.npz``."""
+        np.savez(path, t=self.t, r=self.r, y=self.y, y_meas=self.y_meas, u=self.u,
+                 reset_times=self.reset_times, mode=self.mode, diverged=self.diverged)
+
+    def plot(self, **kwargs):
+        from ..plotting import plot_time
+        return plot_time(self, **kwargs)
+
+
+def _signal(name, value, t):
+    if value is None:
+        return np.zeros(t.size)
+    if callable(value):
+        value = value(t)
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = np.full(t.size, float(a))
+    if a.shape != t.shape:
+        raise ValueError(f"{name} must be a scalar, a callable of t or an array of len(t)={t.size}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def _time_grid(t):
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"t must be an increasing 1-D time grid with at least 2 points, got shape {t.shape}")
+    return t
+
+
+def divergence_threshold(*signals, q=0.0, noise=0.0):
+    scale = max([float(np.max(np.abs(s))) if np.size(s) else 0.0 for s in signals] + [q, noise, 1e-12])
+    return 1e8 * scale
+
+
+def simulate(loop, t, r, d=None, mode="sampled"):
+    """Simulate the closed loop.
+
+    Parameters
+    ----------
+    loop : Loop
+    t : array_like
+        Time grid in s. In sampled mode it must be the sample grid (spacing ``1/fs``);
+        in continuous mode any uniform grid (zero crossings are located inside steps).
+    r : array_like, float or callable
+        Reference on ``t``.
+    d : array_like, float or callable, optional
+        Input disturbance (added to the plant input), on ``t``.
+    mode : {"sampled", "continuous"}
+
+    Returns
+    -------
+    SimulationResult
+    """
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+    V.choice("mode", mode, set(MODES))
+    t = _time_grid(t)
+    r = _signal("r", r, t)
+    d = _signal("d", d, t) if d is not None else None
+    if mode == "sampled":
+        return _simulate_sampled(loop, t, r, d)
+    return _simulate_continuous(loop, t, r, d)
+
+
+def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v):
+    diverged = div_k >= 0
+    at = np.nan
+    if diverged:
+        at = float(t[div_k])
+        for a in (y, ym, u):
+            a[div_k:] = np.nan
+        warnings.warn(f"simulation diverged at t = {at:.6g} s (|y| = {abs(div_v):.3g}); "
+                      "traces are NaN from there on", DivergenceWarning, stacklevel=3)
+    return SimulationResult(t, r, y, ym, u, reset_times, mode, loop.reset_coordinates if mode == "sampled" else "exact",
+                            bool(diverged), at, float(div_v) if diverged else np.nan, loop.describe())
+
+
+def _simulate_sampled(loop, t, r, d):
+    T = loop.T
+    if not np.allclose(np.diff(t), T, rtol=1e-6, atol=0):
+        raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
+    a = batch.loop_arrays(loop)
+    nz = 0.0 if loop.sensor.noise is None else loop.sensor.noise.level
+    thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=nz)
+    out = batch.run([a], [t.size], r_tab=r[None], d_tab=None if d is None else d[None], record=True,
+                    thresh=[thr], jobs=1)
+    k = np.flatnonzero(out.reset[0])
+    return _finish(loop, t, r, out.y[0], out.ym[0], out.u[0], t[k], "sampled", int(out.div_k[0]), out.div_v[0])
+
+
+def _simulate_continuous(loop, t, r, d):
+    if loop.sensor.q != 0 or (loop.sensor.noise is not None and loop.sensor.noise.level > 0):
+        raise ValueError("continuous mode simulates the ideal loop: the sensor must have no quantizer "
+                         "and no noise (use mode='sampled')")
+    if loop.delay:
+        raise ValueError("continuous mode has no sampling, so no computational delay: use delay=0 or mode='sampled'")
+    Ap, Bp, Cp, _ = abcd(loop.plant)
+    real = loop.controller.realization()
+    A, B = loop.closed_loop_matrices()
+    npl = Ap.shape[0]
+    Ct = np.concatenate([-real.Dt[0, 0] * Cp[0], real.Ct[0]])
+    Dt = np.array([real.Dt[0, 0], 0.0])
+    J = np.eye(A.shape[0])
+    J[npl:, npl:] = real.A_rho
+    w = np.column_stack([r, np.zeros_like(r) if d is None else d])
+    thr = divergence_threshold(r, d if d is not None else [])
+    Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * 1e3)
+    y = Z[:, :npl] @ Cp[0]
+    u = Z[:, npl:] @ real.C[0] + real.D[0, 0] * (r - y)
+    div_k, div_v = (-1, 0.0) if div is None else (div[0], div[1])
+    return _finish(loop, t, r, y, y.copy(), u, rt, "continuous", div_k, div_v)
+
+
+@dataclass(frozen=True)
+class OpenLoopResult:
+    """Response ``u`` of a reset element or controller to an input ``e`` (continuous mode)."""
+
+    t: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    reset_times: np.ndarray
+
+
+def simulate_open_loop(obj, t, e, rho=0.0):
+    """Drive a reset element or controller with ``e(t)`` in continuous time (exact mode).
+
+    Parameters
+    ----------
+    obj : ResetElement or ResetController
+    t : uniform time grid (s)
+    e : array_like or callable
+        Input on ``t`` (linear between grid points).
+    rho : float
+        Time-regularization hold in s.
+    """
+    c = as_controller(obj, "obj")
+    t = _time_grid(t)
+    e = _signal("e", e, t)
+    rho = V.real_scalar("rho", rho, nonnegative=True)
+    real = c.realization()
+    Z, rt, _ = propagate_hybrid(real.A, real.B, real.Ct[0], real.Dt[0], real.A_rho, t, e[:, None], rho)
+    u = Z @ real.C[0] + real.D[0, 0] * e
+    return OpenLoopResult(t, e, u, rt)
+
+
+__all__ = ["simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning"]

@@ -1,0 +1,198 @@
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+from clegg.simulate.reference import reference_simulate
+
+Q_MASS = 5000e-6 / 2**9
+
+
+def mass_loop(**kw):
+    kw.setdefault("sensor", clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3, **kw)
+
+
+def test_quantizer_rounds_half_up():
+    q = clegg.Quantizer(q=1.0)
+    np.testing.assert_array_equal(q([0.5, -0.5, 2.5, -2.5, 0.49, 1.51]), [1, 0, 3, -2, 0, 2])
+    assert clegg.Quantizer(range=5000e-6, bits=9).q == pytest.approx(9.765625e-6)
+    np.testing.assert_array_equal(clegg.quantize([0.3, -0.7], 0.0), [0.3, -0.7])
+
+
+def test_linear_loop_s_sigma_equals_discrete_sensitivity():
+    """A_rho = I: S_sigma equals |S| of the ZOH/Tustin loop from python-control."""
+    C = systems.stage_controller(gamma=1.0)
+    loop = clegg.Loop(systems.stage_plant(), C, 10e3)
+    f = np.logspace(0, np.log10(200.0), 12)  # >= 50 samples per period
+    ps = clegg.pseudo_sensitivity(loop, f, 30e-6)
+    T = loop.T
+    Pd = control.c2d(control.ss(systems.stage_plant()), T, "zoh")
+    Cd = control.c2d(C.base_linear(), T, "tustin")
+    S = control.feedback(1, Pd * Cd)
+    ref_db = 20 * np.log10(np.abs(S(np.exp(1j * 2 * np.pi * f * T))))
+    # 0.05 dB: the sampled maximum of a sinusoid with >= 50 samples/period is within
+    # cos(pi/50) = -0.017 dB of its peak; the rest is the transient decay (< 1e-3 dB).
+    np.testing.assert_allclose(ps.s_meas_db, ref_db, atol=0.05)
+    assert np.all(ps.converged)
+    assert np.all(ps.resets_per_period == 2)  # a linear error crosses zero twice per period
+
+
+def test_kernel_matches_python_control_reference_sample_for_sample():
+    loop = mass_loop(time_regularization=clegg.TimeRegularization(1e-3))
+    t = np.arange(3000) / loop.fs
+    r = 1e-3 * np.sin(2 * np.pi * 10 * t)
+    res = clegg.simulate(loop, t, r)
+    y, ym, u, rs = reference_simulate(loop, t, r)
+    # 1e-9 relative to the signal scale: both are the same recursion in floating point,
+    # so they agree to round-off unless a reset decision differs (which would be O(1)).
+    assert np.max(np.abs(res.y - y)) <= 1e-9 * 1e-3
+    assert np.max(np.abs(res.u - u)) <= 1e-9 * np.max(np.abs(u))
+    np.testing.assert_array_equal(res.y_meas, ym)
+    np.testing.assert_array_equal(np.isin(t, res.reset_times), rs)
+    assert res.n_resets > 10
+
+
+@pytest.mark.parametrize("el", [clegg.gfore(100.0, 0.0), clegg.cglp(160, 172, 9420, 0.5),
+                                clegg.gsore(200.0, 0.5, -0.3), clegg.pi_ci(1.0, 0.01, 0.5)])
+def test_open_loop_continuous_first_harmonic_equals_sidf(el):
+    w, npp = 300.0, 4000
+    per = 2 * np.pi / w
+    h = per / npp
+    # grid offset by h/2 so that the resets (at multiples of pi/w) fall mid-step:
+    # the trapezoid rule is then second order across the jumps.
+    t = (np.arange(6 * npp) + 0.5) * h
+    o = clegg.simulate_open_loop(el, t, np.sin(w * t))
+    tt, uu = t[-npp - 1:], o.u[-npp - 1:]
+    H = 1j * (2 / per) * np.trapezoid(uu * np.exp(-1j * w * tt), tt)
+    assert abs(H - clegg.sidf(el, w)[0]) <= 1e-4 * abs(H)
+    np.testing.assert_allclose(np.diff(o.reset_times), np.pi / w, rtol=1e-8)
+
+
+def test_sampled_converges_to_continuous_as_fs_grows():
+    base = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    errs = []
+    for fs in (2e3, 1e4, 5e4, 2e5):
+        lp = base.with_(fs=fs)
+        t = np.arange(int(0.1 * fs)) / fs
+        r = 30e-6 * np.sin(2 * np.pi * 20 * t)
+        a, b = clegg.simulate(lp, t, r), clegg.simulate(lp, t, r, mode="continuous")
+        errs.append(np.max(np.abs(a.e_true - b.e_true)) / 30e-6)
+    assert all(e2 < e1 / 3 for e1, e2 in zip(errs, errs[1:])), errs
+    assert errs[-1] < 1e-3
+
+
+def test_time_regularization_spaces_resets():
+    rho = 2.2e-3
+    loop = mass_loop(time_regularization=clegg.TimeRegularization(rho))
+    t = np.arange(20000) / loop.fs
+    res = clegg.simulate(loop, t, 1e-3 * np.sin(2 * np.pi * 8 * t))
+    assert res.n_resets > 5
+    assert np.min(np.diff(res.reset_times)) > rho
+
+
+def test_long_hold_drops_resets_per_period():
+    base = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    f = np.array([200.0, 300.0])
+    nominal = clegg.pseudo_sensitivity(base, f, 30e-6)
+    # hold longer than half the period: at most one reset per period
+    held = clegg.pseudo_sensitivity(base.with_(time_regularization=clegg.TimeRegularization(0.6 / f.min())), f, 30e-6)
+    assert np.all(nominal.resets_per_period >= 2)
+    assert np.all(held.resets_per_period <= 1)
+
+
+def test_zero_samples_neither_trigger_nor_double_count():
+    # plant whose output is identically zero, so e = r exactly
+    plant = control.ss([[-1.0]], [[0.0]], [[1.0]], [[0.0]])
+    loop = clegg.Loop(plant, clegg.clegg_integrator(), 1000.0)
+    r = np.array([1, 0, 0, 1, 0, -1, 0, 0, -1, 0, 1, 0.0, 0, 0])
+    t = np.arange(r.size) / 1000.0
+    res = clegg.simulate(loop, t, r)
+    np.testing.assert_allclose(res.reset_times * 1000, [5, 10])
+
+
+def test_same_seed_same_numbers_whatever_the_batch_or_jobs():
+    s = clegg.Sensor(clegg.Quantizer(q=1e-6), clegg.white_noise(2e-7, seed=7))
+    loop = mass_loop(sensor=s)
+    f = np.array([3.0, 20.0, 80.0, 300.0])
+    a = clegg.pseudo_sensitivity(loop, f, 1e-3, jobs=1)
+    b = clegg.pseudo_sensitivity(loop, f, 1e-3, jobs=2)
+    c = [clegg.pseudo_sensitivity(loop, [x], 1e-3).s_meas[0] for x in f]
+    np.testing.assert_array_equal(a.s_meas, b.s_meas)
+    np.testing.assert_array_equal(a.s_meas, c)
+    other = clegg.pseudo_sensitivity(mass_loop(sensor=clegg.Sensor(clegg.Quantizer(q=1e-6),
+                                                                   clegg.white_noise(2e-7, seed=8))), f, 1e-3)
+    assert not np.array_equal(a.s_meas, other.s_meas)
+
+
+def test_noise_statistics():
+    plant = control.ss([[-1.0]], [[0.0]], [[1.0]], [[0.0]])
+    for noise, std in ((clegg.white_noise(0.5, 3), 0.5), (clegg.uniform_noise(0.5, 3), 0.5 / np.sqrt(3))):
+        loop = clegg.Loop(plant, clegg.clegg_integrator(), 1000.0, clegg.Sensor(noise=noise))
+        res = clegg.simulate(loop, np.arange(200000) / 1000.0, 0.0)
+        n = res.y_meas
+        # 200k samples: the standard error of the std estimate is ~0.2 %, of the mean ~0.002
+        assert np.std(n) == pytest.approx(std, rel=0.01)
+        assert abs(np.mean(n)) < 0.01
+        if noise.kind == "uniform":
+            assert np.max(np.abs(n)) <= 0.5
+
+
+def test_quantization_floor_and_bump_on_mass_loop():
+    f = np.array([0.5, 3.0])
+    ideal = clegg.pseudo_sensitivity(mass_loop(sensor=None), f, 1e-3)
+    quant = clegg.pseudo_sensitivity(mass_loop(), f, 1e-3)
+    floor = 20 * np.log10(Q_MASS / 1e-3)
+    assert quant.floor_db == pytest.approx(floor)
+    # lowest frequency: the error is set by the quantizer, within 1 dB of the floor (at most Q/2 above)
+    assert abs(quant.s_meas_db[0] - floor) < 1.0
+    assert quant.s_meas_db[1] > ideal.s_meas_db[1] + 10
+    assert quant.resets_per_period[1] > 4 * ideal.resets_per_period[1]
+
+
+def test_divergence_is_reported():
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller().scaled(200.0), 10e3)
+    t = np.arange(5000) / loop.fs
+    with pytest.warns(clegg.DivergenceWarning, match="diverged"):
+        res = clegg.simulate(loop, t, 30e-6 * np.sin(2 * np.pi * 10 * t))
+    assert res.diverged and res.diverged_at > 0
+    assert np.all(np.isnan(res.y[t >= res.diverged_at]))
+    with pytest.raises(ValueError, match="not stable"):
+        clegg.pseudo_sensitivity(loop, [10.0], 30e-6)
+
+
+def test_error_cpsd_reaches_variance():
+    s = clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3, s)
+    c = clegg.error_cpsd(loop, 2.0)
+    res = clegg.simulate(loop, np.arange(int(loop.fs * (2.0 + loop.settling_time()) + 1)) / loop.fs, 0.0)
+    e = res.e_meas[-int(2.0 * loop.fs):]
+    # Parseval: the integral of the Welch PSD equals the variance to a few percent
+    assert c.cpsd[-1] == pytest.approx(np.var(e), rel=0.05)
+    assert np.all(np.diff(c.cpsd) >= 0)
+
+
+@pytest.mark.parametrize("call, arg", [
+    (lambda: clegg.Loop(systems.mass_plant(), systems.mass_controller(), 0.0), "fs"),
+    (lambda: clegg.Quantizer(range=1.0, bits=0), "bits"),
+    (lambda: clegg.Quantizer(q=-1.0), "q"),
+    (lambda: clegg.TimeRegularization(-1e-3), "rho"),
+    (lambda: clegg.TimeRegularization.from_crossover(0.0), "fc_hz"),
+    (lambda: clegg.pseudo_sensitivity(mass_loop(), [6000.0], 1e-3), "Nyquist"),
+    (lambda: clegg.pseudo_sensitivity(mass_loop(), [10.0], 0.0), "amplitude"),
+    (lambda: clegg.pseudo_sensitivity(mass_loop(), [-1.0], 1e-3), "freqs_hz"),
+    (lambda: clegg.Loop(control.tf([1, 1], [1, 2]), systems.mass_controller(), 1e3), "strictly proper"),
+    (lambda: clegg.Loop(systems.mass_plant(), systems.mass_controller(), 1e3, delay=2), "delay"),
+    (lambda: clegg.Loop(systems.mass_plant(), systems.mass_controller(), 1e3, reset_coordinates="x"),
+     "reset_coordinates"),
+    (lambda: clegg.simulate(mass_loop(), np.arange(10) / 5e3, 0.0), "sample grid"),
+    (lambda: clegg.simulate(mass_loop(), np.arange(10) / 1e4, 0.0, mode="continuous"), "quantizer"),
+    (lambda: clegg.simulate(mass_loop(), np.arange(10) / 1e4, np.zeros(3)), "r must"),
+    (lambda: clegg.white_noise(-1.0), "level"),
+])
+def test_bad_input(call, arg):
+    with pytest.raises((ValueError, TypeError), match=arg):
+        call()
