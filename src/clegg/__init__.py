@@ -10,6 +10,7 @@ from .loop import Loop, TimeRegularization, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
+from .sweeps import SweepResult, sweep
 from .simulate import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
 try:
@@ -25,5 +26,5 @@ __all__ = [
     "Loop", "TimeRegularization", "rho_for", "Sensor", "Quantizer", "Noise", "quantize", "white_noise",
     "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
-    "CumulativePSD",
+    "CumulativePSD", "sweep", "SweepResult",
 ]

@@ -83,6 +83,18 @@ class ResetController:
         self.name = name or f"{reset.name} controller"
         self.params = dict(params or {})
 
+    def __getstate__(self):
+        # python-control state-space objects do not pickle: keep their matrices
+        d = dict(self.__dict__)
+        for k in ("pre", "parallel", "post"):
+            d[k] = abcd(d[k])
+        return d
+
+    def __setstate__(self, d):
+        for k in ("pre", "parallel", "post"):
+            d[k] = control.ss(*d[k])
+        self.__dict__.update(d)
+
     # ---------------------------------------------------------------- realisation
     def realization(self) -> ControllerRealization:
         """Realisation with states ordered ``[non-resetting; resetting]``."""

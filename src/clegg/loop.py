@@ -89,6 +89,11 @@ class Loop:
         V.choice("reset_coordinates", self.reset_coordinates, set(COORDINATES))
         V.choice("delay", self.delay, {0, 1})
 
+    def __reduce__(self):
+        # python-control state-space objects do not pickle: send the plant's matrices
+        return (Loop, (abcd(self.plant), self.controller, self.fs, self.sensor, self.time_regularization,
+                       self.reset_coordinates, self.delay))
+
     # ---------------------------------------------------------------- derived
     @property
     def T(self):
