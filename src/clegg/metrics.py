@@ -100,6 +100,7 @@ def s_sigma_points(points, *, n_periods=3, n_tau=8.0, min_transient_periods=2, r
     res = {k: np.full(n, np.nan) for k in ("s_meas", "s_true", "resets_per_period", "t_ss")}
     res["converged"] = np.zeros(n, bool)
     res["diverged"] = np.zeros(n, bool)
+    res["n_steps"] = np.zeros(n, np.int64)
     settle_cache, arr_cache = {}, {}
     groups = {}
     meta = []
@@ -114,6 +115,7 @@ def s_sigma_points(points, *, n_periods=3, n_tau=8.0, min_transient_periods=2, r
         rec_from = int(math.ceil(t_ss * f))
         n_steps = int(math.ceil((rec_from + n_periods) * p.loop.fs / f)) + 1
         meta.append((rec_from, n_steps))
+        res["n_steps"][i] = n_steps
         res["t_ss"][i] = rec_from / f
         groups.setdefault((a.Pa.shape[0], a.Ka.shape[0]), []).append(i)
     for idx in groups.values():

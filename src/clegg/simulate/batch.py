@@ -103,7 +103,7 @@ def run(arrays, n_steps, *, amp=None, fT=None, r_tab=None, d_tab=None, rec_from=
     thresh = np.asarray(thresh, float).reshape(nb)
     shape_tr = (nb, N) if record else (0, 0)
     out = BatchOutput(np.zeros((nb, n_rec)), np.zeros((nb, n_rec)), np.zeros((nb, n_rec), np.int64),
-                      np.full(shape_tr, np.nan), np.full(shape_tr, np.nan), np.full(shape_tr, np.nan),
+                      np.empty(shape_tr), np.empty(shape_tr), np.empty(shape_tr),
                       np.zeros(shape_tr, np.bool_), np.full(nb, -1, np.int64), np.zeros(nb),
                       np.zeros(nb, np.int64))
     order = np.argsort(-n_steps, kind="stable").astype(np.int64)
@@ -114,4 +114,9 @@ def run(arrays, n_steps, *, amp=None, fT=None, r_tab=None, d_tab=None, rec_from=
               amp, fT, r_tab, d_tab, n_steps, thresh, rec_from,
               out.pmax_e, out.pmax_em, out.pres, out.y, out.ym, out.u, out.reset, out.div_k, out.div_v,
               out.n_resets, order, n_chunks)
+    if record:  # samples never simulated (shorter loops, divergence) are NaN, not garbage
+        for b in range(nb):
+            stop = n_steps[b] if out.div_k[b] < 0 else out.div_k[b]
+            for tr in (out.y, out.ym, out.u):
+                tr[b, stop:] = np.nan
     return out
