@@ -10,6 +10,7 @@ from .loop import Loop, TimeRegularization, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
+from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
 from .simulate import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
@@ -27,4 +28,5 @@ __all__ = [
     "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
+    "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
 ]

@@ -69,6 +69,82 @@ def plot_loop(margins, title=None):
     return fig
 
 
+def plot_theta_n(res, title=None):
+    """theta_N(omega) of the frequency-domain H_beta test, with its spread."""
+    fig, (ax,) = _figure(1, figsize=(7.0, 3.5))
+    ax.semilogx(res.omega, res.theta_n_deg)
+    ax.set_xlabel(r"$\omega$ [rad/s]")
+    ax.set_ylabel(r"$\theta_N$ [deg]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title or f"theta_N test: {res.verdict} (spread {res.spread_deg:.1f} deg)", fontsize=10)
+    return fig
+
+
+def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
+    """S_sigma in dB over frequency (Hz) for one or more PseudoSensitivity results,
+    with each quantization floor and the SIDF validity limit pi/rho drawn."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    floors = set()
+    for i, r in enumerate(results):
+        y = r.s_true_db if true_error else r.s_meas_db
+        line, = ax.semilogx(r.freqs_hz, y, marker=".", ms=3, label=r.label or f"result {i}")
+        bad = ~r.converged
+        if np.any(bad):
+            ax.semilogx(r.freqs_hz[bad], y[bad], "x", color=line.get_color(), ms=5)
+        if np.isfinite(r.floor_db) and round(r.floor_db, 2) not in floors:
+            floors.add(round(r.floor_db, 2))
+            ax.axhline(r.floor_db, color="gray", ls="--", lw=0.8)
+            ax.text(r.freqs_hz[0], r.floor_db + 1, f"Q/A = {r.floor_db:.1f} dB", fontsize=7, color="gray")
+        if np.isfinite(r.w_df_max):
+            ax.axvline(r.w_df_max / (2 * np.pi), color=line.get_color(), ls=":", lw=0.8)
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel(r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""))
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "pseudo-sensitivity (x: steady state not reached; dotted: pi/rho)", fontsize=10)
+    return fig
+
+
+def plot_time(res, ax=None, title=None, periods=None):
+    """Error traces (measured and true) of a SimulationResult, resets marked."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 3.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    ax.plot(res.t, res.e_meas, lw=0.8, label="e measured")
+    ax.plot(res.t, res.e_true, lw=0.8, label="e true")
+    for tr in res.reset_times:
+        ax.axvline(tr, color="C3", lw=0.3, alpha=0.5)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title or f"{res.mode} simulation, {res.n_resets} resets (red)", fontsize=10)
+    return fig
+
+
+def plot_cpsd(results, ax=None, title=None):
+    """Cumulative PSD of the error for CumulativePSD results."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.0), constrained_layout=True)
+    else:
+        fig = ax.figure
+    for r in results:
+        ax.semilogx(r.freqs_hz[1:], r.cpsd[1:], label=f"{r.label} (rms {r.rms:.3g})")
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("cumulative PSD [unit$^2$]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "cumulative power spectral density of the error", fontsize=10)
+    return fig
+
+
 def save(fig, path_stem):
     """Save a figure as PNG and SVG; returns the two paths."""
     from pathlib import Path

@@ -1,0 +1,279 @@
+"""Quadratic stability of reset control loops: the H_beta condition (SPEC section 4).
+
+Closed loop with plant ``(A_p, B_p, C_p, 0)`` and controller ``(A_c, B_c, C_c, D_c)``,
+states ``[x_p; x_nonreset; x_reset]``::
+
+    A_cl = [[A_p - B_p D_c C_p, B_p C_c], [-B_c C_p, A_c]]
+
+The loop is quadratically stable if there are ``P = P^T > 0``, ``beta`` (n_r x 1) and
+``P_rho = P_rho^T > 0`` with ``A_cl^T P + P A_cl < 0``, ``P B_0 = C_0^T``
+(``B_0 = [0; 0; I]``, ``C_0 = [beta C_p, 0, P_rho]``) and
+``A_rho_r^T P_rho A_rho_r - P_rho <= 0``. This is the KYP form of "H_beta strictly
+positive real"; ``theta_n_test`` is its frequency-domain form for one reset state.
+
+Time regularization only removes resets, so a certificate stays valid with it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .controller import as_controller
+from .lti import abcd, as_ss, freqresp
+
+VERDICTS = ("certified", "not certified", "undecided")
+TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
+           "(paper section IV-A.3)")
+
+
+@dataclass(frozen=True)
+class HBetaResult:
+    """Outcome of the H_beta test.
+
+    Attributes
+    ----------
+    verdict : {"certified", "not certified", "undecided"}
+    reason : str
+        Why: e.g. "LMI feasible and re-checked", "base-linear loop unstable",
+        "LMI infeasible", "solver optimal but certificate fails the re-check".
+    P, beta, P_rho : certificate in the solver's balanced, time-normalised coordinates.
+    margins : dict
+        Re-check of the returned certificate: ``min_eig_P``, ``max_eig_lyap`` (of
+        ``A^T P + P A``), ``equality_residual``, ``max_eig_partial_reset``, each
+        relative to ``||P||``.
+    """
+
+    verdict: str
+    reason: str
+    P: np.ndarray | None = None
+    beta: np.ndarray | None = None
+    P_rho: np.ndarray | None = None
+    margins: dict = field(default_factory=dict)
+    solver: str = ""
+    notes: tuple = ()
+    base_linear_poles: np.ndarray | None = None
+
+    @property
+    def certified(self):
+        return self.verdict == "certified"
+
+    def to_dict(self):
+        return {"verdict": self.verdict, "reason": self.reason, "margins": self.margins, "solver": self.solver,
+                "notes": list(self.notes),
+                "beta": None if self.beta is None else self.beta.ravel().tolist()}
+
+    def __str__(self):
+        m = ", ".join(f"{k}={v:.3g}" for k, v in self.margins.items())
+        return f"H_beta: {self.verdict} ({self.reason}{'; ' + m if m else ''})"
+
+
+def _loop_parts(controller, plant):
+    C = as_controller(controller)
+    P = as_ss(plant, "plant")
+    Ap, Bp, Cp, Dp = abcd(P)
+    if np.any(Dp != 0):
+        raise ValueError("plant must be strictly proper (D = 0): with direct feedthrough the reset loop "
+                         "is ill-posed for the H_beta test")
+    real = C.realization()
+    if real.n_reset == 0:
+        raise ValueError("controller has no resetting state: the H_beta test is for reset controllers "
+                         "(check the base-linear loop's poles instead)")
+    Ac, Bc, Cc, Dc = real.A, real.B, real.C, real.D
+    A = np.block([[Ap - Bp @ Dc @ Cp, Bp @ Cc], [-Bc @ Cp, Ac]])
+    return A, Cp, Ap.shape[0], real
+
+
+def closed_loop_matrix(controller, plant):
+    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``."""
+    A, Cp, npl, real = _loop_parts(controller, plant)
+    return A, (npl, real.nstates - real.n_reset, real.n_reset)
+
+
+def _scaling(A, n_r):
+    """Diagonal similarity that balances A, with the reset states' scale kept at 1."""
+    _, (sc, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    sc = np.asarray(sc, float)
+    sc = sc / np.exp(np.mean(np.log(sc[-n_r:])))
+    sc[-n_r:] = 1.0
+    return sc
+
+
+def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
+    """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
+
+    Parameters
+    ----------
+    controller : ResetController, ResetElement or Loop
+        A ``Loop`` supplies its own plant (and adds the time-regularization note).
+    plant : linear block
+        Strictly proper SISO plant.
+    solver : str
+        cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
+    tol : float
+        Relative margin the re-check demands of each condition.
+
+    Returns
+    -------
+    HBetaResult
+    """
+    import cvxpy as cp
+
+    from .loop import Loop
+    notes = []
+    if isinstance(controller, Loop):
+        if controller.rho > 0:
+            notes.append(TR_NOTE)
+        plant = controller.plant
+        controller = controller.controller
+    if plant is None:
+        raise TypeError("plant is required (or pass a clegg.Loop)")
+    A, Cp, npl, real = _loop_parts(controller, plant)
+    n = A.shape[0]
+    n_r = real.n_reset
+    n_nr = real.nstates - n_r
+    poles = np.linalg.eigvals(A)
+    if np.max(poles.real) >= 0:
+        return HBetaResult("not certified", "base-linear closed loop is not Hurwitz (max Re pole "
+                           f"{np.max(poles.real):.4g} rad/s); H_beta requires a stable base-linear loop",
+                           notes=tuple(notes), base_linear_poles=poles)
+    sc = _scaling(A, n_r)
+    wn = np.max(np.abs(poles))
+    As = np.diag(1 / sc) @ A @ np.diag(sc) / wn
+    Cps = Cp * sc[None, :npl]
+    Arr = real.A_rho_r
+    R = slice(n - n_r, n)
+
+    Pv = cp.Variable((n, n), symmetric=True)
+    beta = cp.Variable((n_r, 1))
+    I = np.eye(n)
+    cons = [Pv >> I, As.T @ Pv + Pv @ As << -I,
+            Pv[:npl, R] == Cps.T @ beta.T]
+    if n_nr:
+        cons.append(Pv[npl:npl + n_nr, R] == 0)
+    Prr = Pv[R, R]
+    cons.append(Arr.T @ Prr @ Arr - Prr << 0)
+    prob = cp.Problem(cp.Minimize(cp.trace(Pv)), cons)
+    tried = []
+    for s in dict.fromkeys([solver, "SCS"]):
+        try:
+            prob.solve(solver=s)
+        except (cp.error.SolverError, ValueError) as exc:  # solver missing or crashed
+            tried.append(f"{s}: {exc.__class__.__name__}")
+            continue
+        tried.append(f"{s}: {prob.status}")
+        if prob.status in ("infeasible", "infeasible_inaccurate"):
+            if prob.status == "infeasible":
+                return HBetaResult("not certified", "LMI infeasible", solver=s, notes=tuple(notes),
+                                   base_linear_poles=poles)
+            continue
+        if prob.status in ("optimal", "optimal_inaccurate") and Pv.value is not None:
+            P = 0.5 * (Pv.value + Pv.value.T)
+            b = np.asarray(beta.value).reshape(n_r, 1)
+            m = recheck(As, P, b, Cps, npl, n_nr, Arr)
+            ok = (m["min_eig_P"] > tol and m["max_eig_lyap"] < -tol and m["equality_residual"] < 1e-7
+                  and m["max_eig_partial_reset"] < 1e-7)
+            if ok:
+                return HBetaResult("certified", "LMI feasible and the certificate passes the re-check", P, b,
+                                   P[R, R], m, s, tuple(notes), poles)
+            last = HBetaResult("undecided", f"{s} reported {prob.status} but the certificate fails the re-check",
+                               P, b, P[R, R], m, s, tuple(notes), poles)
+            continue
+    if "last" in locals():
+        return last
+    return HBetaResult("undecided", "no solver returned a usable answer (" + "; ".join(tried) + ")",
+                       notes=tuple(notes), base_linear_poles=poles)
+
+
+def recheck(A, P, beta, Cp, npl, n_nr, A_rho_r):
+    """Margins of a candidate certificate, each relative to ``||P||_2``."""
+    n = A.shape[0]
+    n_r = n - npl - n_nr
+    nP = np.linalg.norm(P, 2)
+    lyap = A.T @ P + P @ A
+    C0 = np.hstack([beta @ Cp, np.zeros((n_r, n_nr)), P[n - n_r:, n - n_r:]])
+    B0 = np.vstack([np.zeros((npl + n_nr, n_r)), np.eye(n_r)])
+    Prr = P[n - n_r:, n - n_r:]
+    return {"min_eig_P": float(np.min(np.linalg.eigvalsh(P)) / nP),
+            "max_eig_lyap": float(np.max(np.linalg.eigvalsh(0.5 * (lyap + lyap.T))) / nP),
+            "equality_residual": float(np.linalg.norm(P @ B0 - C0.T) / nP),
+            "max_eig_partial_reset": float(np.max(np.linalg.eigvalsh(A_rho_r.T @ Prr @ A_rho_r - Prr)) / nP)}
+
+
+@dataclass(frozen=True)
+class ThetaNResult:
+    """Frequency-domain H_beta test for one reset state.
+
+    ``N(w) = (Re G_1, Re G_2)`` with ``G_1 = C_p (jwI - A_cl)^-1 B_0`` and
+    ``G_2 = B_0^T (jwI - A_cl)^-1 B_0``; ``theta_n_deg`` its angle. H_beta
+    ``= beta G_1 + p_rho G_2`` is SPR for some ``beta`` and ``p_rho > 0`` iff every
+    ``N(w)`` lies in one open half-plane whose normal has a positive second
+    component, i.e. the spread of theta_N is below 180 deg and contains no
+    direction that forbids ``p_rho > 0``. ``beta_range`` is the interval of
+    admissible ``beta / p_rho``.
+    """
+
+    verdict: str
+    omega: np.ndarray
+    theta_n_deg: np.ndarray
+    spread_deg: float
+    beta_range: tuple
+    reason: str = ""
+
+    def plot(self, **kwargs):
+        from .plotting import plot_theta_n
+        return plot_theta_n(self, **kwargs)
+
+    def to_dict(self):
+        return {"verdict": self.verdict, "spread_deg": self.spread_deg, "beta_range": list(self.beta_range),
+                "reason": self.reason}
+
+
+def theta_n_test(controller, plant=None, omega=None):
+    """Frequency-domain H_beta test (one reset state), independent of the LMI.
+
+    Parameters
+    ----------
+    controller, plant : as for ``hbeta``.
+    omega : array_like, optional
+        Grid in rad/s (default: 4000 points from 1e-4 to 1e4 times the fastest pole).
+    """
+    from .loop import Loop
+    if isinstance(controller, Loop):
+        plant, controller = controller.plant, controller.controller
+    A, Cp, npl, real = _loop_parts(controller, plant)
+    n = A.shape[0]
+    if real.n_reset != 1:
+        raise ValueError(f"theta_n_test needs exactly one reset state, the controller has {real.n_reset}")
+    poles = np.linalg.eigvals(A)
+    wn = np.max(np.abs(poles))
+    w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else np.asarray(omega, float)
+    if np.max(poles.real) >= 0:
+        return ThetaNResult("not certified", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan),
+                            "base-linear closed loop is not Hurwitz")
+    B0 = np.zeros((n, 1))
+    B0[-1, 0] = 1.0
+    Cp_full = np.hstack([Cp, np.zeros((1, n - npl))])
+    g1 = freqresp(A, B0, Cp_full, np.zeros((1, 1)), w).real
+    g2 = freqresp(A, B0, B0.T, np.zeros((1, 1)), w).real
+    th = np.degrees(np.arctan2(g2, g1))
+    # admissible b = beta/p_rho: b g1 + g2 > 0 at every frequency
+    lo, hi = -np.inf, np.inf
+    ok = True
+    for a, c in zip(g1, g2):
+        scale = np.hypot(a, c)
+        if abs(a) <= 1e-12 * scale:
+            ok &= c > 0
+        elif a > 0:
+            lo = max(lo, -c / a)
+        else:
+            hi = min(hi, -c / a)
+    # spread of the angles (on the circle): 360 minus the largest gap
+    s = np.sort(np.mod(th, 360.0))
+    gaps = np.diff(np.concatenate([s, [s[0] + 360.0]]))
+    spread = float(360.0 - gaps.max())
+    feasible = ok and lo < hi
+    reason = (f"beta/p_rho in ({lo:.4g}, {hi:.4g})" if feasible else
+              f"no beta makes H_beta positive real (theta_N spreads {spread:.1f} deg)")
+    return ThetaNResult("certified" if feasible else "not certified", w, th, spread, (lo, hi), reason)
