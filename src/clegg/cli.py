@@ -23,6 +23,44 @@ def _cmd_paper(args):
     return 0
 
 
+def _cmd_run(args):
+    from .studies.study_file import StudyFileError, run_study
+    try:
+        out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
+                                 jobs=args.jobs, quiet=args.quiet)
+    except StudyFileError as exc:
+        raise UsageError(str(exc)) from None
+    m = summary["margins"]
+    if not args.quiet:
+        print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
+              f"{(summary['hbeta'] or {}).get('verdict', 'n/a')}")
+    print(out.resolve())
+    return 0
+
+
+def _cmd_check(args):
+    from . import systems
+    from .stability import hbeta
+    from .studies.study_file import StudyFileError, build, load
+    if args.loop in ("mass", "stage"):
+        loop_parts = (getattr(systems, f"{args.loop}_controller")(), getattr(systems, f"{args.loop}_plant")())
+        ctrl, plant = loop_parts
+        name = args.loop
+    else:
+        try:
+            loop, _ = build(load(args.loop))
+        except StudyFileError as exc:
+            raise UsageError(str(exc)) from None
+        ctrl, plant, name = loop.controller, loop.plant, args.loop
+    from .describing import loop_margins
+    m = loop_margins(ctrl, plant)
+    hb = hbeta(ctrl, plant)
+    print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
+          f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * __import__('math').log10(m.ms):.2f} dB")
+    print(hb)
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(
         prog="clegg", description="Reset control systems: describing functions, stability, simulation.",
@@ -40,6 +78,24 @@ def build_parser():
     pp.add_argument("--jobs", type=int, default=None, help="worker threads (default: all cores)")
     pp.add_argument("--quiet", action="store_true", help="no progress output")
     pp.set_defaults(func=_cmd_paper)
+
+    pr = sub.add_parser("run", help="run a study file (TOML) on your own system",
+                        description="Run S_sigma, margins and H_beta for the loop described in STUDY.toml.",
+                        epilog="example:\n  clegg run examples/stage.toml --out results/stage",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pr.add_argument("study", help="study file (.toml, or a run's settings.json)")
+    pr.add_argument("--out", default=None, help="output folder (default: results/STUDY)")
+    pr.add_argument("--resume", action="store_true", help="keep finished points of an interrupted run")
+    pr.add_argument("--jobs", type=int, default=None, help="worker processes (default: threads in-process)")
+    pr.add_argument("--quiet", action="store_true", help="no progress output")
+    pr.set_defaults(func=_cmd_run)
+
+    pc = sub.add_parser("check", help="SIDF margins and H_beta verdict of a loop",
+                        description="Print the SIDF-based margins and the H_beta verdict.",
+                        epilog="examples:\n  clegg check stage\n  clegg check examples/mass.toml",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pc.add_argument("loop", help="'mass', 'stage' or a study file")
+    pc.set_defaults(func=_cmd_check)
     return p
 
 
@@ -55,8 +111,11 @@ def main(argv=None):
     try:
         return args.func(args)
     except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
-        print(f"clegg: error: {exc}", file=sys.stderr)
+        print(f"clegg: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        print(f"clegg: failed: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("clegg: interrupted", file=sys.stderr)
         return 1
