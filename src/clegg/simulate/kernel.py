@@ -30,6 +30,19 @@ def _unit(bits):
     return ((bits >> uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
 
 
+@njit(cache=True, inline="always")
+def _affine(M, v, b, x, e, out):
+    """``x <- M[b] x + v[b] e`` through the scratch vector ``out``."""
+    n = x.shape[0]
+    for i in range(n):
+        acc = v[b, i] * e
+        for j in range(n):
+            acc += M[b, i, j] * x[j]
+        out[i] = acc
+    for i in range(n):
+        x[i] = out[i]
+
+
 @njit(cache=True)
 def _run_one(b, Pa, Pb, Pc, Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, q, noise_kind, noise_level, seed,
              hold, delay, amp, fT, r_tab, d_tab, n_steps, thresh,
@@ -89,36 +102,18 @@ def _run_one(b, Pa, Pb, Pc, Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, q, noise_kind, noise
         if reset:
             k_last = k
             count += 1
-            for i in range(nc):
-                acc = Rn[b, i] * e
-                for j in range(nc):
-                    acc += Rm[b, i, j] * xi[j]
-                xin[i] = acc
-            for i in range(nc):
-                xi[i] = xin[i]
+            _affine(Rm, Rn, b, xi, e, xin)
         # 3. controller output and state update
         u = Kd[b] * e
         for i in range(nc):
             u += Kc[b, i] * xi[i]
-        for i in range(nc):
-            acc = Kb[b, i] * e
-            for j in range(nc):
-                acc += Ka[b, i, j] * xi[j]
-            xin[i] = acc
-        for i in range(nc):
-            xi[i] = xin[i]
+        _affine(Ka, Kb, b, xi, e, xin)
         ua = u_prev if delay[b] == 1 else u
         u_prev = u
         if use_d:
             ua += d_tab[b, k]
         # 4. plant, exact ZOH
-        for i in range(npl):
-            acc = Pb[b, i] * ua
-            for j in range(npl):
-                acc += Pa[b, i, j] * xp[j]
-            xpn[i] = acc
-        for i in range(npl):
-            xp[i] = xpn[i]
+        _affine(Pa, Pb, b, xp, ua, xpn)
         if record:
             tr_y[b, k] = y
             tr_ym[b, k] = ym

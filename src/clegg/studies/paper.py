@@ -207,9 +207,12 @@ def study_stage(out, quick, jobs, claims):
                     for nm, v in vals.items())
     ok = (abs(v10["floor_db"] + 69.5) < 0.5 and abs(v80["floor_db"] + 51.5) < 0.5 and
           v80["tr25_gain_db"] > 1 and v80["tr1_gain_db"] > 1 and v80["peak_tr1_db"] > v80["peak_std_db"] + 0.5)
+    band80 = v80["bump_band_hz"]
+    if ok and (band80 is None or band80[1] < 30.0):
+        ok = "partly"  # floors and TR effects as claimed, but the 80 nm bump is much narrower than measured
     claims.append({"id": 6, "claim": "stage at 10 nm and 80 nm: floors -69 and -51.5 dB for 30 um; bump 5-7.9 Hz "
                    "(10 nm) and 5-60 Hz (80 nm) in the experiment; TR - 5/2 fc and TR - fc both improve it, TR - fc "
-                   "raises the peak", "measured": txt, "reproduced": bool(ok), "values": vals})
+                   "raises the peak", "measured": txt, "reproduced": ok if ok == "partly" else bool(ok), "values": vals})
     return studies, base, fc
 
 

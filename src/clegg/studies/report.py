@@ -16,7 +16,8 @@ def _table(rows, cols):
 
 
 def write_report(out: Path, studies, claims, controllers, quick):
-    verdict = {True: "reproduced", False: "NOT reproduced", None: "see figure"}
+    verdict = {True: "reproduced", False: "NOT reproduced", None: "see figure",
+               "partly": "partly reproduced (see measured)"}
     claim_rows = [{"#": c["id"], "the paper says": c["claim"], "clegg measured": c["measured"],
                    "verdict": verdict[c["reproduced"]]} for c in claims]
     par_rows = []
