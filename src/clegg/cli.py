@@ -6,6 +6,7 @@ or input mistake (one line on stderr, no traceback).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -24,12 +25,10 @@ def _cmd_paper(args):
 
 
 def _cmd_run(args):
-    from .studies.study_file import StudyFileError, run_study
-    try:
-        out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
-                                 jobs=args.jobs, quiet=args.quiet)
-    except StudyFileError as exc:
-        raise UsageError(str(exc)) from None
+    # a StudyFileError is a ValueError: main() reports it as one line, exit code 2
+    from .studies.study_file import run_study
+    out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
+                             jobs=args.jobs, quiet=args.quiet)
     m = summary["margins"]
     if not args.quiet:
         print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
@@ -40,23 +39,20 @@ def _cmd_run(args):
 
 def _cmd_check(args):
     from . import systems
-    from .stability import hbeta
-    from .studies.study_file import StudyFileError, build, load
-    if args.loop in ("mass", "stage"):
-        loop_parts = (getattr(systems, f"{args.loop}_controller")(), getattr(systems, f"{args.loop}_plant")())
-        ctrl, plant = loop_parts
-        name = args.loop
-    else:
-        try:
-            loop, _ = build(load(args.loop))
-        except StudyFileError as exc:
-            raise UsageError(str(exc)) from None
-        ctrl, plant, name = loop.controller, loop.plant, args.loop
     from .describing import loop_margins
+    from .stability import hbeta
+    if args.loop in ("mass", "stage"):
+        ctrl = getattr(systems, f"{args.loop}_controller")()
+        plant = getattr(systems, f"{args.loop}_plant")()
+    else:
+        from .studies.study_file import build, load
+        loop, _ = build(load(args.loop))
+        ctrl, plant = loop.controller, loop.plant
+    name = args.loop
     m = loop_margins(ctrl, plant)
     hb = hbeta(ctrl, plant)
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
-          f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * __import__('math').log10(m.ms):.2f} dB")
+          f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * math.log10(m.ms):.2f} dB")
     print(hb)
     return 0
 

@@ -120,13 +120,12 @@ def s_sigma_points(points, *, n_periods=3, n_tau=8.0, min_transient_periods=2, r
         groups.setdefault((a.Pa.shape[0], a.Ka.shape[0]), []).append(i)
     for idx in groups.values():
         arrs = [arr_cache[id(points[i].loop)] for i in idx]
-        nz = [0.0 if points[i].loop.sensor.noise is None else points[i].loop.sensor.noise.level for i in idx]
         out = batch.run(arrs, [meta[i][1] for i in idx],
                         amp=[points[i].amplitude for i in idx],
                         fT=[points[i].freq_hz / points[i].loop.fs for i in idx],
                         rec_from=[meta[i][0] for i in idx], n_rec=n_periods,
-                        thresh=[divergence_threshold([points[i].amplitude], q=a.q, noise=z)
-                                for i, a, z in zip(idx, arrs, nz)], jobs=jobs)
+                        thresh=[divergence_threshold([points[i].amplitude], q=a.q, noise=a.noise_level)
+                                for i, a in zip(idx, arrs)], jobs=jobs)
         for j, i in enumerate(idx):
             A = points[i].amplitude
             q = arrs[j].q

@@ -120,5 +120,10 @@ class Sensor:
         return 0.0 if self.quantizer is None else float(self.quantizer.q)
 
     @property
+    def noise_level(self) -> float:
+        """Noise std or maximum amplitude, 0 without noise."""
+        return 0.0 if self.noise is None else float(self.noise.level)
+
+    @property
     def is_ideal(self) -> bool:
-        return self.q == 0 and (self.noise is None or self.noise.level == 0)
+        return self.q == 0 and self.noise_level == 0

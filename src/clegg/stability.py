@@ -155,7 +155,7 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     Prr = Pv[R, R]
     cons.append(Arr.T @ Prr @ Arr - Prr << 0)
     prob = cp.Problem(cp.Minimize(cp.trace(Pv)), cons)
-    tried = []
+    tried, last = [], None
     for s in dict.fromkeys([solver, "SCS"]):
         try:
             prob.solve(solver=s)
@@ -180,7 +180,7 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
             last = HBetaResult("undecided", f"{s} reported {prob.status} but the certificate fails the re-check",
                                P, b, P[R, R], m, s, tuple(notes), poles)
             continue
-    if "last" in locals():
+    if last is not None:
         return last
     return HBetaResult("undecided", "no solver returned a usable answer (" + "; ".join(tried) + ")",
                        notes=tuple(notes), base_linear_poles=poles)

@@ -151,8 +151,7 @@ def _simulate_sampled(loop, t, r, d):
     if not np.allclose(np.diff(t), T, rtol=1e-6, atol=0):
         raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
     a = batch.loop_arrays(loop)
-    nz = 0.0 if loop.sensor.noise is None else loop.sensor.noise.level
-    thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=nz)
+    thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
     out = batch.run([a], [t.size], r_tab=r[None], d_tab=None if d is None else d[None], record=True,
                     thresh=[thr], jobs=1)
     k = np.flatnonzero(out.reset[0])
@@ -160,7 +159,7 @@ def _simulate_sampled(loop, t, r, d):
 
 
 def _simulate_continuous(loop, t, r, d):
-    if loop.sensor.q != 0 or (loop.sensor.noise is not None and loop.sensor.noise.level > 0):
+    if not loop.sensor.is_ideal:
         raise ValueError("continuous mode simulates the ideal loop: the sensor must have no quantizer "
                          "and no noise (use mode='sampled')")
     if loop.delay:

@@ -44,8 +44,8 @@ def loop_arrays(loop):
     dc = tustin_controller(loop.controller.realization(), T, loop.reset_coordinates)
     nz = loop.sensor.noise
     return LoopArrays(Pa, Pb, Cp[0].copy(), dc.Ad, dc.Bd, dc.Cd, dc.Dd, dc.Rm, dc.Rn, dc.Ctd, dc.Dtd,
-                      loop.sensor.q, 0 if nz is None or nz.level == 0 else NOISE_KINDS[nz.kind],
-                      0.0 if nz is None else nz.level, 0 if nz is None else nz.seed,
+                      loop.sensor.q, 0 if loop.sensor.noise_level == 0 else NOISE_KINDS[nz.kind],
+                      loop.sensor.noise_level, 0 if nz is None else nz.seed,
                       loop.rho / T, loop.delay, loop.reset_coordinates)
 
 

@@ -95,9 +95,6 @@ def propagate_hybrid(A, B, Ct, Dt, J, t, w, rho=0.0, thresh=np.inf, xtol=None):
                 t_last = tcross
             tau0 = tau0 + tc
             z0, w0 = zc, wc
-            if tc == 0.0 and rem > 0:
-                # advance by a hair to avoid re-detecting the same crossing
-                continue
         Z[k + 1] = z
         nz = np.linalg.norm(z)
         if not np.isfinite(nz) or nz > thresh:

@@ -20,7 +20,7 @@ def reference_system(loop):
     c = loop.controller
     if c.pre.nstates or float(np.asarray(c.pre.D)[0, 0]) != 1.0:
         raise ValueError("the reference needs the reset triggered by the loop error (pre = 1)")
-    if loop.sensor.noise is not None and loop.sensor.noise.level > 0:
+    if loop.sensor.noise_level > 0:
         raise ValueError("the reference has no sensor noise")
     if loop.delay or loop.reset_coordinates != "tustin":
         raise ValueError("the reference covers delay=0 and Tustin reset coordinates")

@@ -41,6 +41,7 @@ from pathlib import Path
 import control
 import numpy as np
 
+from .. import __version__
 from ..controller import ResetController, cglp_pid
 from ..elements import ResetElement
 from ..loop import Loop
@@ -204,7 +205,7 @@ def run_study(path, out, resume=False, jobs=None, quiet=False):
     save(plot_pseudo_sensitivity(curves, title=f"S_sigma: {d.get('name', Path(path).stem)}"), out / "s_sigma")
     summary = {"name": d.get("name", Path(path).stem), "margins": m.to_dict(), "hbeta": hb,
                "peaks_db": {c.label: c.peak_db for c in curves}}
-    (out / "settings.json").write_text(json.dumps({"study_file": d, "clegg": __import__("clegg").__version__},
+    (out / "settings.json").write_text(json.dumps({"study_file": d, "clegg": __version__},
                                                   indent=2, default=float))
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return out, summary
