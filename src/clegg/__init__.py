@@ -5,13 +5,16 @@ from importlib.metadata import PackageNotFoundError, version as _version
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import (DescribingResponse, LoopMargins, describing_response, df_validity, hosidf,
                          loop_margins, open_loop, sidf, sidf_frd, theta)
+from .design import DesignResult, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
+from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
+from .tuning import TRTuning, tune_time_regularization
 from .simulate import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
 try:
@@ -29,4 +32,6 @@ __all__ = [
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
+    "design_cglp_pid", "DesignResult", "tune_time_regularization", "TRTuning",
+    "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
 ]

@@ -145,6 +145,52 @@ def plot_cpsd(results, ax=None, title=None):
     return fig
 
 
+def plot_tr_tuning(tuning, title=None):
+    """The k study: S_sigma peak vs k and low-frequency improvement vs k (TRTuning)."""
+    fig, (a1, a2) = _figure(2, figsize=(7.0, 6.0))
+    a1.plot(tuning.k, tuning.peak_db, "o-", label="with TR")
+    a1.axhline(tuning.peak_no_tr_db, color="gray", ls="--", label="no TR")
+    a1.axhspan(tuning.peak_no_tr_db, tuning.peak_no_tr_db + tuning.peak_tol_db, color="gray", alpha=0.15,
+               label=f"tolerance {tuning.peak_tol_db:g} dB")
+    if tuning.recommended_k is not None:
+        for a in (a1, a2):
+            a.axvline(tuning.recommended_k, color="C3", ls=":", lw=1)
+    a1.set_ylabel("peak of S_sigma [dB]")
+    a1.legend(fontsize=8)
+    a2.plot(tuning.k, tuning.lf_improvement_db, "o-")
+    band = "" if tuning.band_hz is None else f" ({tuning.band_hz[0]:.3g}-{tuning.band_hz[1]:.3g} Hz)"
+    a2.set_ylabel("mean improvement [dB]")
+    a2.set_xlabel(f"k   (rho = 1/(2 k f_c), f_c = {tuning.fc_hz:.4g} Hz)")
+    a2.set_title("improvement over the band where quantization raises S_sigma" + band, fontsize=9)
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
+    a1.set_title(title or f"time-regularization k study (recommended k = {tuning.recommended_k})", fontsize=10)
+    return fig
+
+
+def plot_frf(est, model=None, title=None):
+    """Measured FRF (FRFEstimate) against a fitted model, with the coherence."""
+    fig, (am, ap, ac) = _figure(3, figsize=(7.0, 7.0))
+    m = est.freqs_hz > 0
+    f, H = est.freqs_hz[m], est.frf[m]
+    am.semilogx(f, 20 * np.log10(np.abs(H)), ".", ms=2, label="estimate")
+    ap.semilogx(f, np.degrees(np.angle(H)), ".", ms=2)
+    if model is not None:
+        Hm = model(2j * np.pi * f)
+        am.semilogx(f, 20 * np.log10(np.abs(Hm)), label="fitted model")
+        ap.semilogx(f, np.degrees(np.angle(Hm)))
+    ac.semilogx(f, est.coherence[m])
+    am.set_ylabel("magnitude [dB]")
+    ap.set_ylabel("phase [deg]")
+    ac.set_ylabel("coherence")
+    ac.set_xlabel("f [Hz]")
+    am.legend(fontsize=8)
+    for a in (am, ap, ac):
+        a.grid(True, which="both", alpha=0.3)
+    am.set_title(title or "frequency response estimate", fontsize=10)
+    return fig
+
+
 def save(fig, path_stem):
     """Save a figure as PNG and SVG; returns the two paths."""
     from pathlib import Path

@@ -22,6 +22,7 @@ from ..plotting import plot_cpsd, plot_pseudo_sensitivity, plot_time, save
 from ..sensor import Quantizer, Sensor, uniform_noise
 from ..simulate import simulate
 from ..stability import hbeta
+from ..tuning import tune_time_regularization
 from .report import write_report
 
 #: Reference amplitude for the mass system (the paper does not state it): 1 mm,
@@ -134,41 +135,22 @@ def study_mass(out, quick, jobs, claims):
                    "reproduced": bool(gain[i] > 3 and dpeak < 0.5),
                    "values": {"reduction_db": float(gain[i]), "f_hz": float(f[i]), "peak_change_db": float(dpeak)}})
 
-    # claims 4-5: k study
+    # claims 4-5: k study (the same tool users run on their own loop)
     f_k = np.logspace(np.log10(0.5), np.log10(1000.0), 16 if quick else 40)
-    base = pseudo_sensitivity(quant, f_k, A, jobs=jobs, label="no TR")
-    ideal_k = pseudo_sensitivity(ideal, f_k, A, jobs=jobs)
-    bump_band = (base.s_meas_db - np.maximum(ideal_k.s_meas_db, base.floor_db) > 3) & (f_k < fc / 3)
     ks = K_GRID if not quick else (0.5, 1.0, 2.5, 5.0)
-    rows, peaks, impr = [], [], []
-    for k in ks:
-        lp = quant.with_(time_regularization=TimeRegularization.from_crossover(fc, k))
-        r = pseudo_sensitivity(lp, f_k, A, jobs=jobs)
-        peaks.append(r.peak_db)
-        impr.append(float(np.mean((base.s_meas_db - r.s_meas_db)[bump_band])) if bump_band.any() else np.nan)
-        rows.append({"k": k, "rho_s": lp.rho, "peak_db": r.peak_db, "lf_improvement_db": impr[-1]})
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), constrained_layout=True, sharex=True)
-    a1.plot(ks, peaks, "o-")
-    a1.axhline(base.peak_db, color="gray", ls="--", label="no TR")
-    a1.set_ylabel("peak of S_sigma [dB]")
-    a1.legend(fontsize=8)
-    a2.plot(ks, impr, "o-")
-    a2.set_ylabel("mean improvement in the bump band [dB]")
-    a2.set_xlabel("k  (rho = 1/(2 k f_c))")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-    studies.append(_save_study(out, "mass_k_study", fig, rows, {"k": list(ks), "fc_hz": fc, "amplitude": A,
-                                                                  "freqs_hz": f_k.tolist()}))
-    keep = [k for k, p in zip(ks, peaks) if p <= base.peak_db + 0.5]
-    k1 = peaks[list(ks).index(1.0)]
+    tu = tune_time_regularization(quant, ks, f_k, A, peak_tol_db=0.5, jobs=jobs)
+    studies.append(_save_study(out, "mass_k_study", tu.plot(title="Mass system: k study"), tu.rows(),
+                               {**tu.to_dict(), "amplitude": A, "freqs_hz": f_k.tolist()}))
+    k1 = float(tu.peak_db[list(ks).index(1.0)])
     claims.append({"id": 4, "claim": "too small a k (k = 1) raises the S_sigma peak (paper: jump near 150 Hz)",
-                   "measured": f"peak {k1:.2f} dB at k = 1 vs {base.peak_db:.2f} dB without TR",
-                   "reproduced": bool(k1 > base.peak_db + 1.0), "values": {"peak_k1_db": k1, "peak_no_tr_db": base.peak_db}})
-    kbest = min(keep) if keep else None
+                   "measured": f"peak {k1:.2f} dB at k = 1 vs {tu.peak_no_tr_db:.2f} dB without TR",
+                   "reproduced": bool(k1 > tu.peak_no_tr_db + 1.0),
+                   "values": {"peak_k1_db": k1, "peak_no_tr_db": tu.peak_no_tr_db}})
+    kbest = tu.recommended_k
     claims.append({"id": 5, "claim": "low-frequency improvement grows with the hold; k = 5/2 is the shortest k "
                    "(longest hold) that keeps the peak",
                    "measured": f"smallest k with peak within 0.5 dB of no TR: {kbest}; mean improvement in the bump band "
-                   + ", ".join(f"k={k:g}: {v:.1f} dB" for k, v in zip(ks, impr)),
+                   + ", ".join(f"k={k:g}: {v:.1f} dB" for k, v in zip(ks, tu.lf_improvement_db)),
                    "reproduced": bool(kbest is not None and 1.0 < kbest <= 3.0),
                    "values": {"k_recommended": kbest}})
     return studies

@@ -1,0 +1,184 @@
+"""Design tools (SPEC section 9): CgLp-PID from a bandwidth and phase margin.
+
+The recipe of both of the paper's tables::
+
+    wi = wc / wi_factor (default 10),   wf = wf_factor * wc (default 10),
+    wd = wc / a,   wt = wc * a          (D lead, a = sqrt(wt/wd)),
+    wr_alpha such that |SIDF of the CgLp| = 1 at wc,
+    K such that |L(j wc)| = 1 on the SIDF-based open loop.
+
+The phase lead needed at wc is split between D (through ``a``) and the CgLp
+(through ``wr``); the split is an explicit input. All frequencies in rad/s except
+those named ``_hz``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+
+from . import _validate as V
+from .controller import cglp_pid, pid
+from .describing import loop_margins, sidf
+from .elements import cglp
+from .lti import abcd, as_ss, freqresp
+
+
+def cglp_unity_gain_wr_alpha(wc, wr, wf, gamma):
+    """``wr_alpha`` (rad/s) that makes the CgLp's SIDF gain exactly 1 at ``wc``."""
+    def g(x):
+        return np.log(abs(sidf(cglp(x, wr, wf, gamma), wc)[0]))
+    lo, hi = wr * 1e-3, wr * 1e3
+    if g(lo) * g(hi) > 0:
+        raise ValueError(f"no wr_alpha gives unit CgLp gain at wc = {wc:g} rad/s for wr = {wr:g}, "
+                         f"wf = {wf:g}, gamma = {gamma:g}")
+    return float(scipy.optimize.brentq(g, lo, hi, xtol=1e-12 * wr, rtol=1e-13))
+
+
+def cglp_phase_deg(wc, wr, wf, gamma):
+    """Phase lead (deg) of a unit-gain CgLp at ``wc`` for reset corner ``wr``."""
+    wra = cglp_unity_gain_wr_alpha(wc, wr, wf, gamma)
+    return float(np.degrees(np.angle(sidf(cglp(wra, wr, wf, gamma), wc)[0])))
+
+
+def _a_for_phase(phi_deg):
+    """``a`` of the D lead (s/(wc/a)+1)/(s/(wc a)+1) with phase ``phi_deg`` at wc."""
+    if not 0 <= phi_deg < 90:
+        raise ValueError(f"the D part would need {phi_deg:.2f} deg of lead at wc; allowed is [0, 90)")
+    return float(np.tan(np.radians(phi_deg + 90.0) / 2.0))
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """A designed CgLp-PID and what it achieves on the SIDF-based loop.
+
+    ``requested`` holds the inputs, ``params`` the controller parameters (rad/s),
+    ``margins`` the achieved ``LoopMargins``; ``fc_hz`` / ``pm_deg`` the achieved
+    crossover and phase margin; ``phase_split_deg`` the lead given by D and CgLp at wc.
+    """
+
+    controller: object
+    params: dict
+    requested: dict
+    margins: object = field(repr=False)
+    phase_split_deg: dict = field(default_factory=dict)
+
+    @property
+    def fc_hz(self):
+        return self.margins.fc_hz
+
+    @property
+    def pm_deg(self):
+        return self.margins.pm_deg
+
+    def to_dict(self):
+        return {"params": self.params, "requested": self.requested, "fc_hz": self.fc_hz, "pm_deg": self.pm_deg,
+                "phase_split_deg": self.phase_split_deg, "margins": self.margins.to_dict()}
+
+    def plot(self, **kwargs):
+        kwargs.setdefault("title", f"designed CgLp-PID: fc = {self.fc_hz:.2f} Hz, PM = {self.pm_deg:.2f} deg")
+        return self.margins.plot(**kwargs)
+
+
+def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=None, wr=None,
+                    wi_factor=10.0, wf_factor=10.0, wf=None, order="cglp-first"):
+    """Design a CgLp-PID for crossover ``fc_hz`` and phase margin ``pm_deg`` (SIDF-based).
+
+    Parameters
+    ----------
+    plant : linear block
+    fc_hz : float
+        Crossover (bandwidth) in Hz.
+    pm_deg : float, optional
+        Phase margin in degrees. Needed unless both ``a`` and ``wr`` are given
+        (then the margin is what they give, and is reported).
+    gamma : float
+        Reset coefficient of the CgLp, in [-1, 1).
+    cglp_share : float
+        Share of the lead at wc given by the CgLp (the rest by D), in [0, 1];
+        used when neither ``a`` nor ``wr`` is given.
+    a : float, optional
+        D lead ratio (``wd = wc/a``, ``wt = wc a``); the CgLp supplies the rest of the lead.
+    wr : float, optional
+        CgLp reset corner (rad/s); D supplies the rest of the lead.
+    wi_factor, wf_factor : float
+        ``wi = wc / wi_factor``, ``wf = wf_factor * wc`` (``wf`` overrides).
+    order : {"cglp-first", "pid-first"}
+
+    Returns
+    -------
+    DesignResult
+    """
+    P = as_ss(plant, "plant")
+    fc = V.real_scalar("fc_hz", fc_hz, positive=True)
+    g = V.real_scalar("gamma", gamma, low=-1.0, high=1.0)
+    if g == 1.0:
+        raise ValueError("gamma must be < 1 for a CgLp design (gamma = 1 gives no phase lead)")
+    share = V.real_scalar("cglp_share", cglp_share, low=0.0, high=1.0)
+    wi_factor = V.real_scalar("wi_factor", wi_factor, positive=True)
+    wf_factor = V.real_scalar("wf_factor", wf_factor, positive=True)
+    wc = 2 * np.pi * fc
+    wf = wf_factor * wc if wf is None else V.real_scalar("wf", wf, positive=True)
+    wi = wc / wi_factor
+    if a is not None:
+        a = V.real_scalar("a", a, low=1.0)
+    if wr is not None:
+        wr = V.real_scalar("wr", wr, positive=True)
+    if pm_deg is None and (a is None or wr is None):
+        raise ValueError("pm_deg is required unless both a and wr are given")
+    if pm_deg is not None:
+        pm_deg = V.real_scalar("pm_deg", pm_deg, low=0.0, high=180.0)
+        if a is not None and wr is not None:
+            raise ValueError("give pm_deg with at most one of a and wr (the other is solved for the margin)")
+
+    # phase of everything but D and CgLp at wc
+    base = freqresp(*abcd(P), [wc])[0] * freqresp(*abcd(as_ss(pid(1.0, wi, 1.0, 1.0), "pid")), [wc])[0]
+    phi_base = float(np.degrees(np.angle(base)))
+    if pm_deg is not None:
+        need = (-180.0 + pm_deg - phi_base) % 360.0  # lead needed at wc, defined modulo 360 deg
+        if need > 270.0:
+            raise ValueError(f"the plant and PI alone give {360.0 - need:.2f} deg more than pm_deg = {pm_deg:g} "
+                             f"at {fc:g} Hz: no lead is needed; lower pm_deg or use a PI")
+        if need >= 180.0:
+            raise ValueError(f"{need:.1f} deg of lead would be needed at {fc:g} Hz, more than D and a CgLp "
+                             "can give; lower fc_hz or pm_deg")
+        if a is None and wr is None:
+            phi_c = share * need
+            phi_d = need - phi_c
+        elif a is not None:
+            phi_d = 2 * np.degrees(np.arctan(a)) - 90.0
+            phi_c = need - phi_d
+        else:
+            phi_c = cglp_phase_deg(wc, wr, wf, g)
+            phi_d = need - phi_c
+        if a is None:
+            a = _a_for_phase(phi_d)
+        if wr is None:
+            wr = _wr_for_phase(wc, wf, g, phi_c)
+    wra = cglp_unity_gain_wr_alpha(wc, wr, wf, g)
+    wd, wt = wc / a, wc * a
+    unit = cglp_pid(1.0, wi, wd, wt, wra, wr, wf, g, order=order)
+    K = float(1.0 / abs(sidf(unit, wc)[0] * freqresp(*abcd(P), [wc])[0]))
+    C = cglp_pid(K, wi, wd, wt, wra, wr, wf, g, order=order)
+    m = loop_margins(C, P)
+    params = {"K": K, "wc": wc, "wi": wi, "wd": wd, "wt": wt, "wr_alpha": wra, "wr": wr, "wf": wf, "gamma": g,
+              "a": a, "order": order}
+    split = {"D": float(2 * np.degrees(np.arctan(a)) - 90.0), "CgLp": cglp_phase_deg(wc, wr, wf, g)}
+    req = {"fc_hz": fc, "pm_deg": pm_deg, "gamma": g, "cglp_share": share, "wi_factor": wi_factor,
+           "wf_factor": wf_factor}
+    return DesignResult(C, params, req, m, split)
+
+
+def _wr_for_phase(wc, wf, gamma, phi_deg):
+    """Reset corner ``wr`` whose unit-gain CgLp gives ``phi_deg`` of lead at ``wc``."""
+    if phi_deg <= 0:
+        raise ValueError(f"the CgLp would need {phi_deg:.2f} deg of lead; choose a smaller D share")
+    # the lead (s/wr + 1)/(s/wf + 1) needs wr < wf; the CgLp's lead at wc falls as wr grows
+    lo, hi = wc * 1e-3, wf * (1 - 1e-6)
+    f_lo = cglp_phase_deg(wc, lo, wf, gamma) - phi_deg
+    if f_lo < 0:
+        raise ValueError(f"a CgLp with gamma = {gamma:g} and wf = {wf:g} rad/s gives at most "
+                         f"{f_lo + phi_deg:.1f} deg at wc, {phi_deg:.1f} deg requested: lower cglp_share or gamma")
+    return float(scipy.optimize.brentq(lambda x: cglp_phase_deg(wc, x, wf, gamma) - phi_deg, lo, hi,
+                                       xtol=1e-10 * wc))

@@ -1,0 +1,188 @@
+"""Plant identification from experiment data: chirp excitation, H1 FRF estimate
+with coherence, and a weighted least-squares transfer-function fit
+(Sanathanan-Koerner iterations). Frequencies in Hz unless named ``omega``."""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.signal
+
+from . import _validate as V
+
+
+class IdentificationWarning(UserWarning):
+    """The data support the estimate poorly (e.g. low coherence)."""
+
+
+def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=0.0):
+    """Swept-sine excitation ``(t, u)`` sampled at ``fs`` (Hz) from ``f0_hz`` to ``f1_hz``.
+
+    ``tail`` seconds of zero input follow the sweep, so that the response can decay
+    (needed by ``frf_estimate(..., method="fft")``).
+    """
+    fs = V.real_scalar("fs", fs, positive=True)
+    duration = V.real_scalar("duration", duration, positive=True)
+    f0 = V.real_scalar("f0_hz", f0_hz, positive=True)
+    f1 = V.real_scalar("f1_hz", f1_hz, positive=True)
+    if not f0 < f1 < fs / 2:
+        raise ValueError(f"need 0 < f0_hz < f1_hz < fs/2 = {fs / 2:g} Hz, got f0_hz={f0:g}, f1_hz={f1:g}")
+    V.choice("method", method, {"logarithmic", "linear", "quadratic", "hyperbolic"})
+    tail = V.real_scalar("tail", tail, nonnegative=True)
+    t = np.arange(int(round(duration * fs))) / fs
+    u = V.real_scalar("amplitude", amplitude, positive=True) * scipy.signal.chirp(t, f0, t[-1], f1, method=method)
+    n_tail = int(round(tail * fs))
+    return np.arange(t.size + n_tail) / fs, np.concatenate([u, np.zeros(n_tail)])
+
+
+@dataclass(frozen=True)
+class FRFEstimate:
+    """H1 estimate ``P_uy / P_uu`` with the magnitude-squared coherence, on ``freqs_hz``."""
+
+    freqs_hz: np.ndarray
+    frf: np.ndarray
+    coherence: np.ndarray
+    fs: float
+
+    def to_frd(self):
+        """As a ``control.FrequencyResponseData`` (omega in rad/s)."""
+        m = self.freqs_hz > 0
+        return control.frd(self.frf[m], 2 * np.pi * self.freqs_hz[m])
+
+    def plot(self, model=None, **kwargs):
+        from .plotting import plot_frf
+        return plot_frf(self, model, **kwargs)
+
+
+def _signal(name, x):
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D signal, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf ({int(np.sum(~np.isfinite(a)))} samples)")
+    return a
+
+
+def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method="welch"):
+    """Frequency-response estimate from input ``u`` and output ``y``.
+
+    Parameters
+    ----------
+    u, y : array_like
+        Equally long, finite signals sampled at ``fs``.
+    fs : float
+        Sample rate in Hz.
+    nperseg : int, optional
+        Welch segment length (default: a quarter of the record, as a power of 2).
+    band_hz : (lo, hi), optional
+        Band of interest: warns (``IdentificationWarning``) when the coherence there
+        falls below ``min_coherence``.
+    method : {"welch", "fft"}
+        ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (noise or
+        repeated excitation). ``"fft"``: ratio of the whole record's DFTs, free of
+        leakage when the record starts and ends at rest (a chirp with a decay tail);
+        the right choice for lightly damped resonances. The coherence is Welch's in both.
+    """
+    if fs is None:
+        raise TypeError("fs (sample rate in Hz) is required")
+    fs = V.real_scalar("fs", fs, positive=True)
+    u, y = _signal("u", u), _signal("y", y)
+    if u.size != y.size:
+        raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
+    if u.size < 256:
+        raise ValueError(f"u and y are too short for a spectral estimate: {u.size} samples, need >= 256")
+    if np.std(u) == 0:
+        raise ValueError("u is constant: it excites nothing")
+    nper = nperseg or 2 ** int(np.log2(u.size // 4))
+    nper = V.integer("nperseg", nper, low=16, high=u.size)
+    f, Puu = scipy.signal.welch(u, fs=fs, nperseg=nper)
+    _, Puy = scipy.signal.csd(u, y, fs=fs, nperseg=nper)
+    f_w, coh = scipy.signal.coherence(u, y, fs=fs, nperseg=nper)
+    V.choice("method", method, {"welch", "fft"})
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if method == "welch":
+            H = Puy / Puu
+        else:
+            f = np.fft.rfftfreq(u.size, 1.0 / fs)
+            H = np.fft.rfft(y) / np.fft.rfft(u)
+            coh = np.interp(f, f_w, coh)
+    if band_hz is not None:
+        lo, hi = band_hz
+        m = (f >= lo) & (f <= hi)
+        if m.any() and np.min(coh[m]) < min_coherence:
+            warnings.warn(f"coherence falls to {np.min(coh[m]):.2f} in {lo:g}-{hi:g} Hz (< {min_coherence:g}): "
+                          "the FRF is unreliable there", IdentificationWarning, stacklevel=2)
+    return FRFEstimate(f, H, coh, fs)
+
+
+@dataclass(frozen=True)
+class TFFit:
+    """Fitted model and its relative fit error on the data used."""
+
+    tf: control.TransferFunction
+    num: np.ndarray
+    den: np.ndarray
+    rel_error: float
+    iterations: int
+
+
+def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10):
+    """Fit ``b(s)/a(s)`` (``a`` monic) to FRF data by Sanathanan-Koerner iterations.
+
+    Parameters
+    ----------
+    freqs_hz : array_like
+        Frequencies in Hz (> 0) of the data.
+    frf : array_like of complex
+        Measured frequency response.
+    n_zeros, n_poles : int
+        Degrees of numerator and denominator (``n_zeros <= n_poles``).
+    weights : array_like, optional
+        Per-point weights (e.g. coherence); default 1.
+
+    Returns
+    -------
+    TFFit
+    """
+    f = V.frequencies("freqs_hz", freqs_hz)
+    H = np.asarray(frf, dtype=complex)
+    if H.shape != f.shape:
+        raise ValueError(f"frf must match freqs_hz in shape, got {H.shape} and {f.shape}")
+    if not np.all(np.isfinite(H)):
+        raise ValueError("frf contains NaN or inf")
+    nz = V.integer("n_zeros", n_zeros, low=0)
+    npo = V.integer("n_poles", n_poles, low=1)
+    if nz > npo:
+        raise ValueError(f"n_zeros ({nz}) must be <= n_poles ({npo}) for a proper model")
+    if f.size < nz + npo + 1:
+        raise ValueError(f"need at least {nz + npo + 1} frequency points, got {f.size}")
+    w = np.ones(f.size) if weights is None else np.asarray(weights, float)
+    # frequency scaling for conditioning: s = wn * p
+    wn = float(np.exp(np.mean(np.log(2 * np.pi * f))))
+    p = 1j * 2 * np.pi * f / wn
+    Vn = np.vander(p, nz + 1, increasing=True)           # b0 .. b_nz
+    Vd = np.vander(p, npo, increasing=True)              # a0 .. a_{n-1}; a_n = 1
+    d_prev = np.ones(f.size, complex)
+    coef_prev = None
+    for it in range(1, n_iter + 1):
+        s = w / np.abs(d_prev)
+        # b(p) - H a(p) = H p^n
+        M = np.hstack([Vn, -H[:, None] * Vd]) * s[:, None]
+        rhs = H * p**npo * s
+        Mr = np.vstack([M.real, M.imag])
+        rr = np.concatenate([rhs.real, rhs.imag])
+        coef, *_ = np.linalg.lstsq(Mr, rr, rcond=None)
+        b, a = coef[:nz + 1], np.concatenate([coef[nz + 1:], [1.0]])
+        d_prev = np.polyval(a[::-1], p)
+        if coef_prev is not None and np.linalg.norm(coef - coef_prev) <= tol * np.linalg.norm(coef):
+            break
+        coef_prev = coef
+    # unscale: s = wn p  =>  p^k = s^k / wn^k
+    b_s = b / wn ** np.arange(nz + 1)
+    a_s = a / wn ** np.arange(npo + 1)
+    num, den = b_s[::-1] / a_s[-1], a_s[::-1] / a_s[-1]
+    model = control.tf(num, den)
+    err = float(np.linalg.norm(w * (model(2j * np.pi * f) - H)) / np.linalg.norm(w * H))
+    return TFFit(model, num, den, err, it)
