@@ -90,3 +90,22 @@ def test_every_study_writes_figure_data_and_settings(paper):
     for stem in ("mass_s_sigma", "mass_tr", "mass_k_study", "stage_10nm", "stage_80nm", "stage_noise_cpsd"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
+
+
+@pytest.mark.browser
+def test_report_renders_in_headless_chromium(paper, tmp_path):
+    import shutil
+    import subprocess
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+    if exe is None:
+        pytest.skip("no headless Chromium on this machine")
+    out, _ = paper
+    shot = tmp_path / "report.png"
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'prof'}",
+           f"--screenshot={shot}", "--window-size=1200,2000", (out / "index.html").as_uri()]
+    subprocess.run(cmd, check=True, timeout=120, capture_output=True)
+    assert shot.stat().st_size > 20_000  # a rendered page with figures, not a blank one
+    from PIL import Image  # matplotlib depends on pillow
+    im = Image.open(shot).convert("L")
+    assert im.getextrema()[0] < 100  # some dark pixels: text and plots rendered

@@ -55,3 +55,21 @@ def test_missing_file_and_check(capsys, tmp_path):
     assert main(["check", "stage"]) == 0
     out = capsys.readouterr().out
     assert "149.99 Hz" in out and "certified" in out
+
+
+def test_design_request_in_study_file(tmp_path, capsys):
+    assert main(["check", str(EXAMPLES / "designed_stage.toml")]) == 0
+    assert "150.00 Hz" in capsys.readouterr().out
+    bad = (EXAMPLES / "designed_stage.toml").read_text().replace("pm_deg = 40.0", "pm_deg = 250.0")
+    f = tmp_path / "bad.toml"
+    f.write_text(bad)
+    assert main(["check", str(f)]) == 2
+    assert "pm_deg" in capsys.readouterr().err
+
+
+def test_example_scripts_run(tmp_path, monkeypatch):
+    import runpy
+    monkeypatch.chdir(tmp_path)
+    for name in ("design_stage", "identify_stage", "tune_tr"):
+        runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name="__main__")
+        assert (tmp_path / f"{name}.png").is_file()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -246,23 +245,29 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
     """Run every study of the paper into ``out``; returns the folder path."""
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    claims, t0 = [], time.time()
+    from tqdm.auto import tqdm
+    claims = []
+    bar = tqdm(total=5, desc="clegg paper", unit="study", disable=True if quiet else None, leave=False)
 
-    def say(msg):
-        if not quiet:
-            print(f"[{time.time() - t0:5.1f} s] {msg}", flush=True)
+    def step(msg):
+        bar.set_postfix_str(msg)
 
-    say("controllers: SIDF, margins, H_beta")
+    step("controllers: SIDF, margins, H_beta")
     studies, ctrl_rows = study_controllers(out, quick, claims)
-    say("mass system: S_sigma, periods, TR, k study")
+    bar.update()
+    step("mass system: S_sigma, periods, TR, k study")
     studies += study_mass(out, quick, jobs, claims)
-    say("precision stage at 10 nm and 80 nm")
+    bar.update()
+    step("precision stage at 10 nm and 80 nm")
     st, base, fc = study_stage(out, quick, jobs, claims)
     studies += st
-    say("noise study")
+    bar.update()
+    step("noise study")
     studies += study_noise(out, quick, jobs, claims, base, fc)
+    bar.update()
     claims.sort(key=lambda c: c["id"])
     (out / "claims.json").write_text(json.dumps(claims, indent=2, default=float))
     write_report(out, studies, claims, ctrl_rows, quick)
-    say(f"report written: {out / 'index.html'}")
+    bar.update()
+    bar.close()
     return out

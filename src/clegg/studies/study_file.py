@@ -6,7 +6,7 @@
     [plant]                 # num/den, or A/B/C (strictly proper)
     num = [3.038e4]
     den = [1.0, 0.7413, 243.3]
-    [controller]            # type "cglp_pid" (paper eq. 6) or "matrices" (A, B, C, D, A_rho)
+    [controller]            # type "cglp_pid" (paper eq. 6), "design" or "matrices" (A, B, C, D, A_rho)
     type = "cglp_pid"
     K = 16.41
     wi = 94.25
@@ -16,6 +16,8 @@
     wr = 812.1
     wf = 9420.0
     gamma = 0.0
+    # or: type = "design", fc_hz = 150.0, pm_deg = 40.0, gamma = 0.0, and optionally
+    #     cglp_share, a, wr, wf, wi_factor, wf_factor, order (see clegg.design_cglp_pid)
     [sensor]                # q, or range + bits; optional noise
     q = 10e-9
     noise = "uniform"       # or "gaussian"
@@ -127,13 +129,25 @@ def build(d):
     try:
         if typ == "cglp_pid":
             ctrl = cglp_pid(*(_num(c, k, "controller") for k in CGLP_KEYS), order=c.get("order", "cglp-first"))
+        elif typ == "design":
+            from ..design import design_cglp_pid
+            opts = {}
+            for k in ("cglp_share", "a", "wr", "wf", "wi_factor", "wf_factor"):
+                if k in c:
+                    opts[k] = _num(c, k, "controller", positive=k != "cglp_share", nonneg=True)
+            if "order" in c:
+                opts["order"] = c["order"]
+            pm = _num(c, "pm_deg", "controller") if "pm_deg" in c else None
+            ctrl = design_cglp_pid(plant, _num(c, "fc_hz", "controller", positive=True), pm,
+                                   _num(c, "gamma", "controller", default=0.0),
+                                   **opts).controller
         elif typ == "matrices":
             for k in ("A", "B", "C", "D", "A_rho"):
                 if k not in c:
                     raise StudyFileError(f"controller.{k}: missing (required for type 'matrices')")
             ctrl = ResetController(ResetElement(c["A"], c["B"], c["C"], c["D"], c["A_rho"], "user"))
         else:
-            raise StudyFileError(f"controller.type: must be 'cglp_pid' or 'matrices', got {typ!r}")
+            raise StudyFileError(f"controller.type: must be 'cglp_pid', 'design' or 'matrices', got {typ!r}")
     except StudyFileError:
         raise
     except (ValueError, TypeError) as exc:
