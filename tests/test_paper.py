@@ -87,7 +87,8 @@ def test_report_is_well_formed_and_references_existing_files(paper):
 
 def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
-    for stem in ("mass_s_sigma", "mass_tr", "mass_k_study", "stage_10nm", "stage_80nm", "stage_noise_cpsd"):
+    for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_s_sigma", "mass_periods", "mass_tr",
+                 "mass_k_study", "stage_10nm", "stage_80nm", "stage_noise_cpsd"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 

@@ -224,13 +224,22 @@ def study_controllers(out, quick, claims):
     for key, plant, ctrl in (("mass", systems.mass_plant(), systems.mass_controller()),
                              ("stage", systems.stage_plant(), systems.stage_controller())):
         resp = describing_response(ctrl, w, harmonics=(3, 5))
-        save(resp.plot(title=f"SIDF of the {key} CgLp-PID"), out / f"sidf_{key}")
         m = loop_margins(ctrl, plant)
-        save(m.plot(title=f"SIDF open loop, {key} system"), out / f"loop_{key}")
         hb = hbeta(ctrl, plant)
         rows[key] = {"controller": ctrl.params, "margins": m.to_dict(), "hbeta": hb.to_dict()}
-        studies += [{"name": f"sidf_{key}", "png": f"sidf_{key}.png", "svg": f"sidf_{key}.svg"},
-                    {"name": f"loop_{key}", "png": f"loop_{key}.png", "svg": f"loop_{key}.svg"}]
+        settings = {"controller": ctrl.params, "plant": {"num": list(map(float, plant.num[0][0])),
+                                                         "den": list(map(float, plant.den[0][0]))}}
+        studies.append(_save_study(out, f"sidf_{key}", resp.plot(title=f"SIDF of the {key} CgLp-PID"),
+                                   [{"omega": float(x), "sidf_db": float(20 * np.log10(abs(h1))),
+                                     "sidf_deg": float(np.degrees(np.angle(h1))),
+                                     "base_linear_db": float(20 * np.log10(abs(bl))),
+                                     "h3_db": float(20 * np.log10(abs(h3))), "h5_db": float(20 * np.log10(abs(h5)))}
+                                    for x, h1, bl, h3, h5 in zip(resp.omega, resp.sidf, resp.base_linear,
+                                                                 resp.hosidf[3], resp.hosidf[5])], settings))
+        studies.append(_save_study(out, f"loop_{key}", m.plot(title=f"SIDF open loop, {key} system"),
+                                   [{"omega": float(x), "L_db": float(20 * np.log10(abs(L))),
+                                     "L_deg": float(np.degrees(np.angle(L))), "S_db": float(20 * np.log10(abs(S)))}
+                                    for x, L, S in zip(m.omega, m.L, m.S)], {**settings, **rows[key]}))
     (out / "controllers.json").write_text(json.dumps(rows, indent=2, default=float))
     st = rows["stage"]["margins"]
     claims.append({"id": 0, "claim": "precision stage CgLp-PID: 150 Hz bandwidth, 40 deg phase margin (Table II)",
