@@ -89,6 +89,24 @@ def main():
     s_sigma_points(pts[:4])
     t_sw, res_sw = best(lambda: s_sigma_points(pts))
     steps = int(res_sw["n_steps"].sum())
+    # the kernel call alone (discretization and steady-state bookkeeping excluded)
+    B = batch
+    kernel_times = []
+    real_run = B.get_kernel
+
+    def timed_kernel(npl, nc):
+        k = real_run(npl, nc)
+
+        def call(*a):
+            t0 = time.perf_counter()
+            k(*a)
+            kernel_times.append(time.perf_counter() - t0)
+        return call
+    B.get_kernel = timed_kernel
+    for _ in range(3):
+        s_sigma_points(pts)
+    B.get_kernel = real_run
+    t_kernel = min(kernel_times)
 
     lines = [f"machine: {numba.config.NUMBA_NUM_THREADS} threads, numba {numba.__version__}", "",
              "single loop (mass system, 9-bit quantizer, 10 kHz), steps per second:"]
@@ -97,10 +115,11 @@ def main():
     lines += [f"  ratio clegg / python-control             {sps['clegg (2M steps)'] / sps['python-control nlsys']:14,.0f}x",
               f"  ratio clegg / plain numpy loop           {sps['clegg (2M steps)'] / sps['plain numpy loop']:14,.0f}x",
               "", f"batched S_sigma sweep, 60 frequencies x 4 settings: {steps:,} loop-steps in {t_sw:.3f} s",
-              f"  loop-steps per second                    {steps / t_sw:14,.0f}"]
+              f"  loop-steps per second                    {steps / t_sw:14,.0f}",
+              f"  loop-steps per second, kernel call only  {steps / t_kernel:14,.0f}"]
     print("\n".join(lines))
     out = {"steps_per_second": sps, "sweep_steps": steps, "sweep_seconds": t_sw,
-           "sweep_steps_per_second": steps / t_sw}
+           "sweep_steps_per_second": steps / t_sw, "sweep_kernel_steps_per_second": steps / t_kernel}
     Path("benchmarks/last_run.json").write_text(json.dumps(out, indent=2))
     return 0
 

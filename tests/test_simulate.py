@@ -196,3 +196,28 @@ def test_error_cpsd_reaches_variance():
 def test_bad_input(call, arg):
     with pytest.raises((ValueError, TypeError), match=arg):
         call()
+
+
+def test_generated_kernel_for_other_orders_matches_reference():
+    """The kernel is generated per (plant order, controller order): check a 3-state plant with
+    a 6-state controller (CgLp2 behind a PID) against the python-control reference."""
+    plant = systems.stage_plant() * control.tf([1.0], [1 / 5000.0, 1.0])
+    ctrl = clegg.ResetController(clegg.cglp2(700.0, 0.7, 800.0, 9000.0, 0.2), post=systems.stage_controller().post)
+    loop = clegg.Loop(plant, ctrl, 10e3, clegg.Sensor(clegg.Quantizer(q=1e-7)),
+                      time_regularization=clegg.TimeRegularization(5e-4))
+    t = np.arange(4000) / loop.fs
+    r = 30e-6 * np.sin(2 * np.pi * 20 * t)
+    res = clegg.simulate(loop, t, r)
+    y, ym, u, rs = reference_simulate(loop, t, r)
+    assert loop.controller.realization().nstates == 6 and loop.plant.nstates == 3
+    assert np.max(np.abs(res.y - y)) <= 1e-9 * 30e-6
+    np.testing.assert_array_equal(np.isin(t, res.reset_times), rs)
+    assert res.n_resets > 4
+
+
+def test_kernel_source_is_unrolled():
+    from clegg.simulate.kernel import source
+    src = source(2, 4)
+    assert "ka3_3 * x3" in src and "pa1_1 * p1" in src and "for j" not in src
+    compile(source(1, 1), "k11", "exec")
+    compile(source(6, 9), "k69", "exec")

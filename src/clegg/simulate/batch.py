@@ -9,7 +9,7 @@ import numpy as np
 from ..discretize import tustin_controller, zoh
 from ..lti import abcd
 from ..sensor import NOISE_KINDS
-from .kernel import run_batch
+from .kernel import get_kernel
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,7 @@ def run(arrays, n_steps, *, amp=None, fT=None, r_tab=None, d_tab=None, rec_from=
                       np.zeros(nb, np.int64))
     order = np.argsort(-n_steps, kind="stable").astype(np.int64)
     n_chunks = int(min(nb, jobs or numba.get_num_threads()))
+    run_batch = get_kernel(*next(iter(shapes)))
     run_batch(stack("Pa"), stack("Pb"), stack("Pc"), stack("Ka"), stack("Kb"), stack("Kc"), stack("Kd"),
               stack("Rm"), stack("Rn"), stack("Tc"), stack("Td"), stack("q"), stack("noise_kind", np.int64),
               stack("noise_level"), stack("seed", np.uint64), stack("hold"), stack("delay", np.int64),
