@@ -4,7 +4,7 @@
 
 1. One loop (the paper's mass loop, 9-bit quantizer, 10 kHz): steps per second of
    clegg.simulate against the same loop in python-control (discrete ``nlsys`` +
-   ``input_output_response``, clegg.simulate.reference) and against a plain numpy loop.
+   ``input_output_response``, clegg.simulation.reference) and against a plain numpy loop.
    All three return the same outputs (checked here).
 2. A batched S_sigma sweep, 60 frequencies x 4 TR settings: loop-steps per second.
 """
@@ -21,8 +21,8 @@ import numpy as np
 import clegg
 from clegg import systems
 from clegg.metrics import SigmaPoint, s_sigma_points
-from clegg.simulate import batch
-from clegg.simulate.reference import reference_simulate
+from clegg.simulation import batch
+from clegg.simulation.reference import reference_simulate
 
 
 def mass_loop():

@@ -6,7 +6,7 @@ import pytest
 
 import clegg
 from clegg import systems
-from clegg.simulate.reference import reference_simulate
+from clegg.simulation.reference import reference_simulate
 
 Q_MASS = 5000e-6 / 2**9
 
@@ -216,8 +216,14 @@ def test_generated_kernel_for_other_orders_matches_reference():
 
 
 def test_kernel_source_is_unrolled():
-    from clegg.simulate.kernel import source
+    from clegg.simulation.kernel import source
     src = source(2, 4)
     assert "ka3_3 * x3" in src and "pa1_1 * p1" in src and "for j" not in src
     compile(source(1, 1), "k11", "exec")
     compile(source(6, 9), "k69", "exec")
+
+
+def test_subpackage_is_importable_beside_the_simulate_function():
+    import importlib
+    assert callable(clegg.simulate)
+    assert importlib.import_module("clegg.simulation.kernel").get_kernel(2, 4) is not None

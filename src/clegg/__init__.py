@@ -15,7 +15,7 @@ from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noi
 from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
-from .simulate import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .simulation import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
 try:
     __version__ = _version("clegg")

@@ -10,8 +10,8 @@ import scipy.signal
 
 from . import _validate as V
 from .loop import Loop
-from .simulate import batch
-from .simulate import divergence_threshold, simulate
+from .simulation import batch
+from .simulation import divergence_threshold, simulate
 
 
 @dataclass(frozen=True)

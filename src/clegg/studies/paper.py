@@ -19,7 +19,7 @@ from ..loop import Loop, TimeRegularization, rho_for
 from ..metrics import error_cpsd, pseudo_sensitivity
 from ..plotting import plot_cpsd, plot_pseudo_sensitivity, plot_time, save
 from ..sensor import Quantizer, Sensor, uniform_noise
-from ..simulate import simulate
+from ..simulation import simulate
 from ..stability import hbeta
 from ..tuning import tune_time_regularization
 from .report import write_report
