@@ -227,3 +227,18 @@ def test_subpackage_is_importable_beside_the_simulate_function():
     import importlib
     assert callable(clegg.simulate)
     assert importlib.import_module("clegg.simulation.kernel").get_kernel(2, 4) is not None
+
+
+def test_resetting_the_physical_state_chatters_on_the_mass_loop():
+    """SPEC section 7: at 10 kHz resetting the Tustin state converges, while resetting the
+    continuous (physical) state with the trapezoidal update chatters. Measured: with the 9-bit
+    quantizer at 5 Hz the error exceeds the 1 mm reference (~400x the Tustin-state error); with an
+    ideal sensor at 10 Hz it is ~100x larger. 30x leaves margin on both."""
+    t = np.arange(20000) / 1e4
+    late = t > 1.0
+    for sensor, f in ((clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)), 5.0), (None, 10.0)):
+        r = 1e-3 * np.sin(2 * np.pi * f * t)
+        tus = clegg.simulate(mass_loop(sensor=sensor), t, r)
+        phy = clegg.simulate(mass_loop(sensor=sensor, reset_coordinates="physical"), t, r)
+        assert np.max(np.abs(phy.e_true[late])) > 30 * np.max(np.abs(tus.e_true[late]))
+        assert phy.reset_coordinates == "physical" and tus.reset_coordinates == "tustin"
