@@ -102,6 +102,7 @@ def _rows(ch, loop, A, res, off):
                      "s_true_db": float(20 * np.log10(res["s_true"][i])),
                      "resets_per_period": float(res["resets_per_period"][i]),
                      "converged": bool(res["converged"][i]), "diverged": bool(res["diverged"][i]),
+                     "t_ss": float(res["t_ss"][i]),
                      "floor_db": quantization_floor_db(loop.sensor.q, A)})
     return rows
 

@@ -214,7 +214,7 @@ def run_study(path, out, resume=False, jobs=None, quiet=False):
         curves.append(PseudoSensitivity(opt["freqs_hz"], opt["amplitude"], 10 ** (sel.column("s_meas_db") / 20),
                                         10 ** (sel.column("s_true_db") / 20), sel.column("resets_per_period"),
                                         sel.column("converged"), sel.column("diverged"), sel.rows[0]["floor_db"],
-                                        np.zeros(len(sel)), np.pi / sel.rows[0]["rho"] if sel.rows[0]["rho"] else np.inf,
+                                        sel.column("t_ss"), np.pi / sel.rows[0]["rho"] if sel.rows[0]["rho"] else np.inf,
                                         label=lab))
     save(plot_pseudo_sensitivity(curves, title=f"S_sigma: {d.get('name', Path(path).stem)}"), out / "s_sigma")
     summary = {"name": d.get("name", Path(path).stem), "margins": m.to_dict(), "hbeta": hb,
