@@ -57,6 +57,15 @@ def _cmd_check(args):
     return 0
 
 
+def _command(sub, name, func, help, description, examples):
+    """A subcommand whose --help ends with usage examples."""
+    sp = sub.add_parser(name, help=help, description=description,
+                        epilog="examples:\n" + "\n".join(f"  {e}" for e in examples),
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.set_defaults(func=func)
+    return sp
+
+
 def build_parser():
     p = argparse.ArgumentParser(
         prog="clegg", description="Reset control systems: describing functions, stability, simulation.",
@@ -65,33 +74,27 @@ def build_parser():
     p.add_argument("--version", action="version", version=f"clegg {__version__}")
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
 
-    pp = sub.add_parser("paper", help="reproduce the paper's figures into a folder",
-                        description="Reproduce the paper's figures, data and report into --out.",
-                        epilog="example:\n  clegg paper --out results/paper --quick",
-                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pp = _command(sub, "paper", _cmd_paper, "reproduce the paper's figures into a folder",
+                  "Reproduce the paper's figures, data and report into --out.",
+                  ["clegg paper --out results/paper --quick"])
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
     pp.add_argument("--quick", action="store_true", help="coarser grids, for a fast check")
     pp.add_argument("--jobs", type=int, default=None, help="worker threads (default: all cores)")
     pp.add_argument("--quiet", action="store_true", help="no progress output")
-    pp.set_defaults(func=_cmd_paper)
 
-    pr = sub.add_parser("run", help="run a study file (TOML) on your own system",
-                        description="Run S_sigma, margins and H_beta for the loop described in STUDY.toml.",
-                        epilog="example:\n  clegg run examples/stage.toml --out results/stage",
-                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pr = _command(sub, "run", _cmd_run, "run a study file (TOML) on your own system",
+                  "Run S_sigma, margins and H_beta for the loop described in STUDY.toml.",
+                  ["clegg run examples/stage.toml --out results/stage"])
     pr.add_argument("study", help="study file (.toml, or a run's settings.json)")
     pr.add_argument("--out", default=None, help="output folder (default: results/STUDY)")
     pr.add_argument("--resume", action="store_true", help="keep finished points of an interrupted run")
     pr.add_argument("--jobs", type=int, default=None, help="worker processes (default: threads in-process)")
     pr.add_argument("--quiet", action="store_true", help="no progress output")
-    pr.set_defaults(func=_cmd_run)
 
-    pc = sub.add_parser("check", help="SIDF margins and H_beta verdict of a loop",
-                        description="Print the SIDF-based margins and the H_beta verdict.",
-                        epilog="examples:\n  clegg check stage\n  clegg check examples/mass.toml",
-                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    pc = _command(sub, "check", _cmd_check, "SIDF margins and H_beta verdict of a loop",
+                  "Print the SIDF-based margins and the H_beta verdict.",
+                  ["clegg check stage", "clegg check examples/mass.toml"])
     pc.add_argument("loop", help="'mass', 'stage' or a study file")
-    pc.set_defaults(func=_cmd_check)
     return p
 
 
