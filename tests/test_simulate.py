@@ -242,3 +242,33 @@ def test_resetting_the_physical_state_chatters_on_the_mass_loop():
         phy = clegg.simulate(mass_loop(sensor=sensor, reset_coordinates="physical"), t, r)
         assert np.max(np.abs(phy.e_true[late])) > 30 * np.max(np.abs(tus.e_true[late]))
         assert phy.reset_coordinates == "physical" and tus.reset_coordinates == "tustin"
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5, 6, 7])
+def test_hold_of_exactly_m_samples_allows_a_reset_after_m_plus_1(m):
+    """SPEC section 5: rho = m T allows a reset after m + 1 samples, never after m, whatever the
+    round-off of rho * fs (3e-4 * 1e4 = 2.9999999999999996); the python-control reference uses
+    the same integer."""
+    rho = float(f"{m}e-4")  # 3e-4 and 6e-4 are just below m T in floating point
+    assert clegg.hold_samples(rho, 10e3) == m
+    assert clegg.hold_samples(rho * (1 + 1e-12), 10e3) == m
+    assert clegg.hold_samples(rho * (1 - 1e-12), 10e3) == m
+    assert clegg.hold_samples((m + 0.5) * 1e-4, 10e3) == m
+    loop = mass_loop(time_regularization=clegg.TimeRegularization(rho))
+    t = np.arange(6000) / loop.fs
+    r = 1e-3 * np.sin(2 * np.pi * 10 * t)
+    res = clegg.simulate(loop, t, r)
+    k = np.flatnonzero(np.isin(t, res.reset_times))
+    gaps = np.diff(k)
+    assert gaps.min() == m + 1  # the quantized loop re-crosses at once: the hold is what limits it
+    _, _, _, rs = reference_simulate(loop, t, r)
+    np.testing.assert_array_equal(np.flatnonzero(rs), k)
+
+
+def test_hold_samples_bad_input():
+    with pytest.raises(ValueError, match="rho"):
+        clegg.hold_samples(-1e-3, 1e4)
+    with pytest.raises(ValueError, match="fs"):
+        clegg.hold_samples(1e-3, 0.0)
+    with pytest.raises(TypeError, match="delay"):
+        clegg.Loop(systems.mass_plant(), systems.mass_controller(), 1e4, delay=True)

@@ -45,6 +45,20 @@ def integer(name, value, *, low=None, high=None):
     return v
 
 
+def jobs(value, name="jobs"):
+    """Worker count: ``None`` (all cores) or an integer >= 1 (never a bool, float or string)."""
+    if value is None:
+        return None
+    return integer(name, value, low=1)
+
+
+def boolean(name, value):
+    """A real ``bool`` (``0``/``1`` and strings are refused)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+    return bool(value)
+
+
 def matrix(name, value, shape=None):
     """Return a finite 2-D float array; ``shape`` entries of ``None`` are free."""
     try:

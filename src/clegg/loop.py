@@ -34,6 +34,45 @@ class TimeRegularization:
         return np.inf if self.rho == 0 else np.pi / self.rho
 
 
+#: Relative tolerance of the seconds -> samples conversion of the hold: ``rho * fs`` within
+#: this of an integer m counts as exactly m (``3e-4 * 1e4`` is 2.9999999999999996 in floating point).
+HOLD_ROUNDOFF = 1e-9
+
+
+def hold_samples(rho, fs):
+    """The time-regularization hold as an integer number of samples.
+
+    A reset is allowed when ``n * T > rho`` for the ``n`` samples since the last reset, i.e.
+    when ``n > hold_samples(rho, fs)`` (SPEC section 5). The conversion is done once, here:
+    ``floor(rho * fs)``, except that a product within ``HOLD_ROUNDOFF`` (relative) of an integer
+    ``m`` gives ``m`` -- so ``rho = m T`` allows a reset after ``m + 1`` samples, never after ``m``,
+    whatever the round-off of ``rho`` and ``fs``.
+
+    Parameters
+    ----------
+    rho : float
+        Hold time in s, >= 0.
+    fs : float
+        Sampling rate in Hz, > 0.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> hold_samples(3e-4, 10e3), hold_samples(3.5e-4, 10e3), hold_samples(0.0, 10e3)
+    (3, 3, 0)
+    """
+    rho = V.real_scalar("rho", rho, nonnegative=True)
+    fs = V.real_scalar("fs", fs, positive=True)
+    x = rho * fs
+    m = round(x)
+    if abs(x - m) <= HOLD_ROUNDOFF * max(1.0, x):
+        return int(m)
+    return int(np.floor(x))
+
+
 def rho_for(fc_hz, k=2.5):
     """Hold time ``rho = 1/(2 k f_c)`` in s for crossover ``fc_hz`` (Hz) and safety factor ``k``."""
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
@@ -87,7 +126,7 @@ class Loop:
         if tr is not None and not isinstance(tr, TimeRegularization):
             raise TypeError(f"time_regularization must be a clegg.TimeRegularization, got {type(tr).__name__}")
         V.choice("reset_coordinates", self.reset_coordinates, set(COORDINATES))
-        V.choice("delay", self.delay, {0, 1})
+        object.__setattr__(self, "delay", V.integer("delay", self.delay, low=0, high=1))
 
     def __reduce__(self):
         # python-control state-space objects do not pickle: send the plant's matrices
@@ -104,6 +143,12 @@ class Loop:
     def rho(self):
         """Hold time in s (0 without time regularization)."""
         return 0.0 if self.time_regularization is None else self.time_regularization.rho
+
+    @property
+    def hold_samples(self):
+        """The hold in samples (``clegg.loop.hold_samples``): a reset needs more samples than this
+        since the last one. Every sampled mode uses this one integer."""
+        return hold_samples(self.rho, self.fs)
 
     def with_(self, **changes):
         """Copy with some fields replaced (``dataclasses.replace``)."""

@@ -31,7 +31,7 @@ class LoopArrays:
     noise_kind: int
     noise_level: float
     seed: int
-    hold: float
+    hold: float  # integer number of samples (Loop.hold_samples), held as a float
     delay: int
     coordinates: str
 
@@ -46,7 +46,7 @@ def loop_arrays(loop):
     return LoopArrays(Pa, Pb, Cp[0].copy(), dc.Ad, dc.Bd, dc.Cd, dc.Dd, dc.Rm, dc.Rn, dc.Ctd, dc.Dtd,
                       loop.sensor.q, 0 if loop.sensor.noise_level == 0 else NOISE_KINDS[nz.kind],
                       loop.sensor.noise_level, 0 if nz is None else nz.seed,
-                      loop.rho / T, loop.delay, loop.reset_coordinates)
+                      float(loop.hold_samples), loop.delay, loop.reset_coordinates)
 
 
 @dataclass

@@ -32,29 +32,30 @@ def reference_system(loop):
     J = real.A_rho
     npl, nc = Ap.shape[0], Ak.shape[0]
     q = loop.sensor.q
-    hold = loop.rho
+    hold = loop.hold_samples  # integer samples: the same rule as every sampled mode
 
     def step(t, x, r):
         xp, xi = x[:npl], x[npl:npl + nc]
-        last_sign, t_last = x[npl + nc], x[npl + nc + 1]
+        last_sign, k_last = x[npl + nc], x[npl + nc + 1]
+        k = round(t / T)
         y = (Cp @ xp).item()
         ym = q * np.floor(y / q + 0.5) if q > 0 else y
         e = r - ym
         s = float(np.sign(e))
-        reset = s != 0 and last_sign != 0 and s != last_sign and (t - t_last) > hold + 1e-12 * T
+        reset = s != 0 and last_sign != 0 and s != last_sign and (k - k_last) > hold
         if s != 0:
             last_sign = s
         if reset:
             xi = J @ xi
-            t_last = t
+            k_last = k
         u = (Ck @ xi).item() + Dk.item() * e
-        return xp, xi, y, ym, u, e, reset, last_sign, t_last
+        return xp, xi, y, ym, u, e, reset, last_sign, k_last
 
     def updfcn(t, x, u, params):
-        xp, xi, y, ym, uc, e, reset, last_sign, t_last = step(t, x, u[0])
+        xp, xi, y, ym, uc, e, reset, last_sign, k_last = step(t, x, u[0])
         xi_n = Ak @ xi + Bk[:, 0] * e
         xp_n = Ap @ xp + Bp[:, 0] * uc
-        return np.concatenate([xp_n, xi_n, [last_sign, t_last]])
+        return np.concatenate([xp_n, xi_n, [last_sign, k_last]])
 
     def outfcn(t, x, u, params):
         _, _, y, ym, uc, _, reset, _, _ = step(t, x, u[0])
@@ -67,7 +68,7 @@ def reference_simulate(loop, t, r):
     """Run the reference on the sample grid ``t`` with reference ``r``; returns (y, y_meas, u, reset)."""
     sys = reference_system(loop)
     x0 = np.zeros(sys.nstates)
-    x0[-1] = -1e300  # no reset yet
+    x0[-1] = -(2.0**62)  # no reset yet (sample index of the last reset)
     resp = control.input_output_response(sys, t, np.asarray(r, float)[None], x0)
     out = resp.outputs
     return out[0], out[1], out[2], out[3] > 0.5
