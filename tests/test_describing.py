@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import clegg
-from oracles import periodic_harmonics
+from oracles import periodic_harmonics, triggered_harmonics
 
 # Oracle tolerance: the time-domain Fourier integrals are computed by 80 graded
 # Gauss-Legendre panels of order 20 on an exactly propagated orbit; their own
@@ -103,6 +103,48 @@ def test_controller_sidf_is_product_and_matches_oracle(mass_controller):
         for n in (1, 3):
             got = clegg.hosidf(C, wi, n)[0]
             assert abs(got - ref[n]) <= 1e-6 * abs(ref[n])
+
+
+LEAD = control.tf([1 / 5, 1.0], [1 / 50, 1.0])          # +55 deg near 16 rad/s
+LAG = control.tf([1 / 400, 1.0], [1 / 40, 1.0])          # -55 deg near 130 rad/s
+CONTROLLERS = {
+    # issue 9 item 4: a phase-shifting pre ahead of a GFORE (n = 3, 5 were 90-190 % off)
+    "lead-GFORE": (clegg.ResetController(clegg.gfore(30.0, 0.0), pre=LEAD), [3.0, 15.0, 60.0]),
+    "lag-PI+CI-post": (clegg.ResetController(clegg.pi_ci(2.0, 0.05, 0.4, 0.2), pre=LAG,
+                                             post=control.tf([1.0], [1 / 300, 1.0])), [20.0, 130.0, 600.0]),
+    "parallel-GSORE": (clegg.ResetController(clegg.gsore(80.0, 0.6, -0.3), pre=LEAD,
+                                             parallel=control.tf([0.5, 2.0], [1 / 100, 1.0]),
+                                             post=control.tf([3.0], [1 / 500, 1.0])), [5.0, 40.0, 300.0]),
+    "stage-pid-first": (clegg.cglp_pid(16.41, 94.25, 529.2, 1679.0, 697.6, 812.1, 9420.0, 0.0, order="pid-first"),
+                        [30.0, 300.0, 942.5, 3000.0]),
+    "mass-pid-first": (clegg.cglp_pid(6.0954e5, 94.0, 530.0, 1.68e3, 160.0, 172.0, 9.42e3, 0.5, order="pid-first"),
+                       [50.0, 942.0]),
+}
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_controller_hosidf_matches_orbit_triggered_by_actual_reset_input(name):
+    # The oracle finds the reset instants as the zero crossings of the trigger of the
+    # realisation (R's actual input, after pre) on the exactly propagated periodic orbit,
+    # and integrates the output of the whole controller (pre, parallel, post included):
+    # it uses neither Theta nor the product of frequency responses. Same 1e-6 tolerance
+    # as for the elements (quadrature error ~1e-12, plus the conditioning of expm).
+    C, omegas = CONTROLLERS[name]
+    r = C.realization()
+    for w in omegas:
+        ref = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w)
+        for n in (1, 3, 5):
+            got = clegg.hosidf(C, w, n)[0]
+            assert abs(got - ref[n]) <= RTOL * abs(ref[n]) + 1e-12 * abs(ref[1]), (name, w, n, got, ref[n])
+
+
+def test_harmonic_through_pre_carries_n_times_its_phase():
+    C = CONTROLLERS["lead-GFORE"][0]
+    w = np.array([3.0, 15.0, 60.0])
+    p = LEAD(1j * w)
+    for n in (3, 5):
+        expected = np.abs(p) * np.exp(1j * n * np.angle(p)) * clegg.hosidf(C.reset, w, n)
+        np.testing.assert_allclose(clegg.hosidf(C, w, n), expected, rtol=1e-12)
 
 
 def test_controller_harmonic_passes_post_filter_at_n_omega(mass_controller):

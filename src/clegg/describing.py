@@ -12,6 +12,10 @@ zero crossings)::
 
 ``H_n`` is the complex ratio of the n-th harmonic of the output to the input
 amplitude: the output's n-th harmonic is ``Im(H_n e^{j n w t})``.
+
+For a controller ``e -> C_pre -> [R (+) C_par] -> C_post``, R's input is
+``|C_pre(jw)| sin(w t + phi)`` with ``phi = angle C_pre(jw)``, so R's n-th harmonic
+carries ``|C_pre(jw)| e^{j n phi}`` (not ``C_pre(jw)``) before ``C_post(j n w)``.
 """
 from __future__ import annotations
 
@@ -84,9 +88,11 @@ def _harmonic(obj, w, n):
         return _element_hn(obj, w, n)
     c = as_controller(obj, "obj")
     hr = _element_hn(c.reset, w, n)
+    pre = _lin(c.pre, w)
     if n == 1:
-        return _lin(c.pre, w) * (hr + _lin(c.parallel, w)) * _lin(c.post, w)
-    return _lin(c.pre, w) * hr * _lin(c.post, n * w)
+        return pre * (hr + _lin(c.parallel, w)) * _lin(c.post, w)
+    # R's input is |pre| sin(w t + phi), phi = angle pre(jw): its n-th harmonic is shifted by n phi
+    return np.abs(pre) * np.exp(1j * n * np.angle(pre)) * hr * _lin(c.post, n * w)
 
 
 def sidf(obj, omega):
