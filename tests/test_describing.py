@@ -168,32 +168,6 @@ def test_sidf_frd_view():
     np.testing.assert_allclose(frd.frdata[0, 0], clegg.sidf(el, w))
 
 
-def test_precision_stage_crossover_150hz_pm_40(stage_controller, stage_plant):
-    m = clegg.loop_margins(stage_controller, stage_plant)
-    # the paper's table is rounded to 4 digits: 0.1 Hz and 0.2 deg cover that rounding
-    assert abs(m.fc_hz - 150.0) < 0.1
-    assert abs(m.pm_deg - 40.0) < 0.2
-    assert np.isfinite(m.ms) and m.ms > 1
-
-
-def test_loop_margins_equal_python_control_for_linear_controller(stage_plant):
-    C = clegg.cglp_pid(16.41, 94.25, 529.2, 1679.0, 697.6, 812.1, 9420.0, 1.0)
-    m = clegg.loop_margins(C, stage_plant)
-    gm, pm, sm, w_pc, w_gc, w_sm = control.stability_margins(C.base_linear() * stage_plant)
-    assert m.wc == pytest.approx(w_gc, rel=1e-6)
-    assert m.pm_deg == pytest.approx(pm, abs=1e-4)
-
-
-def test_loop_margins_gain_margin_on_known_loop():
-    # L = K * CI-free linear loop: 1/(s(s+1)(s+2)) scaled; phase crossover at sqrt(2), GM = 6/K
-    el = clegg.gfore(1e6, 1.0)  # linear, flat up to 1e6 rad/s
-    K = 2.0
-    P = control.tf([K], [1, 3, 2, 0])
-    m = clegg.loop_margins(el, P, omega=np.logspace(-2, 3, 3000))
-    assert m.w_gm == pytest.approx(np.sqrt(2), rel=1e-4)
-    assert m.gm == pytest.approx(6 / K, rel=1e-4)
-
-
 def test_df_validity():
     assert clegg.df_validity(1e-3) == pytest.approx(np.pi * 1e3)
     assert clegg.df_validity(0) == np.inf

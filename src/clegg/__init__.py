@@ -3,8 +3,8 @@ sampled-data simulation under quantization and time regularization."""
 from importlib.metadata import PackageNotFoundError, version as _version
 
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
-from .describing import (DescribingResponse, LoopMargins, describing_response, df_validity, hosidf,
-                         loop_margins, open_loop, sidf, sidf_frd, theta)
+from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
+from .margins import LoopMargins, loop_grid, loop_margins, open_loop
 from .design import DesignResult, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
@@ -26,7 +26,7 @@ except PackageNotFoundError:  # pragma: no cover
 __all__ = [
     "ResetElement", "clegg_integrator", "gfore", "gsore", "pi_ci", "cglp", "cglp2",
     "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
-    "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "open_loop", "LoopMargins",
+    "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "loop_grid", "open_loop", "LoopMargins",
     "describing_response", "DescribingResponse",
     "Loop", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer", "Noise", "quantize", "white_noise",
     "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",

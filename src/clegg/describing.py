@@ -19,17 +19,89 @@ carries ``|C_pre(jw)| e^{j n phi}`` (not ``C_pre(jw)``) before ``C_post(j n w)``
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import control
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from . import _validate as V
 from .controller import ResetController, as_controller
 from .elements import ResetElement
-from .lti import abcd, as_ss, freqresp
+from .lti import abcd, break_frequencies, freqresp, frequency_grid
+
+
+#: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
+#: ``I + T`` that is inverted (``Del_rho``, ``Lam``). It measures both a nearly singular
+#: matrix and the cancellation in forming it (for one state, ``1 + gamma e^{-pi wr/w}``
+#: with gamma -> -1 at high ``w``); beyond it a solve keeps fewer than ~4 significant
+#: digits in double precision (``1e12 * eps ~ 2e-4``) and the value is refused.
+MAX_CONDITION = 1e12
+
+# Pade degree-13 coefficients and the 1-norm bound below which it is accurate to
+# double precision without squaring (Higham, SIAM J. Matrix Anal. Appl. 26, 2005).
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def expm_scaled(A, c):
+    """``expm(c_k A)`` for every scalar ``c_k``, shape ``(len(c), n, n)``.
+
+    Scaling and squaring with the degree-13 Pade approximant, vectorised over ``c``
+    (each ``c_k A`` gets its own number of squarings): the algorithm of
+    ``scipy.linalg.expm`` for one matrix, applied to all scalings at once. Unlike an
+    eigendecomposition it needs no diagonalisable ``A`` (the second-order CgLp's
+    critically damped lead is defective).
+    """
+    A = np.asarray(A, float)
+    c = np.asarray(c, float).ravel()
+    n = A.shape[0]
+    X = c[:, None, None] * A[None]
+    X2 = X @ X
+    X4 = X2 @ X2
+    X6 = X4 @ X2
+    # squarings from max(||X^4||^(1/4), ||X^6||^(1/6)) rather than ||X||, which over-scales
+    # non-normal matrices (Al-Mohy and Higham, SIAM J. Matrix Anal. Appl. 31, 2009)
+    with np.errstate(over="ignore", invalid="ignore"):
+        eta = np.fmin(np.maximum(_norm1(X4) ** 0.25, _norm1(X6) ** (1 / 6)), _norm1(X))
+    with np.errstate(divide="ignore"):
+        s = np.maximum(0, np.ceil(np.log2(eta / _THETA13))).astype(int)
+    f = (2.0 ** -s)[:, None, None]
+    X, X2, X4, X6 = X * f, X2 * f**2, X4 * f**4, X6 * f**6
+    b = _PADE13
+    eye = np.eye(n)[None]
+    U = X @ (X6 @ (b[13] * X6 + b[11] * X4 + b[9] * X2) + b[7] * X6 + b[5] * X4 + b[3] * X2 + b[1] * eye)
+    Vp = X6 @ (b[12] * X6 + b[10] * X4 + b[8] * X2) + b[6] * X6 + b[4] * X4 + b[2] * X2 + b[0] * eye
+    E = np.linalg.solve(Vp - U, Vp + U)
+    order = np.argsort(-s, kind="stable")
+    E, s = E[order], s[order]
+    for j in range(int(s.max(initial=0))):
+        k = int(np.searchsorted(-s, -j, side="left"))   # the first k need more than j squarings
+        E[:k] = E[:k] @ E[:k]
+    out = np.empty_like(E)
+    out[order] = E
+    return out
+
+
+def _norm1(X):
+    return np.max(np.sum(np.abs(X), axis=1), axis=1)
+
+
+def _check_conditioning(w, named):
+    """Refuse ``I + T`` whose effective condition number exceeds ``MAX_CONDITION``."""
+    for name, T in named:
+        n = T.shape[-1]
+        smin = np.linalg.svd(np.eye(n) + T, compute_uv=False)[:, -1]
+        with np.errstate(divide="ignore"):
+            kappa = (1.0 + np.linalg.norm(T, 2, axis=(1, 2))) / smin
+        bad = ~(kappa <= MAX_CONDITION)
+        if np.any(bad):
+            shown = ", ".join(f"{x:g}" for x in w[bad][:3])
+            raise ValueError(f"omega=[{shown}] rad/s: {name} is singular for this element "
+                             f"(effective condition number {np.max(kappa[bad]):.3g} > {MAX_CONDITION:g}); "
+                             "the describing function is not defined there")
 
 
 def theta(element, omega):
@@ -40,6 +112,16 @@ def theta(element, omega):
     element : ResetElement
     omega : array_like
         Input frequencies in rad/s, > 0.
+
+    Returns
+    -------
+    ndarray of float, shape ``(len(omega), n, n)``.
+
+    Raises
+    ------
+    ValueError
+        Where ``I + A_rho expm(pi A/omega)`` or ``(A/omega)^2 + I`` is singular
+        (condition number above ``MAX_CONDITION``).
     """
     if not isinstance(element, ResetElement):
         raise TypeError(f"element must be a ResetElement, got {type(element).__name__}")
@@ -47,15 +129,13 @@ def theta(element, omega):
     A, Arho = element.A, element.A_rho
     n = A.shape[0]
     eye = np.eye(n)
-    E = scipy.linalg.expm(np.pi * A[None] / w[:, None, None])
+    E = expm_scaled(A, np.pi / w)
+    AE = Arho @ E
+    A2 = (A @ A)[None] / (w**2)[:, None, None]
+    _check_conditioning(w, (("I + A_rho expm(pi A/omega)", AE), ("(A/omega)^2 + I", A2)))
     Del = eye + E
-    Del_rho = eye + Arho @ E
-    Lam = (A @ A)[None] / (w**2)[:, None, None] + eye
-    for name, M in (("I + A_rho expm(pi A/omega)", Del_rho), ("(A/omega)^2 + I", Lam)):
-        bad = np.abs(np.linalg.det(M)) < 1e-300
-        if np.any(bad):
-            raise ValueError(f"omega={w[bad][:3].tolist()} rad/s: {name} is singular for this element; "
-                             "the describing function is not defined there")
+    Del_rho = eye + AE
+    Lam = A2 + eye
     # Del * inv(Del_rho) * (I - A_rho) * inv(Lam); order matters.
     left = np.swapaxes(np.linalg.solve(np.swapaxes(Del_rho, 1, 2), np.swapaxes(Del, 1, 2)), 1, 2)
     right = np.swapaxes(np.linalg.solve(np.swapaxes(Lam, 1, 2),
@@ -154,116 +234,6 @@ def df_validity(rho):
 
 
 @dataclass(frozen=True)
-class LoopMargins:
-    """Margins of the SIDF-based open loop ``L = C_DF P``.
-
-    Attributes
-    ----------
-    wc : float
-        Crossover frequency in rad/s (the lowest frequency where ``|L| = 1``).
-    fc_hz : float
-        Same, in Hz.
-    pm_deg : float
-        Phase margin at ``wc`` in degrees, ``180 + angle L(j wc)``.
-    gm : float
-        Gain margin (absolute) at the lowest phase crossover above ``wc``; ``inf`` if none.
-    w_gm : float
-        Phase-crossover frequency in rad/s (``nan`` if none).
-    crossovers : ndarray
-        All gain crossovers found on the grid, rad/s; ``pms_deg`` the phase margin at each.
-    omega, L, S : ndarray
-        Frequency grid (rad/s), open loop and SIDF sensitivity ``1/(1+L)``.
-    ms : float
-        Peak of ``|S|``.
-    w_df_max : float
-        Validity limit of the SIDF (rad/s), ``inf`` without time regularization.
-    """
-
-    wc: float
-    fc_hz: float
-    pm_deg: float
-    gm: float
-    gm_db: float
-    w_gm: float
-    crossovers: np.ndarray
-    pms_deg: np.ndarray
-    omega: np.ndarray = field(repr=False)
-    L: np.ndarray = field(repr=False)
-    S: np.ndarray = field(repr=False)
-    ms: float = np.nan
-    w_df_max: float = np.inf
-
-    def plot(self, **kwargs):
-        from .plotting import plot_loop
-        return plot_loop(self, **kwargs)
-
-    def to_dict(self):
-        return {"wc": self.wc, "fc_hz": self.fc_hz, "pm_deg": self.pm_deg, "gm": self.gm,
-                "gm_db": self.gm_db, "w_gm": self.w_gm, "crossovers": self.crossovers.tolist(),
-                "pms_deg": self.pms_deg.tolist(), "ms": self.ms, "w_df_max": self.w_df_max}
-
-
-def open_loop(controller, plant, omega):
-    """SIDF-based open loop ``L(j w) = C_DF(j w) P(j w)`` at ``omega`` (rad/s)."""
-    w = V.frequencies("omega", omega)
-    P = as_ss(plant, "plant")
-    return sidf(controller, w) * _lin(P, w)
-
-
-def loop_margins(controller, plant, omega=None, rho=None):
-    """Crossover, phase and gain margin of the SIDF-based open loop.
-
-    Parameters
-    ----------
-    controller : ResetController or ResetElement
-    plant : linear block
-    omega : array_like, optional
-        Search grid in rad/s (default: 2000 points over 1e-2 .. 1e6 rad/s); each
-        crossing is refined with a root finder.
-    rho : float, optional
-        Time-regularization hold in s; recorded as ``w_df_max = pi/rho``.
-    """
-    C = as_controller(controller)
-    P = as_ss(plant, "plant")
-    w = np.logspace(-2, 6, 2000) if omega is None else V.frequencies("omega", omega)
-    w = np.sort(w)
-    L = open_loop(C, P, w)
-
-    def logmag(x):
-        return np.log(np.abs(open_loop(C, P, [x])[0]))
-
-    lm = np.log(np.abs(L))
-    idx = np.flatnonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))
-    cross = np.array([scipy.optimize.brentq(logmag, w[i], w[i + 1], xtol=1e-12, rtol=1e-14) for i in idx])
-    if cross.size == 0:
-        raise ValueError("loop_margins: |L| does not cross 1 on the frequency grid "
-                         f"{w[0]:g}..{w[-1]:g} rad/s; widen omega")
-    Lc = open_loop(C, P, cross)
-    pms = np.mod(np.degrees(np.angle(Lc)), 360.0) - 180.0
-    wc = float(cross[0])
-    # phase crossover above wc: where Im L changes sign with Re L < 0
-    ph = np.unwrap(np.angle(L))
-    k = np.round((ph + np.pi) / (2 * np.pi))  # nearest -180 + 360k line
-    dist = ph - (-np.pi + 2 * np.pi * k)
-    gm, w_gm = np.inf, np.nan
-    for i in np.flatnonzero((np.sign(dist[:-1]) != np.sign(dist[1:])) & (w[:-1] >= wc)):
-        if abs(dist[i]) > 1.0 or abs(dist[i + 1]) > 1.0:
-            continue  # a wrap, not a crossing
-
-        def imag_rot(x, kk=k[i]):
-            v = open_loop(C, P, [x])[0]
-            return np.angle(v * np.exp(-1j * (-np.pi + 2 * np.pi * kk)))
-        wp = scipy.optimize.brentq(imag_rot, w[i], w[i + 1], xtol=1e-12)
-        gm, w_gm = 1.0 / abs(open_loop(C, P, [wp])[0]), wp
-        break
-    S = 1.0 / (1.0 + L)
-    w_df = np.inf if rho is None else df_validity(rho)
-    return LoopMargins(wc, wc / (2 * np.pi), float(pms[0]), float(gm),
-                       float(20 * np.log10(gm)) if np.isfinite(gm) else np.inf, float(w_gm),
-                       cross, pms, w, L, S, float(np.max(np.abs(S))), w_df)
-
-
-@dataclass(frozen=True)
 class DescribingResponse:
     """SIDF, base-linear response and HOSIDFs of an element or controller on a grid.
 
@@ -291,9 +261,24 @@ class DescribingResponse:
 def describing_response(obj, omega=None, harmonics=(3, 5)):
     """Describing functions of ``obj`` and its base-linear system on ``omega`` (rad/s).
 
-    Default grid: 600 points over 1e-1 .. 1e5 rad/s.
+    Parameters
+    ----------
+    obj : ResetElement or ResetController
+    omega : array_like, optional
+        Grid in rad/s. Default: derived from the poles and zeros of ``obj``'s
+        base-linear system (``clegg.lti.frequency_grid``: two decades beyond the
+        lowest and highest break frequency).
+    harmonics : sequence of int
+        Odd harmonics to compute beside the SIDF.
+
+    Returns
+    -------
+    DescribingResponse
     """
-    w = np.logspace(-1, 5, 600) if omega is None else V.frequencies("omega", omega)
+    if omega is None:
+        r = obj if isinstance(obj, ResetElement) else as_controller(obj, "obj").realization()
+        omega = frequency_grid(break_frequencies(r.A, r.B, r.C, r.D))
+    w = V.frequencies("omega", omega)
     hs = {int(n): hosidf(obj, w, n) for n in harmonics}
     if isinstance(obj, ResetElement):
         bl = freqresp(*obj.abcd(), w)
@@ -303,3 +288,11 @@ def describing_response(obj, omega=None, harmonics=(3, 5)):
         bl = _lin(c.base_linear(), w)
         name = c.name
     return DescribingResponse(w, sidf(obj, w), bl, hs, name)
+
+
+def __getattr__(name):
+    # loop analysis moved to clegg.margins; keep ``from clegg.describing import loop_margins``
+    if name in ("LoopMargins", "loop_margins", "open_loop"):
+        from . import margins
+        return getattr(margins, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -9,6 +9,7 @@ import numbers
 
 import control
 import numpy as np
+import scipy.linalg
 
 
 def as_ss(block, name="block"):
@@ -108,3 +109,72 @@ def series_abcd(first, second):
     C = np.hstack([D2 @ C1, C2])
     D = D2 @ D1
     return A, B, C, D
+
+
+def break_frequencies(A, B, C, D):
+    """Poles and finite zeros of a SISO realisation, as complex roots.
+
+    Zeros are the finite generalised eigenvalues of the Rosenbrock pencil
+    ``([[A, B], [C, D]], [[I, 0], [0, 0]])``.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    poles = np.linalg.eigvals(A)
+    R = np.block([[A, B], [C, D]])
+    Ez = np.zeros_like(R)
+    Ez[:n, :n] = np.eye(n)
+    z = scipy.linalg.eigvals(R, Ez)
+    zeros = z[np.isfinite(z) & (np.abs(z) < 1e300)]
+    return np.concatenate([poles, zeros])
+
+
+#: Density of the derived frequency grids: 200 points per decade (steps of 1.2 %),
+#: plus a fine local grid around every lightly damped pole or zero (below).
+GRID_POINTS_PER_DECADE = 200
+#: Roots with damping ratio below this get a local grid of ``RESONANCE_POINTS``
+#: points over ``wn (1 +- 6 zeta)``, so that a narrow resonance is never stepped over.
+RESONANCE_DAMPING = 0.05
+RESONANCE_POINTS = 61
+#: Decades added on both sides of the lowest and highest break frequency.
+GRID_MARGIN_DECADES = 2.0
+#: Band used when a system has no nonzero pole or zero (e.g. a pure integrator), rad/s.
+FALLBACK_BAND = (1e-2, 1e2)
+
+
+def frequency_grid(roots, lo=None, hi=None):
+    """A log-spaced grid in rad/s covering the break frequencies of ``roots``.
+
+    Parameters
+    ----------
+    roots : array_like of complex
+        Poles and zeros (e.g. from ``break_frequencies``); roots at the origin are ignored.
+    lo, hi : float, optional
+        Force the band's ends (rad/s); by default ``GRID_MARGIN_DECADES`` decades
+        beyond the lowest and highest nonzero break frequency (``FALLBACK_BAND``
+        if there is none).
+
+    Returns
+    -------
+    ndarray, sorted, unique, rad/s.
+    """
+    r = np.asarray(roots, complex).ravel()
+    wn = np.abs(r)
+    tiny = 1e-12 * max(float(np.max(wn, initial=0.0)), 1.0)
+    keep = wn > tiny
+    r, wn = r[keep], wn[keep]
+    if wn.size:
+        pad = 10.0 ** GRID_MARGIN_DECADES
+        lo0, hi0 = float(np.min(wn)) / pad, float(np.max(wn)) * pad
+    else:
+        lo0, hi0 = FALLBACK_BAND
+    lo = lo0 if lo is None else lo
+    hi = hi0 if hi is None else hi
+    n = max(int(np.ceil(GRID_POINTS_PER_DECADE * np.log10(hi / lo))) + 1, 2)
+    parts = [np.geomspace(lo, hi, n)]
+    zeta = np.abs(r.real) / np.maximum(wn, tiny)
+    for w0, z in zip(wn[zeta < RESONANCE_DAMPING], zeta[zeta < RESONANCE_DAMPING]):
+        half = 6.0 * max(z, 1e-6)
+        local = w0 * (1.0 + np.linspace(-half, half, RESONANCE_POINTS))
+        parts.append(local[(local >= lo) & (local <= hi) & (local > 0)])
+    return np.unique(np.concatenate(parts))
