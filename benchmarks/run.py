@@ -21,7 +21,7 @@ import numpy as np
 import clegg
 from clegg import systems
 from clegg.metrics import SigmaPoint, s_sigma_points
-from clegg.simulation import batch
+from clegg.simulation import batch, scalar
 from clegg.simulation.reference import reference_simulate
 
 
@@ -89,24 +89,22 @@ def main():
     s_sigma_points(pts[:4])
     t_sw, res_sw = best(lambda: s_sigma_points(pts))
     steps = int(res_sw["n_steps"].sum())
-    # the kernel call alone (discretization and steady-state bookkeeping excluded)
-    B = batch
+    # the kernel calls alone (discretization and steady-state bookkeeping excluded)
     kernel_times = []
-    real_run = B.get_kernel
+    real_run = scalar.run_batch
 
-    def timed_kernel(npl, nc):
-        k = real_run(npl, nc)
-
-        def call(*a):
-            t0 = time.perf_counter()
-            k(*a)
-            kernel_times.append(time.perf_counter() - t0)
-        return call
-    B.get_kernel = timed_kernel
+    def timed_kernel(*a):
+        t0 = time.perf_counter()
+        real_run(*a)
+        kernel_times.append(time.perf_counter() - t0)
+    batch.scalar.run_batch = timed_kernel
+    runs = []
     for _ in range(3):
+        kernel_times.clear()
         s_sigma_points(pts)
-    B.get_kernel = real_run
-    t_kernel = min(kernel_times)
+        runs.append(sum(kernel_times))
+    batch.scalar.run_batch = real_run
+    t_kernel = min(runs)
 
     lines = [f"machine: {numba.config.NUMBA_NUM_THREADS} threads, numba {numba.__version__}", "",
              "single loop (mass system, 9-bit quantizer, 10 kHz), steps per second:"]
@@ -114,7 +112,8 @@ def main():
         lines.append(f"  {k:42s} {v:14,.0f}")
     lines += [f"  ratio clegg / python-control             {sps['clegg (2M steps)'] / sps['python-control nlsys']:14,.0f}x",
               f"  ratio clegg / plain numpy loop           {sps['clegg (2M steps)'] / sps['plain numpy loop']:14,.0f}x",
-              "", f"batched S_sigma sweep, 60 frequencies x 4 settings: {steps:,} loop-steps in {t_sw:.3f} s",
+              "", f"batched S_sigma sweep with steady-state detection, 60 frequencies x 4 settings: "
+              f"{steps:,} loop-steps in {t_sw:.3f} s",
               f"  loop-steps per second                    {steps / t_sw:14,.0f}",
               f"  loop-steps per second, kernel call only  {steps / t_kernel:14,.0f}"]
     print("\n".join(lines))

@@ -160,8 +160,12 @@ def test_divergence_is_reported():
         res = clegg.simulate(loop, t, 30e-6 * np.sin(2 * np.pi * 10 * t))
     assert res.diverged and res.diverged_at > 0
     assert np.all(np.isnan(res.y[t >= res.diverged_at]))
-    with pytest.raises(ValueError, match="not stable"):
-        clegg.pseudo_sensitivity(loop, [10.0], 30e-6)
+    # S_sigma of an unstable loop: reported per point as diverged (NaN), with a warning that
+    # names the unstable sampled base-linear loop -- never an exception that aborts a sweep
+    with pytest.warns(clegg.DivergenceWarning, match="base-linear loop unstable"):
+        ps = clegg.pseudo_sensitivity(loop, [10.0, 50.0], 30e-6)
+    assert ps.diverged.all() and np.all(np.isnan(ps.s_meas)) and ps.peak_db == np.inf
+    assert "unstable" in ps.reasons[0]
 
 
 def test_error_cpsd_reaches_variance():
@@ -215,18 +219,10 @@ def test_generated_kernel_for_other_orders_matches_reference():
     assert res.n_resets > 4
 
 
-def test_kernel_source_is_unrolled():
-    from clegg.simulation.kernel import source
-    src = source(2, 4)
-    assert "ka3_3 * x3" in src and "pa1_1 * p1" in src and "for j" not in src
-    compile(source(1, 1), "k11", "exec")
-    compile(source(6, 9), "k69", "exec")
-
-
 def test_subpackage_is_importable_beside_the_simulate_function():
     import importlib
     assert callable(clegg.simulate)
-    assert importlib.import_module("clegg.simulation.kernel").get_kernel(2, 4) is not None
+    assert callable(importlib.import_module("clegg.simulation.scalar").run_batch)
 
 
 def test_resetting_the_physical_state_chatters_on_the_mass_loop():

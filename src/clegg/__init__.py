@@ -16,7 +16,7 @@ from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, the
 from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
 from .simulation.steady import SteadyState
-from .simulation import DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 
 try:
     __version__ = _version("clegg")
@@ -29,7 +29,7 @@ __all__ = [
     "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "open_loop", "LoopMargins",
     "describing_response", "DescribingResponse",
     "Loop", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer", "Noise", "quantize", "white_noise",
-    "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
+    "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",

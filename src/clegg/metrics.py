@@ -3,70 +3,128 @@ quantization floor, cumulative PSD of the error."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.signal
 
 from . import _validate as V
 from .loop import Loop
-from .simulation import batch
-from .simulation import divergence_threshold, simulate
+from .simulation import simulate
+from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
+from .simulation.steady import SteadyState
 
 
 @dataclass(frozen=True)
 class PseudoSensitivity:
     """S_sigma(f) = max_{t >= t_ss} |e(t)| / A for ``r = A sin(2 pi f t)`` (paper eq. 5).
 
+    The maximum is over the whole steady state, established per frequency by extending the run
+    until the running maximum has stopped growing (and, for an ideal sensor, a periodic steady
+    state of up to ``SteadyState.max_subharmonic`` input periods repeats); see
+    ``clegg.SteadyState``.
+
     Attributes
     ----------
     freqs_hz : frequencies in Hz.
+    amplitude : reference amplitude per frequency (plant output unit).
     s_meas, s_true : S_sigma on the measured error ``r - y_m`` and on the true error ``r - y`` (ratios).
     resets_per_period : mean number of resets per input period in steady state (2 is nominal).
-    converged : steady state reached (last two periods agree to ``rtol`` plus one quantization step).
-    diverged : the run diverged (S_sigma is NaN there).
-    floor_db : quantization floor ``20 log10(Q/A)`` (``-inf`` without quantizer).
+    converged : the steady-state test passed (``reasons`` says why not, where not).
+    diverged : the run diverged or its envelope grows (S_sigma is NaN there).
+    floor_db : quantization floor ``20 log10(Q/A)`` per frequency (``-inf`` without quantizer).
     t_ss : transient skipped at each frequency, s.
+    w_df_max : SIDF validity limit ``pi/rho`` in rad/s.
+    s_meas_band, s_true_band : (n, 3) arrays, the 5 %, 50 % and 95 % quantiles of the per-period
+        maxima of ``|e|`` / A over the steady state: the spread of a quantized loop's steady state.
+    n_periods : steady-state periods each value rests on.
+    period : detected steady-state period in input periods (0: none, e.g. quantized loops).
+    reasons : why a point is not converged or diverged ("" where it is fine).
     """
 
     freqs_hz: np.ndarray
-    amplitude: float
+    amplitude: np.ndarray
     s_meas: np.ndarray
     s_true: np.ndarray
     resets_per_period: np.ndarray
     converged: np.ndarray
     diverged: np.ndarray
-    floor_db: float
+    floor_db: np.ndarray
     t_ss: np.ndarray
     w_df_max: float = np.inf
     settings: dict = field(default_factory=dict, repr=False)
     label: str = ""
+    s_meas_band: np.ndarray | None = field(default=None, repr=False)
+    s_true_band: np.ndarray | None = field(default=None, repr=False)
+    n_periods: np.ndarray | None = field(default=None, repr=False)
+    period: np.ndarray | None = field(default=None, repr=False)
+    reasons: tuple = field(default=(), repr=False)
+
+    def __post_init__(self):
+        f = np.asarray(self.freqs_hz, float)
+        n = f.size
+        object.__setattr__(self, "amplitude", np.broadcast_to(np.asarray(self.amplitude, float), (n,)).copy())
+        object.__setattr__(self, "floor_db", np.broadcast_to(np.asarray(self.floor_db, float), (n,)).copy())
+        for name in ("s_meas_band", "s_true_band"):
+            v = getattr(self, name)
+            if v is None:
+                base = self.s_meas if name == "s_meas_band" else self.s_true
+                v = np.repeat(np.asarray(base, float)[:, None], 3, axis=1)
+            object.__setattr__(self, name, np.asarray(v, float).reshape(n, 3))
+        if self.n_periods is None:
+            object.__setattr__(self, "n_periods", np.zeros(n, np.int64))
+        if self.period is None:
+            object.__setattr__(self, "period", np.zeros(n, np.int64))
+        object.__setattr__(self, "reasons", tuple(self.reasons) or ("",) * n)
 
     @property
     def s_meas_db(self):
-        return 20 * np.log10(self.s_meas)
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.s_meas)
 
     @property
     def s_true_db(self):
-        return 20 * np.log10(self.s_true)
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.s_true)
+
+    @property
+    def s_meas_band_db(self):
+        """(n, 3): 5 %, median and 95 % of the per-period maxima of |e_meas| / A, in dB."""
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.s_meas_band)
+
+    @property
+    def s_true_band_db(self):
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.s_true_band)
 
     @property
     def peak_db(self):
-        """Peak of S_sigma (measured error) in dB."""
+        """Peak of S_sigma (measured error) in dB over the frequencies that did not diverge;
+        ``inf`` if any point diverged (an unstable setting has no finite peak)."""
+        if np.any(self.diverged):
+            return float("inf")
         return float(np.nanmax(self.s_meas_db))
 
     def to_dict(self):
-        return {"freqs_hz": self.freqs_hz.tolist(), "amplitude": self.amplitude,
+        return {"freqs_hz": self.freqs_hz.tolist(), "amplitude": self.amplitude.tolist(),
                 "s_meas": self.s_meas.tolist(), "s_true": self.s_true.tolist(),
                 "resets_per_period": self.resets_per_period.tolist(), "converged": self.converged.tolist(),
-                "diverged": self.diverged.tolist(), "floor_db": self.floor_db, "t_ss": self.t_ss.tolist(),
-                "w_df_max": self.w_df_max, "settings": self.settings, "label": self.label}
+                "diverged": self.diverged.tolist(), "floor_db": self.floor_db.tolist(), "t_ss": self.t_ss.tolist(),
+                "w_df_max": self.w_df_max, "settings": self.settings, "label": self.label,
+                "s_meas_band": self.s_meas_band.tolist(), "s_true_band": self.s_true_band.tolist(),
+                "n_periods": self.n_periods.tolist(), "period": self.period.tolist(), "reasons": list(self.reasons)}
 
     def rows(self):
-        return [{"freq_hz": f, "s_meas_db": sm, "s_true_db": st, "resets_per_period": rp,
-                 "converged": bool(c), "diverged": bool(d)}
-                for f, sm, st, rp, c, d in zip(self.freqs_hz, self.s_meas_db, self.s_true_db,
-                                               self.resets_per_period, self.converged, self.diverged)]
+        b = self.s_meas_band_db
+        return [{"freq_hz": f, "amplitude": a, "s_meas_db": sm, "s_true_db": st, "s_meas_p05_db": b[i, 0],
+                 "s_meas_median_db": b[i, 1], "s_meas_p95_db": b[i, 2], "resets_per_period": rp,
+                 "converged": bool(c), "diverged": bool(d), "n_periods": int(npd), "reason": why,
+                 "floor_db": fl}
+                for i, (f, a, sm, st, rp, c, d, npd, why, fl) in enumerate(zip(
+                    self.freqs_hz, self.amplitude, self.s_meas_db, self.s_true_db, self.resets_per_period,
+                    self.converged, self.diverged, self.n_periods, self.reasons, self.floor_db))]
 
     def plot(self, ax=None, **kwargs):
         from .plotting import plot_pseudo_sensitivity
@@ -74,71 +132,13 @@ class PseudoSensitivity:
 
 
 def quantization_floor_db(q, amplitude):
-    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``)."""
+    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array."""
     q = V.real_scalar("q", q, nonnegative=True)
-    a = V.real_scalar("amplitude", amplitude, positive=True)
-    return -np.inf if q == 0 else float(20 * np.log10(q / a))
-
-
-@dataclass(frozen=True)
-class SigmaPoint:
-    """One (loop, frequency, amplitude) point of an S_sigma computation."""
-
-    loop: Loop
-    freq_hz: float
-    amplitude: float
-
-
-def s_sigma_points(points, *, n_periods=3, n_tau=8.0, min_transient_periods=2, rtol=0.02, jobs=None):
-    """S_sigma for many independent points in as few kernel calls as possible.
-
-    Returns a dict of arrays, one entry per point: s_meas, s_true, resets_per_period,
-    converged, diverged, t_ss.
-    """
-    n = len(points)
-    n_periods = V.integer("n_periods", n_periods, low=2)
-    res = {k: np.full(n, np.nan) for k in ("s_meas", "s_true", "resets_per_period", "t_ss")}
-    res["converged"] = np.zeros(n, bool)
-    res["diverged"] = np.zeros(n, bool)
-    res["n_steps"] = np.zeros(n, np.int64)
-    settle_cache, arr_cache = {}, {}
-    groups = {}
-    meta = []
-    for i, p in enumerate(points):
-        lid = id(p.loop)
-        if lid not in settle_cache:
-            settle_cache[lid] = p.loop.settling_time(n_tau)
-            arr_cache[lid] = batch.loop_arrays(p.loop)
-        a = arr_cache[lid]
-        f = p.freq_hz
-        t_ss = max(settle_cache[lid], min_transient_periods / f)
-        rec_from = int(math.ceil(t_ss * f))
-        n_steps = int(math.ceil((rec_from + n_periods) * p.loop.fs / f)) + 1
-        meta.append((rec_from, n_steps))
-        res["n_steps"][i] = n_steps
-        res["t_ss"][i] = rec_from / f
-        groups.setdefault((a.Pa.shape[0], a.Ka.shape[0]), []).append(i)
-    for idx in groups.values():
-        arrs = [arr_cache[id(points[i].loop)] for i in idx]
-        out = batch.run(arrs, [meta[i][1] for i in idx],
-                        amp=[points[i].amplitude for i in idx],
-                        fT=[points[i].freq_hz / points[i].loop.fs for i in idx],
-                        rec_from=[meta[i][0] for i in idx], n_rec=n_periods,
-                        thresh=[divergence_threshold([points[i].amplitude], q=a.q, noise=a.noise_level)
-                                for i, a in zip(idx, arrs)], jobs=jobs)
-        for j, i in enumerate(idx):
-            A = points[i].amplitude
-            q = arrs[j].q
-            if out.div_k[j] >= 0:
-                res["diverged"][i] = True
-                continue
-            pm, pt = out.pmax_em[j], out.pmax_e[j]
-            res["s_meas"][i] = pm.max() / A
-            res["s_true"][i] = pt.max() / A
-            res["resets_per_period"][i] = out.pres[j].mean()
-            ok = [abs(x[-1] - x[-2]) <= rtol * max(x[-1], x[-2]) + q for x in (pm, pt)]
-            res["converged"][i] = all(ok)
-    return res
+    if np.ndim(amplitude) == 0:
+        a = V.real_scalar("amplitude", amplitude, positive=True)
+        return -np.inf if q == 0 else float(20 * np.log10(q / a))
+    a = np.asarray(amplitude, float)
+    return np.full(a.shape, -np.inf) if q == 0 else 20 * np.log10(q / a)
 
 
 def _check_freqs(loop, freqs_hz):
@@ -149,8 +149,57 @@ def _check_freqs(loop, freqs_hz):
     return f
 
 
-def pseudo_sensitivity(loop, freqs_hz, amplitude, *, n_periods=3, n_tau=8.0, min_transient_periods=2,
-                       rtol=0.02, jobs=None, label=""):
+def amplitudes(amplitude, freqs_hz):
+    """Reference amplitude per frequency from a number, an array (one per frequency) or a
+    callable ``f_hz -> A``; every value finite and > 0."""
+    f = np.asarray(freqs_hz, float)
+    if callable(amplitude):
+        try:
+            a = np.asarray([amplitude(float(x)) for x in f], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"amplitude: the callable must map a frequency in Hz to a number ({exc})") from None
+    elif np.ndim(amplitude) == 0:
+        return np.full(f.size, V.real_scalar("amplitude", amplitude, positive=True))
+    else:
+        try:
+            a = np.asarray(amplitude, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"amplitude must be a number, an array or a callable f_hz -> A, got {amplitude!r}") from None
+    if a.shape != f.shape:
+        raise ValueError(f"amplitude must have one value per frequency ({f.size}), got shape {a.shape}")
+    bad = ~np.isfinite(a) | (a <= 0)
+    if np.any(bad):
+        raise ValueError(f"amplitude must be finite and > 0, got {a[bad][:3].tolist()} "
+                         f"at {f[bad][:3].tolist()} Hz")
+    return a
+
+
+_LEGACY = {"n_periods": "min_periods", "n_tau": "n_tau", "min_transient_periods": "min_transient_periods",
+           "rtol": "tol"}
+
+
+def steady_options(steady=None, **legacy):
+    """A ``SteadyState`` from ``steady`` and the deprecated keywords (``n_periods``, ``n_tau``,
+    ``min_transient_periods``, ``rtol``), which warn and map onto its fields."""
+    opts = SteadyState() if steady is None else steady
+    if not isinstance(opts, SteadyState):
+        raise TypeError(f"steady must be a clegg.SteadyState, got {type(opts).__name__}")
+    given = {k: v for k, v in legacy.items() if v is not None}
+    if given:
+        warnings.warn(f"{', '.join(sorted(given))}: deprecated, use steady=clegg.SteadyState(...) "
+                      f"({', '.join(f'{k} -> {_LEGACY[k]}' for k in sorted(given))})", DeprecationWarning,
+                      stacklevel=3)
+        ch = {_LEGACY[k]: v for k, v in given.items()}
+        if "min_periods" in ch:
+            ch["min_periods"] = max(2, V.integer("n_periods", ch["min_periods"], low=2))
+            ch.setdefault("max_periods", max(opts.max_periods, ch["min_periods"]))
+        opts = replace(opts, **ch)
+    return opts
+
+
+def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, label="",
+                       max_steps=DEFAULT_MAX_STEPS, progress=False, n_periods=None, n_tau=None,
+                       min_transient_periods=None, rtol=None):
     """Pseudo-sensitivity S_sigma of a loop on a frequency grid (sampled mode).
 
     Parameters
@@ -158,33 +207,62 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, n_periods=3, n_tau=8.0, min
     loop : Loop
     freqs_hz : array_like
         Reference frequencies in Hz, below ``fs/2``.
-    amplitude : float
-        Reference amplitude ``A`` (plant output unit), > 0.
-    n_periods : int
-        Steady-state periods recorded after the transient (>= 2; the last two are compared).
-    n_tau : float
-        Transient: ``n_tau`` time constants of the slowest base-linear closed-loop pole,
-        and at least ``min_transient_periods`` input periods.
-    rtol : float
-        Relative tolerance of the steady-state check (plus one quantization step).
+    amplitude : float, array_like or callable
+        Reference amplitude ``A`` (plant output unit), > 0: one number, one value per
+        frequency, or a function of the frequency in Hz (e.g. a stroke-limited profile).
+    steady : SteadyState, optional
+        Transient and steady-state detection (defaults: ``clegg.SteadyState()``).
     jobs : int, optional
         Worker threads (default: all cores).
+    label : str
+    max_steps : int
+        Refuse with an estimate when the worst case needs more loop-steps than this.
+    progress : bool
+        Show a progress bar (loop-steps; the total is the worst case).
+    n_periods, n_tau, min_transient_periods, rtol
+        Deprecated: use ``steady``.
 
     Returns
     -------
     PseudoSensitivity
+        Points that diverged are NaN with ``diverged``; points whose steady state was not
+        established keep their value with ``converged = False``; both warn
+        (``DivergenceWarning``, ``ConvergenceWarning``).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> ps = clegg.pseudo_sensitivity(loop, [10.0, 100.0], 30e-6)
+    >>> bool(ps.converged.all())
+    True
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     f = _check_freqs(loop, freqs_hz)
-    A = V.real_scalar("amplitude", amplitude, positive=True)
-    res = s_sigma_points([SigmaPoint(loop, float(x), A) for x in f], n_periods=n_periods, n_tau=n_tau,
-                         min_transient_periods=min_transient_periods, rtol=rtol, jobs=jobs)
+    A = amplitudes(amplitude, f)
+    opts = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
+                          rtol=rtol)
+    V.boolean("progress", progress)
+    pts = [SigmaPoint(loop, float(x), float(a)) for x, a in zip(f, A)]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=estimate_steps(pts, opts)[1], unit="step", unit_scale=True, desc="S_sigma", leave=False)
+    try:
+        res = s_sigma_points(pts, steady=opts, jobs=jobs, max_steps=max_steps,
+                             progress=None if bar is None else bar.update, )
+    finally:
+        if bar is not None:
+            bar.close()
+    warn_about(res, f, "pseudo_sensitivity")
     return PseudoSensitivity(f, A, res["s_meas"], res["s_true"], res["resets_per_period"], res["converged"],
                              res["diverged"], quantization_floor_db(loop.sensor.q, A), res["t_ss"],
                              loop.time_regularization.w_df_max if loop.time_regularization else np.inf,
-                             {**loop.describe(), "amplitude": A, "n_periods": n_periods, "n_tau": n_tau,
-                              "min_transient_periods": min_transient_periods, "rtol": rtol}, label)
+                             {**loop.describe(), "amplitude": A.tolist(), "steady": opts.to_dict()}, label,
+                             res["s_meas_band"], res["s_true_band"], res["n_periods"], res["period"],
+                             tuple(res["reason"]))
 
 
 @dataclass(frozen=True)

@@ -80,9 +80,18 @@ def plot_theta_n(res, title=None):
     return fig
 
 
+#: The spread of per-period maxima is drawn where its 5-95 % band is wider than this (dB).
+BAND_MIN_DB = 0.5
+
+
 def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
-    """S_sigma in dB over frequency (Hz) for one or more PseudoSensitivity results,
-    with each quantization floor and the SIDF validity limit pi/rho drawn."""
+    """S_sigma in dB over frequency (Hz) for one or more PseudoSensitivity results.
+
+    Each quantization floor and the SIDF validity limit pi/rho are drawn; where the 5-95 %
+    band of the per-period maxima is wider than ``BAND_MIN_DB`` it is shaded (a quantized
+    loop's steady state is a distribution; the line is its maximum); points whose steady state
+    was not established are marked x, diverged points as a triangle at the top of the axes.
+    """
     import matplotlib.pyplot as plt
     if ax is None:
         fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
@@ -92,20 +101,34 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     for i, r in enumerate(results):
         y = r.s_true_db if true_error else r.s_meas_db
         line, = ax.semilogx(r.freqs_hz, y, marker=".", ms=3, label=r.label or f"result {i}")
-        bad = ~r.converged
+        band = r.s_true_band_db if true_error else r.s_meas_band_db
+        wide = (band[:, 2] - band[:, 0]) > BAND_MIN_DB
+        if np.any(wide):
+            ax.fill_between(r.freqs_hz, band[:, 0], band[:, 2], where=wide, color=line.get_color(), alpha=0.15,
+                            lw=0, interpolate=False)
+        bad = ~r.converged & ~r.diverged
         if np.any(bad):
             ax.semilogx(r.freqs_hz[bad], y[bad], "x", color=line.get_color(), ms=5)
-        if np.isfinite(r.floor_db) and round(r.floor_db, 2) not in floors:
-            floors.add(round(r.floor_db, 2))
-            ax.axhline(r.floor_db, color="gray", ls="--", lw=0.8)
-            ax.text(r.freqs_hz[0], r.floor_db + 1, f"Q/A = {r.floor_db:.1f} dB", fontsize=7, color="gray")
+        if np.any(r.diverged):
+            ax.semilogx(r.freqs_hz[r.diverged], np.full(int(r.diverged.sum()), 1.0), "^", color=line.get_color(),
+                        ms=6, transform=ax.get_xaxis_transform(), clip_on=False)
+        fl = np.asarray(r.floor_db, float)
+        key = tuple(np.round(fl, 2))
+        if np.all(np.isfinite(fl)) and key not in floors:
+            floors.add(key)
+            if np.ptp(fl) < 1e-9:
+                ax.axhline(fl[0], color="gray", ls="--", lw=0.8)
+            else:
+                ax.semilogx(r.freqs_hz, fl, color="gray", ls="--", lw=0.8)
+            ax.text(r.freqs_hz[0], fl[0] + 1, f"Q/A = {fl[0]:.1f} dB", fontsize=7, color="gray")
         if np.isfinite(r.w_df_max):
             ax.axvline(r.w_df_max / (2 * np.pi), color=line.get_color(), ls=":", lw=0.8)
     ax.set_xlabel("f [Hz]")
     ax.set_ylabel(r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(title or "pseudo-sensitivity (x: steady state not reached; dotted: pi/rho)", fontsize=10)
+    ax.set_title(title or "pseudo-sensitivity (shaded: 5-95 % of per-period maxima; x: steady state not "
+                 "established; dotted: pi/rho)", fontsize=9)
     return fig
 
 

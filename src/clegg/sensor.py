@@ -13,11 +13,12 @@ import numpy as np
 from . import _validate as V
 
 NOISE_KINDS = {"none": 0, "gaussian": 1, "uniform": 2}
+QUANTIZER_MODES = ("round", "floor")
 
 
 @dataclass(frozen=True)
 class Quantizer:
-    """Rounding quantizer with step ``q``, or ``range / 2**bits``.
+    """Quantizer with step ``q``, or ``range / 2**bits``: rounding (SPEC section 6) or truncating.
 
     Parameters
     ----------
@@ -27,6 +28,9 @@ class Quantizer:
         Measurement range; with ``bits`` gives ``q = range / 2**bits``.
     bits : int, optional
         Number of bits, >= 1.
+    mode : {"round", "floor"}
+        ``"round"``: ``Q floor(v/Q + 1/2)`` (the paper's quantizer, error within +-Q/2);
+        ``"floor"``: ``Q floor(v/Q)``, a truncating encoder (error in [0, Q), mean Q/2).
 
     Examples
     --------
@@ -37,8 +41,10 @@ class Quantizer:
     q: float | None = None
     range: float | None = None
     bits: int | None = None
+    mode: str = "round"
 
     def __post_init__(self):
+        V.choice("mode", self.mode, set(QUANTIZER_MODES))
         if self.q is not None:
             if self.range is not None or self.bits is not None:
                 raise ValueError("Quantizer: give either q, or range and bits, not both "
@@ -55,14 +61,18 @@ class Quantizer:
             object.__setattr__(self, "q", r / 2.0**b)
 
     def __call__(self, v):
-        return quantize(v, self.q)
+        return quantize(v, self.q, self.mode)
 
 
-def quantize(v, q):
-    """``q * floor(v/q + 1/2)``; ``q = 0`` returns ``v`` unchanged."""
+def quantize(v, q, mode="round"):
+    """``q * floor(v/q + 1/2)`` (``mode="round"``) or ``q * floor(v/q)`` (``"floor"``);
+    ``q = 0`` returns ``v`` unchanged."""
+    V.choice("mode", mode, set(QUANTIZER_MODES))
     v = np.asarray(v, dtype=float)
     if q == 0:
         return v.copy()
+    if mode == "floor":
+        return q * np.floor(v / q)
     return q * np.floor(v / q + 0.5)
 
 

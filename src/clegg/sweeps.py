@@ -34,7 +34,8 @@ import numpy as np
 
 from . import _validate as V
 from .loop import Loop, TimeRegularization, rho_for
-from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points
+from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
+from .simulation.sinusoid import DEFAULT_MAX_STEPS
 from .sensor import Noise, Quantizer, Sensor
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
@@ -100,8 +101,12 @@ def _rows(ch, loop, A, res, off):
         rows.append({**ch.settings, "freq_hz": f, "amplitude": A, "rho": loop.rho, "q": loop.sensor.q,
                      "s_meas_db": float(20 * np.log10(res["s_meas"][i])),
                      "s_true_db": float(20 * np.log10(res["s_true"][i])),
+                     "s_meas_p05_db": float(20 * np.log10(res["s_meas_band"][i, 0])),
+                     "s_meas_median_db": float(20 * np.log10(res["s_meas_band"][i, 1])),
+                     "s_meas_p95_db": float(20 * np.log10(res["s_meas_band"][i, 2])),
                      "resets_per_period": float(res["resets_per_period"][i]),
                      "converged": bool(res["converged"][i]), "diverged": bool(res["diverged"][i]),
+                     "n_periods": int(res["n_periods"][i]), "reason": res["reason"][i],
                      "t_ss": float(res["t_ss"][i]),
                      "floor_db": quantization_floor_db(loop.sensor.q, A)})
     return rows
@@ -114,7 +119,8 @@ def run_chunks(chunks, jobs=None):
         loop, A = _chunk_loop(ch)
         built.append((loop, A, len(points)))
         points += [SigmaPoint(loop, float(f), A) for f in ch.freqs_hz]
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    opts = chunks[0].options
+    res = s_sigma_points(points, jobs=jobs, steady=opts["steady"], max_steps=opts["max_steps"])
     return [_rows(ch, loop, A, res, off) for ch, (loop, A, off) in zip(chunks, built)]
 
 
@@ -154,13 +160,14 @@ class SweepResult:
 
 def _manifest(loop, grid, freqs, amplitude, options):
     d = {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
-         "options": options}
+         "options": {"steady": options["steady"].to_dict()}}
     d["hash"] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return d
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          n_periods=3, n_tau=8.0, min_transient_periods=2, rtol=0.02):
+          steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+          rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
     Parameters
@@ -201,7 +208,9 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     A = V.real_scalar("amplitude", amplitude, positive=True)
     if jobs is not None:
         V.integer("jobs", jobs, low=1)
-    options = {"n_periods": n_periods, "n_tau": n_tau, "min_transient_periods": min_transient_periods, "rtol": rtol}
+    steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
+                            rtol=rtol)
+    options = {"steady": steady, "max_steps": max_steps}
     keys = list(grid)
     combos = [dict(zip(keys, (v.item() if hasattr(v, "item") else v for v in c)))
               for c in itertools.product(*(list(grid[k]) for k in keys))]

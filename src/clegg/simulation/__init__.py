@@ -16,12 +16,9 @@ from ..lti import abcd
 from ..loop import Loop
 from . import batch
 from .continuous import propagate_hybrid
+from .sinusoid import ConvergenceWarning, DivergenceWarning
 
 MODES = ("sampled", "continuous")
-
-
-class DivergenceWarning(RuntimeWarning):
-    """A simulation left every plausible bound: its values after that are NaN."""
 
 
 @dataclass(frozen=True)
@@ -152,10 +149,8 @@ def _simulate_sampled(loop, t, r, d):
         raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
     a = batch.loop_arrays(loop)
     thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
-    out = batch.run([a], [t.size], r_tab=r[None], d_tab=None if d is None else d[None], record=True,
-                    thresh=[thr], jobs=1)
-    k = np.flatnonzero(out.reset[0])
-    return _finish(loop, t, r, out.y[0], out.ym[0], out.u[0], t[k], "sampled", int(out.div_k[0]), out.div_v[0])
+    y, ym, u, resets, div_k, div_v = batch.simulate_traces(a, r, d, thr)
+    return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v)
 
 
 def _simulate_continuous(loop, t, r, d):
@@ -213,4 +208,5 @@ def simulate_open_loop(obj, t, e, rho=0.0):
     return OpenLoopResult(t, e, u, rt)
 
 
-__all__ = ["simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning"]
+__all__ = ["simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
+           "ConvergenceWarning"]

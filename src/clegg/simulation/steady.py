@@ -6,7 +6,9 @@ periods), and a quantized loop never repeats exactly: its per-period maxima form
 distribution. So a run is extended, in chunks and only for the points that need it, until
 
 * the running maximum of ``|e|`` has stopped growing: no per-period maximum in the last
-  ``window`` periods exceeds the maximum before them by more than ``tol`` (relative), and
+  ``max(window, window_fraction * n)`` of the ``n`` periods recorded exceeds the maximum before
+  them by more than ``tol`` (relative) -- by default the second half of the record sets no new
+  maximum, so a rare excursion seen at period p keeps the run going to 2p at least, and
 * for a deterministic loop (ideal sensor: no quantizer, no noise), a periodic steady state of
   ``m <= max_subharmonic`` input periods repeats,
 
@@ -16,6 +18,8 @@ or until ``max_periods`` periods have been recorded, in which case the point is 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+
+import numpy as np
 
 from .. import _validate as V
 
@@ -32,25 +36,37 @@ class SteadyState:
     min_transient_periods : int
         ... and at least this many input periods.
     min_periods : int
-        Periods recorded before the first test, >= 2.
+        With ``window``: the first test comes after ``min_periods + window`` recorded periods
+        (>= 2).
     window : int
-        ``M``: the running maximum must not have grown over the last ``M`` periods, >= 1.
+        ``M``: the running maximum must not have grown over the last ``max(M, window_fraction n)``
+        periods of the ``n`` recorded, >= 1.
+    window_fraction : float
+        Share of the record that must set no new maximum, in (0, 1).
+    min_periods_stochastic : int
+        Replaces ``min_periods`` for a loop with a quantizer or noise: its steady state is a
+        distribution whose maximum is a rare-event statistic (excursions 0.5-2 dB above the
+        95 % quantile of the per-period maxima, one every few hundred periods, measured on the
+        paper's loops), so its record is longer.
     max_periods : int
         Cap on the recorded periods per point; a point that has not converged by then is
         returned with ``converged = False``.
     tol : float
         Relative growth of the running maximum that counts as growth (0.01 = 0.09 dB).
     max_subharmonic : int
-        Longest steady-state period, in input periods, looked for in deterministic loops (>= 1).
+        Longest steady-state period, in input periods, that a deterministic loop's test covers
+        (>= 1): its windows are at least this long.
     periodic_tol : float
-        Relative agreement (to the running maximum) of per-period maxima one steady-state period
-        apart that counts as a repetition.
+        Relative agreement (to the maximum) of per-period maxima one period apart that counts as
+        an exact repetition; the period found (``m <= max_subharmonic``) is reported.
     """
 
     n_tau: float = 8.0
     min_transient_periods: int = 2
-    min_periods: int = 8
+    min_periods: int = 112
     window: int = 16
+    window_fraction: float = 0.5
+    min_periods_stochastic: int = 184
     max_periods: int = 400
     tol: float = 0.01
     max_subharmonic: int = 8
@@ -61,10 +77,117 @@ class SteadyState:
         V.integer("min_transient_periods", self.min_transient_periods, low=0)
         V.integer("min_periods", self.min_periods, low=2)
         V.integer("window", self.window, low=1)
-        V.integer("max_periods", self.max_periods, low=self.min_periods)
+        f = V.real_scalar("window_fraction", self.window_fraction, positive=True)
+        if f >= 1:
+            raise ValueError(f"window_fraction must be < 1, got {self.window_fraction!r}")
+        V.integer("min_periods_stochastic", self.min_periods_stochastic, low=2)
+        V.integer("max_periods", self.max_periods, low=max(self.min_periods, self.min_periods_stochastic))
         V.real_scalar("tol", self.tol, nonnegative=True)
         V.integer("max_subharmonic", self.max_subharmonic, low=1)
         V.real_scalar("periodic_tol", self.periodic_tol, nonnegative=True)
 
     def to_dict(self):
         return asdict(self)
+
+
+#: A running maximum that grew by this factor within the record, and is still growing, is a
+#: diverging envelope (an unstable loop), not a steady state.
+DIVERGING_GROWTH = 10.0
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """What the per-period maxima of one point say.
+
+    ``done``: stop extending (``converged`` or given up); ``start``: first period of the
+    stationary record; ``value``: the maximum over it (S_sigma times A); ``band``: the 5 %,
+    50 % and 95 % quantiles of its per-period maxima; ``period``: the steady-state period in
+    input periods (0 if none was detected); ``reason``: why it is not converged ("" if it is).
+    """
+
+    done: bool
+    converged: bool
+    start: int
+    value: float
+    band: tuple
+    period: int
+    reason: str
+    diverging: bool = False
+
+
+def _periodic(y, opts, scale):
+    """Smallest m <= max_subharmonic such that the last 2m per-period maxima repeat with period m."""
+    n = y.size
+    for m in range(1, opts.max_subharmonic + 1):
+        reps = max(2 * m, 4)
+        if n < reps + m:
+            break
+        tail = y[n - reps:]
+        prev = y[n - reps - m:n - m]
+        if np.all(np.abs(tail - prev) <= opts.periodic_tol * scale):
+            return m
+    return 0
+
+
+def assess(x, opts, *, periodic, start=0, capped=False):
+    """Steady-state test of per-period maxima ``x`` (one point, recorded periods so far).
+
+    Parameters
+    ----------
+    x : 1-D array
+        Per-period maxima of ``|e|`` since the transient, oldest first.
+    opts : SteadyState
+    periodic : bool
+        Deterministic loop with an ideal sensor: its steady state repeats (with a period of up
+        to ``max_subharmonic`` input periods, or quasi-periodically through the sample grid), so
+        the maxima of the two halves of the last window (each at least ``max_subharmonic``
+        periods) must also agree to ``tol`` -- a transient still decaying does not -- and the
+        value is the maximum within the last window.
+    start : int
+        First period of the record to judge.
+    capped : bool
+        No more periods will be recorded: give a final answer.
+    """
+    y = np.asarray(x[start:], float)
+    n = y.size
+    if n == 0:
+        return Assessment(capped, False, start, np.nan, (np.nan,) * 3, 0, "no steady-state period recorded")
+    W = min(n - 1, max(opts.window, 2 * opts.max_subharmonic if periodic else 1,
+                       int(np.ceil(opts.window_fraction * n))))
+
+    def result(done, converged, reason, value=None, period=0, diverging=False, tail=None):
+        yy = y if tail is None else y[-tail:]
+        v = float(np.max(yy)) if value is None else float(value)
+        band = tuple(float(b) for b in np.quantile(yy, (0.05, 0.5, 0.95)))
+        return Assessment(done, converged, start, v, band, period, reason, diverging)
+
+    need = (opts.min_periods if periodic else opts.min_periods_stochastic) + opts.window
+    if n < need or W < 1:
+        return result(capped, False, f"only {n} steady-state periods recorded (the test needs {need})")
+    A, B = float(np.max(y[:-W])), float(np.max(y[-W:]))
+    if B > A * (1.0 + opts.tol):
+        first = float(np.max(y[:max(1, n // 4)]))
+        diverging = B > DIVERGING_GROWTH * first and bool(np.all(np.diff(y[-opts.window:]) > 0))
+        why = (f"the envelope of |e| grows period over period ({B / first:.3g}x within {n} periods)" if diverging
+               else f"running max of |e| still growing after {n} periods (+{100 * (B / A - 1):.2g} % within "
+               f"the last {W})")
+        return result(capped or diverging, False, why, diverging=diverging)
+    if periodic:
+        h = W // 2
+        A2, B2 = float(np.max(y[-W:-h])), float(np.max(y[-h:]))
+        m = _periodic(y, opts, B)
+        if abs(A2 - B2) > opts.tol * max(A2, B2):
+            return result(capped, False, f"no repeating steady state within {n} periods: the maxima of the last two "
+                          f"windows of {h} periods differ by {100 * abs(1 - B2 / A2):.2g} %", value=B, tail=W)
+        return result(True, True, "", value=B, period=m, tail=W)
+    return result(True, True, "")
+
+
+def first_target(opts, periodic):
+    """Periods recorded in a point's first round."""
+    return int(min(opts.max_periods, (opts.min_periods if periodic else opts.min_periods_stochastic) + opts.window))
+
+
+def next_target(n, opts):
+    """Periods to have recorded after the next extension of a point with ``n`` so far."""
+    return int(min(opts.max_periods, max(n + opts.window, int(np.ceil(1.5 * n)))))

@@ -48,7 +48,7 @@ def _ps_rows(results):
     rows = []
     for r in results:
         for row in r.rows():
-            rows.append({"case": r.label, **row, "floor_db": r.floor_db})
+            rows.append({"case": r.label, **row})
     return rows
 
 
@@ -80,18 +80,19 @@ def study_mass(out, quick, jobs, claims):
     studies = [_save_study(out, "mass_s_sigma", plot_pseudo_sensitivity(
         [r_ideal, r_q], title="Mass system: S_sigma with and without quantization"),
         _ps_rows([r_ideal, r_q]), {"loop": quant.describe(), "amplitude": A, "freqs_hz": f.tolist()})]
-    bump, f_bump = _band_bump(f, r_q.s_meas_db, r_ideal.s_meas_db, r_q.floor_db, fc / 3)
+    floor_q = float(r_q.floor_db[0])
+    bump, f_bump = _band_bump(f, r_q.s_meas_db, r_ideal.s_meas_db, floor_q, fc / 3)
     hi = f > fc
     hi_diff = float(np.max(np.abs(r_q.s_meas_db[hi] - r_ideal.s_meas_db[hi])))
-    floor_err = float(abs(r_q.s_meas_db[0] - r_q.floor_db))
+    floor_err = float(abs(r_q.s_meas_db[0] - floor_q))
     claims.append({"id": 1, "claim": "mass system: quantization-induced bump breaks the slope at low-mid "
                    "frequencies (paper: around 63 rad/s = 10 Hz); floor Q/A at low and no difference at high "
                    "frequencies",
                    "measured": f"bump {bump:.1f} dB above max(ideal, floor) at {f_bump:.2f} Hz "
                    f"({2 * np.pi * f_bump:.0f} rad/s); lowest frequency {floor_err:.2f} dB from the floor "
-                   f"{r_q.floor_db:.1f} dB; above f_c = {fc:.0f} Hz the curves differ by at most {hi_diff:.2f} dB",
+                   f"{floor_q:.1f} dB; above f_c = {fc:.0f} Hz the curves differ by at most {hi_diff:.2f} dB",
                    "reproduced": bool(bump > 6 and hi_diff < 1.0 and floor_err < 1.5),
-                   "values": {"bump_db": bump, "f_bump_hz": f_bump, "hi_diff_db": hi_diff, "floor_db": r_q.floor_db,
+                   "values": {"bump_db": bump, "f_bump_hz": f_bump, "hi_diff_db": hi_diff, "floor_db": floor_q,
                               "floor_err_db": floor_err}})
 
     # claim 2: one steady-state period at 10, 63, 80 rad/s
@@ -174,8 +175,9 @@ def study_stage(out, quick, jobs, claims):
             [ideal] + rs, title=f"Precision stage, {nm} nm encoder, A = 30 um"), _ps_rows([ideal] + rs),
             {"loop": lq.describe(), "amplitude": A, "fc_hz": fc}))
         excess = rs[0].s_meas_db - np.maximum(ideal.s_meas_db, rs[0].floor_db)
+        floor = float(rs[0].floor_db[0])
         band = f[(excess > 3) & (f < fc)]
-        vals[nm] = {"floor_db": rs[0].floor_db, "floor_expected_db": 20 * np.log10(q / A),
+        vals[nm] = {"floor_db": floor, "floor_expected_db": 20 * np.log10(q / A),
                     "bump_band_hz": [float(band.min()), float(band.max())] if band.size else None,
                     "tr25_gain_db": float(np.max((rs[0].s_meas_db - rs[1].s_meas_db)[f < fc])),
                     "tr1_gain_db": float(np.max((rs[0].s_meas_db - rs[2].s_meas_db)[f < fc])),

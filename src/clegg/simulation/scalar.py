@@ -1,0 +1,174 @@
+"""The batched scalar kernel: independent sampled-data reset loops, one loop per core at a
+time, each advanced from its saved state up to its stop sample (SPEC section 7).
+
+``run_batch`` takes the packed buffers of ``clegg.simulation.pack`` and two shape markers
+``zp``, ``zc`` that select the specialisation: zero tuples of the plant and controller orders
+(the fast path, every product unrolled by ``clegg.simulation.products``, compiled and cached
+once per order pair) or zero arrays (the generic path: the same code with loops, the oracle
+that tests compare the fast path with, bit for bit). The arithmetic of one sample is
+``clegg.simulation.step``'s contract.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from . import pack as K
+from .products import dot, load, load_square, store
+from .step import NOISE_NONE, controller_step, noise, plant_step, quantize, rng_from_int, sine_reference
+
+
+@njit(cache=True, inline="always")
+def _flush_period(stats, b, p, cur_e, cur_em, cur_res):
+    if 0 <= p < stats.shape[1]:
+        stats[b, p, K.ST_E_TRUE] = cur_e
+        stats[b, p, K.ST_E_MEAS] = cur_em
+        stats[b, p, K.ST_RESETS] = cur_res
+
+
+@njit(cache=True)
+def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp, zc):
+    """Advance loop ``b`` from sample ``IS[b, J_K]`` to ``k_stop`` (exclusive), or until it diverges."""
+    npl = len(zp)
+    nc = len(zc)
+    row = P[b]
+    st = S[b]
+    # ---------------------------------------------------------------- parameters
+    PA = K.N_FIXED
+    PB = PA + npl * npl
+    PC = PB + npl
+    KA = PC + npl
+    KB = KA + nc * nc
+    KC = KB + nc
+    RM = KC + nc
+    RN = RM + nc * nc
+    TC = RN + nc
+    Pa = load_square(row, PA, zp)
+    Pb = load(row, PB, zp)
+    Pc = load(row, PC, zp)
+    Ka = load_square(row, KA, zc)
+    Kb = load(row, KB, zc)
+    Kc = load(row, KC, zc)
+    Rm = load_square(row, RM, zc)
+    Rn = load(row, RN, zc)
+    Tc = load(row, TC, zc)
+    q = row[K.F_Q]
+    level = row[K.F_NOISE]
+    amp = row[K.F_AMP]
+    fT = row[K.F_FT]
+    thresh = row[K.F_THRESH]
+    Kd = row[K.F_KD]
+    Td = row[K.F_TD]
+    kind = IP[b, K.I_NOISE_KIND]
+    qmode = IP[b, K.I_QMODE]
+    hold = IP[b, K.I_HOLD]
+    delay = IP[b, K.I_DELAY]
+    rec0 = IP[b, K.I_REC_FROM]
+    r_row = IP[b, K.I_R_ROW]
+    d_row = IP[b, K.I_D_ROW]
+    # ---------------------------------------------------------------- state
+    SS = npl + nc
+    xp = load(st, 0, zp)
+    x = load(st, npl, zc)
+    last_sign = st[SS + K.S_LAST_SIGN]
+    u_prev = st[SS + K.S_U_PREV]
+    sn = st[SS + K.S_SIN]
+    cs = st[SS + K.S_COS]
+    cur_e = st[SS + K.S_CUR_E]
+    cur_em = st[SS + K.S_CUR_EM]
+    k0 = IS[b, K.J_K]
+    k_last = IS[b, K.J_K_LAST]
+    rng = rng_from_int(IS[b, K.J_RNG])
+    count = IS[b, K.J_RESETS]
+    cur_p = IS[b, K.J_CUR_P]
+    cur_res = IS[b, K.J_CUR_RES]
+    record = trace.shape[1] > 0
+    n_rec = stats.shape[1]
+    cw = np.cos(2.0 * np.pi * fT)
+    sw = np.sin(2.0 * np.pi * fT)
+    k = k0
+    diverged = False
+    while k < k_stop:
+        # 1-2: plant output, sensor, error
+        y = dot(Pc, xp)
+        ym = y
+        if kind != NOISE_NONE:
+            rng, nv = noise(rng, kind, level)
+            ym = ym + nv
+        ym = quantize(ym, q, qmode)
+        if r_row >= 0:
+            r = r_tab[r_row, k]
+        else:
+            r, sn, cs = sine_reference(k, fT, amp, sn, cs, cw, sw)
+        e = r - ym
+        # 3-4: controller
+        u, x, reset, last_sign, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k,
+                                                         k_last, hold)
+        if reset:
+            count += 1
+        # 5: held input, plant
+        ua = u_prev if delay == 1 else u
+        u_prev = u
+        if d_row >= 0:
+            ua = ua + d_tab[d_row, k]
+        xp = plant_step(Pa, Pb, xp, ua)
+        if record:
+            trace[b, k, 0] = y
+            trace[b, k, 1] = ym
+            trace[b, k, 2] = u
+            trace_reset[b, k] = reset
+        if n_rec > 0:
+            p = int(np.floor(fT * k)) - rec0
+            if p != cur_p:
+                _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+                cur_p = p
+                cur_e = 0.0
+                cur_em = 0.0
+                cur_res = 0
+            a = abs(r - y)
+            if a > cur_e:
+                cur_e = a
+            a = abs(e)
+            if a > cur_em:
+                cur_em = a
+            if reset:
+                cur_res += 1
+        if not (abs(y) < thresh) or not (abs(u) < 1e300):
+            IS[b, K.J_DIV_K] = k
+            st[SS + K.S_DIV_V] = y
+            diverged = True
+            k += 1
+            break
+        k += 1
+    # a period is complete when the next sample starts another one
+    if n_rec > 0 and (diverged or int(np.floor(fT * k)) - rec0 != cur_p):
+        _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+    # ---------------------------------------------------------------- save the state
+    store(st, 0, xp)
+    store(st, npl, x)
+    st[SS + K.S_LAST_SIGN] = last_sign
+    st[SS + K.S_U_PREV] = u_prev
+    st[SS + K.S_SIN] = sn
+    st[SS + K.S_COS] = cs
+    st[SS + K.S_CUR_E] = cur_e
+    st[SS + K.S_CUR_EM] = cur_em
+    IS[b, K.J_K] = k
+    IS[b, K.J_K_LAST] = k_last
+    IS[b, K.J_RNG] = np.int64(rng)
+    IS[b, K.J_RESETS] = count
+    IS[b, K.J_CUR_P] = cur_p
+    IS[b, K.J_CUR_RES] = cur_res
+    if diverged:
+        IS[b, K.J_STATUS] = K.DIVERGED
+
+
+@njit(cache=True, parallel=True)
+def run_batch(P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, order, k_stop, n_chunks, zp, zc):
+    """Advance the loops ``order`` (indices into the buffers) to their ``k_stop``, spread
+    round-robin over ``n_chunks`` threads. Diverged loops are skipped."""
+    nb = order.shape[0]
+    for c in prange(n_chunks):
+        for m in range(c, nb, n_chunks):
+            b = order[m]
+            if IS[b, K.J_STATUS] != K.DIVERGED:
+                run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop[b], zp, zc)

@@ -1,0 +1,136 @@
+"""One sample of the sampled-data reset loop (SPEC section 7): the single definition that every
+driver follows -- the batched kernel (``clegg.simulation.scalar``), its generic oracle, the
+per-sample controller stepper and the generated C code -- in the same order.
+
+The contract, per sample ``k`` of one loop (all sums left to right, fastmath off, no fused
+multiply-add; ``clegg.simulation.products`` evaluates them)::
+
+    1  y   = Pc0 xp0 + Pc1 xp1 + ...                          plant output
+    2  ym  = y + n_k            (n_k: ``noise``, only when the loop has noise)
+       ym  = quantize(ym)       (only when Q > 0)
+       e   = r_k - ym                                         measured error
+    3  v   = Td e + Tc0 x0 + Tc1 x1 + ...                     reset trigger
+       s   = sign(v); a reset when s != 0, the last nonzero sign exists and differs from s,
+             and k - k_last > hold (integer samples); a zero sample neither triggers nor
+             replaces the last nonzero sign
+       x   = Rn e + Rm x         (row i: Rn_i e + Rm_i0 x0 + ...)       if reset
+    4  u   = Kd e + Kc0 x0 + Kc1 x1 + ...                     controller output
+       x   = Kb e + Ka x         (row i: Kb_i e + Ka_i0 x0 + ...)
+    5  ua  = u (delay 0) or the previous sample's u (delay 1), plus d_k
+       xp  = Pb ua + Pa xp       (row i: Pb_i ua + Pa_i0 xp0 + ...)
+
+Steps 3-4 are the controller (``controller_step``); they depend only on ``e``, the controller
+state ``x``, the last nonzero sign and the sample index of the last reset.
+
+Every function here is an ordinary ``@njit`` function: with ``NUMBA_DISABLE_JIT=1`` the whole
+kernel runs as plain Python (debugger, coverage).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, uint64
+
+from .products import affine, dot_acc
+from .rng import splitmix, unit
+
+#: Noise kinds, as stored in the kernels' integer parameters.
+NOISE_NONE, NOISE_GAUSSIAN, NOISE_UNIFORM = 0, 1, 2
+#: Quantizer modes: rounding ``Q floor(v/Q + 1/2)`` (SPEC section 6) or truncation ``Q floor(v/Q)``.
+QUANT_ROUND, QUANT_FLOOR = 0, 1
+#: The sinusoidal reference is advanced by rotation and re-synchronised with the exact sine
+#: every ``SINE_RESYNC`` samples (a power of two), so that round-off cannot accumulate.
+SINE_RESYNC = 1024
+
+
+@njit(cache=True, inline="always")
+def noise(rng, kind, level):
+    """One sample of seeded sensor noise: ``(new rng state, value)``.
+
+    Gaussian by Box-Muller from two splitmix64 draws (``level`` = sigma), or uniform on
+    ``[-level, level]`` from one draw.
+    """
+    if kind == NOISE_GAUSSIAN:
+        rng, b1 = splitmix(rng)
+        rng, b2 = splitmix(rng)
+        return rng, level * np.sqrt(-2.0 * np.log(unit(b1))) * np.cos(2.0 * np.pi * unit(b2))
+    if kind == NOISE_UNIFORM:
+        rng, b1 = splitmix(rng)
+        return rng, level * (2.0 * unit(b1) - 1.0)
+    return rng, 0.0
+
+
+@njit(cache=True, inline="always")
+def quantize(v, q, mode):
+    """Quantizer of step ``q`` (``q = 0``: none), rounding or truncating by ``mode``."""
+    if q > 0.0:
+        if mode == QUANT_FLOOR:
+            return q * np.floor(v / q)
+        return q * np.floor(v / q + 0.5)
+    return v
+
+
+@njit(cache=True, inline="always")
+def sine_reference(k, fT, amp, sn, cs, cw, sw):
+    """``amp sin(2 pi fT k)`` by rotation: returns ``(r_k, sin, cos of sample k + 1)``.
+
+    ``(sn, cs)`` are the sine and cosine of sample ``k``; ``(cw, sw)`` those of one sample's
+    phase step. At every multiple of ``SINE_RESYNC`` they are recomputed from the exact phase.
+    """
+    if (k & (SINE_RESYNC - 1)) == 0:
+        cyc = fT * k
+        ph = 2.0 * np.pi * (cyc - np.floor(cyc))
+        sn = np.sin(ph)
+        cs = np.cos(ph)
+    return amp * sn, sn * cw + cs * sw, cs * cw - sn * sw
+
+
+@njit(cache=True, inline="always")
+def reset_decision(v, last_sign, k, k_last, hold):
+    """Zero-crossing test of the trigger ``v`` with the hold of time regularization.
+
+    Returns ``(reset, last nonzero sign after this sample)``. A reset when ``sign(v)`` is
+    nonzero and differs from the last nonzero sign, and more than ``hold`` samples have passed
+    since the last reset (``k - k_last > hold``, integers). ``v == 0`` changes nothing.
+    """
+    s = 0.0
+    if v > 0.0:
+        s = 1.0
+    elif v < 0.0:
+        s = -1.0
+    if s == 0.0:
+        return False, last_sign
+    reset = last_sign != 0.0 and s != last_sign and (k - k_last) > hold
+    return reset, s
+
+
+@njit(cache=True, inline="always")
+def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold):
+    """Steps 3-4 of the contract: trigger, reset, output, state update.
+
+    Returns ``(u, x, reset, last_sign, k_last)``; ``x`` is a tuple (fast path) or an array
+    (generic path), matrices are flat row-major.
+    """
+    v = dot_acc(Td * e, Tc, x)
+    reset, last_sign = reset_decision(v, last_sign, k, k_last, hold)
+    if reset:
+        x = affine(Rm, Rn, x, e)
+        k_last = k
+    u = dot_acc(Kd * e, Kc, x)
+    x = affine(Ka, Kb, x, e)
+    return u, x, reset, last_sign, k_last
+
+
+@njit(cache=True, inline="always")
+def plant_step(Pa, Pb, xp, ua):
+    """Step 5: exact ZOH update of the plant state under the held input ``ua``."""
+    return affine(Pa, Pb, xp, ua)
+
+
+def rng_state(seed):
+    """The splitmix64 state of a seed, as stored in the int64 state array (two's complement)."""
+    return int(np.array(seed, dtype=np.uint64).view(np.int64))
+
+
+@njit(cache=True, inline="always")
+def rng_from_int(v):
+    return uint64(v)
