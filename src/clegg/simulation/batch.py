@@ -56,7 +56,7 @@ def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
     Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``; samples
-    from a divergence on are NaN.
+    from a divergence on are NaN (they were never computed).
     """
     N = r.size
     pk = Packed([arrays], thresh=[thresh], r_rows=[0], d_rows=[-1 if d is None else 0], record_steps=N)
@@ -64,13 +64,12 @@ def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False):
     if d is not None:
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
     advance(pk, [0], N, jobs=1, generic=generic)
-    tr = pk.trace[0]
     div_k = int(pk.div_k[0])
-    y, ym, u = tr[:, 0].copy(), tr[:, 1].copy(), tr[:, 2].copy()
+    y, ym, u = pk.trace[0, 0], pk.trace[1, 0], pk.trace[2, 0]
     if div_k >= 0:
         for a in (y, ym, u):
             a[div_k:] = np.nan
-    return y, ym, u, pk.trace_reset[0].copy(), div_k, float(pk.div_v[0])
+    return y, ym, u, pk.trace_reset[0], div_k, float(pk.div_v[0])
 
 
 __all__ = ["advance", "simulate_traces", "Packed", "LoopArrays", "loop_arrays", "sampled_closed_loop",

@@ -233,7 +233,9 @@ class Packed:
         S[:, L.SS + S_COS] = 1.0
         self.P, self.IP, self.S, self.IS = P, IP, S, IS
         self.stats = np.zeros((nb, int(capacity), 3))
-        self.trace = np.zeros((nb, int(record_steps), 3))          # y, y_meas, u per sample
+        # traces of y, y_meas, u (trace[0..2, loop, sample]) and reset flags; only the samples a
+        # loop has run are written
+        self.trace = np.empty((3, nb, int(record_steps)))
         self.trace_reset = np.zeros((nb, int(record_steps)), np.bool_)
         self.r_tab = np.zeros((0, 0))   # reference rows (IP[:, I_R_ROW] >= 0), else the sinusoid
         self.d_tab = np.zeros((0, 0))   # input-disturbance rows (IP[:, I_D_ROW] >= 0)

@@ -82,7 +82,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     count = IS[b, K.J_RESETS]
     cur_p = IS[b, K.J_CUR_P]
     cur_res = IS[b, K.J_CUR_RES]
-    record = trace.shape[1] > 0
+    record = trace.shape[2] > 0
     n_rec = stats.shape[1]
     cw = np.cos(2.0 * np.pi * fT)
     sw = np.sin(2.0 * np.pi * fT)
@@ -113,9 +113,9 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
             ua = ua + d_tab[d_row, k]
         xp = plant_step(Pa, Pb, xp, ua)
         if record:
-            trace[b, k, 0] = y
-            trace[b, k, 1] = ym
-            trace[b, k, 2] = u
+            trace[0, b, k] = y
+            trace[1, b, k] = ym
+            trace[2, b, k] = u
             trace_reset[b, k] = reset
         if n_rec > 0:
             p = int(np.floor(fT * k)) - rec0
