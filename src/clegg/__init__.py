@@ -2,6 +2,7 @@
 sampled-data simulation under quantization and time regularization."""
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from .bands import DegradedBand, degraded_band, measured_degraded_band
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
 from .margins import LoopMargins, loop_grid, loop_margins, open_loop
@@ -34,5 +35,6 @@ __all__ = [
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "tune_time_regularization", "TRTuning",
+    "degraded_band", "measured_degraded_band", "DegradedBand",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
 ]

@@ -36,6 +36,15 @@ def plot_describing(resp, title=None):
     return fig
 
 
+def unwrapped_phase_deg(omega, L, wc):
+    """Phase of ``L`` in degrees, unwrapped along ``omega`` and shifted by a multiple of 360 so
+    that at the crossover ``wc`` it lies in (-360, 0] -- around -180 deg, where a Bode plot's
+    phase margin is read (``180 + angle L(j wc)``)."""
+    ph = np.degrees(np.unwrap(np.angle(L)))
+    at = np.interp(np.log(wc), np.log(omega), ph) if np.isfinite(wc) else ph[0]
+    return ph - 360.0 * np.ceil(at / 360.0)
+
+
 def plot_loop(margins, title=None):
     """Open loop ``|L|``, its phase and ``|S_DF|`` with crossover, PM and SIDF validity marked.
 
@@ -47,7 +56,7 @@ def plot_loop(margins, title=None):
     w = margins.omega
     am.semilogx(w, 20 * np.log10(np.abs(margins.L)))
     am.axhline(0, color="k", lw=0.7)
-    ph = np.degrees(np.unwrap(np.angle(margins.L)))
+    ph = unwrapped_phase_deg(w, margins.L, margins.wc)
     ap.semilogx(w, ph)
     ap.axhline(-180, color="k", lw=0.7)
     asens.semilogx(w, 20 * np.log10(np.abs(margins.S)))

@@ -5,8 +5,9 @@ resumes where it stopped.
 Settings a grid may vary (``apply_setting``):
 
 =============== ==========================================================
-``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the SIDF
-                crossover of the loop; ``0`` means no time regularization
+``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
+                crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
+                crossover); ``0`` means no time regularization
 ``rho``         TR hold in s (``0``: none)
 ``q``           quantization step (``0``: none)
 ``bits``        quantizer bits over the loop's quantizer range (or ``range``)
@@ -158,15 +159,17 @@ class SweepResult:
         return len(self.rows)
 
 
-def _manifest(loop, grid, freqs, amplitude, options):
+def _manifest(loop, grid, freqs, amplitude, options, fc_hz=None):
     d = {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
          "options": {"steady": options["steady"].to_dict()}}
+    if fc_hz is not None:  # an explicit crossover for the k setting (the default follows from the loop)
+        d["fc_hz"] = float(fc_hz)
     d["hash"] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return d
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+          fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
@@ -191,6 +194,10 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         Show a progress bar (points done, time left).
     block : int
         Settings per kernel call in-process.
+    fc_hz : float, optional
+        Design crossover in Hz that a ``k`` setting refers to (``rho = 1/(2 k fc_hz)``); default:
+        the SIDF crossover of ``loop`` (a paper's table may state another, e.g. the mass
+        system's wc = 942 rad/s where its SIDF loop crosses at 1075.5 rad/s).
 
     Returns
     -------
@@ -214,14 +221,16 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     keys = list(grid)
     combos = [dict(zip(keys, (v.item() if hasattr(v, "item") else v for v in c)))
               for c in itertools.product(*(list(grid[k]) for k in keys))]
-    fc = loop.margins().fc_hz if "k" in grid else None
+    if fc_hz is not None:
+        fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
+    fc = (fc_hz if fc_hz is not None else loop.margins().fc_hz) if "k" in grid else None
     chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
     done = {}
     outdir = None
     if out is not None:
         outdir = Path(out)
         outdir.mkdir(parents=True, exist_ok=True)
-        man = _manifest(loop, {k: list(v) for k, v in grid.items()}, f, A, options)
+        man = _manifest(loop, {k: list(v) for k, v in grid.items()}, f, A, options, fc_hz)
         mpath = outdir / "sweep.json"
         if resume and mpath.exists():
             old = json.loads(mpath.read_text())

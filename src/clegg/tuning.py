@@ -21,7 +21,8 @@ class TRTuning:
 
     Attributes
     ----------
-    k, rho : safety factors and the holds they give (s), from the nominal SIDF crossover ``fc_hz``.
+    k, rho : safety factors and the holds they give (s), from the design crossover ``fc_hz`` (Hz;
+        the nominal SIDF crossover unless one was given).
     peak_db : S_sigma peak (dB) per k; ``peak_no_tr_db`` without time regularization.
     lf_improvement_db : mean S_sigma reduction (dB) over ``band_hz``, the band where
         quantization raises S_sigma by more than ``band_excess_db`` above max(ideal, floor).
@@ -59,7 +60,7 @@ class TRTuning:
 
 
 def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0.5, band_excess_db=3.0,
-                             gains=None, jobs=None, progress=False, out=None):
+                             gains=None, fc_hz=None, jobs=None, progress=False, out=None):
     """Run the paper's k study on ``loop`` and recommend a safety factor.
 
     Parameters
@@ -67,7 +68,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     loop : Loop
         The loop with its sensor (quantizer, noise), without time regularization.
     k_grid : sequence of float
-        Safety factors to try, > 0 (``rho = 1/(2 k f_c)``, ``f_c`` the SIDF crossover).
+        Safety factors to try, > 0 (``rho = 1/(2 k f_c)``, ``f_c = fc_hz``).
     freqs_hz : array_like
         S_sigma frequencies in Hz.
     amplitude : float
@@ -79,6 +80,9 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         quantization degrades the loop.
     gains : sequence of float, optional
         Plant gains for the robustness check (e.g. 0.7 .. 1.3); rho stays at its nominal value.
+    fc_hz : float, optional
+        Design crossover in Hz of the tuning rule; default: the SIDF crossover of ``loop``. The
+        band of low-frequency improvement is taken below it.
     out : path, optional
         Folder for the sweep's incremental results (resumable).
 
@@ -94,10 +98,12 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     tol = V.real_scalar("peak_tol_db", peak_tol_db, nonnegative=True)
     gl = [1.0] + [V.real_scalar("gains", g, positive=True) for g in (gains or []) if g != 1.0]
     nominal = loop.with_(time_regularization=None)
-    fc = nominal.margins().fc_hz
+    if fc_hz is not None:
+        fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
+    fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
     res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, jobs=jobs,
-                progress=progress, out=out)
+                progress=progress, out=out, fc_hz=fc_hz)
     f = res.freqs_hz
     ideal = pseudo_sensitivity(nominal.with_(sensor=Sensor()), f, A, jobs=jobs)
 
