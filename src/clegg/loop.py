@@ -8,7 +8,8 @@ import numpy as np
 
 from . import _validate as V
 from .controller import ResetController, as_controller
-from .discretize import COORDINATES
+from .describing import df_validity
+from .discretize import COORDINATES, tustin_controller, zoh
 from .lti import abcd, as_ss
 from .sensor import Quantizer, Sensor
 
@@ -30,8 +31,8 @@ class TimeRegularization:
 
     @property
     def w_df_max(self):
-        """SIDF validity limit ``pi/rho`` in rad/s."""
-        return np.inf if self.rho == 0 else np.pi / self.rho
+        """SIDF validity limit ``pi/rho`` in rad/s (``clegg.df_validity``)."""
+        return df_validity(self.rho)
 
 
 #: Relative tolerance of the seconds -> samples conversion of the hold: ``rho * fs`` within
@@ -71,6 +72,120 @@ def hold_samples(rho, fs):
     if abs(x - m) <= HOLD_ROUNDOFF * max(1.0, x):
         return int(m)
     return int(np.floor(x))
+
+
+def base_linear_closed_loop(plant, realization):
+    """The continuous base-linear closed loop (``A_rho = I``) of a plant and a controller.
+
+    The one builder of the closed-loop matrix (SPEC section 4): ``Loop``, the H_beta and theta_N
+    tests and the continuous simulation mode all use it. Unity negative feedback ``e = r - y``,
+    input disturbance ``d`` added to the plant input::
+
+        A_cl = [[A_p - B_p D_c C_p,  B_p C_c],      B_cl = [[B_p D_c, B_p],
+                [-B_c C_p,           A_c    ]]              [B_c,     0  ]]
+
+    Parameters
+    ----------
+    plant : linear block
+        Strictly proper SISO plant ``(A_p, B_p, C_p, 0)`` (anything ``clegg.lti.as_ss`` accepts).
+    realization : ControllerRealization
+        ``ResetController.realization()``: states ordered ``[non-resetting; resetting]``.
+
+    Returns
+    -------
+    A : ndarray, (n_p + n_c, n_p + n_c)
+        States ``[x_p; x_nonreset; x_reset]``; eigenvalues in rad/s.
+    B : ndarray, (n_p + n_c, 2)
+        Inputs ``[r, d]``.
+    """
+    Ap, Bp, Cp, _ = abcd(as_ss(plant, "plant"))
+    Ac, Bc, Cc, Dc = realization.A, realization.B, realization.C, realization.D
+    A = np.block([[Ap - Bp @ Dc @ Cp, Bp @ Cc], [-Bc @ Cp, Ac]])
+    B = np.block([[Bp @ Dc, Bp], [Bc, np.zeros_like(Bc)]])
+    return A, B
+
+
+def sampled_closed_loop(plant, realization, T, delay=0):
+    """The sampled base-linear closed loop, as the sampled-data simulation runs it (SPEC section 7).
+
+    ZOH plant ``(Pa, Pb, C_p)``, the controller's Tustin realisation
+    (``clegg.discretize.tustin_controller``: ``xi+ = Ad xi + Bd e``, ``u = Cd xi + Dd e``), ``A_rho = I``.
+    At sample k: ``e_k = r_k - C_p x_p,k``; the plant receives ``u_k + d_k`` (``delay = 0``) or
+    ``u_{k-1} + d_k`` (``delay = 1``, one sample of computational delay, ``u_{-1} = 0``)::
+
+        delay 0:  [x_p; xi]+ = [[Pa - Pb Dd C_p, Pb Cd], [-Bd C_p, Ad]] [x_p; xi] + [[Pb Dd, Pb], [Bd, 0]] [r; d]
+        delay 1:  [x_p; xi; u_prev]+ = [[Pa, 0, Pb], [-Bd C_p, Ad, 0], [-Dd C_p, Cd, 0]] [...] + [[0, Pb], [Bd, 0], [Dd, 0]] [r; d]
+
+    The resets act on ``xi`` (in either coordinates of ``clegg.discretize``), so the base-linear
+    loop is the same for both.
+
+    Parameters
+    ----------
+    plant : linear block
+        Strictly proper continuous-time SISO plant.
+    realization : ControllerRealization
+    T : float
+        Sample time in s, > 0.
+    delay : int
+        Computational delay in samples, 0 or 1.
+
+    Returns
+    -------
+    A : ndarray, (n, n)
+        Discrete state matrix, states ``[x_p; xi]`` (``delay = 0``) or ``[x_p; xi; u_prev]``
+        (``delay = 1``); eigenvalues in the z-plane (dimensionless).
+    B : ndarray, (n, 2)
+        Inputs ``[r_k, d_k]``.
+    """
+    T = V.real_scalar("T", T, positive=True)
+    delay = V.integer("delay", delay, low=0, high=1)
+    Ap, Bp, Cp, _ = abcd(as_ss(plant, "plant"))
+    Pa, pb = zoh(Ap, Bp, T)
+    Pb = pb[:, None]
+    dc = tustin_controller(realization, T)
+    Ad, Bd, Cd, Dd = dc.Ad, dc.Bd[:, None], dc.Cd[None, :], dc.Dd
+    npl, nc = Pa.shape[0], Ad.shape[0]
+    Z = np.zeros
+    if delay == 0:
+        A = np.block([[Pa - Dd * Pb @ Cp, Pb @ Cd], [-Bd @ Cp, Ad]])
+        B = np.block([[Dd * Pb, Pb], [Bd, Z((nc, 1))]])
+    else:
+        A = np.block([[Pa, Z((npl, nc)), Pb], [-Bd @ Cp, Ad, Z((nc, 1))], [-Dd * Cp, Cd, Z((1, 1))]])
+        B = np.block([[Z((npl, 1)), Pb], [Bd, Z((nc, 1))], [np.full((1, 1), Dd), Z((1, 1))]])
+    return A, B
+
+
+@dataclass(frozen=True)
+class SampledStability:
+    """Stability of the sampled base-linear closed loop (``Loop.sampled_stability``).
+
+    Attributes
+    ----------
+    stable : bool
+        All discrete poles strictly inside the unit circle.
+    max_abs_z : float
+        Largest pole magnitude |z| (dimensionless).
+    poles : ndarray
+        Discrete poles (z-plane).
+    fs : float
+        Sampling rate in Hz.
+    delay : int
+        Computational delay in samples.
+    """
+
+    stable: bool
+    max_abs_z: float
+    poles: np.ndarray
+    fs: float
+    delay: int
+
+    def to_dict(self):
+        return {"stable": self.stable, "max_abs_z": self.max_abs_z, "fs": self.fs, "delay": self.delay,
+                "poles": [[float(p.real), float(p.imag)] for p in self.poles]}
+
+    def __str__(self):
+        return (f"sampled base-linear loop at fs = {self.fs:g} Hz (delay {self.delay}): "
+                f"{'stable' if self.stable else 'UNSTABLE'}, max |z| = {self.max_abs_z:.6g}")
 
 
 def rho_for(fc_hz, k=2.5):
@@ -160,19 +275,65 @@ class Loop:
         States ``[x_p; x_c]`` with the controller states ordered
         ``[non-resetting; resetting]``.
         """
-        Ap, Bp, Cp, _ = abcd(self.plant)
-        real = self.controller.realization()
-        Ac, Bc, Cc, Dc = real.A, real.B, real.C, real.D
-        A = np.block([[Ap - Bp @ Dc @ Cp, Bp @ Cc], [-Bc @ Cp, Ac]])
-        B = np.block([[Bp @ Dc, Bp], [Bc, np.zeros_like(Bc)]])
-        return A, B
+        return base_linear_closed_loop(self.plant, self.controller.realization())
 
     def base_linear_poles(self):
         """Poles of the continuous base-linear closed loop (rad/s)."""
         return np.linalg.eigvals(self.closed_loop_matrices()[0])
 
-    def settling_time(self, n_tau=8.0):
-        """``n_tau`` time constants of the slowest base-linear closed-loop pole, in s."""
+    def sampled_closed_loop(self):
+        """Sampled base-linear closed loop ``(A, B)`` at ``fs`` with this loop's delay, inputs
+        ``[r_k, d_k]`` (``clegg.loop.sampled_closed_loop``)."""
+        return sampled_closed_loop(self.plant, self.controller.realization(), self.T, self.delay)
+
+    def sampled_poles(self):
+        """Poles of the sampled base-linear closed loop (z-plane, dimensionless)."""
+        return np.linalg.eigvals(self.sampled_closed_loop()[0])
+
+    def sampled_stability(self):
+        """Stability of the sampled base-linear closed loop: the loop the sampled simulation runs
+        between resets, with the controller's Tustin realisation and the delay.
+
+        Returns
+        -------
+        SampledStability
+            ``stable`` when every discrete pole has ``|z| < 1``; ``max_abs_z`` the largest.
+
+        Examples
+        --------
+        >>> from clegg import systems
+        >>> stage = Loop(systems.stage_plant(), systems.stage_controller(), 400.0)
+        >>> stage.sampled_stability().stable, stage.with_(fs=10e3).sampled_stability().stable
+        (False, True)
+        """
+        z = self.sampled_poles()
+        m = float(np.max(np.abs(z)))
+        return SampledStability(bool(m < 1.0), m, z, self.fs, self.delay)
+
+    def settling_time(self, n_tau=8.0, *, sampled=False):
+        """``n_tau`` time constants of the slowest base-linear closed-loop pole, in s.
+
+        Parameters
+        ----------
+        n_tau : float
+            Number of time constants, > 0.
+        sampled : bool
+            False: continuous poles, ``tau = -1/Re(p)``. True: the sampled loop's discrete poles
+            (``sampled_poles``), ``tau = -T / ln|z|`` -- what the sampled simulation settles with.
+
+        Raises
+        ------
+        ValueError
+            When that closed loop is not stable (no steady state exists).
+        """
+        n_tau = V.real_scalar("n_tau", n_tau, positive=True)
+        if V.boolean("sampled", sampled):
+            st = self.sampled_stability()
+            if not st.stable:
+                raise ValueError(f"the {st}; no steady state exists")
+            if st.max_abs_z == 0.0:  # deadbeat: settled after as many samples as states
+                return float(st.poles.size * self.T)
+            return float(n_tau * self.T / -np.log(st.max_abs_z))
         p = self.base_linear_poles()
         re = -np.real(p)
         if np.any(re <= 0):

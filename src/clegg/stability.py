@@ -15,12 +15,14 @@ Time regularization only removes resets, so a certificate stays valid with it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
 
+from . import _validate as V
 from .controller import as_controller
+from .loop import Loop, SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
 
 VERDICTS = ("certified", "not certified", "undecided")
@@ -38,11 +40,25 @@ class HBetaResult:
     reason : str
         Why: e.g. "LMI feasible and re-checked", "base-linear loop unstable",
         "LMI infeasible", "solver optimal but certificate fails the re-check".
-    P, beta, P_rho : certificate in the solver's balanced, time-normalised coordinates.
+    P, beta, P_rho : certificate in the solver's balanced, time-normalised coordinates
+        ``x_s = diag(state_scale)^-1 x``, ``t_s = time_scale * t``; ``P_loop`` is ``P`` in the
+        coordinates of ``closed_loop_matrix`` (``beta`` and ``P_rho`` are the same in both,
+        the reset states keep scale 1).
     margins : dict
         Re-check of the returned certificate: ``min_eig_P``, ``max_eig_lyap`` (of
         ``A^T P + P A``), ``equality_residual``, ``max_eig_partial_reset``, each
         relative to ``||P||``.
+    solver : str
+        The solver whose answer the verdict rests on ("" when none answered).
+    notes : tuple of str
+    base_linear_poles : ndarray
+        Continuous base-linear closed-loop poles (rad/s).
+    state_scale : ndarray
+        Diagonal of the balancing similarity ``S`` (``x = S x_s``).
+    time_scale : float
+        Time normalisation in rad/s (the largest pole magnitude): ``A_s = S^-1 A_cl S / time_scale``.
+    sampled : SampledStability or None
+        Stability of the sampled base-linear loop when ``hbeta`` was given a ``Loop``.
     """
 
     verdict: str
@@ -54,19 +70,34 @@ class HBetaResult:
     solver: str = ""
     notes: tuple = ()
     base_linear_poles: np.ndarray | None = None
+    state_scale: np.ndarray | None = None
+    time_scale: float = 1.0
+    sampled: SampledStability | None = None
 
     @property
     def certified(self):
         return self.verdict == "certified"
 
+    @property
+    def P_loop(self):
+        """``P`` in the loop's own coordinates (those of ``closed_loop_matrix``): ``S^-1 P S^-1``."""
+        if self.P is None:
+            return None
+        s = 1.0 / self.state_scale
+        return s[:, None] * self.P * s[None, :]
+
     def to_dict(self):
         return {"verdict": self.verdict, "reason": self.reason, "margins": self.margins, "solver": self.solver,
                 "notes": list(self.notes),
-                "beta": None if self.beta is None else self.beta.ravel().tolist()}
+                "beta": None if self.beta is None else self.beta.ravel().tolist(),
+                "sampled": None if self.sampled is None else self.sampled.to_dict()}
 
     def __str__(self):
         m = ", ".join(f"{k}={v:.3g}" for k, v in self.margins.items())
-        return f"H_beta: {self.verdict} ({self.reason}{'; ' + m if m else ''})"
+        out = f"H_beta: {self.verdict} ({self.reason}{'; ' + m if m else ''})"
+        if self.sampled is not None and self.sampled.stable:
+            out += f"; continuous-time certificate, {self.sampled}"
+        return out
 
 
 def _loop_parts(controller, plant):
@@ -80,8 +111,7 @@ def _loop_parts(controller, plant):
     if real.n_reset == 0:
         raise ValueError("controller has no resetting state: the H_beta test is for reset controllers "
                          "(check the base-linear loop's poles instead)")
-    Ac, Bc, Cc, Dc = real.A, real.B, real.C, real.D
-    A = np.block([[Ap - Bp @ Dc @ Cp, Bp @ Cc], [-Bc @ Cp, Ac]])
+    A, _ = base_linear_closed_loop(P, real)
     return A, Cp, Ap.shape[0], real
 
 
@@ -100,35 +130,70 @@ def _scaling(A, n_r):
     return sc
 
 
+#: Absolute bound (relative to ``||P||``) on the equality residual ``P B_0 - C_0^T`` and on the
+#: partial-reset condition accepted by the re-check: the solver's feasibility tolerance is ~1e-8.
+EQUALITY_TOL = 1e-7
+
+CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing about the sampled "
+                   "implementation, whose base-linear stability is reported beside it")
+
+
 def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
 
     Parameters
     ----------
     controller : ResetController, ResetElement or Loop
-        A ``Loop`` supplies its own plant (and adds the time-regularization note).
+        A ``Loop`` supplies its own plant, adds the time-regularization note and the stability of
+        its *sampled* base-linear loop (``Loop.sampled_stability``: ZOH plant, Tustin controller,
+        delay): H_beta is a continuous-time certificate, so a loop whose sampled base-linear loop
+        is unstable is "not certified" whatever the LMI says.
     plant : linear block
-        Strictly proper SISO plant.
+        Strictly proper SISO plant (not with a ``Loop``).
     solver : str
         cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
     tol : float
-        Relative margin the re-check demands of each condition.
+        Relative margin the re-check demands of each condition, > 0.
 
     Returns
     -------
     HBetaResult
+        ``verdict`` "certified", "not certified" or "undecided" with the reason; ``solver`` the
+        solver whose answer was used; ``sampled`` the sampled base-linear stability (Loop only).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> clegg.hbeta(systems.stage_controller(), systems.stage_plant()).verdict
+    'certified'
+    >>> clegg.hbeta(clegg.Loop(systems.stage_plant(), systems.stage_controller(), 400.0)).verdict
+    'not certified'
     """
+    if not isinstance(solver, str):
+        raise TypeError(f"solver must be a cvxpy solver name (str), got {solver!r}")
+    tol = V.real_scalar("tol", tol, positive=True)
+    if not isinstance(controller, Loop):
+        if plant is None:
+            raise TypeError("plant is required (or pass a clegg.Loop)")
+        return _hbeta(controller, plant, solver, tol, ())
+    loop = controller
+    if plant is not None:
+        raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
+    notes = (TR_NOTE,) if loop.rho > 0 else ()
+    res = _hbeta(loop.controller, loop.plant, solver, tol, notes + (CONTINUOUS_NOTE,))
+    st = loop.sampled_stability()
+    res = replace(res, sampled=st, notes=res.notes + (str(st),))
+    if not st.stable:
+        res = replace(res, verdict="not certified",
+                      reason=f"the {st}, so the loop as implemented is not stable between resets "
+                             f"(continuous-time H_beta: {res.verdict}, {res.reason})")
+    return res
+
+
+def _hbeta(controller, plant, solver, tol, notes):
     import cvxpy as cp
 
-    from .loop import Loop
-    notes = []
-    if isinstance(controller, Loop):
-        if controller.rho > 0:
-            notes.append(TR_NOTE)
-        plant = controller.plant
-        controller = controller.controller
-    if plant is None:
-        raise TypeError("plant is required (or pass a clegg.Loop)")
     A, Cp, npl, real = _loop_parts(controller, plant)
     n = A.shape[0]
     n_r = real.n_reset
@@ -137,9 +202,9 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     if np.max(poles.real) >= 0:
         return HBetaResult("not certified", "base-linear closed loop is not Hurwitz (max Re pole "
                            f"{np.max(poles.real):.4g} rad/s); H_beta requires a stable base-linear loop",
-                           notes=tuple(notes), base_linear_poles=poles)
+                           notes=notes, base_linear_poles=poles)
     sc = _scaling(A, n_r)
-    wn = np.max(np.abs(poles))
+    wn = float(np.max(np.abs(poles)))
     As = np.diag(1 / sc) @ A @ np.diag(sc) / wn
     Cps = Cp * sc[None, :npl]
     Arr = real.A_rho_r
@@ -156,6 +221,11 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     cons.append(Arr.T @ Prr @ Arr - Prr << 0)
     prob = cp.Problem(cp.Minimize(cp.trace(Pv)), cons)
     tried, last = [], None
+    scales = {"state_scale": sc, "time_scale": wn, "base_linear_poles": poles}
+
+    def tried_notes():
+        return notes + (("solvers tried: " + "; ".join(tried),) if len(tried) > 1 else ())
+
     for s in dict.fromkeys([solver, "SCS"]):
         try:
             prob.solve(solver=s)
@@ -165,25 +235,25 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
         tried.append(f"{s}: {prob.status}")
         if prob.status in ("infeasible", "infeasible_inaccurate"):
             if prob.status == "infeasible":
-                return HBetaResult("not certified", "LMI infeasible", solver=s, notes=tuple(notes),
-                                   base_linear_poles=poles)
+                return HBetaResult("not certified", "LMI infeasible", solver=s, notes=tried_notes(), **scales)
             continue
         if prob.status in ("optimal", "optimal_inaccurate") and Pv.value is not None:
             P = 0.5 * (Pv.value + Pv.value.T)
             b = np.asarray(beta.value).reshape(n_r, 1)
             m = recheck(As, P, b, Cps, npl, n_nr, Arr)
-            ok = (m["min_eig_P"] > tol and m["max_eig_lyap"] < -tol and m["equality_residual"] < 1e-7
-                  and m["max_eig_partial_reset"] < 1e-7)
+            ok = (m["min_eig_P"] > tol and m["max_eig_lyap"] < -tol and m["equality_residual"] < EQUALITY_TOL
+                  and m["max_eig_partial_reset"] < EQUALITY_TOL)
             if ok:
                 return HBetaResult("certified", "LMI feasible and the certificate passes the re-check", P, b,
-                                   P[R, R], m, s, tuple(notes), poles)
-            last = HBetaResult("undecided", f"{s} reported {prob.status} but the certificate fails the re-check",
-                               P, b, P[R, R], m, s, tuple(notes), poles)
+                                   P[R, R], m, s, tried_notes(), **scales)
+            last = (s, prob.status, P, b, m)
             continue
     if last is not None:
-        return last
+        s, status, P, b, m = last
+        return HBetaResult("undecided", f"{s} reported {status} but the certificate fails the re-check",
+                           P, b, P[R, R], m, s, tried_notes(), **scales)
     return HBetaResult("undecided", "no solver returned a usable answer (" + "; ".join(tried) + ")",
-                       notes=tuple(notes), base_linear_poles=poles)
+                       notes=notes, **scales)
 
 
 def recheck(A, P, beta, Cp, npl, n_nr, A_rho_r):
@@ -235,20 +305,30 @@ def theta_n_test(controller, plant=None, omega=None):
 
     Parameters
     ----------
-    controller, plant : as for ``hbeta``.
+    controller, plant : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller).
     omega : array_like, optional
-        Grid in rad/s (default: 4000 points from 1e-4 to 1e4 times the fastest pole).
+        Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
+        closed-loop pole magnitude).
+
+    Returns
+    -------
+    ThetaNResult
     """
-    from .loop import Loop
+    if omega is not None:
+        omega = V.frequencies("omega", omega)
     if isinstance(controller, Loop):
+        if plant is not None:
+            raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
         plant, controller = controller.plant, controller.controller
+    if plant is None:
+        raise TypeError("plant is required (or pass a clegg.Loop)")
     A, Cp, npl, real = _loop_parts(controller, plant)
     n = A.shape[0]
     if real.n_reset != 1:
         raise ValueError(f"theta_n_test needs exactly one reset state, the controller has {real.n_reset}")
     poles = np.linalg.eigvals(A)
     wn = np.max(np.abs(poles))
-    w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else np.asarray(omega, float)
+    w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else omega
     if np.max(poles.real) >= 0:
         return ThetaNResult("not certified", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan),
                             "base-linear closed loop is not Hurwitz")

@@ -45,6 +45,7 @@ import numpy as np
 
 from .. import __version__
 from ..controller import ResetController, cglp_pid
+from ..describing import df_validity
 from ..elements import ResetElement
 from ..loop import Loop
 from ..sensor import Noise, Quantizer, Sensor
@@ -214,7 +215,7 @@ def run_study(path, out, resume=False, jobs=None, quiet=False):
         curves.append(PseudoSensitivity(opt["freqs_hz"], opt["amplitude"], 10 ** (sel.column("s_meas_db") / 20),
                                         10 ** (sel.column("s_true_db") / 20), sel.column("resets_per_period"),
                                         sel.column("converged"), sel.column("diverged"), sel.rows[0]["floor_db"],
-                                        sel.column("t_ss"), np.pi / sel.rows[0]["rho"] if sel.rows[0]["rho"] else np.inf,
+                                        sel.column("t_ss"), df_validity(sel.rows[0]["rho"]),
                                         label=lab))
     save(plot_pseudo_sensitivity(curves, title=f"S_sigma: {d.get('name', Path(path).stem)}"), out / "s_sigma")
     summary = {"name": d.get("name", Path(path).stem), "margins": m.to_dict(), "hbeta": hb,
