@@ -2,6 +2,9 @@
 picklable chunks, written incrementally to a folder so that an interrupted sweep
 resumes where it stopped.
 
+This module expands grids and builds the tables; ``clegg.executors`` runs the chunks
+(in-process or in worker processes) and ``clegg.store`` keeps the finished ones on disk.
+
 Settings a grid may vary (``apply_setting``):
 
 =============== ==========================================================
@@ -20,22 +23,18 @@ Settings a grid may vary (``apply_setting``):
 from __future__ import annotations
 
 import csv
-import hashlib
 import itertools
-import json
-import multiprocessing
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import _validate as V
+from .executors import run_in_process, run_in_processes
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points
 from .sensor import Noise, Quantizer, Sensor
+from .store import ChunkStore
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
 
@@ -93,17 +92,29 @@ def _chunk_loop(ch):
     return loop, float(ch.settings.get("amplitude", ch.amplitude))
 
 
+#: Row columns in front of the per-point fields of the S_sigma driver (which follow in the order
+#: the driver returns them, so that new fields flow into the table without a change here).
+_DB_FIELDS = ("s_meas", "s_true")
+
+
+def _plain(v):
+    return v.item() if hasattr(v, "item") else v
+
+
 def _rows(ch, loop, A, res, off):
+    """One row per frequency of chunk ``ch``: its settings, the point and every per-point field
+    of ``res`` (S_sigma ratios as dB)."""
     rows = []
     for j, f in enumerate(ch.freqs_hz):
         i = off + j
-        rows.append({**ch.settings, "freq_hz": f, "amplitude": A, "rho": loop.rho, "q": loop.sensor.q,
-                     "s_meas_db": float(20 * np.log10(res["s_meas"][i])),
-                     "s_true_db": float(20 * np.log10(res["s_true"][i])),
-                     "resets_per_period": float(res["resets_per_period"][i]),
-                     "converged": bool(res["converged"][i]), "diverged": bool(res["diverged"][i]),
-                     "t_ss": float(res["t_ss"][i]),
-                     "floor_db": quantization_floor_db(loop.sensor.q, A)})
+        row = {**ch.settings, "freq_hz": f, "amplitude": A, "rho": loop.rho, "q": loop.sensor.q}
+        for name, arr in res.items():
+            if name in _DB_FIELDS:
+                row[f"{name}_db"] = float(20 * np.log10(arr[i]))
+            else:
+                row[name] = _plain(arr[i])
+        row["floor_db"] = quantization_floor_db(loop.sensor.q, A)
+        rows.append(row)
     return rows
 
 
@@ -121,7 +132,7 @@ def run_chunks(chunks, jobs=None):
 def _run_in_worker(chunk):
     import numba
     numba.set_num_threads(1)
-    return chunk.index, run_chunks([chunk], jobs=1)[0]
+    return run_chunks([chunk], jobs=1)[0]
 
 
 @dataclass(frozen=True)
@@ -152,11 +163,36 @@ class SweepResult:
         return len(self.rows)
 
 
+def expand_grid(grid):
+    """Validate a grid ``{setting: values}`` and return ``(grid as lists, combinations)``.
+
+    Each value sequence is read once (a generator is fine); the combinations are the
+    Cartesian product, in the order of the grid's keys, as plain Python scalars.
+    """
+    if not isinstance(grid, dict) or not grid:
+        raise TypeError(f"grid must be a non-empty dict of setting -> values, got {grid!r}")
+    lists = {}
+    for k, vals in grid.items():
+        V.choice("grid key", k, set(SETTINGS))
+        if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__"):
+            raise ValueError(f"grid[{k!r}] must be a non-empty list of values, got {vals!r}")
+        vals = [_plain(v) for v in vals]
+        if not vals:
+            raise ValueError(f"grid[{k!r}] must be a non-empty list of values, got {vals!r}")
+        lists[k] = vals
+    keys = list(lists)
+    combos = [dict(zip(keys, c)) for c in itertools.product(*(lists[k] for k in keys))]
+    return lists, combos
+
+
+def _options_record(options):
+    """Analysis options as plain data (an options object contributes its ``to_dict()``)."""
+    return {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in options.items()}
+
+
 def _manifest(loop, grid, freqs, amplitude, options):
-    d = {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
-         "options": options}
-    d["hash"] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    return d
+    return {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
+            "options": _options_record(options)}
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
@@ -191,41 +227,19 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
-    if not isinstance(grid, dict) or not grid:
-        raise TypeError(f"grid must be a non-empty dict of setting -> values, got {grid!r}")
-    for k, vals in grid.items():
-        V.choice("grid key", k, set(SETTINGS))
-        if isinstance(vals, (str, bytes)) or not hasattr(vals, "__iter__") or len(list(vals)) == 0:
-            raise ValueError(f"grid[{k!r}] must be a non-empty list of values, got {vals!r}")
+    lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
     if jobs is not None:
         V.integer("jobs", jobs, low=1)
     options = {"n_periods": n_periods, "n_tau": n_tau, "min_transient_periods": min_transient_periods, "rtol": rtol}
-    keys = list(grid)
-    combos = [dict(zip(keys, (v.item() if hasattr(v, "item") else v for v in c)))
-              for c in itertools.product(*(list(grid[k]) for k in keys))]
-    fc = loop.margins().fc_hz if "k" in grid else None
+    fc = loop.margins().fc_hz if "k" in lists else None
     chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
+    store = None
     done = {}
-    outdir = None
     if out is not None:
-        outdir = Path(out)
-        outdir.mkdir(parents=True, exist_ok=True)
-        man = _manifest(loop, {k: list(v) for k, v in grid.items()}, f, A, options)
-        mpath = outdir / "sweep.json"
-        if resume and mpath.exists():
-            old = json.loads(mpath.read_text())
-            if old.get("hash") != man["hash"]:
-                raise ValueError(f"out={str(outdir)!r} holds a different sweep (manifest hash {old.get('hash')}); "
-                                 "use another folder or resume=False")
-            for p in outdir.glob("chunk_*.json"):
-                d = json.loads(p.read_text())
-                done[d["index"]] = d["rows"]
-        elif not resume:
-            for p in outdir.glob("chunk_*.json"):
-                p.unlink()
-        mpath.write_text(json.dumps(man, indent=1, default=str))
+        store = ChunkStore(out, _manifest(loop, lists, f, A, options), resume=resume)
+        done = store.open()
     todo = [c for c in chunks if c.index not in done]
     bar = None
     if progress:
@@ -233,29 +247,22 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         bar = tqdm(total=len(chunks) * len(f), initial=len(done) * len(f), unit="pt", desc="sweep",
                    disable=None, leave=False)
 
-    def finish(index, rows):
-        done[index] = rows
-        if outdir is not None:
-            tmp = outdir / f".chunk_{index:05d}.tmp"
-            tmp.write_text(json.dumps({"index": index, "rows": rows}, default=float))
-            os.replace(tmp, outdir / f"chunk_{index:05d}.json")
+    def finish(chunk, rows):
+        done[chunk.index] = rows
+        if store is not None:
+            store.save(chunk.index, rows)
         if bar is not None:
             bar.update(len(rows))
 
     try:
         if jobs is not None and jobs > 1 and len(todo) > 1:
-            # spawn, not fork: the kernel's OpenMP runtime may already run in this process
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
-                futs = [ex.submit(_run_in_worker, c) for c in todo]
-                for fu in as_completed(futs):
-                    finish(*fu.result())
+            run_in_processes(_run_in_worker, todo, finish, workers=jobs)
         else:
-            for s in range(0, len(todo), block):
-                part = todo[s:s + block]
-                for c, rows in zip(part, run_chunks(part, jobs=jobs)):
-                    finish(c.index, rows)
+            run_in_process(run_chunks, todo, finish, block=block, jobs=jobs)
     finally:
         if bar is not None:
             bar.close()
     rows = [r for i in sorted(done) for r in done[i]]
-    return SweepResult(rows, {k: list(v) for k, v in grid.items()}, f)
+    return SweepResult(rows, lists, f)
+
+
