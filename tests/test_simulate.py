@@ -268,3 +268,22 @@ def test_hold_samples_bad_input():
         clegg.hold_samples(1e-3, 0.0)
     with pytest.raises(TypeError, match="delay"):
         clegg.Loop(systems.mass_plant(), systems.mass_controller(), 1e4, delay=True)
+
+
+def test_decimated_traces_and_the_memory_budget():
+    """decimate=N keeps every N-th sample of identical traces and the exact reset instants; a
+    run above max_bytes is refused with the estimate before anything is allocated."""
+    loop = mass_loop(time_regularization=clegg.TimeRegularization(7e-4))
+    t = np.arange(20000) / loop.fs
+    r = 1e-3 * np.sin(2 * np.pi * 10 * t)
+    full = clegg.simulate(loop, t, r)
+    dec = clegg.simulate(loop, t, r, decimate=7)
+    np.testing.assert_array_equal(dec.y, full.y[::7])
+    np.testing.assert_array_equal(dec.u, full.u[::7])
+    np.testing.assert_array_equal(dec.e_meas, full.e_meas[::7])
+    np.testing.assert_array_equal(dec.reset_times, full.reset_times)
+    assert dec.decimate == 7 and dec.t.size == dec.y.size
+    with pytest.raises(ValueError, match="max_bytes.*GB"):
+        clegg.simulate(loop, np.arange(10**5) / loop.fs, 0.0, max_bytes=1e6)
+    with pytest.raises(ValueError, match="decimate"):
+        clegg.simulate(loop, t, r, decimate=0)

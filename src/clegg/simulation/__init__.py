@@ -27,7 +27,8 @@ class SimulationResult:
 
     ``e = r - y_meas`` is the measured error (what the controller and an
     experiment see); ``e_true = r - y``. After a divergence every trace is NaN
-    from ``diverged_at`` (s) on.
+    from ``diverged_at`` (s) on. With ``decimate = N`` the traces (and ``t``, ``r``) hold every
+    N-th sample; ``reset_times`` are always exact.
     """
 
     t: np.ndarray
@@ -42,6 +43,7 @@ class SimulationResult:
     diverged_at: float = np.nan
     diverged_value: float = np.nan
     settings: dict = field(default_factory=dict, repr=False)
+    decimate: int = 1
 
     @property
     def e_meas(self):
@@ -100,7 +102,11 @@ def divergence_threshold(*signals, q=0.0, noise=0.0):
     return 1e8 * scale
 
 
-def simulate(loop, t, r, d=None, mode="sampled"):
+#: Default memory budget of one ``simulate`` call, bytes.
+DEFAULT_MAX_BYTES = 4e9
+
+
+def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAULT_MAX_BYTES):
     """Simulate the closed loop.
 
     Parameters
@@ -114,43 +120,69 @@ def simulate(loop, t, r, d=None, mode="sampled"):
     d : array_like, float or callable, optional
         Input disturbance (added to the plant input), on ``t``.
     mode : {"sampled", "continuous"}
+    decimate : int
+        Keep every ``decimate``-th sample of the traces (sampled mode; reset instants stay exact),
+        for long runs.
+    max_bytes : float
+        Refuse, with the estimate, a sampled run that would need more memory than this.
 
     Returns
     -------
     SimulationResult
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> t = np.arange(5000) / loop.fs
+    >>> res = clegg.simulate(loop, t, 30e-6 * np.sin(2 * np.pi * 10 * t))
+    >>> res.n_resets, res.diverged
+    (33, False)
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     V.choice("mode", mode, set(MODES))
+    decimate = V.integer("decimate", decimate, low=1)
+    max_bytes = V.real_scalar("max_bytes", max_bytes, positive=True)
     t = _time_grid(t)
+    if mode == "sampled":
+        need = batch.trace_bytes(t.size, decimate, d is not None)
+        if need > max_bytes:
+            raise ValueError(f"max_bytes: simulating {t.size:.3g} samples needs about {need / 1e9:.3g} GB (reference "
+                             f"and reset flags at every sample, traces at every {decimate}-th), more than "
+                             f"max_bytes = {max_bytes / 1e9:.3g} GB; use decimate=N, a shorter t, or raise max_bytes")
+    elif decimate != 1:
+        raise ValueError("decimate: continuous mode keeps every grid point; use a coarser t instead")
     r = _signal("r", r, t)
     d = _signal("d", d, t) if d is not None else None
     if mode == "sampled":
-        return _simulate_sampled(loop, t, r, d)
+        return _simulate_sampled(loop, t, r, d, decimate)
     return _simulate_continuous(loop, t, r, d)
 
 
-def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v):
+def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v, decimate=1):
     diverged = div_k >= 0
     at = np.nan
     if diverged:
         at = float(t[div_k])
         for a in (y, ym, u):
-            a[div_k:] = np.nan
+            a[-(-div_k // decimate):] = np.nan
         warnings.warn(f"simulation diverged at t = {at:.6g} s (|y| = {abs(div_v):.3g}); "
                       "traces are NaN from there on", DivergenceWarning, stacklevel=3)
-    return SimulationResult(t, r, y, ym, u, reset_times, mode, loop.reset_coordinates if mode == "sampled" else "exact",
-                            bool(diverged), at, float(div_v) if diverged else np.nan, loop.describe())
+    return SimulationResult(t[::decimate], r[::decimate], y, ym, u, reset_times, mode,
+                            loop.reset_coordinates if mode == "sampled" else "exact",
+                            bool(diverged), at, float(div_v) if diverged else np.nan, loop.describe(), decimate)
 
 
-def _simulate_sampled(loop, t, r, d):
+def _simulate_sampled(loop, t, r, d, decimate=1):
     T = loop.T
     if not np.allclose(np.diff(t), T, rtol=1e-6, atol=0):
         raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
     a = batch.loop_arrays(loop)
     thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
-    y, ym, u, resets, div_k, div_v = batch.simulate_traces(a, r, d, thr)
-    return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v)
+    y, ym, u, resets, div_k, div_v = batch.simulate_traces(a, r, d, thr, decimate=decimate)
+    return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v, decimate)
 
 
 def _simulate_continuous(loop, t, r, d):

@@ -52,14 +52,23 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None):
             progress(int(packed.k[act].sum()) - before)
 
 
-def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False):
+#: Bytes per sample that ``simulate_traces`` needs: reference (and disturbance) table and reset
+#: flags at every sample, and three traces at every ``decimate``-th.
+def trace_bytes(n_samples, decimate=1, disturbance=False):
+    """Memory a sampled ``simulate`` of ``n_samples`` needs, in bytes (besides the caller's arrays)."""
+    return int(n_samples * (8 + (8 if disturbance else 0) + 1) + 24 * -(-n_samples // decimate))
+
+
+def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False, decimate=1):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
-    Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``; samples
-    from a divergence on are NaN (they were never computed).
+    Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``: the
+    traces at every ``decimate``-th sample, the reset flags at every sample; trace samples from
+    a divergence on are NaN (they were never computed).
     """
     N = r.size
-    pk = Packed([arrays], thresh=[thresh], r_rows=[0], d_rows=[-1 if d is None else 0], record_steps=N)
+    pk = Packed([arrays], thresh=[thresh], r_rows=[0], d_rows=[-1 if d is None else 0], record_steps=N,
+                decimate=decimate)
     pk.r_tab = np.ascontiguousarray(r[None], dtype=float)
     if d is not None:
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
@@ -68,7 +77,7 @@ def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False):
     y, ym, u = pk.trace[0, 0], pk.trace[1, 0], pk.trace[2, 0]
     if div_k >= 0:
         for a in (y, ym, u):
-            a[div_k:] = np.nan
+            a[-(-div_k // decimate):] = np.nan
     return y, ym, u, pk.trace_reset[0], div_k, float(pk.div_v[0])
 
 

@@ -29,8 +29,8 @@ from .step import rng_state
 F_Q, F_NOISE, F_AMP, F_FT, F_THRESH, F_KD, F_TD = range(7)
 N_FIXED = 7
 # integer parameters
-I_NOISE_KIND, I_QMODE, I_HOLD, I_DELAY, I_SEED, I_REC_FROM, I_R_ROW, I_D_ROW = range(8)
-N_IPARAM = 8
+I_NOISE_KIND, I_QMODE, I_HOLD, I_DELAY, I_SEED, I_REC_FROM, I_R_ROW, I_D_ROW, I_DECIMATE = range(9)
+N_IPARAM = 9
 # float state scalars (after the plant and controller states)
 S_LAST_SIGN, S_U_PREV, S_SIN, S_COS, S_CUR_E, S_CUR_EM, S_DIV_V = range(7)
 N_SSCALAR = 7
@@ -190,7 +190,7 @@ class Packed:
     """The packed buffers of one batch (same orders), ready for ``clegg.simulation.scalar``."""
 
     def __init__(self, arrays, *, amp=None, fT=None, thresh=None, rec_from=None, capacity=0,
-                 r_rows=None, d_rows=None, record_steps=0):
+                 r_rows=None, d_rows=None, record_steps=0, decimate=1):
         nb = len(arrays)
         if nb == 0:
             raise ValueError("empty batch")
@@ -211,6 +211,7 @@ class Packed:
         IP[:, I_REC_FROM] = ivec(rec_from, 0)
         IP[:, I_R_ROW] = ivec(r_rows, -1)
         IP[:, I_D_ROW] = ivec(d_rows, -1)
+        IP[:, I_DECIMATE] = int(decimate)
         for b, a in enumerate(arrays):
             p = P[b]
             p[F_Q], p[F_NOISE], p[F_KD], p[F_TD] = a.q, a.noise_level, a.Kd, a.Td
@@ -233,9 +234,9 @@ class Packed:
         S[:, L.SS + S_COS] = 1.0
         self.P, self.IP, self.S, self.IS = P, IP, S, IS
         self.stats = np.zeros((nb, int(capacity), 3))
-        # traces of y, y_meas, u (trace[0..2, loop, sample]) and reset flags; only the samples a
-        # loop has run are written
-        self.trace = np.empty((3, nb, int(record_steps)))
+        # traces of y, y_meas, u (trace[0..2, loop, sample // decimate], every decimate-th sample)
+        # and reset flags (every sample); only the samples a loop has run are written
+        self.trace = np.empty((3, nb, -(-int(record_steps) // int(decimate))))
         self.trace_reset = np.zeros((nb, int(record_steps)), np.bool_)
         self.r_tab = np.zeros((0, 0))   # reference rows (IP[:, I_R_ROW] >= 0), else the sinusoid
         self.d_tab = np.zeros((0, 0))   # input-disturbance rows (IP[:, I_D_ROW] >= 0)

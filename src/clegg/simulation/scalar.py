@@ -66,6 +66,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     rec0 = IP[b, K.I_REC_FROM]
     r_row = IP[b, K.I_R_ROW]
     d_row = IP[b, K.I_D_ROW]
+    dec = IP[b, K.I_DECIMATE]
     # ---------------------------------------------------------------- state
     SS = npl + nc
     xp = load(st, 0, zp)
@@ -113,9 +114,11 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
             ua = ua + d_tab[d_row, k]
         xp = plant_step(Pa, Pb, xp, ua)
         if record:
-            trace[0, b, k] = y
-            trace[1, b, k] = ym
-            trace[2, b, k] = u
+            if dec == 1 or k % dec == 0:
+                kk = k // dec
+                trace[0, b, kk] = y
+                trace[1, b, kk] = ym
+                trace[2, b, kk] = u
             trace_reset[b, k] = reset
         if n_rec > 0:
             p = int(np.floor(fT * k)) - rec0
