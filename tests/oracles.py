@@ -57,3 +57,105 @@ def periodic_harmonics(A, B, C, D, A_rho, w, harmonics=(1, 3, 5), panels=80, ord
         c = (2 * w / np.pi) * np.sum(wt * y * np.exp(-1j * k * w * t))
         out[k] = 1j * c
     return out
+
+
+# ---------------------------------------------------------------- H_beta oracles
+# Built from python-control's interconnection and plain numpy/scipy, never from clegg's
+# closed-loop builder, so that a bug there cannot hide in both sides of a comparison.
+
+def closed_loop_ss(controller, plant):
+    """The base-linear loop ``e = r - y``, ``u = C(e)``, ``y = P(u)`` interconnected by
+    python-control; states ``[plant; controller]`` in the realisations' own order (the
+    controller's ``[non-resetting; resetting]``). ``plant`` must be a ``control.StateSpace``
+    (its realisation is what the certificate's coordinates refer to)."""
+    import control
+    real = controller.realization()
+    P = control.ss(plant.A, plant.B, plant.C, plant.D, inputs="u", outputs="y", name="P")
+    C = control.ss(real.A, real.B, real.C, real.D, inputs="e", outputs="u", name="C")
+    s = control.summing_junction(["r", "-y"], "e", name="sum")
+    sys = control.interconnect([P, C, s], inplist=["r"], outlist=["y"])
+    labels = list(sys.state_labels)
+    assert labels == [f"P_x[{i}]" for i in range(P.nstates)] + [f"C_x[{i}]" for i in range(C.nstates)], labels
+    return sys, real.n_reset, real.A_rho_r
+
+
+def _jacobi_min_eig(M):
+    """Smallest eigenvalue of ``D M D`` with ``D = diag(M)^-1/2`` (Sylvester: same inertia as M,
+    but free of the scaling that makes a raw eigenvalue test unreliable); -inf if diag(M) <= 0."""
+    d = np.diag(M)
+    if np.any(d <= 0):
+        return -np.inf
+    s = 1.0 / np.sqrt(d)
+    return float(np.min(np.linalg.eigvalsh(s[:, None] * M * s[None, :])))
+
+
+def verify_certificate(A, Cy, n_p, n_r, A_rho_r, P, beta):
+    """Margins of an H_beta certificate ``(P, beta)`` in the coordinates of ``A`` (SPEC section 4):
+    ``P > 0``, ``A^T P + P A < 0``, ``P B_0 = C_0^T`` with ``C_0 = [beta C_p, 0, P_rho]`` and
+    ``A_rho^T P_rho A_rho - P_rho <= 0`` (``P_rho = P[R, R]``).
+
+    ``equality`` is the relative residual of the returned ``P``. The definiteness margins are those
+    of ``P`` with its reset columns (and rows) replaced by the exact ``C_0^T``, so positive margins
+    prove that an exact certificate exists (a solver meets the equality only to its tolerance).
+    Definiteness on Jacobi-scaled matrices, positive = satisfied.
+    """
+    n = A.shape[0]
+    R = slice(n - n_r, n)
+    P = 0.5 * (P + P.T)
+    want = np.vstack([Cy[:, :n_p].T @ beta.reshape(n_r, 1).T, np.zeros((n - n_p - n_r, n_r)), P[R, R]])
+    equality = float(np.linalg.norm(P[:, R] - want) / np.linalg.norm(P[:, R]))
+    Pe = P.copy()
+    Pe[:, R] = want
+    Pe[R, :] = want.T
+    lyap = A.T @ Pe + Pe @ A
+    Prr = Pe[R, R]
+    stein = A_rho_r.T @ Prr @ A_rho_r - Prr
+    return {"P": _jacobi_min_eig(Pe), "lyapunov": _jacobi_min_eig(-lyap), "equality": equality,
+            "partial_reset": float(-np.max(np.linalg.eigvalsh(stein)) / np.linalg.norm(Prr, 2))}
+
+
+def diagonal_spr_margins(A, Cy, n_r, omega):
+    """Necessary condition for H_beta, one linear program per reset state (scipy's HiGHS).
+
+    ``H_beta(s) = C_0 (sI - A)^-1 B_0`` strictly positive real implies ``Re H_ii(jw) > 0`` for every
+    w and i. With ``X(s) = (sI - A)^-1 B_0``, ``H_ii = beta_i C_p X_i + sum_j P_rho[i, j] X_r[j, i]``,
+    linear in ``beta_i`` and row i of ``P_rho``; ``P_rho[i, i] > 0`` is normalised to 1 (the
+    conditions are homogeneous). Returns, per reset state, the largest achievable
+    ``min_w Re H_ii(jw) / (sum of the coefficients' magnitudes)``, capped at 1: a negative value at
+    any i proves that no certificate exists; for one reset state a positive value is the theta_N
+    test (Hosseini & HosseinNia) on the grid.
+    """
+    import scipy.optimize
+    n = A.shape[0]
+    w = np.asarray(omega, float)
+    B0 = np.zeros((n, n_r))
+    B0[n - n_r:] = np.eye(n_r)
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(n)[None] - A[None], np.broadcast_to(B0, (w.size, n, n_r)))
+    g1 = np.einsum("j,wjr->wr", Cy[0], X)   # C_p X_i      (w, n_r)
+    G2 = X[:, n - n_r:, :]                 # X_r[j, i]    (w, n_r, n_r)
+    out = []
+    for i in range(n_r):
+        others = [j for j in range(n_r) if j != i]
+        cols = [g1[:, i]] + [G2[:, j, i] for j in others]
+        scale = np.abs(G2[:, i, i]) + sum(np.abs(c) for c in cols)
+        # maximise t subject to Re(beta_i g1 + sum_j p_ij X_r[j,i] + X_r[i,i]) / scale >= t
+        A_ub = np.column_stack([-c.real / scale for c in cols] + [np.ones(w.size)])
+        b_ub = G2[:, i, i].real / scale
+        c = np.zeros(A_ub.shape[1])
+        c[-1] = -1.0
+        res = scipy.optimize.linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * len(cols) + [(None, 1.0)],
+                                     method="highs")
+        assert res.status == 0, res.message
+        out.append(float(res.x[-1]))
+    return np.array(out)
+
+
+def theta_n_spread_deg(A, Cy, omega):
+    """Spread (deg, on the circle) of theta_N = angle(Re G_1, Re G_2) for one reset state."""
+    n = A.shape[0]
+    b0 = np.zeros(n)
+    b0[-1] = 1.0
+    X = np.linalg.solve(1j * np.asarray(omega)[:, None, None] * np.eye(n)[None] - A[None],
+                        np.broadcast_to(b0[:, None], (len(omega), n, 1)))[:, :, 0]
+    th = np.sort(np.mod(np.degrees(np.arctan2((X[:, -1]).real, (X @ Cy[0]).real)), 360.0))
+    return float(360.0 - np.max(np.diff(np.concatenate([th, [th[0] + 360.0]]))))

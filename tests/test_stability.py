@@ -1,80 +1,239 @@
+"""H_beta (LMI) and theta_N tests against oracles built independently of clegg's closed-loop
+builder: python-control's interconnection, certificates re-checked in the loop's own
+coordinates, and a linear-programming necessary condition (tests/oracles.py)."""
 import control
+import cvxpy as cp
 import numpy as np
 import pytest
 
 import clegg
 from clegg import systems
+from oracles import closed_loop_ss, diagonal_spr_margins, theta_n_spread_deg, verify_certificate
+
+FIRST_ORDER = control.ss(control.tf([1.0], [1.0, 1.0]))
+STAGE = control.ss(systems.stage_plant())
+MASS = control.ss(systems.mass_plant())
 
 
-def _fore_loop(gain=5.0):
-    return clegg.ResetController(clegg.gfore(10.0, 0.0), post=gain), control.tf([1.0], [1.0, 1.0])
+def _fore(gain=5.0, gamma=0.0):
+    return clegg.ResetController(clegg.gfore(10.0, gamma), post=gain)
+
+
+def _grid(A):
+    """clegg's default theta_N grid (1e-6 .. 1e4 times the fastest pole), computed here."""
+    wn = np.max(np.abs(np.linalg.eigvals(A)))
+    return np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000)
 
 
 CASES = {
-    # name: (controller, plant, expected verdict)
-    "stage": (systems.stage_controller(), systems.stage_plant(), "certified"),
-    "stage gamma 0.9": (systems.stage_controller(0.9), systems.stage_plant(), "certified"),
-    "FORE on first-order plant": (*_fore_loop(), "certified"),
-    "mass (theta_N spreads over 180 deg)": (systems.mass_controller(), systems.mass_plant(), "not certified"),
-    "unstable base linear": (systems.stage_controller().scaled(200.0), systems.stage_plant(), "not certified"),
+    # name: (controller, plant, expected verdict). One reset state: the theta_N test is exact.
+    "stage": (systems.stage_controller(), STAGE, "certified"),
+    "stage gamma 0.9": (systems.stage_controller(0.9), STAGE, "certified"),
+    "FORE on first-order plant": (_fore(), FIRST_ORDER, "certified"),
+    "mass (theta_N spreads over 180 deg)": (systems.mass_controller(), MASS, "not certified"),
+    "unstable base linear": (systems.stage_controller().scaled(200.0), STAGE, "not certified"),
 }
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_lmi_and_frequency_test_agree(name):
+def test_lmi_and_theta_n_agree_with_an_independent_frequency_test(name):
     C, P, want = CASES[name]
+    sys, n_r, _ = closed_loop_ss(C, P)
+    A = sys.A
+    w = _grid(A)
     r = clegg.hbeta(C, P)
-    th = clegg.theta_n_test(C, P)
+    th = clegg.theta_n_test(C, P, omega=w)
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        oracle = "not certified"  # H_beta needs a Hurwitz A_cl
+    else:
+        margin = diagonal_spr_margins(A, sys.C, n_r, w)[0]
+        # measured |margin| >= 7e-6 on these cases (stage 7.3e-6, mass -9.4e-3); LP round-off ~1e-12
+        assert abs(margin) > 1e-7, margin
+        oracle = "certified" if margin > 0 else "not certified"
+        # theta_N from clegg equals theta_N computed here from python-control's A_cl (the angles
+        # are the same numbers up to round-off; 1e-6 deg)
+        assert th.spread_deg == pytest.approx(theta_n_spread_deg(A, sys.C, w), abs=1e-6)
+    assert oracle == want
     assert r.verdict == want, str(r)
     assert th.verdict == want, th.reason
     if name.startswith("mass"):
         assert th.spread_deg > 180
 
 
-def test_stage_certificate_passes_recheck(stage_controller, stage_plant):
-    r = clegg.hbeta(stage_controller, stage_plant)
-    print(r)  # the margins, for the record
-    m = r.margins
-    assert r.certified
-    assert m["min_eig_P"] > 0 and m["max_eig_lyap"] < 0
-    assert m["equality_residual"] < 1e-9 and m["max_eig_partial_reset"] <= 0
-    # independent re-check of the LMI in original coordinates, built here from scratch
-    A, (npl, nnr, nr) = clegg.closed_loop_matrix(stage_controller, stage_plant)
-    assert np.max(np.linalg.eigvals(A).real) < 0
+def _check_certificate(r, C, P):
+    """Re-check an H_beta certificate from scratch in the loop's own coordinates: the test's A_cl
+    (python-control), P transformed back here from the solver's balanced coordinates."""
+    sys, n_r, A_rho_r = closed_loop_ss(C, P)
+    s = r.state_scale
+    P_loop = r.P / np.outer(s, s)  # x = S x_s, V = x_s^T P_s x_s = x^T S^-1 P_s S^-1 x
+    np.testing.assert_allclose(r.P_loop, P_loop, rtol=1e-12)
+    m = verify_certificate(sys.A, sys.C, P.nstates, n_r, A_rho_r, P_loop, r.beta)
+    print(m)
+    # Measured on the stage: P 6.8e-3, Lyapunov 9.2e-4 (Jacobi-scaled), equality 5e-16 with
+    # Clarabel and 1.7e-7 with SCS (its feasibility tolerance), partial reset 1.0; on the GSORE
+    # loops all margins >= 0.01. The bounds demand a real margin; 1e-6 is above SCS's tolerance.
+    assert m["P"] > 1e-5 and m["lyapunov"] > 1e-5
+    assert m["equality"] < 1e-6
+    assert m["partial_reset"] >= -1e-12
+    return m
 
 
-def test_certificate_invariant_to_plant_realisation(stage_controller):
-    P_tf = systems.stage_plant()
-    P_ss = control.ss(P_tf)
+def test_stage_certificate_holds_in_the_loops_coordinates():
+    C = systems.stage_controller()
+    r = clegg.hbeta(C, STAGE)
+    assert r.certified and r.solver == "CLARABEL"
+    _check_certificate(r, C, STAGE)
+    # time normalisation: the LMI was solved on S^-1 A S / time_scale
+    A = closed_loop_ss(C, STAGE)[0].A
+    assert r.time_scale == pytest.approx(np.max(np.abs(np.linalg.eigvals(A))), rel=1e-9)
+
+
+@pytest.mark.parametrize("gamma, gain", [(0.0, 5.0), (0.5, 2.0)])
+def test_several_reset_states_certified(gamma, gain):
+    """GSORE (two reset states) on a first-order plant: the certificate is verified from scratch,
+    and the LP necessary condition is satisfiable on both reset states (consistent)."""
+    C = clegg.ResetController(clegg.gsore(10.0, 0.7, gamma), post=gain)
+    r = clegg.hbeta(C, FIRST_ORDER)
+    assert r.certified, str(r)
+    assert r.beta.shape == (2, 1) and r.P_rho.shape == (2, 2)
+    _check_certificate(r, C, FIRST_ORDER)
+    sys, n_r, _ = closed_loop_ss(C, FIRST_ORDER)
+    assert np.all(diagonal_spr_margins(sys.A, sys.C, n_r, _grid(sys.A)) > 0)
+
+
+def test_several_reset_states_not_certified_by_an_independent_argument():
+    """CgLp2 (two GSORE reset states) in the mass loop: no (beta, P_rho) makes Re H_22(jw) > 0 on
+    the grid (LP margin measured -0.116), so no H_beta certificate exists; the LMI must agree."""
+    C = clegg.ResetController(clegg.cglp2(160.0, 0.7, 172.0, 9420.0, 0.5), post=systems.mass_controller().post)
+    sys, n_r, _ = closed_loop_ss(C, MASS)
+    assert n_r == 2 and np.max(np.linalg.eigvals(sys.A).real) < 0
+    assert np.min(diagonal_spr_margins(sys.A, sys.C, n_r, _grid(sys.A))) < -0.05
+    r = clegg.hbeta(C, MASS)
+    assert r.verdict == "not certified", str(r)
+
+
+def test_partial_reset_at_the_boundary_gamma_minus_one():
+    """One reset state: A_rho^T P_rho A_rho - P_rho = (gamma^2 - 1) p_rho <= 0 holds for every
+    |gamma| <= 1, so gamma = -1 must give the gamma = 0 answer, which theta_N (gamma-free) decides."""
+    w = _grid(closed_loop_ss(_fore(), FIRST_ORDER)[0].A)
+    assert clegg.theta_n_test(_fore(), FIRST_ORDER, omega=w).verdict == "certified"
+    r = clegg.hbeta(_fore(gamma=-1.0), FIRST_ORDER)
+    assert r.certified, str(r)
+    m = _check_certificate(r, _fore(gamma=-1.0), FIRST_ORDER)
+    assert abs(m["partial_reset"]) < 1e-9  # the boundary: (gamma^2 - 1) p_rho = 0 exactly
+
+
+def test_partial_reset_condition_is_enforced():
+    """A reset that amplifies (A_rho = 1.5): no P_rho > 0 has (1.5^2 - 1) P_rho <= 0, so the LMI is
+    infeasible however good the flow is (the same loop with gamma = 0 is certified)."""
+    el = clegg.gfore(10.0, 0.0)
+    amp = clegg.ResetElement(el.A, el.B, el.C, el.D, [[1.5]], "amplifying FORE")
+    r = clegg.hbeta(clegg.ResetController(amp, post=5.0), FIRST_ORDER)
+    assert r.verdict == "not certified" and r.reason == "LMI infeasible", str(r)
+
+
+# ---------------------------------------------------------------- solver paths
+def _fake_solve(status, raises=()):
+    """A stand-in for cvxpy.Problem.solve: solvers in ``raises`` fail, the others report ``status``
+    and return P = I, beta = 0 (a certificate that fails the re-check: H_beta needs P[:n_p, R] =
+    C_p^T beta^T, and A_cl^T + A_cl is not negative definite for these loops)."""
+    calls = []
+
+    def solve(self, solver=None, **kwargs):
+        calls.append(solver)
+        if solver in raises:
+            raise cp.error.SolverError(f"{solver} failed (test)")
+        self._status = status
+        for v in self.variables():
+            v.value = np.eye(v.shape[0]) if len(v.shape) == 2 and v.shape[0] == v.shape[1] else np.zeros(v.shape)
+        return 0.0
+
+    return solve, calls
+
+
+@pytest.mark.parametrize("status", ["optimal", "optimal_inaccurate"])
+def test_solver_answer_that_fails_the_recheck_is_undecided(monkeypatch, status):
+    solve, calls = _fake_solve(status)
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    assert r.verdict == "undecided" and "fails the re-check" in r.reason and status in r.reason
+    assert calls == ["CLARABEL", "SCS"]  # the fallback was tried before giving up
+    assert r.solver == "SCS" and not r.certified
+    assert r.margins["max_eig_lyap"] > 0 or r.margins["equality_residual"] > 1e-7
+
+
+def test_no_solver_answers_is_undecided(monkeypatch):
+    solve, calls = _fake_solve("optimal", raises=("CLARABEL", "SCS"))
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    assert r.verdict == "undecided" and "no solver returned a usable answer" in r.reason
+    assert "CLARABEL: SolverError" in r.reason and "SCS: SolverError" in r.reason and r.solver == ""
+
+
+def test_inaccurate_infeasibility_is_not_a_verdict(monkeypatch):
+    solve, _ = _fake_solve("infeasible_inaccurate")
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    assert r.verdict == "undecided"
+
+
+def test_scs_fallback_when_clarabel_fails(monkeypatch):
+    real_solve = cp.Problem.solve
+    calls = []
+
+    def solve(self, solver=None, **kwargs):
+        calls.append(solver)
+        if solver == "CLARABEL":
+            raise cp.error.SolverError("CLARABEL failed (test)")
+        return real_solve(self, solver=solver, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    C = systems.stage_controller()
+    r = clegg.hbeta(C, STAGE)
+    assert calls == ["CLARABEL", "SCS"]
+    assert r.certified and r.solver == "SCS", str(r)
+    assert any("CLARABEL: SolverError" in n and "SCS: optimal" in n for n in r.notes)
+    _check_certificate(r, C, STAGE)  # SCS's certificate, verified from scratch
+
+
+# ---------------------------------------------------------------- invariances and notes
+def test_certificate_invariant_to_plant_realisation():
+    C = systems.stage_controller()
     T = np.array([[3.0, 1.0], [0.0, 1e-3]])  # a badly scaled similarity transform
-    P_scaled = control.ss(np.linalg.solve(T, P_ss.A @ T), np.linalg.solve(T, P_ss.B), P_ss.C @ T, 0)
-    verdicts = {clegg.hbeta(stage_controller, P).verdict for P in (P_tf, P_ss, P_scaled)}
-    assert verdicts == {"certified"}
-    spreads = [clegg.theta_n_test(stage_controller, P).spread_deg for P in (P_tf, P_scaled)]
+    P_scaled = control.ss(np.linalg.solve(T, STAGE.A @ T), np.linalg.solve(T, STAGE.B), STAGE.C @ T, 0)
+    results = {k: clegg.hbeta(C, P) for k, P in (("tf", systems.stage_plant()), ("ss", STAGE), ("scaled", P_scaled))}
+    assert {r.verdict for r in results.values()} == {"certified"}
+    _check_certificate(results["scaled"], C, P_scaled)
+    spreads = [clegg.theta_n_test(C, P).spread_deg for P in (systems.stage_plant(), P_scaled)]
     assert spreads[0] == pytest.approx(spreads[1], abs=1e-6)
 
 
-def test_time_regularization_note(stage_controller, stage_plant):
-    loop = clegg.Loop(stage_plant, stage_controller, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
+def test_time_regularization_note():
+    loop = clegg.Loop(STAGE, systems.stage_controller(), 10e3, time_regularization=clegg.TimeRegularization(1e-3))
     r = clegg.hbeta(loop)
     assert r.certified and any("only removes resets" in n for n in r.notes)
 
 
-def test_partial_reset_condition_is_enforced():
-    # gamma = -1 satisfies A_rho^2 - 1 <= 0 (boundary); the LMI still decides
-    C, P = _fore_loop()
-    r = clegg.hbeta(C.with_gamma(-1.0), P)
-    assert r.verdict in {"certified", "not certified"}
-    if r.certified:
-        assert r.margins["max_eig_partial_reset"] <= 1e-7
-
-
-def test_bad_input(stage_plant, stage_controller):
+def test_bad_input():
+    C = systems.stage_controller()
     with pytest.raises(ValueError, match="no resetting state"):
-        clegg.hbeta(systems.stage_controller(1.0), stage_plant)
+        clegg.hbeta(systems.stage_controller(1.0), STAGE)
     with pytest.raises(ValueError, match="SISO"):
-        clegg.hbeta(stage_controller, control.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0))
+        clegg.hbeta(C, control.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0))
     with pytest.raises(ValueError, match="strictly proper"):
-        clegg.hbeta(stage_controller, control.tf([1.0, 1.0], [1.0, 2.0]))
+        clegg.hbeta(C, control.tf([1.0, 1.0], [1.0, 2.0]))
     with pytest.raises(ValueError, match="one reset state"):
-        clegg.theta_n_test(clegg.gsore(10.0, 0.5, 0.0), control.tf([1.0], [1.0, 1.0]))
+        clegg.theta_n_test(clegg.gsore(10.0, 0.5, 0.0), FIRST_ORDER)
+    with pytest.raises(TypeError, match="plant is required"):
+        clegg.hbeta(C)
+    with pytest.raises(ValueError, match="tol"):
+        clegg.hbeta(C, STAGE, tol=-1.0)
+    with pytest.raises(TypeError, match="solver"):
+        clegg.hbeta(C, STAGE, solver=3)
+    for bad in ([], [-1.0, 10.0], [np.nan], [[1.0, 2.0]]):
+        with pytest.raises(ValueError, match="omega"):
+            clegg.theta_n_test(C, STAGE, omega=bad)
+    with pytest.raises(TypeError, match="omega"):
+        clegg.theta_n_test(C, STAGE, omega="fast")
+    with pytest.raises(TypeError, match="plant is required"):
+        clegg.theta_n_test(C)
