@@ -17,6 +17,7 @@ from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
 
 try:
     __version__ = _version("clegg")
@@ -36,4 +37,5 @@ __all__ = [
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "tune_time_regularization", "TRTuning",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
+    "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
 ]

@@ -57,6 +57,24 @@ def _cmd_check(args):
     return 0
 
 
+def _cmd_export(args):
+    from .export import export_c
+    from .studies.study_file import build, load
+    from .sweeps import apply_setting
+    loop, opt = build(load(args.study))
+    ks = sorted(set(opt["tr_k"]))
+    if args.k is None and len(ks) > 1:
+        raise UsageError(f"{args.study} studies tr_k = {[float(k) for k in ks]}: choose the one to export with "
+                         "--k (0: no time regularization)")
+    k = ks[0] if args.k is None else args.k
+    loop = apply_setting(loop, "k", k)
+    ex = export_c(loop, args.out, name=args.name, precision=args.precision)
+    print(f"time regularization: k = {k:g}" + (f", rho = {loop.rho:.6g} s" if loop.rho else " (none)"))
+    for line in ex.summary():
+        print(line)
+    return 0
+
+
 def _command(sub, name, func, help, description, examples):
     """A subcommand whose --help ends with usage examples."""
     sp = sub.add_parser(name, help=help, description=description,
@@ -95,6 +113,20 @@ def build_parser():
                   "Print the SIDF-based margins and the H_beta verdict.",
                   ["clegg check stage", "clegg check examples/mass.toml"])
     pc.add_argument("loop", help="'mass', 'stage' or a study file")
+
+    pe = _command(sub, "export", _cmd_export, "write the study's controller as C99 (NAME.h, NAME.c)",
+                  "Write the sampled reset controller of STUDY.toml as C99 code that reproduces clegg's "
+                  "simulation bit for bit (double precision), and print the cost of one step.",
+                  ["clegg export examples/stage.toml --k 2.5 --out build/",
+                   "clegg export examples/mass.toml --k 0 --out build/ --name mass_ctrl --precision single"])
+    pe.add_argument("study", help="study file (.toml, or a run's settings.json)")
+    pe.add_argument("--out", required=True, help="output folder (created if missing)")
+    pe.add_argument("--k", type=float, default=None,
+                    help="time regularization rho = 1/(2 k f_c) as in the study's tr_k (0: none; "
+                         "default: the study's only tr_k)")
+    pe.add_argument("--name", default="reset_ctrl", help="file and C identifier prefix (default: reset_ctrl)")
+    pe.add_argument("--precision", choices=("double", "single"), default="double",
+                    help="double (default, bit-identical with clegg) or single (float arithmetic)")
     return p
 
 

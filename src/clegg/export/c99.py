@@ -1,0 +1,373 @@
+"""C99 code for the sampled reset controller of a loop: ``export_c(loop, out_dir, name)``.
+
+The generated ``NAME_step`` evaluates the controller part of the sampled loop (steps 3-4 of
+the order-of-evaluation contract in ``clegg.simulation.step``) with the loop's discretized
+coefficients (``clegg.simulation.pack.loop_arrays``) written as C99 hexadecimal floating
+literals, every sum in the contract's order, so that in double precision it returns clegg's
+``u`` bit for bit. The C text lives in ``templates/`` (package data); this module only
+writes the expressions, the comments and the operation count into it.
+"""
+from __future__ import annotations
+
+import re
+import string
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .. import _validate as V
+from ..loop import Loop
+from ..simulation.pack import loop_arrays
+
+PRECISIONS = ("double", "single")
+#: The hold counter is a C ``unsigned long`` (at least 32 bits) saturated at ``hold + 1``.
+MAX_HOLD = 2**32 - 2
+_C_KEYWORDS = {
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum", "extern",
+    "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return", "short", "signed",
+    "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while",
+    "_Bool", "_Complex", "_Imaginary",
+}
+#: Comparisons in every call of the step, whatever the path: sign of the trigger (2), nonzero
+#: sign (1), the reset condition (last sign seen, sign changed, hold passed: 3), the saturation
+#: of the hold counter (1).
+STEP_COMPARES = 7
+
+
+@dataclass(frozen=True)
+class OpCount:
+    """Arithmetic of one controller step: floating-point multiplies and adds (subtractions
+    included; sign flips not counted), and comparisons (floating-point and integer)."""
+
+    multiplies: int
+    adds: int
+    compares: int
+
+    def __add__(self, other):
+        return OpCount(self.multiplies + other.multiplies, self.adds + other.adds, self.compares + other.compares)
+
+    def __str__(self):
+        return f"{self.multiplies} multiplies, {self.adds} adds, {self.compares} compares"
+
+    def to_dict(self):
+        return {"multiplies": self.multiplies, "adds": self.adds, "compares": self.compares}
+
+
+_NONE = OpCount(0, 0, 0)
+
+
+@dataclass(frozen=True)
+class CExport:
+    """What ``export_c`` wrote.
+
+    Attributes
+    ----------
+    header, source : Path
+        ``NAME.h`` and ``NAME.c``.
+    name : str
+        C prefix of every identifier.
+    precision : {"double", "single"}
+    nstates, hold, delay : int
+        Controller states, time-regularization hold in samples, computational delay in samples.
+    ops : OpCount
+        Worst case of one step (a step that resets).
+    ops_no_reset : OpCount
+        A step without a reset.
+    loop : dict
+        The loop it came from (controller, fs, TR, coordinates, delay; no plant).
+    """
+
+    header: Path
+    source: Path
+    name: str
+    precision: str
+    nstates: int
+    hold: int
+    delay: int
+    ops: OpCount
+    ops_no_reset: OpCount
+    loop: dict
+
+    def summary(self):
+        """Lines for the command line: files and the cost of one step."""
+        return [f"wrote {self.header} and {self.source} ({self.precision} precision, "
+                f"{self.nstates} states, hold {self.hold} samples)",
+                f"one step, worst case (with a reset): {self.ops}",
+                f"one step without a reset: {self.ops_no_reset}"]
+
+
+# ----------------------------------------------------------------------------- numbers
+
+def _literal(c, precision):
+    """``c`` as a C99 hexadecimal floating literal (exact; ``f``-suffixed in single precision).
+
+    >>> _literal(0.5, "double"), _literal(-0.1, "double"), _literal(0.1, "single")
+    ('0x1p-1', '-0x1.999999999999ap-4', '0x1.99999ap-4f')
+    """
+    if precision == "single":
+        c = float(np.float32(c))
+    mant, exp = float.hex(c).split("p")
+    mant = mant.rstrip("0").rstrip(".")
+    return f"{mant}p{exp}" + ("f" if precision == "single" else "")
+
+
+def _rounded(a, precision):
+    """The coefficients the code uses: the doubles, or their nearest floats."""
+    a = np.asarray(a, dtype=float)
+    if precision == "double":
+        return a
+    with np.errstate(over="ignore"):
+        f = a.astype(np.float32).astype(float)
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f"precision='single': a coefficient of the discretized controller overflows float "
+                         f"(|c| up to {np.max(np.abs(a)):.3g} > 3.4e38); use precision='double'")
+    return f
+
+
+def _linear(acc_coef, acc_var, coefs, names, precision):
+    """``acc_coef acc_var + coefs[0] names[0] + ...`` in C, left to right, and its cost.
+
+    Exact zeros are left out, products by +-1 become plain additions or subtractions; no
+    term at all gives ``0.0``. Returns ``(pieces of the expression, OpCount, variables used)``.
+    """
+    pieces = []
+    used = set()
+    mul = 0
+    for c, var in [(acc_coef, acc_var), *zip(coefs, names)]:
+        c = float(c)
+        if c == 0.0:
+            continue
+        used.add(var)
+        mag = abs(c)
+        prod = var if mag == 1.0 else f"{_literal(mag, precision)} * {var}"
+        mul += mag != 1.0
+        if not pieces:
+            pieces.append(prod if c > 0 else f"-{prod}")
+        else:
+            pieces.append(f"{'+' if c > 0 else '-'} {prod}")
+    if not pieces:
+        return [("0.0f" if precision == "single" else "0.0")], _NONE, used
+    return pieces, OpCount(mul, len(pieces) - 1, 0), used
+
+
+def _statement(lhs, pieces, indent, width=100):
+    """``lhs = piece0 + piece1 ...;`` wrapped before a ``+``/``-`` to lines of at most ``width``."""
+    lines = [f"{indent}{lhs} = {pieces[0]}"]
+    cont = indent + " " * (len(lhs) + 3)
+    for p in pieces[1:]:
+        if len(lines[-1]) + 1 + len(p) > width:
+            lines.append(cont + p)
+        else:
+            lines[-1] += " " + p
+    return "\n".join(lines) + ";"
+
+
+def _affine_rows(M, v, xs, precision):
+    """Rows ``v_i e + M_i0 x0 + ...``: ``[(pieces, OpCount, used)]``."""
+    n = len(xs)
+    return [_linear(v[i], "e", M[i * n:(i + 1) * n], xs, precision) for i in range(n)]
+
+
+def _matrix_comment(label, a):
+    """`` *   label = [row 0`` then one line per further row, closed by ``]``."""
+    if np.ndim(a) == 0:
+        return [f" *   {label} = {float(a): .17g}"]
+    rows = ["  ".join(f"{x: .17g}" for x in row) for row in np.atleast_2d(a)]
+    out = [f" *   {label} = [{rows[0]}"] + [f" *   {' ' * (len(label) + 4)}{r}" for r in rows[1:]]
+    out[-1] += "]"
+    return out
+
+
+# ----------------------------------------------------------------------------- text
+
+def _template(fname):
+    return string.Template((resources.files(__package__) / "templates" / fname).read_text(encoding="utf-8"))
+
+
+def _loop_lines(loop, a):
+    c = loop.controller
+    real = c.realization()
+    params = ", ".join(f"{k} = {v:.10g}" if isinstance(v, float) else f"{k} = {v}" for k, v in c.params.items())
+    rp = ", ".join(f"{k} = {v:.10g}" for k, v in c.reset.params.items())
+    lines = [f"Controller: {c.name}" + (f" ({params})" if params else ""),
+             f"  reset element {c.reset.name}" + (f" ({rp})" if rp else "")
+             + f"; {real.nstates} states, {real.n_reset} of them resetting (ordered last)",
+             f"Sampling: fs = {loop.fs:.10g} Hz, Tustin discretization",
+             ("Time regularization: rho = %.10g s, hold = %d samples" % (loop.rho, a.hold)) if loop.rho > 0
+             else "Time regularization: none (hold = 0 samples)",
+             f"Reset coordinates: {_coordinates(loop.reset_coordinates)}",
+             f"Computational delay in the simulated loop: {loop.delay} sample(s)",
+             "Plant-independent: the plant, the sensor (quantizer, noise) and the reference are not part of it."]
+    return lines
+
+
+def _coordinates(coords):
+    if coords == "tustin":
+        return "'tustin' (the reset acts on the Tustin state xi)"
+    return "'physical' (the reset acts on the continuous-time state x = W^-1 (xi + T/2 B e))"
+
+
+def _comment(lines):
+    return "\n".join(f" * {ln}".rstrip() for ln in lines)
+
+
+def _check_name(name):
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a string, got {type(name).__name__}")
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,30}", name) or name in _C_KEYWORDS:
+        raise ValueError(f"name must be a C identifier of 1-31 characters starting with a letter (letters, "
+                         f"digits, '_'), not a C keyword, got {name!r}")
+    return name
+
+
+def _step_code(a, name, precision):
+    """The statements of ``NAME_step`` for the discretized controller ``a`` (``LoopArrays``):
+    ``(substitutions, OpCount worst case, OpCount without a reset)``."""
+    n = a.Ka.shape[0]
+    xs = [f"x{i}" for i in range(n)]
+    Ka, Kb, Kc, Rm, Rn, Tc = (_rounded(m, precision).ravel() for m in (a.Ka, a.Kb, a.Kc, a.Rm, a.Rn, a.Tc))
+    Kd, Td = (float(_rounded(s, precision)) for s in (a.Kd, a.Td))
+
+    trig, ops_trig, used_trig = _linear(Td, "e", Tc, xs, precision)
+    out, ops_out, used_out = _linear(Kd, "e", Kc, xs, precision)
+    upd = _affine_rows(Ka, Kb, xs, precision)
+    rst = _affine_rows(Rm, Rn, xs, precision)
+    used_after = used_out.union(*(r[2] for r in upd))
+    # reset rows that change a state that the output or the update reads (a row that is just
+    # x_i leaves it unchanged; a state nothing reads afterwards need not be reset)
+    jumps = [i for i, (expr, _, _) in enumerate(rst) if expr != [xs[i]] and xs[i] in used_after]
+    ops_reset = sum((rst[i][1] for i in jumps), _NONE)
+    used = used_trig | used_after | set().union(*(rst[i][2] for i in jumps))
+    ind = " " * 4
+    load = [f"{ind}{name}_real {x} = s->x[{i}];" for i, x in enumerate(xs) if x in used]
+    if "e" not in used:
+        load.append(f"{ind}(void)e;")
+    if jumps:
+        reset_block = "\n".join([_statement(f"const {name}_real j{i}", rst[i][0], ind * 3) for i in jumps]
+                                + [f"{ind * 3}{xs[i]} = j{i};" for i in jumps])
+    else:
+        reset_block = f"{ind * 3}/* no state that the output or the update reads jumps */"
+    update_block = "\n".join(_statement(f"s->x[{i}]", expr, ind) for i, (expr, _, _) in enumerate(upd))
+
+    ops_no_reset = ops_trig + ops_out + sum((r[1] for r in upd), _NONE) + OpCount(0, 0, STEP_COMPARES)
+    code = {"load_state": "\n".join(load), "trigger": _statement("v", trig, ind),
+            "output": _statement("u", out, ind), "reset_block": reset_block, "update_block": update_block}
+    return code, ops_no_reset + ops_reset, ops_no_reset
+
+
+def render(loop, name="reset_ctrl", precision="double"):
+    """The text of ``NAME.h`` and ``NAME.c`` for ``loop`` without writing files.
+
+    Returns ``(header text, source text, info)``, ``info`` the fields of ``CExport`` other than
+    the paths. See ``export_c``.
+    """
+    from .. import __version__
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+    name = _check_name(name)
+    V.choice("precision", precision, set(PRECISIONS))
+    a = loop_arrays(loop)
+    if a.hold > MAX_HOLD:
+        raise ValueError(f"the time-regularization hold of {a.hold} samples (rho = {loop.rho:g} s at fs = "
+                         f"{loop.fs:g} Hz) exceeds {MAX_HOLD}, the largest the C counter holds")
+    n = a.Ka.shape[0]
+    code, ops, ops_no_reset = _step_code(a, name, precision)
+    real = "float" if precision == "single" else "double"
+    lines = _loop_lines(loop, a)
+    delay = ([" * With one sample of computational delay (as the loop was simulated): apply the u",
+              " * returned at sample k during sample k + 1 (hold 0 before the first); clegg's u traces",
+              " * are the values returned."] if loop.delay else
+             [" * Apply u at once (the loop was simulated without computational delay)."])
+    coef = []
+    for label, m in (("Ad (Ka)", a.Ka), ("Bd (Kb, a column)", a.Kb), ("Cd (Kc)", a.Kc), ("Dd (Kd)", a.Kd),
+                     ("Ct (Tc)", a.Tc), ("Dt (Td)", a.Td), ("Rm", a.Rm), ("Rn (a column)", a.Rn)):
+        coef += _matrix_comment(label, m)
+    if precision == "single":
+        prec = [" * Single precision: the coefficients are rounded to float and every operation is a float",
+                " * operation, so u deviates from clegg's double-precision simulation (not bit-identical)."]
+        prec_h = "single precision (float): close to, not identical with, clegg's double-precision u"
+    else:
+        prec = [" * Reproducing clegg's u bit for bit needs IEEE-754 double arithmetic without excess",
+                " * precision (FLT_EVAL_METHOD == 0: SSE2, ARMv8, ...), no fused multiply-add and no",
+                " * reassociation: e.g. gcc/clang -std=c99 -O2 -ffp-contract=off -fno-fast-math."]
+        prec_h = "double precision: the same arithmetic as clegg's simulation, bit for bit"
+    ops_lines = [f"   worst case (a step that resets): {ops}",
+                 f"   without a reset:                 {ops_no_reset}",
+                 "   (floating-point multiplies and adds/subtracts; compares include the integer ones;",
+                 "    plus one integer increment; no division, no library call, no loop)"]
+    subs = {
+        "name": name, "NAME": name.upper(), "guard": f"{name.upper()}_H", "version": __version__,
+        "loop_comment": _comment(["Exported from a clegg Loop:"] + ["  " + ln for ln in lines]),
+        "ops_comment": _comment(ops_lines), "delay_comment": "\n".join(delay),
+        "precision_comment": prec_h, "precision_contract": "\n".join(prec),
+        "real": real, "nx": n, "hold": a.hold, "coordinates_comment": _coordinates(loop.reset_coordinates),
+        "coordinates": loop.reset_coordinates,
+        "coefficients_comment": "\n".join(coef), "zero": "0.0f" if precision == "single" else "0.0",
+        **code,
+    }
+    header = _template("controller.h.in").substitute(subs)
+    source = _template("controller.c.in").substitute(subs)
+    info = {"name": name, "precision": precision, "nstates": n, "hold": a.hold, "delay": loop.delay,
+            "ops": ops, "ops_no_reset": ops_no_reset, "loop": _loop_dict(loop, a)}
+    return header, source, info
+
+
+def _loop_dict(loop, a):
+    c = loop.controller
+    return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold,
+            "reset_coordinates": loop.reset_coordinates, "delay": loop.delay}
+
+
+def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
+    """Write the loop's sampled reset controller as C99: ``out_dir/NAME.h`` and ``out_dir/NAME.c``.
+
+    The code has a state struct ``NAME_state``, ``NAME_init``, ``NAME_step`` (one sample:
+    reset trigger on the last nonzero sign, integer hold counter, reset map, output, Tustin
+    update) and ``NAME_run`` (``NAME_step`` over an array). Coefficients are C99 hexadecimal
+    floating literals (exact); there is no allocation and no library call. The header names
+    the loop it came from (controller, fs, time regularization, reset coordinates, delay; the
+    plant is not part of it) and the operation count of one step.
+
+    In double precision the step evaluates every sum in the order of clegg's simulation
+    (the contract in ``clegg.simulation.step``): compiled with ``-ffp-contract=off
+    -fno-fast-math`` on an IEEE-754 target without excess precision it returns the ``u``
+    trace of ``clegg.simulate`` bit for bit when fed its ``e_meas`` trace.
+
+    Parameters
+    ----------
+    loop : Loop
+    out_dir : str or Path
+        Folder (created if missing); existing ``NAME.h``/``NAME.c`` are overwritten.
+    name : str
+        Prefix of the files and of every C identifier (a C identifier, at most 31 characters).
+    precision : {"double", "single"}
+        ``"single"``: ``float`` coefficients and arithmetic, for targets without a double FPU
+        (not bit-identical with the simulation; the tests measure the deviation).
+
+    Returns
+    -------
+    CExport
+        Paths, operation counts (``ops``: worst case) and the loop's description.
+
+    Examples
+    --------
+    >>> import tempfile, clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), fs=10e3)
+    >>> ex = clegg.export_c(loop, tempfile.mkdtemp(), name="stage_ctrl")
+    >>> ex.header.name, ex.nstates
+    ('stage_ctrl.h', 4)
+    """
+    header, source, info = render(loop, name, precision)
+    if not isinstance(out_dir, (str, Path)):
+        raise TypeError(f"out_dir must be a path (str or pathlib.Path), got {type(out_dir).__name__}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out_dir must be a folder, got the file {str(out)!r}")
+    out.mkdir(parents=True, exist_ok=True)
+    h, c = out / f"{name}.h", out / f"{name}.c"
+    h.write_text(header, encoding="utf-8")
+    c.write_text(source, encoding="utf-8")
+    return CExport(h, c, **info)

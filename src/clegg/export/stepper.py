@@ -1,0 +1,197 @@
+"""The sampled reset controller of a loop, one sample at a time (hardware in the loop, your own
+plant models).
+
+``ControllerStepper(loop).step(e)`` is steps 3-4 of the sampled loop's order-of-evaluation
+contract (``clegg.simulation.step``): it calls the kernel's own ``controller_step`` with the
+loop's discretized controller (``clegg.simulation.pack.loop_arrays``), so that fed with the
+``e_meas`` trace of a ``clegg.simulate`` run it returns that run's ``u`` trace bit for bit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .. import _validate as V
+from ..loop import Loop
+from ..simulation.pack import NO_RESET_YET, loop_arrays
+from ..simulation.step import controller_step
+
+# integer state: sample index of the next step, sample index of the last reset
+_K, _K_LAST = 0, 1
+
+
+@njit(cache=True)
+def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, hold, x, last_sign, ist, e, u):
+    """Run ``controller_step`` over ``e`` into ``u``; the state (``x``, ``last_sign[0]``,
+    ``ist``) is updated in place, so that a run continues where the previous one stopped."""
+    k = ist[_K]
+    k_last = ist[_K_LAST]
+    ls = last_sign[0]
+    xs = x.copy()
+    for i in range(e.shape[0]):
+        u[i], xs, _, ls, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, xs, e[i], ls, k, k_last, hold)
+        k += 1
+    x[:] = xs
+    last_sign[0] = ls
+    ist[_K] = k
+    ist[_K_LAST] = k_last
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """A snapshot of a ``ControllerStepper``.
+
+    Attributes
+    ----------
+    x : ndarray
+        Controller state in the loop's reset coordinates (the Tustin state ``xi`` by default).
+    last_sign : float
+        Last nonzero sign of the reset trigger (``0.0`` before the first nonzero sample).
+    k : int
+        Samples stepped so far.
+    k_last : int or None
+        Sample index of the last reset (``None``: no reset yet).
+    """
+
+    x: np.ndarray
+    last_sign: float
+    k: int
+    k_last: int | None
+
+    @property
+    def samples_since_reset(self):
+        """``k - k_last`` (``None`` before the first reset)."""
+        return None if self.k_last is None else self.k - self.k_last
+
+
+class ControllerStepper:
+    """The discretized reset controller of a ``Loop``, stepped one sample at a time.
+
+    Built from the loop's controller, ``fs``, time regularization (as the integer
+    ``loop.hold_samples``) and reset coordinates; the plant and sensor are not used. Each
+    sample runs the kernel's ``clegg.simulation.step.controller_step`` (reset trigger on the
+    last nonzero sign, hold, reset map, output, Tustin update), so the outputs equal those
+    of ``clegg.simulate`` bit for bit when fed its ``e_meas`` trace.
+
+    Parameters
+    ----------
+    loop : Loop
+
+    Notes
+    -----
+    ``step`` returns ``u_k``, the output computed from ``e_k`` at this sample. With
+    ``loop.delay == 0`` apply it to the plant now; with ``loop.delay == 1`` (one sample of
+    computational delay, as the loop was simulated) hold the value returned at the previous
+    sample during this one (``0`` before the first) and apply ``u_k`` at the next sample.
+    ``simulate()``'s ``u`` trace is ``u_k`` in both cases.
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), fs=10e3)
+    >>> ctrl = clegg.ControllerStepper(loop)
+    >>> u0 = ctrl.step(1e-6)                    # error in m, u in the plant's input unit
+    >>> u = ctrl.run(np.full(99, 1e-6))         # 99 more samples in one compiled call
+    >>> ctrl.state.k
+    100
+    """
+
+    def __init__(self, loop):
+        if not isinstance(loop, Loop):
+            raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+        a = loop_arrays(loop)
+        self.loop = loop
+        self._params = (a.Ka.ravel().copy(), a.Kb.copy(), a.Kc.copy(), float(a.Kd), a.Rm.ravel().copy(),
+                        a.Rn.copy(), a.Tc.copy(), float(a.Td), int(a.hold))
+        self._x = np.zeros(a.Ka.shape[0])
+        self._last_sign = np.zeros(1)
+        self._ist = np.zeros(2, np.int64)
+        self._u1 = np.empty(1)
+        self.reset_state()
+
+    # ---------------------------------------------------------------- description
+    @property
+    def nstates(self):
+        """Number of controller states."""
+        return self._x.size
+
+    @property
+    def hold(self):
+        """Time-regularization hold in samples: a reset needs more samples than this since the last."""
+        return self._params[-1]
+
+    @property
+    def delay(self):
+        """Computational delay of the loop in samples (see the class notes: what to apply)."""
+        return self.loop.delay
+
+    @property
+    def reset_coordinates(self):
+        return self.loop.reset_coordinates
+
+    @property
+    def state(self):
+        """A copy of the current state (``ControllerState``)."""
+        k_last = int(self._ist[_K_LAST])
+        return ControllerState(self._x.copy(), float(self._last_sign[0]), int(self._ist[_K]),
+                               None if k_last == NO_RESET_YET else k_last)
+
+    # ---------------------------------------------------------------- stepping
+    def reset_state(self):
+        """Back to the initial state of a simulation: ``x = 0``, no sign seen, no reset yet,
+        sample index 0."""
+        self._x[:] = 0.0
+        self._last_sign[0] = 0.0
+        self._ist[_K] = 0
+        self._ist[_K_LAST] = NO_RESET_YET
+
+    def step(self, e):
+        """One sample: the controller output ``u_k`` for the measured error ``e_k``.
+
+        Parameters
+        ----------
+        e : float
+            Measured error ``r - y_meas`` at this sample (the plant output's unit).
+
+        Returns
+        -------
+        float
+            ``u_k`` (see the class notes for what to apply with a computational delay).
+        """
+        ev = np.array([V.real_scalar("e", e)])
+        _advance(*self._params, self._x, self._last_sign, self._ist, ev, self._u1)
+        return float(self._u1[0])
+
+    def run(self, e):
+        """Step through a whole array of errors in one compiled call.
+
+        Parameters
+        ----------
+        e : array_like
+            1-D array of measured errors, one per sample, finite.
+
+        Returns
+        -------
+        ndarray
+            ``u`` for each sample; the state is left after the last one (``step`` and ``run``
+            can be mixed).
+        """
+        try:
+            ev = np.ascontiguousarray(e, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"e must be a 1-D array of real numbers, got {type(e).__name__}") from exc
+        if ev.ndim != 1:
+            raise ValueError(f"e must be a 1-D array, got shape {ev.shape}")
+        if not np.all(np.isfinite(ev)):
+            raise ValueError(f"e must be finite, got {ev[~np.isfinite(ev)][:3].tolist()} "
+                             f"at index {int(np.flatnonzero(~np.isfinite(ev))[0])}")
+        u = np.empty(ev.size)
+        _advance(*self._params, self._x, self._last_sign, self._ist, ev, u)
+        return u
+
+    def __repr__(self):
+        return (f"ControllerStepper({self.loop.controller.name}, fs={self.loop.fs:g} Hz, hold={self.hold} samples, "
+                f"coordinates={self.reset_coordinates!r}, delay={self.delay})")

@@ -1,0 +1,87 @@
+"""ControllerStepper: the kernel's controller arithmetic one sample at a time. Oracle: the
+batched kernel itself (clegg.simulate); fed a run's e_meas it must give that run's u bit for bit
+(np.array_equal, no tolerance: both call clegg.simulation.step.controller_step in the same order)."""
+import numpy as np
+import pytest
+
+import clegg
+from export_cases import other_loop, paper_loop, run
+
+
+@pytest.mark.parametrize("system", ["mass", "stage"])
+@pytest.mark.parametrize("coords", ["tustin", "physical"])
+@pytest.mark.parametrize("delay", [0, 1])
+def test_stepper_reproduces_simulate_bit_for_bit(system, coords, delay):
+    """Quantizer, noise and TR on the paper's loops, both reset coordinates, delay 0 and 1."""
+    loop = paper_loop(system, coords, delay)
+    res = run(loop)
+    st = clegg.ControllerStepper(loop)
+    assert st.hold == loop.hold_samples == 13 and st.delay == delay
+    np.testing.assert_array_equal(st.run(res.e_meas), res.u)
+    # the last reset the stepper made is the simulation's last reset instant
+    s = st.state
+    assert s.k == res.t.size
+    assert s.k_last == int(np.round(res.reset_times[-1] * loop.fs))
+    # step by step, from a fresh state, gives the same numbers as run
+    st.reset_state()
+    assert st.state.k == 0 and st.state.k_last is None and st.state.last_sign == 0.0
+    u = np.array([st.step(e) for e in res.e_meas[:800]])
+    np.testing.assert_array_equal(u, res.u[:800])
+
+
+def test_step_and_run_mix_and_state_is_a_copy():
+    loop = other_loop("cglp2", "tustin", tr=True)
+    res = run(loop)
+    st = clegg.ControllerStepper(loop)
+    a = st.run(res.e_meas[:5000])
+    snap = st.state
+    snap.x[:] = 1e9                      # a copy: changing it does not touch the stepper
+    b = np.array([st.step(e) for e in res.e_meas[5000:5100]])
+    c = st.run(res.e_meas[5100:])
+    np.testing.assert_array_equal(np.concatenate([a, b, c]), res.u)
+    assert st.nstates == 6 and st.state.samples_since_reset >= 1
+
+
+def test_without_time_regularization_every_crossing_may_reset():
+    loop = paper_loop("mass", tr=False)
+    res = run(loop)
+    st = clegg.ControllerStepper(loop)
+    assert st.hold == 0
+    np.testing.assert_array_equal(st.run(res.e_meas), res.u)
+
+
+def test_reset_rule_on_a_hand_made_error():
+    """Oracle: SPEC section 7 worked by hand. A Clegg integrator at T = 1 s with Tustin:
+    u = xi + e/2, xi+ = xi + e, reset xi = 0, trigger e. For e = +1, 0, -1, -1, +1 and no hold
+    the zero sample neither triggers nor replaces the last sign, so the resets are at samples 2
+    (+ to - across the zero) and 4, and u = 0.5, 1, -0.5, -1.5, 0.5 (exact in binary)."""
+    loop = clegg.Loop(clegg.systems.mass_plant(), clegg.clegg_integrator(), fs=1.0)
+    st = clegg.ControllerStepper(loop)
+    u, resets, signs = [], [], []
+    for e in [1.0, 0.0, -1.0, -1.0, 1.0]:
+        before = st.state.k_last
+        u.append(st.step(e))
+        resets.append(st.state.k_last != before)
+        signs.append(st.state.last_sign)
+    assert u == [0.5, 1.0, -0.5, -1.5, 0.5]
+    assert resets == [False, False, True, False, True]
+    assert signs == [1.0, 1.0, -1.0, -1.0, 1.0]
+    np.testing.assert_array_equal(st.state.x, [1.0])
+
+
+def test_bad_arguments():
+    loop = paper_loop("stage")
+    with pytest.raises(TypeError, match="loop must be a clegg.Loop"):
+        clegg.ControllerStepper(loop.controller)
+    st = clegg.ControllerStepper(loop)
+    with pytest.raises(TypeError, match="e must be a real number"):
+        st.step("1")
+    with pytest.raises(ValueError, match="e must be a finite number"):
+        st.step(np.nan)
+    with pytest.raises(ValueError, match="e must be a 1-D array"):
+        st.run(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="e must be finite"):
+        st.run([0.0, np.inf])
+    with pytest.raises(TypeError, match="e must be a 1-D array of real numbers"):
+        st.run(["a"])
+    assert st.state.k == 0           # nothing ran
