@@ -99,6 +99,13 @@ def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), panel
     roots = [scipy.optimize.brentq(trigger_before, grid[i], grid[i + 1], xtol=1e-15 * h, rtol=1e-15)
              for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)]
     roots += [grid[i] for i in np.flatnonzero(f == 0)]
+    # t1 and t1 + h are the same pair of reset instants: keep one of each, in [0, h)
+    uniq = []
+    for r in sorted(np.mod(roots, h)):
+        r = 0.0 if h - r < 1e-9 * h else r
+        if not any(abs(r - u) < 1e-9 * h for u in uniq):
+            uniq.append(r)
+    roots = uniq
     lam = max(np.max(np.abs(np.linalg.eigvals(A))), w)
     t_first = min(h, 1e-4 / lam)
     edges = np.concatenate([[0.0], np.geomspace(t_first, h, panels)])

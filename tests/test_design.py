@@ -2,38 +2,115 @@ import control
 import numpy as np
 import pytest
 
+import scipy.optimize
+
 import clegg
 from clegg import systems
 from clegg.design import cglp_unity_gain_wr_alpha
+from oracles import periodic_harmonics, triggered_harmonics
+
+# The issue's resonant plant: a 600 Hz, 40 deg request gave fc 289 Hz, PM 23.4 deg,
+# GM -12.5 dB and a base-linear closed-loop pole at +53 rad/s, without a word.
+RESONANT = control.tf([9671145.0], [1.0, 175.93, 19344000.0, 0.0, 0.0])
+
+
+def _oracle_loop(controller, plant, w):
+    """SIDF loop L(jw) from the time-domain periodic orbit of the controller's realisation
+    (reset instants at the zero crossings of its trigger) times python-control's P(jw):
+    neither clegg.sidf nor loop_margins. Quadrature 24 panels x 12 nodes: 1e-14 of the
+    full oracle on these loops, at a fifth of the cost."""
+    r = controller.realization()
+    h1 = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w, (1,), panels=24, order=12, scan=16)[1]
+    return h1 * complex(plant(1j * w))
+
+
+def _oracle_crossover(controller, plant, wc):
+    """Lowest |L| = 1 crossing in [wc/10, 1.5 wc] by a scan and brentq on the oracle loop."""
+    def f(x):
+        return np.log(abs(_oracle_loop(controller, plant, x)))
+    xs = np.geomspace(wc / 10, 1.5 * wc, 8)
+    fx = np.array([f(x) for x in xs])
+    i = np.flatnonzero(np.sign(fx[:-1]) != np.sign(fx[1:]))[0]
+    w0 = scipy.optimize.brentq(f, xs[i], xs[i + 1], xtol=1e-13 * wc, rtol=1e-14)
+    return w0, 180.0 + np.degrees(np.angle(_oracle_loop(controller, plant, w0)))
 
 
 def test_reproduces_the_papers_stage_table():
     d = clegg.design_cglp_pid(systems.stage_plant(), 150.0, gamma=0.0, a=np.sqrt(1679 / 529.2), wr=812.1, wf=9420.0)
     p = d.params
-    # Table II: K = 16.41, wr_alpha = 697.6 rad/s (2 %: the table is rounded and its wc is 942.5)
-    assert p["K"] == pytest.approx(16.41, rel=0.02)
+    # Table II: K = 16.41, wr_alpha = 697.6 rad/s. The table is rounded and its wc is 942.5
+    # rad/s: observed -0.49 % (K), +1.02 % (wr_alpha), -2.4e-5 (wi), -1.5e-4 (wd, wt),
+    # PM 40.136 deg; the tolerances are about twice those.
+    assert p["K"] == pytest.approx(16.41, rel=0.01)
     assert p["wr_alpha"] == pytest.approx(697.6, rel=0.02)
-    assert p["wi"] == pytest.approx(94.25, rel=1e-3)
-    assert p["wd"] == pytest.approx(529.2, rel=1e-3) and p["wt"] == pytest.approx(1679, rel=1e-3)
+    assert p["wi"] == pytest.approx(94.25, rel=5e-5)
+    assert p["wd"] == pytest.approx(529.2, rel=3e-4) and p["wt"] == pytest.approx(1679, rel=3e-4)
     assert d.fc_hz == pytest.approx(150.0, rel=1e-9)
-    assert d.pm_deg == pytest.approx(40.0, abs=0.5)
+    assert d.pm_deg == pytest.approx(40.0, abs=0.3)
+    assert d.met and d.problems == ()
 
 
 @pytest.mark.parametrize("plant", [control.tf([1.0], [1.0, 0.0, 0.0]),                 # pure mass
                                    control.tf([3.038e4], [1.0, 0.7413, 243.3]),        # mass-spring-damper, resonance
                                    control.tf([5.0], [2.0, 0.4, 800.0])])               # resonance at 3.2 Hz
 @pytest.mark.parametrize("fc, pm, gamma, share", [(50.0, 40.0, 0.0, 0.5), (150.0, 45.0, 0.3, 0.3),
-                                                  (20.0, 35.0, -0.2, 0.8)])
+                                                  (20.0, 35.0, -0.2, 0.4)])
 def test_design_is_self_consistent(plant, fc, pm, gamma, share):
     d = clegg.design_cglp_pid(plant, fc, pm, gamma, cglp_share=share)
-    # an independent evaluation of the designed loop: crossover within 0.5 %, PM within 0.5 deg
-    m = clegg.loop_margins(d.controller, plant)
-    assert m.fc_hz == pytest.approx(fc, rel=0.005)
-    assert m.pm_deg == pytest.approx(pm, abs=0.5)
-    # the CgLp keeps unit gain at wc, and the lead split is as requested
-    assert abs(clegg.sidf(d.controller.reset, 2 * np.pi * fc)[0]) == pytest.approx(1.0, rel=1e-9)
+    assert d.met
+    wc = 2 * np.pi * fc
+    # independent evaluation: the designed controller's SIDF from its time-domain periodic
+    # orbit, python-control's plant response and our own crossover search. Observed: the
+    # crossover within 1e-15 relative and the PM within 8e-11 deg of the request (the recipe
+    # is exact); the tolerances are the oracle's accuracy (~1e-10), not looser.
+    w0, pm0 = _oracle_crossover(d.controller, plant, wc)
+    assert w0 == pytest.approx(wc, rel=1e-9)
+    assert pm0 == pytest.approx(pm, abs=1e-7)
+    # the CgLp keeps unit gain at wc (its own periodic orbit; observed 4e-15)
+    el = d.controller.reset
+    assert abs(periodic_harmonics(el.A, el.B, el.C, el.D, el.A_rho, wc, (1,))[1]) == pytest.approx(1.0, rel=1e-10)
+    # the base-linear closed loop is stable (python-control's feedback, not the design's check)
+    cl = control.feedback(d.controller.base_linear() * plant, 1)
+    assert np.max(control.poles(cl).real) < 0
     total = d.phase_split_deg["D"] + d.phase_split_deg["CgLp"]
     assert d.phase_split_deg["CgLp"] == pytest.approx(share * total, abs=1e-6)
+
+
+def test_design_that_misses_its_request_raises_or_is_flagged():
+    with pytest.raises(clegg.DesignError) as exc:
+        clegg.design_cglp_pid(RESONANT, 600.0, 40.0)
+    msg = str(exc.value)
+    for part in ("first crosses 0 dB at 289.2 Hz, not at 600 Hz", "phase margin 23.44 deg", "gain margin -12.52 dB",
+                 "base-linear closed loop unstable: poles at 53.08"):
+        assert part in msg
+    assert isinstance(exc.value, ValueError) and not exc.value.result.met
+    with pytest.warns(clegg.DesignWarning, match="289.2 Hz"):
+        d = clegg.design_cglp_pid(RESONANT, 600.0, 40.0, on_miss="warn")
+    assert not d.met and len(d.problems) == 5
+    # python-control agrees that the base-linear loop is unstable
+    cl = control.feedback(d.controller.base_linear() * RESONANT, 1)
+    assert np.max(control.poles(cl).real) == pytest.approx(53.08, abs=0.01)
+    assert d.to_dict()["met"] is False
+
+
+def test_base_linear_instability_alone_is_caught():
+    # 20 Hz, 35 deg with gamma = -0.2 and 80 % of the lead from the CgLp: the SIDF loop meets
+    # crossover and margins, but the base-linear loop (CgLp as a low-pass) is unstable
+    with pytest.raises(clegg.DesignError, match="base-linear closed loop unstable") as exc:
+        clegg.design_cglp_pid(control.tf([1.0], [1.0, 0.0, 0.0]), 20.0, 35.0, -0.2, cglp_share=0.8)
+    assert len(exc.value.result.problems) == 1
+
+
+@pytest.mark.parametrize("fc_hz", [1e9, 1e-6])
+def test_crossover_far_from_the_plant_fails_fast_about_fc_hz(fc_hz, monkeypatch):
+    # refused before any describing-function work (the request used to run 52 s and then
+    # say "widen omega"): the SIDF is never evaluated
+    def no_sidf(*args, **kwargs):
+        raise AssertionError("the SIDF was evaluated")
+    monkeypatch.setattr(clegg.design, "sidf", no_sidf)
+    with pytest.raises(ValueError, match=r"fc_hz = .* decades (above|below) the plant's dynamics") as exc:
+        clegg.design_cglp_pid(systems.stage_plant(), fc_hz, 40.0)
+    assert "omega" not in str(exc.value)
 
 
 def test_one_of_a_or_wr_fixed_solves_the_other():
@@ -57,6 +134,7 @@ def test_unity_gain_rule():
     (dict(fc_hz=100.0, pm_deg=40.0, cglp_share=1.5), "cglp_share"),
     (dict(fc_hz=100.0, pm_deg=40.0, a=2.0, wr=100.0), "at most one"),
     (dict(fc_hz=100.0, pm_deg=89.0, cglp_share=1.0), "at most"),
+    (dict(fc_hz=100.0, pm_deg=40.0, on_miss="ignore"), "on_miss"),
 ])
 def test_bad_design_requests(kw, arg):
     with pytest.raises(ValueError, match=arg):

@@ -5,7 +5,7 @@ from importlib.metadata import PackageNotFoundError, version as _version
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
 from .margins import LoopMargins, loop_grid, loop_margins, open_loop
-from .design import DesignResult, design_cglp_pid
+from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
 from .loop import Loop, TimeRegularization, hold_samples, rho_for
@@ -33,6 +33,6 @@ __all__ = [
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
-    "design_cglp_pid", "DesignResult", "tune_time_regularization", "TRTuning",
+    "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
 ]

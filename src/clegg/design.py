@@ -10,19 +10,52 @@ The recipe of both of the paper's tables::
 The phase lead needed at wc is split between D (through ``a``) and the CgLp
 (through ``wr``); the split is an explicit input. All frequencies in rad/s except
 those named ``_hz``.
+
+Every design is checked on the SIDF loop it produces (achieved crossover, phase and
+gain margins) and on the stability of its base-linear closed loop; a design that
+misses its request raises ``DesignError`` (a ``ValueError`` carrying the result), or,
+with ``on_miss="warn"``, is returned with ``met=False``, its ``problems`` and a
+``DesignWarning``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import warnings
 
 import numpy as np
 import scipy.optimize
 
 from . import _validate as V
 from .controller import cglp_pid, pid
-from .describing import loop_margins, sidf
+from .describing import sidf
 from .elements import cglp
-from .lti import abcd, as_ss, freqresp
+from .lti import abcd, as_ss, break_frequencies, freqresp
+from .margins import loop_margins
+from .stability import closed_loop_matrix
+
+#: The achieved crossover (the lowest frequency where |L| = 1) must be within this
+#: relative distance of the requested one. The recipe sets |L(j wc)| = 1 exactly, so a
+#: miss means another, lower crossover (e.g. below a resonance), not round-off.
+FC_RTOL = 1e-3
+#: The achieved phase margin must be within this many degrees of ``pm_deg``.
+PM_TOL_DEG = 0.5
+#: The controller's frequencies (``wi`` .. ``wf``) may lie at most this many decades from
+#: the plant's nonzero poles and zeros: a model says nothing that far from its own
+#: dynamics, and the loop's time scales become too disparate for its checks.
+MAX_DECADES_FROM_PLANT = 6.0
+
+
+class DesignError(ValueError):
+    """A design that does not meet its request; ``.result`` holds what was achieved."""
+
+    def __init__(self, message, result=None):
+        super().__init__(message)
+        self.result = result
+
+
+class DesignWarning(UserWarning):
+    """A design returned although it does not meet its request (``on_miss="warn"``)."""
 
 
 def cglp_unity_gain_wr_alpha(wc, wr, wf, gamma):
@@ -55,7 +88,9 @@ class DesignResult:
 
     ``requested`` holds the inputs, ``params`` the controller parameters (rad/s),
     ``margins`` the achieved ``LoopMargins``; ``fc_hz`` / ``pm_deg`` the achieved
-    crossover and phase margin; ``phase_split_deg`` the lead given by D and CgLp at wc.
+    crossover and phase margin; ``phase_split_deg`` the lead given by D and CgLp at wc;
+    ``closed_loop_poles`` the poles (rad/s) of the base-linear closed loop; ``met``
+    whether the request is met and ``problems`` what is not, one sentence each.
     """
 
     controller: object
@@ -63,6 +98,12 @@ class DesignResult:
     requested: dict
     margins: object = field(repr=False)
     phase_split_deg: dict = field(default_factory=dict)
+    closed_loop_poles: np.ndarray = field(default=None, repr=False)
+    problems: tuple = ()
+
+    @property
+    def met(self):
+        return not self.problems
 
     @property
     def fc_hz(self):
@@ -73,8 +114,11 @@ class DesignResult:
         return self.margins.pm_deg
 
     def to_dict(self):
+        poles = np.asarray(self.closed_loop_poles if self.closed_loop_poles is not None else [], complex)
         return {"params": self.params, "requested": self.requested, "fc_hz": self.fc_hz, "pm_deg": self.pm_deg,
-                "phase_split_deg": self.phase_split_deg, "margins": self.margins.to_dict()}
+                "phase_split_deg": self.phase_split_deg, "margins": self.margins.to_dict(), "met": self.met,
+                "problems": list(self.problems), "closed_loop_poles_re": poles.real.tolist(),
+                "closed_loop_poles_im": poles.imag.tolist()}
 
     def plot(self, **kwargs):
         kwargs.setdefault("title", f"designed CgLp-PID: fc = {self.fc_hz:.2f} Hz, PM = {self.pm_deg:.2f} deg")
@@ -82,7 +126,7 @@ class DesignResult:
 
 
 def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=None, wr=None,
-                    wi_factor=10.0, wf_factor=10.0, wf=None, order="cglp-first"):
+                    wi_factor=10.0, wf_factor=10.0, wf=None, order="cglp-first", on_miss="raise"):
     """Design a CgLp-PID for crossover ``fc_hz`` and phase margin ``pm_deg`` (SIDF-based).
 
     Parameters
@@ -105,10 +149,33 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     wi_factor, wf_factor : float
         ``wi = wc / wi_factor``, ``wf = wf_factor * wc`` (``wf`` overrides).
     order : {"cglp-first", "pid-first"}
+    on_miss : {"raise", "warn"}
+        What to do with a design that misses its request. It misses when its SIDF
+        loop first crosses 0 dB more than ``FC_RTOL`` (relative) away from ``fc_hz``,
+        its phase margin is more than ``PM_TOL_DEG`` from ``pm_deg`` (or not positive
+        at some crossover), its gain margin is not above 0 dB, or its base-linear
+        closed loop has a pole with real part >= 0. ``"raise"`` (default): raise
+        ``DesignError`` (a ``ValueError``; ``.result`` holds the design); ``"warn"``:
+        return it with ``met=False`` and ``problems``, and warn (``DesignWarning``).
 
     Returns
     -------
     DesignResult
+
+    Raises
+    ------
+    ValueError
+        For an impossible request (e.g. ``fc_hz`` more than ``MAX_DECADES_FROM_PLANT``
+        decades from the plant's dynamics, more lead than D and CgLp can give), and
+        ``DesignError`` for a design that misses its request (``on_miss="raise"``).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> d = clegg.design_cglp_pid(systems.stage_plant(), 150.0, 40.0)
+    >>> d.met, round(d.fc_hz, 3), round(d.pm_deg, 3)
+    (True, 150.0, 40.0)
     """
     P = as_ss(plant, "plant")
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
@@ -118,9 +185,12 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     share = V.real_scalar("cglp_share", cglp_share, low=0.0, high=1.0)
     wi_factor = V.real_scalar("wi_factor", wi_factor, positive=True)
     wf_factor = V.real_scalar("wf_factor", wf_factor, positive=True)
+    V.choice("on_miss", on_miss, {"raise", "warn"})
+    V.choice("order", order, {"cglp-first", "pid-first"})
     wc = 2 * np.pi * fc
     wf = wf_factor * wc if wf is None else V.real_scalar("wf", wf, positive=True)
     wi = wc / wi_factor
+    _check_reach(P, fc, wi, wf)
     if a is not None:
         a = V.real_scalar("a", a, low=1.0)
     if wr is not None:
@@ -167,7 +237,52 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     split = {"D": float(2 * np.degrees(np.arctan(a)) - 90.0), "CgLp": cglp_phase_deg(wc, wr, wf, g)}
     req = {"fc_hz": fc, "pm_deg": pm_deg, "gamma": g, "cglp_share": share, "wi_factor": wi_factor,
            "wf_factor": wf_factor}
-    return DesignResult(C, params, req, m, split)
+    poles = np.linalg.eigvals(closed_loop_matrix(C, P)[0])
+    result = DesignResult(C, params, req, m, split, poles, tuple(_misses(m, poles, fc, pm_deg)))
+    if not result.met:
+        msg = (f"design_cglp_pid: the design for fc_hz = {fc:g} Hz" + (f", pm_deg = {pm_deg:g}" if pm_deg else "")
+               + " misses its request: " + "; ".join(result.problems))
+        if on_miss == "raise":
+            raise DesignError(msg + " (on_miss='warn' returns the design flagged instead)", result)
+        warnings.warn(msg, DesignWarning, stacklevel=2)
+    return result
+
+
+def _check_reach(P, fc, wi, wf):
+    """Refuse a crossover too far from the plant's dynamics (before any computation)."""
+    wn = np.abs(break_frequencies(*abcd(P)))
+    wn = wn[wn > 1e-12 * max(float(np.max(wn, initial=0.0)), 1.0)]
+    if wn.size == 0:
+        return
+    lo, hi = float(np.min(wn)), float(np.max(wn))
+    span = max(np.log10(wf / hi), np.log10(lo / wi))
+    if span > MAX_DECADES_FROM_PLANT:
+        side = "above" if wf / hi > lo / wi else "below"
+        raise ValueError(f"fc_hz = {fc:g} Hz puts the controller (wi .. wf = {wi:.3g} .. {wf:.3g} rad/s) "
+                         f"{span:.1f} decades {side} the plant's dynamics (poles and zeros at {lo:.3g} .. {hi:.3g} "
+                         f"rad/s); at most {MAX_DECADES_FROM_PLANT:g} decades are supported. "
+                         "fc_hz is in Hz: choose a crossover nearer the plant's dynamics")
+
+
+def _misses(m, poles, fc, pm_deg):
+    """What a design fails to achieve, one sentence per problem."""
+    out = []
+    if abs(m.fc_hz - fc) > FC_RTOL * fc:
+        hz = ", ".join(f"{w / (2 * np.pi):.4g}" for w in m.crossovers)
+        out.append(f"the SIDF loop first crosses 0 dB at {m.fc_hz:.4g} Hz, not at {fc:g} Hz (crossovers at {hz} Hz)")
+    if pm_deg is not None and abs(m.pm_deg - pm_deg) > PM_TOL_DEG:
+        out.append(f"phase margin {m.pm_deg:.2f} deg at {m.fc_hz:.4g} Hz, {pm_deg:g} deg requested")
+    bad = m.pms_deg <= 0
+    if np.any(bad):
+        out.append("phase margin <= 0 at " + ", ".join(f"{w / (2 * np.pi):.4g} Hz ({p:.1f} deg)"
+                                                      for w, p in zip(m.crossovers[bad], m.pms_deg[bad])))
+    if not m.gm > 1.0:
+        out.append(f"gain margin {m.gm_db:.2f} dB at {m.w_gm / (2 * np.pi):.4g} Hz (must be > 0 dB)")
+    unstable = poles[poles.real >= 0]
+    if unstable.size:
+        out.append("base-linear closed loop unstable: poles at " +
+                   ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in unstable[:4]) + " rad/s")
+    return out
 
 
 def _wr_for_phase(wc, wf, gamma, phi_deg):
