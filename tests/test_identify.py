@@ -26,6 +26,47 @@ def test_chirp_data_recover_the_stage_plant():
     assert fit.rel_error < 0.05
 
 
+def test_auto_method_takes_the_whole_record_for_a_chirp_that_ends_at_rest():
+    # A short sweep through the stage's 2.5 Hz resonance (zeta = 0.024): Welch's 2 s Hann
+    # segments smear the peak (on the previous default the fit gave s^2 + 1.64 s + 247.8,
+    # fit error 32 %); the default now sees a record that starts and ends at rest.
+    P = systems.stage_plant()
+    fs = 1000.0
+    t, u = clegg.chirp(fs, 20.0, 0.5, 50.0, tail=10.0)
+    y = control.forced_response(P, t, u).outputs
+    y = y + 0.01 * np.std(y) * np.random.default_rng(0).standard_normal(y.size)
+    est = clegg.frf_estimate(u, y, fs)
+    assert est.method == "fft"
+    m = (est.freqs_hz > 0.3) & (est.freqs_hz < 40)
+    fit = clegg.fit_tf(est.freqs_hz[m], est.frf[m], 0, 2)
+    # observed: 0.74142 (+1.6e-4) and 243.29991 (-4e-7), gain 30381.8 (+6e-5), fit error 0.8 %;
+    # the tolerances are about twice the observed deviations
+    assert fit.den[1] == pytest.approx(0.7413, rel=4e-4)
+    assert fit.den[2] == pytest.approx(243.3, rel=1e-6)
+    assert fit.num[0] == pytest.approx(3.038e4, rel=1.2e-4)
+    assert fit.rel_error < 0.02
+    # Welch on the same record: the smeared estimate, and the fit says so
+    welch = clegg.frf_estimate(u, y, fs, method="welch")
+    assert welch.method == "welch"
+    mw = (welch.freqs_hz > 0.3) & (welch.freqs_hz < 40)
+    with pytest.warns(clegg.IdentificationWarning, match="relative fit error 0.3"):
+        bad = clegg.fit_tf(welch.freqs_hz[mw], welch.frf[mw], 0, 2)
+    assert bad.den[1] > 1.5
+
+
+def test_auto_method_keeps_welch_for_stationary_noise():
+    rng = np.random.default_rng(3)
+    fs = 1000.0
+    t = np.arange(int(60 * fs)) / fs
+    u = rng.standard_normal(t.size)
+    y = control.forced_response(systems.stage_plant(), t, u).outputs
+    assert clegg.frf_estimate(u, y, fs).method == "welch"
+    # a sweep whose response has not decayed at the end is not a transient record either
+    t, u = clegg.chirp(fs, 20.0, 0.5, 50.0, tail=0.0)
+    y = control.forced_response(systems.stage_plant(), t, u).outputs
+    assert clegg.frf_estimate(u, y, fs).method == "welch"
+
+
 def test_welch_h1_with_noise_excitation():
     P = systems.stage_plant()
     fs = 1000.0
@@ -73,3 +114,7 @@ def test_bad_identification_data():
         clegg.fit_tf([1.0, 2.0, 3.0, 4.0], [1, 1, 1, 1], 3, 2)
     with pytest.raises(ValueError, match="f1_hz"):
         clegg.chirp(100.0, 1.0, 10.0, 80.0)
+    with pytest.raises(ValueError, match="method"):
+        clegg.frf_estimate(u, y, fs, method="h2")
+    with pytest.raises(ValueError, match="max_rel_error"):
+        clegg.fit_tf([1.0, 2.0, 3.0, 4.0], [1, 1, 1, 1], 0, 1, max_rel_error=0.0)

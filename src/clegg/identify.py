@@ -14,7 +14,26 @@ from . import _validate as V
 
 
 class IdentificationWarning(UserWarning):
-    """The data support the estimate poorly (e.g. low coherence)."""
+    """The data support the estimate poorly (low coherence, a large fit error)."""
+
+
+#: ``method="auto"`` rule: a record is a transient (whole-record DFT) when it ends at
+#: rest, i.e. the RMS of ``u`` and of ``y`` over the last ``REST_TAIL_FRACTION`` of the
+#: record are both below ``REST_LEVEL`` times their RMS over the whole record, and it
+#: starts at rest, ``|y|`` over the first ``REST_HEAD_SAMPLES`` below the same level.
+REST_TAIL_FRACTION = 0.05
+REST_HEAD_SAMPLES = 16
+REST_LEVEL = 0.05
+
+
+def _at_rest(u, y):
+    n = max(int(REST_TAIL_FRACTION * u.size), REST_HEAD_SAMPLES)
+
+    def rms(v):
+        return float(np.sqrt(np.mean(v**2)))
+    ends = rms(u[-n:]) <= REST_LEVEL * rms(u) and rms(y[-n:]) <= REST_LEVEL * rms(y)
+    starts = rms(y[:REST_HEAD_SAMPLES]) <= REST_LEVEL * rms(y)
+    return ends and starts
 
 
 def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=0.0):
@@ -39,12 +58,16 @@ def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=
 
 @dataclass(frozen=True)
 class FRFEstimate:
-    """H1 estimate ``P_uy / P_uu`` with the magnitude-squared coherence, on ``freqs_hz``."""
+    """Frequency-response estimate with the magnitude-squared coherence, on ``freqs_hz``.
+
+    ``method`` is the estimator used (``"welch"`` or ``"fft"``; what ``"auto"`` chose).
+    """
 
     freqs_hz: np.ndarray
     frf: np.ndarray
     coherence: np.ndarray
     fs: float
+    method: str = "welch"
 
     def to_frd(self):
         """As a ``control.FrequencyResponseData`` (omega in rad/s)."""
@@ -65,7 +88,7 @@ def _signal(name, x):
     return a
 
 
-def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method="welch"):
+def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method="auto"):
     """Frequency-response estimate from input ``u`` and output ``y``.
 
     Parameters
@@ -79,11 +102,21 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     band_hz : (lo, hi), optional
         Band of interest: warns (``IdentificationWarning``) when the coherence there
         falls below ``min_coherence``.
-    method : {"welch", "fft"}
-        ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (noise or
-        repeated excitation). ``"fft"``: ratio of the whole record's DFTs, free of
-        leakage when the record starts and ends at rest (a chirp with a decay tail);
-        the right choice for lightly damped resonances. The coherence is Welch's in both.
+    method : {"auto", "welch", "fft"}
+        ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (stationary
+        noise or repeated excitation). ``"fft"``: ratio of the whole record's DFTs, free
+        of leakage when the record starts and ends at rest (a chirp with a decay tail);
+        the right choice for lightly damped resonances, which Welch's windowed segments
+        smear. ``"auto"`` (default): ``"fft"`` for a transient record, one that starts
+        at rest (``|y|`` over the first ``REST_HEAD_SAMPLES`` samples below ``REST_LEVEL``
+        = 5 % of its RMS) and ends at rest (``u`` and ``y`` over the last
+        ``REST_TAIL_FRACTION`` = 5 % of the record below 5 % of their RMS), else
+        ``"welch"``. The choice is recorded in ``FRFEstimate.method``. The coherence is
+        Welch's in every case.
+
+    Returns
+    -------
+    FRFEstimate
     """
     if fs is None:
         raise TypeError("fs (sample rate in Hz) is required")
@@ -100,7 +133,9 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     f, Puu = scipy.signal.welch(u, fs=fs, nperseg=nper)
     _, Puy = scipy.signal.csd(u, y, fs=fs, nperseg=nper)
     f_w, coh = scipy.signal.coherence(u, y, fs=fs, nperseg=nper)
-    V.choice("method", method, {"welch", "fft"})
+    V.choice("method", method, {"auto", "welch", "fft"})
+    if method == "auto":
+        method = "fft" if _at_rest(u, y) else "welch"
     with np.errstate(divide="ignore", invalid="ignore"):
         if method == "welch":
             H = Puy / Puu
@@ -114,7 +149,7 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
         if m.any() and np.min(coh[m]) < min_coherence:
             warnings.warn(f"coherence falls to {np.min(coh[m]):.2f} in {lo:g}-{hi:g} Hz (< {min_coherence:g}): "
                           "the FRF is unreliable there", IdentificationWarning, stacklevel=2)
-    return FRFEstimate(f, H, coh, fs)
+    return FRFEstimate(f, H, coh, fs, method)
 
 
 @dataclass(frozen=True)
@@ -128,7 +163,7 @@ class TFFit:
     iterations: int
 
 
-def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10):
+def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, max_rel_error=0.1):
     """Fit ``b(s)/a(s)`` (``a`` monic) to FRF data by Sanathanan-Koerner iterations.
 
     Parameters
@@ -141,6 +176,10 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10):
         Degrees of numerator and denominator (``n_zeros <= n_poles``).
     weights : array_like, optional
         Per-point weights (e.g. coherence); default 1.
+    max_rel_error : float
+        Above this relative fit error ``||w (model - frf)|| / ||w frf||`` the fit warns
+        (``IdentificationWarning``): the model does not describe the data (wrong
+        orders, a smeared estimate, a band without excitation). Default 0.1.
 
     Returns
     -------
@@ -158,6 +197,7 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10):
         raise ValueError(f"n_zeros ({nz}) must be <= n_poles ({npo}) for a proper model")
     if f.size < nz + npo + 1:
         raise ValueError(f"need at least {nz + npo + 1} frequency points, got {f.size}")
+    max_rel_error = V.real_scalar("max_rel_error", max_rel_error, positive=True)
     w = np.ones(f.size) if weights is None else np.asarray(weights, float)
     # frequency scaling for conditioning: s = wn * p
     wn = float(np.exp(np.mean(np.log(2 * np.pi * f))))
@@ -185,4 +225,8 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10):
     num, den = b_s[::-1] / a_s[-1], a_s[::-1] / a_s[-1]
     model = control.tf(num, den)
     err = float(np.linalg.norm(w * (model(2j * np.pi * f) - H)) / np.linalg.norm(w * H))
+    if not err <= max_rel_error:
+        warnings.warn(f"fit_tf: relative fit error {err:.3f} > max_rel_error = {max_rel_error:g}: the "
+                      f"{nz}-zero/{npo}-pole model does not describe the data (check the orders, the band "
+                      "and the FRF estimate)", IdentificationWarning, stacklevel=2)
     return TFFit(model, num, den, err, it)
