@@ -6,10 +6,10 @@ from .bands import DegradedBand, degraded_band, measured_degraded_band
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
 from .margins import LoopMargins, loop_grid, loop_margins, open_loop
-from .design import DesignResult, design_cglp_pid
+from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
-from .loop import Loop, TimeRegularization, hold_samples, rho_for
+from .loop import Loop, SampledStability, TimeRegularization, hold_samples, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
@@ -18,6 +18,7 @@ from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
 
 try:
     __version__ = _version("clegg")
@@ -29,12 +30,14 @@ __all__ = [
     "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
     "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "loop_grid", "open_loop", "LoopMargins",
     "describing_response", "DescribingResponse",
-    "Loop", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer", "Noise", "quantize", "white_noise",
-    "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
+    "Loop", "SampledStability", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer",
+    "Noise", "quantize", "white_noise", "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult",
+    "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
-    "design_cglp_pid", "DesignResult", "tune_time_regularization", "TRTuning",
+    "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
     "degraded_band", "measured_degraded_band", "DegradedBand",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
+    "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
 ]
