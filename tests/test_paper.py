@@ -1,12 +1,13 @@
 import json
 import re
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+import clegg
 from clegg.cli import main
+from clegg.studies.amplitude import choose_amplitude, judge
 
 
 @pytest.fixture(scope="module")
@@ -17,36 +18,98 @@ def paper(tmp_path_factory):
     return out, claims
 
 
+def test_choose_amplitude_takes_the_middle_of_the_longest_best_run():
+    """Synthetic verdicts over 7 amplitudes: counts 1 2 3 3 3 2 3 -> the longest run of the best
+    count (3) is indices 2-4; its log-middle is index 3 (oracle: by hand)."""
+    a = 1e-3 * 2.0 ** np.arange(7)
+    holds = {"1a": np.ones(7, bool), "1b": np.array([0, 1, 1, 1, 1, 1, 1], bool),
+             "1c": np.array([0, 0, 1, 1, 1, 0, 1], bool), "3": np.zeros(7, bool)}
+    A, n, ids = choose_amplitude(a, holds)
+    assert A == a[3] and n == 3 and ids == ["1a", "1b", "1c"]
+
+
+def test_judge_reads_each_claim_at_its_frequency():
+    """Two amplitudes on a grid with the claims' frequencies: the verdicts follow the thresholds
+    (oracle: the numbers are constructed to sit on either side of each threshold)."""
+    f = np.array([10.0, 63.0, 80.0, 300.0]) / (2 * np.pi)
+    ideal = np.array([-95.0, -45.0, -38.0, -10.0])
+    floor = np.array([-40.0, -76.0])
+    s_q = np.array([[-40.5, -30.0, -26.0, -9.0], [-72.0, -44.0, -37.5, -9.0]])
+    s_tr = s_q - np.array([[0.0, 4.0, 3.0, 0.0], [0.0, 8.0, 1.0, 0.0]])
+    rpp_q = np.array([[800.0, 145.0, 78.0, 2.0], [1200.0, 10.0, 10.0, 2.0]])
+    nums, holds = judge(f, s_q, s_tr, ideal, rpp_q, np.full(4, 10.0), floor, fc_hz=150.0)
+    assert holds["1a"].tolist() == [True, False]   # -0.5 dB from the floor / 4 dB above it
+    assert holds["1b"].tolist() == [True, False]   # 10 dB bump / 1 dB
+    assert holds["1c"].tolist() == [False, True]   # 12 dB / 0.5 dB difference
+    assert holds["2"].tolist() == [True, False]
+    assert holds["3"].tolist() == [False, True]    # 4 dB / 8 dB largest reduction below f_c/3
+    np.testing.assert_allclose(nums["3"], [4.0, 8.0])
+
+
+VERDICT = re.compile(r"^(reproduced|reproduced under assumption: .+|not reproduced \(.+\))$")
+
+
 def test_stage_crossover_is_150hz(paper):
     _, c = paper
-    assert abs(c[0]["values"]["fc_hz"] - 150) < 0.5 and abs(c[0]["values"]["pm_deg"] - 40) < 0.5
+    assert abs(c["0"]["values"]["fc_hz"] - 150) < 0.5 and abs(c["0"]["values"]["pm_deg"] - 40) < 0.5
+    # the mass table's wc is not its SIDF crossover: said so, and the studies use the table's
+    assert c["0m"]["holds"] is False and abs(c["0m"]["values"]["wc_sidf"] - 1075.5) < 0.5
 
 
-def test_bump_exists_under_quantization_and_tr_lowers_it(paper):
+def test_every_claim_has_a_verdict_of_the_three_forms(paper):
+    _, c = paper
+    for cid in ("0", "0m", "1a", "1b", "1c", "1d", "1e", "1-all", "2", "3", "3b", "3p", "4", "5",
+                "6a", "6b", "6c", "6d", "6e", "7"):
+        v = c[cid]["verdict"]
+        assert VERDICT.match(v), (cid, v)
+        assert v.startswith("reproduced") == bool(c[cid]["holds"]), cid
+        assert ("under assumption" in v) == (bool(c[cid]["holds"]) and bool(c[cid]["assumption"])), cid
+    # 1b (a bump at 63 rad/s) and 1c (no difference at 80 rad/s) need disjoint ranges of A
+    assert c["1-all"]["holds"] is False
+
+
+def test_claims_follow_from_the_numbers(paper):
     out, c = paper
-    assert c[1]["values"]["bump_db"] > 6          # bump under quantization
-    assert c[1]["values"]["hi_diff_db"] < 1.0     # no difference at high frequencies
-    assert c[3]["values"]["reduction_db"] > 3     # TR - 5/2 fc lowers it
-    assert c[3]["values"]["peak_change_db"] < 0.5
+    assert c["1d"]["values"]["hi_diff_db"] < 1.0        # no difference at high frequencies
+    assert c["4"]["values"]["peak_k1_db"] > c["4"]["values"]["peak_no_tr_db"] + 1  # TR - fc raises the peak
+    assert c["3p"]["values"]["peak_change_db"] < 0.5
+    summary = json.loads((out / "summary.json").read_text())
+    A = summary["amplitude_m"]
+    # the chosen A is a grid amplitude of the map, and the ranges table judges every claim there
+    rows = list(csv_rows(out / "mass_amplitude_map.csv"))
+    assert any(abs(float(r["amplitude"]) / A - 1) < 1e-12 for r in rows)
+    assert {r["claim"] for r in summary["ranges"]} == {"1a", "1b", "1c", "2", "3"}
+    for r in summary["ranges"]:
+        held = c[r["claim"]]["holds"]
+        assert (r[f"at A = {A * 1e3:.3g} mm"] == "holds") == held, r["claim"]
+    # without quantization the low-frequency slope is steady (no bump): +40..+60 dB/decade below 10 Hz
     rows = list(csv_rows(out / "mass_s_sigma.csv"))
     ideal = np.array([float(r["s_meas_db"]) for r in rows if r["case"] == "no quantization"])
     f = np.array([float(r["freq_hz"]) for r in rows if r["case"] == "no quantization"])
-    # without quantization the low-frequency slope is steady (no bump): +40..+60 dB/decade below 10 Hz
     lo = f < 10
     slope = np.diff(ideal[lo]) / np.diff(np.log10(f[lo]))
     assert np.all(slope > 35)
 
 
-def test_tr_fc_raises_the_peak(paper):
-    _, c = paper
-    assert c[4]["values"]["peak_k1_db"] > c[4]["values"]["peak_no_tr_db"] + 1
+def test_band_law_fit_is_reported_and_near_the_library_constants(paper):
+    """The quick map is coarse (4 amplitudes, 12 frequencies), so the fitted constants only
+    need to land within a factor 1.6 of the library's (fitted on the full map)."""
+    out, _ = paper
+    law = json.loads((out / "summary.json").read_text())["band_law"]
+    assert law["n_edges"][0] >= 2 and law["n_edges"][1] >= 2
+    assert 1 / 1.6 < law["c_low"] / clegg.bands.BAND_LOW_Q < 1.6
+    assert 1 / 1.6 < law["c_high"] / clegg.bands.BAND_HIGH_Q < 1.6
 
 
 def test_floors_equal_q_over_a(paper):
-    _, c = paper
-    for nm, v in c[6]["values"].items():
-        assert abs(v["floor_db"] - v["floor_expected_db"]) < 0.5
-    assert abs(c[1]["values"]["floor_db"] - 20 * np.log10(5000e-6 / 2**9 / 1e-3)) < 0.5
+    out, c = paper
+    fl = c["6a"]["values"]["floors_db"]
+    assert abs(fl["10"] - 20 * np.log10(10e-9 / 30e-6)) < 1e-9 and abs(fl["80"] - 20 * np.log10(80e-9 / 30e-6)) < 1e-9
+    rows = list(csv_rows(out / "stage_80nm.csv"))
+    prof = [r for r in rows if r["case"] == "30 um, 1/f^2 above 5 Hz"]
+    for r in prof:  # the profiled amplitude's floor is a curve: Q / A(f)
+        assert float(r["floor_db"]) == pytest.approx(20 * np.log10(80e-9 / float(r["amplitude"])))
+    assert float(prof[-1]["amplitude"]) == pytest.approx(30e-6 * (5.0 / float(prof[-1]["freq_hz"])) ** 2)
 
 
 def csv_rows(path):
@@ -82,13 +145,19 @@ def test_report_is_well_formed_and_references_existing_files(paper):
     assert len(p.refs) > 10
     for ref in p.refs:
         assert (out / ref).is_file(), ref
-    assert "NOT reproduced" in text or "reproduced" in text
+    assert "not reproduced (" in text and "reproduced under assumption" in text
+    # figures on a grid of equal cells, each with a caption saying what to look at
+    assert 'class="grid"' in text and "aspect-ratio:4/3" in text
+    caps = re.findall(r"<figcaption><b>([^<]+)</b>: ([^<]*)<a ", text)
+    assert len(caps) == len(re.findall("<figure>", text)) >= 13
+    assert all(len(cap.strip()) > 40 for _, cap in caps)
 
 
 def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
-    for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_s_sigma", "mass_periods", "mass_tr",
-                 "mass_k_study", "stage_10nm", "stage_80nm", "stage_noise_cpsd"):
+    for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_amplitude_map", "mass_band_law",
+                 "mass_s_sigma", "mass_periods", "mass_tr_effects", "mass_k_study", "stage_10nm", "stage_80nm",
+                 "stage_noise_cpsd"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 

@@ -37,6 +37,7 @@ def test_run_round_trip_settings_json(tmp_path, capsys):
     (lambda s: s.replace("amplitude = 30e-6", "amplitude = -1.0"), "study.amplitude"),
     (lambda s: s.replace("freqs_hz = [1.0, 1000.0, 40]", "freqs_hz = [1.0, 9000.0, 40]"), "study.freqs_hz"),
     (lambda s: s.replace("tr_k = [0, 2.5, 1.0]", "tr_k = [-1]"), "study.tr_k"),
+    (lambda s: s.replace("tr_k = [0, 2.5, 1.0]", "tr_k = [0, 2.5]\ntr_fc_hz = -150"), "study.tr_fc_hz"),
     (lambda s: s.replace("den = [1.0, 0.7413, 243.3]", "den = [1.0]"), "plant"),
     (lambda s: s.replace('type = "cglp_pid"', 'type = "lqr"'), "controller.type"),
     (lambda s: s + "\n[[[", "TOML"),
@@ -47,6 +48,18 @@ def test_broken_files_one_line_exit_2(tmp_path, capsys, edit, key):
     assert main(["run", str(f), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and key in err, err
+
+
+def test_tr_fc_hz_sets_the_crossover_of_rho(tmp_path):
+    """study.tr_fc_hz: rho = 1/(2 k tr_fc_hz) in the run's table (oracle: the tuning rule)."""
+    small = GOOD.replace("freqs_hz = [1.0, 1000.0, 40]", "freqs_hz = [100.0, 300.0, 2]").replace(
+        "tr_k = [0, 2.5, 1.0]", "tr_k = [2.5]\ntr_fc_hz = 120.0")
+    f = tmp_path / "s.toml"
+    f.write_text(small)
+    assert main(["run", str(f), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    import csv
+    rows = list(csv.DictReader((tmp_path / "a" / "s_sigma.csv").open()))
+    assert rows and all(float(r["rho"]) == pytest.approx(1 / (2 * 2.5 * 120.0), rel=1e-12) for r in rows)
 
 
 def test_missing_file_and_check(capsys, tmp_path):

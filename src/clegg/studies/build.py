@@ -86,5 +86,7 @@ def build(d):
     if not isinstance(ks, list) or not ks or any(isinstance(k, bool) or not isinstance(k, (int, float)) or k < 0
                                                  for k in ks):
         raise StudyFileError(f"study.tr_k: must be a non-empty list of numbers >= 0, got {ks!r}")
+    fc = _num(st, "tr_fc_hz", "study", positive=True) if "tr_fc_hz" in st else None
     freqs = np.logspace(np.log10(fr[0]), np.log10(fr[1]), fr[2])
-    return loop, {"amplitude": A, "freqs_hz": freqs, "tr_k": [float(k) for k in ks]}
+    return loop, {"amplitude": A, "freqs_hz": freqs, "tr_k": [float(k) for k in ks],
+                  "tr_fc_hz": None if fc is None else float(fc)}

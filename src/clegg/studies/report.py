@@ -1,49 +1,125 @@
-"""The HTML report of a set of studies: figures, parameter tables, claims table."""
+"""The HTML report of the paper studies: claims table (measured, assumption, verdict), the
+amplitude ranges per claim, the band law, parameter tables and the figures on a grid of equal
+cells, each with a caption that says what to look at."""
 from __future__ import annotations
 
 import html
-import json
+import math
+import re
 from pathlib import Path
 
 from .. import __version__
 
+_CSS = """body{font-family:sans-serif;max-width:1280px;margin:auto;padding:1em;line-height:1.35}
+table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 6px;font-size:13px;vertical-align:top}
+td.ok{background:#e6f4e6}td.under{background:#fff6d9}td.not{background:#fbe3e3}
+.grid{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:14px}
+.grid figure{margin:0;border:1px solid #ddd;padding:6px;display:flex;flex-direction:column}
+.grid img{width:100%;aspect-ratio:4/3;object-fit:contain;background:#fff}
+.grid figcaption{font-size:13px;margin-top:4px}"""
 
-def _table(rows, cols):
+
+def _cell(v):
+    return html.escape(str(v))
+
+
+def _table(rows, cols, classes=None):
     head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(r.get(c, '')))}</td>" for c in cols) + "</tr>"
-                   for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    body = []
+    for r in rows:
+        tds = []
+        for c in cols:
+            cls = (classes or {}).get(c, lambda _: "")(r)
+            tds.append(f'<td class="{cls}">{_cell(r.get(c, ""))}</td>' if cls else f"<td>{_cell(r.get(c, ''))}</td>")
+        body.append("<tr>" + "".join(tds) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
-def write_report(out: Path, studies, claims, controllers, quick):
-    verdict = {True: "reproduced", False: "NOT reproduced", None: "see figure",
-               "partly": "partly reproduced (see measured)"}
+def _verdict_class(row):
+    v = row.get("verdict", "")
+    return "ok" if v == "reproduced" else "under" if v.startswith("reproduced under") else "not"
+
+
+def claim_order(c):
+    """Sort key of claim ids: "0", "0m", "1a", ..., "1e", "1-all", "2", "3", "3b", ..."""
+    m = re.match(r"(\d+)(.*)", c["id"])
+    return int(m.group(1)), "~" if m.group(2) == "-all" else m.group(2)
+
+
+def write_report(out: Path, studies, claims, controllers, summary):
+    claims = sorted(claims, key=claim_order)
     claim_rows = [{"#": c["id"], "the paper says": c["claim"], "clegg measured": c["measured"],
-                   "verdict": verdict[c["reproduced"]]} for c in claims]
+                   "assumption": c["assumption"] or "-", "verdict": c["verdict"]} for c in claims]
     par_rows = []
     for key, d in controllers.items():
-        p = {k: v for k, v in d["controller"].items()}
         m = d["margins"]
-        par_rows.append({"system": key, **{k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in p.items()},
+        par_rows.append({"system": key, **{k: (f"{v:.5g}" if isinstance(v, float) else v)
+                                           for k, v in d["controller"].items()},
                          "f_c [Hz]": f"{m['fc_hz']:.2f}", "PM [deg]": f"{m['pm_deg']:.2f}",
                          "H_beta": d["hbeta"]["verdict"]})
     pcols = list(dict.fromkeys(k for r in par_rows for k in r))
+    law = summary["band_law"]
+    lib = law["library"]
+
+    def rng(v):
+        return "-" if v is None else f"{v[0]:.3g}-{v[1]:.3g}"
+
+    law_rows = [{"edge": "lower", "fitted c [Q]": f"{law['c_low']:.3g}", "spread": rng(law["c_low_range"]),
+                 "library": f"{lib['c_low']:g}", "edges measured": law["n_edges"][0],
+                 "exponent d log f / d log(Q/A)": f"{law['exponent_low']:.3f}",
+                 "1/n from |S| ~ f^n at the edge": f"{1 / law['slope_at_low_edge']:.3f}"},
+                {"edge": "upper", "fitted c [Q]": f"{law['c_high']:.3g}", "spread": rng(law["c_high_range"]),
+                 "library": f"{lib['c_high']:g}", "edges measured": law["n_edges"][1],
+                 "exponent d log f / d log(Q/A)": f"{law['exponent_high']:.3f}",
+                 "1/n from |S| ~ f^n at the edge": f"{1 / law['slope_at_high_edge']:.3f}"}]
+    ranges = summary["ranges"]
+    rcols = list(ranges[0]) if ranges else []
     figs = []
     for s in studies:
         links = " ".join(f'<a href="{html.escape(s[k])}">{k.upper()}</a>' for k in ("svg", "csv", "json") if k in s)
         figs.append(f'<figure><img src="{html.escape(s["png"])}" alt="{html.escape(s["name"])}">'
-                    f'<figcaption>{html.escape(s["name"])} — {links}</figcaption></figure>')
+                    f'<figcaption><b>{html.escape(s["name"])}</b>: {html.escape(s.get("caption", ""))} '
+                    f'{links}</figcaption></figure>')
+    warn = summary["warnings"]
+    warn_html = ("<p>None.</p>" if not warn else
+                 "<ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in warn) + "</ul>")
+    times = ", ".join(f"{k}: {v:.1f} s" for k, v in summary["timings_s"].items())
+    A = summary["amplitude_m"]
+    by_id = {c["id"]: c for c in claims}
+    v4, v5 = by_id.get("4", {}).get("values", {}), by_id.get("5", {}).get("values", {})
+
+    def hz(v):
+        return "no" if v is None else f"{v:.0f} Hz"
+
+    crossover = (f"The k study shows both. A hold of TR - k f_c with the SIDF crossover equals TR - "
+                 f"{summary['fc_sidf_hz'] / summary['fc_design_hz']:.3f} k f_c with the table's: every k of the SIDF "
+                 f"variant is a shorter hold, so the smallest k keeping the peak is "
+                 f"{v5.get('k_recommended')} with the table's f_c and {v5.get('k_recommended_sidf')} with the SIDF "
+                 f"crossover, and TR - 1 f_c's jump starts at {hz(v4.get('jump_start_hz'))} and "
+                 f"{hz(v4.get('jump_start_sidf_hz'))} respectively.")
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>clegg: paper reproduction</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}}
-table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:4px 6px;font-size:13px;vertical-align:top}}
-figure{{display:inline-block;width:48%;margin:0.5%}}img{{width:100%}}</style></head><body>
+<style>{_CSS}</style></head><body>
 <h1>Time regularization against quantization-induced degradation: reproduction</h1>
-<p>Generated by clegg {html.escape(__version__)}{' (quick mode: coarse grids)' if quick else ''}. Every figure has
-its data (CSV) and settings (JSON) beside it. The mass system's reference amplitude is not given in the paper; 1 mm is used.</p>
-<h2>Claims</h2>{_table(claim_rows, ["#", "the paper says", "clegg measured", "verdict"])}
+<p>Generated by clegg {html.escape(__version__)}{' (quick mode: coarse grids, not for conclusions)' if summary['quick'] else ''}.
+Every figure has its data (CSV) and settings (JSON) beside it.</p>
+<p><b>Mass system's reference amplitude.</b> The paper does not state it. S_sigma depends on A only through Q/A,
+so a map over (f, Q/A) gives for each claim the range of A where it holds (table below). The report uses
+<b>A = {A * 1e3:.4g} mm</b> (Q/A = {20 * math.log10(summary['q_m'] / A):.1f} dB), {html.escape(summary['criterion'])}.</p>
+<p><b>Design crossover.</b> The tuning rule rho = 1/(2 k f_c) uses the mass table's wc = 942 rad/s
+(f_c = {summary['fc_design_hz']:.1f} Hz); with the table's K the SIDF loop crosses at
+{summary['fc_sidf_hz']:.1f} Hz. {html.escape(crossover)}</p>
+<h2>Claims</h2>{_table(claim_rows, ["#", "the paper says", "clegg measured", "assumption", "verdict"],
+                       {"verdict": _verdict_class})}
+<h2>Where each mass-system claim holds, over the reference amplitude</h2>{_table(ranges, rcols)}
+<h2>The degraded-band law</h2>
+<p>The band where quantization raises S_sigma 3 dB above max(ideal, Q/A) lies where the ideal error amplitude
+|S_DF(jw)| A is between c_low Q and c_high Q (<code>clegg.degraded_band</code>). Measured on the map:</p>
+{_table(law_rows, list(law_rows[0]))}
 <h2>Controllers</h2>{_table(par_rows, pcols)}
-<h2>Figures</h2>{''.join(figs)}
+<h2>Figures</h2><div class="grid">{''.join(figs)}</div>
+<h2>Simulation warnings</h2>{warn_html}
+<p>Time per study: {html.escape(times)}.</p>
 </body></html>
 """
     (out / "index.html").write_text(doc)

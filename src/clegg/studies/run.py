@@ -23,7 +23,7 @@ def run_study(path, out, resume=False, jobs=None, quiet=False):
     except ValueError as exc:
         hb = {"verdict": "undecided", "reason": str(exc)}
     res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep", resume=resume,
-                jobs=jobs, progress=not quiet)
+                jobs=jobs, progress=not quiet, fc_hz=opt["tr_fc_hz"])
     name = d.get("name", Path(path).stem)
     curves = curves_from_sweep(res, opt["tr_k"], opt["freqs_hz"], opt["amplitude"])
     plot_study(curves, f"S_sigma: {name}", out / "s_sigma")

@@ -31,6 +31,7 @@
     amplitude = 30e-6
     freqs_hz = [1.0, 1000.0, 40]   # start, stop, number of log-spaced points
     tr_k = [0, 2.5, 1.0]           # 0 = standard reset
+    tr_fc_hz = 150.0               # design crossover f_c of rho = 1/(2 k f_c), Hz (default: SIDF crossover)
 
 Every problem is reported as one ``StudyFileError`` naming the key.
 """

@@ -1,0 +1,92 @@
+"""What every paper study shares: saving a study (figure, CSV, JSON, caption), table rows of
+S_sigma results, the verdict wording of the claims table and ranges of amplitudes."""
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+
+from ..plotting import save
+
+
+def write_csv(path, rows):
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def save_study(out, name, fig, rows, settings, caption):
+    """Write ``name``.png/.svg/.csv/.json into ``out``; returns the report entry.
+
+    ``caption`` says what to look at in the figure (shown under it in the report)."""
+    save(fig, out / name)
+    write_csv(out / f"{name}.csv", rows)
+    (out / f"{name}.json").write_text(json.dumps(settings, indent=2, default=float))
+    return {"name": name, "png": f"{name}.png", "svg": f"{name}.svg", "csv": f"{name}.csv", "json": f"{name}.json",
+            "caption": caption}
+
+
+def ps_rows(results):
+    """One row per (result, frequency) of PseudoSensitivity results, labelled by ``case``."""
+    return [{"case": r.label, **row} for r in results for row in r.rows()]
+
+
+def verdict(holds, assumption=None, reason=None):
+    """The claims table's verdict: "reproduced", "reproduced under assumption: X" or
+    "not reproduced (reason)"."""
+    if holds:
+        return "reproduced" if not assumption else f"reproduced under assumption: {assumption}"
+    return f"not reproduced ({reason or 'see measured'})"
+
+
+def claim(cid, text, measured, holds, *, assumption=None, reason=None, values=None, short=None):
+    """A row of the claims table (plain data, written to claims.json); ``short`` names the
+    assumption in the verdict (default: the whole ``assumption``)."""
+    return {"id": str(cid), "claim": text, "measured": measured, "assumption": assumption or "",
+            "holds": None if holds is None else bool(holds),
+            "verdict": verdict(holds, short or assumption, reason), "values": values or {}}
+
+
+def mm(a):
+    """An amplitude in m as a short string in mm."""
+    return f"{a * 1e3:.3g} mm"
+
+
+def runs(holds):
+    """Contiguous runs of true values in ``holds``: list of (first, last) indices."""
+    out, start = [], None
+    for i, h in enumerate(list(holds) + [False]):
+        if h and start is None:
+            start = i
+        elif not h and start is not None:
+            out.append((start, i - 1))
+            start = None
+    return out
+
+
+def range_text(values, holds, unit=mm):
+    """Where ``holds`` is true over the grid ``values``, as text ("none" if nowhere); a run at an
+    end of the grid is open there ("<= x", ">= x")."""
+    rs = [(values[i], values[j]) for i, j in runs(holds)]
+    if not rs:
+        return "none of the grid"
+    parts = []
+    for lo, hi in rs:
+        if lo == values[0] and hi == values[-1]:
+            parts.append("every A of the grid")
+        elif lo == values[0]:
+            parts.append(f"A <= {unit(hi)}")
+        elif hi == values[-1]:
+            parts.append(f"A >= {unit(lo)}")
+        elif lo == hi:
+            parts.append(f"A = {unit(lo)}")
+        else:
+            parts.append(f"{unit(lo)} <= A <= {unit(hi)}")
+    return ", ".join(parts)
+
+
+def db(x):
+    with np.errstate(divide="ignore"):
+        return 20 * np.log10(np.asarray(x, float))
