@@ -6,10 +6,11 @@ from hypothesis import given, settings, strategies as st
 import clegg
 from oracles import periodic_harmonics, triggered_harmonics
 
-# Oracle tolerance: the time-domain Fourier integrals are computed by 80 graded
-# Gauss-Legendre panels of order 20 on an exactly propagated orbit; their own
-# error is ~1e-12, so 1e-6 relative leaves six orders of headroom for the
-# conditioning of expm at high omega/wr ratios.
+# Oracle tolerance: the time-domain Fourier integrals are evaluated exactly on an
+# exactly propagated orbit (one balanced block matrix exponential per harmonic);
+# measured agreement <= 7e-9 relative on the elements and <= 7e-10 on the whole
+# controllers, so 1e-6 leaves two orders of headroom for the conditioning of expm
+# at high omega/wr ratios.
 RTOL = 1e-6
 
 ELEMENTS = {

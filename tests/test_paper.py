@@ -8,6 +8,9 @@ import pytest
 
 from clegg.cli import main
 
+# the paper's studies (claims 1-7, --quick) behind every test here: a long study, run by `make test`
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):

@@ -67,6 +67,7 @@ def test_design_request_in_study_file(tmp_path, capsys):
     assert "pm_deg" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # three complete example studies (design, identification, TR tuning)
 def test_example_scripts_run(tmp_path, monkeypatch):
     import runpy
     monkeypatch.chdir(tmp_path)
