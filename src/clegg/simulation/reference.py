@@ -108,12 +108,22 @@ def reference_system(loop):
         xp_n = Ap @ xp + Bp * ua
         return xp_n, nxt, y, ym, u, reset, last_sign, k_last
 
+    memo = {}
+
+    def once(t, x, inp):
+        # python-control evaluates the output and the update at the same (t, x, input): one step
+        key = (t, x.tobytes(), np.asarray(inp, float).tobytes())
+        if key not in memo:
+            memo.clear()
+            memo[key] = step(t, x, inp)
+        return memo[key]
+
     def updfcn(t, x, inp, params):
-        xp_n, nxt, _, _, u, _, last_sign, k_last = step(t, x, inp)
+        xp_n, nxt, _, _, u, _, last_sign, k_last = once(t, x, inp)
         return np.concatenate([xp_n, nxt, [u, last_sign, k_last]])
 
     def outfcn(t, x, inp, params):
-        _, _, y, ym, u, reset, _, _ = step(t, x, inp)
+        _, _, y, ym, u, reset, _, _ = once(t, x, inp)
         return np.array([y, ym, u, float(reset)])
 
     return control.nlsys(updfcn, outfcn, inputs=2, outputs=4, states=n_lin + 3, dt=T, name="reference")
