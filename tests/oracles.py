@@ -4,9 +4,9 @@
 ``sin(w t)`` from its *time-domain* periodic steady state: exact propagation of
 the flow between the known reset instants (matrix exponential of the element
 augmented with a sine/cosine oscillator), the periodic orbit from the jump
-condition ``x(T/2+) = -x(0+)``, and Fourier integrals by composite
-Gauss-Legendre quadrature on panels graded towards the reset instant. It does
-not use the Theta formula.
+condition ``x(T/2+) = -x(0+)``, and the Fourier integrals over the half period
+evaluated exactly on that orbit (``int_0^h e^{(M - j k w I) t} dt`` as a block of
+one matrix exponential, Van Loan's construction). It does not use the Theta formula.
 """
 from __future__ import annotations
 
@@ -24,6 +24,30 @@ def _augmented(A, B, w):
     return M
 
 
+def _half_period_harmonics(M, z0, c, w, harmonics, t0=0.0):
+    """``H_k = j (2 w / pi) int_0^h c^T e^{M tau} z0 e^{-j k w (t0 + tau)} dtau`` with ``h = pi/w``.
+
+    The integral of ``e^{N tau}``, ``N = M - j k w I``, over ``[0, h]`` is the top-right block of
+    ``expm([[N, I], [0, 0]] h)`` -- exact, also where ``N`` is singular (the oscillator's own mode
+    at k = 1). With the half-wave antisymmetry of the orbit, the half period gives the full
+    Fourier coefficient of every odd harmonic."""
+    m = M.shape[0]
+    h = np.pi / w
+    # balance first (M = S Mb S^-1, so the integral is S Fb S^-1): realisations of whole
+    # controllers reach ||M|| ~ 1e13 (the mass loop's gains), which expm would not survive
+    _, (sc, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
+    Mb = M * sc[None, :] / sc[:, None]
+    cb, zb = c * sc, z0 / sc
+    out = {}
+    for k in harmonics:
+        V = np.zeros((2 * m, 2 * m), complex)
+        V[:m, :m] = Mb - 1j * k * w * np.eye(m)
+        V[:m, m:] = np.eye(m)
+        F = scipy.linalg.expm(V * h)[:m, m:]
+        out[k] = 1j * (2 * w / np.pi) * np.exp(-1j * k * w * t0) * (cb @ F @ zb)
+    return out
+
+
 def periodic_orbit(A, B, A_rho, w):
     """State just after the reset at t = 0 on the periodic orbit."""
     n = A.shape[0]
@@ -34,33 +58,35 @@ def periodic_orbit(A, B, A_rho, w):
     return np.linalg.solve(np.eye(n) + A_rho @ Phi, -A_rho @ g)
 
 
-def periodic_harmonics(A, B, C, D, A_rho, w, harmonics=(1, 3, 5), panels=80, order=20):
+def periodic_harmonics(A, B, C, D, A_rho, w, harmonics=(1, 3, 5)):
     """Harmonic ratios H_n of the output, ``y_n(t) = Im(H_n exp(j n w t))``."""
     A, B, C, D, A_rho = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, C, D, A_rho))
     B = B.reshape(-1, 1)
-    n = A.shape[0]
-    h = np.pi / w
     x0 = periodic_orbit(A, B, A_rho, w)
     z0 = np.concatenate([x0, [0.0, 1.0]])
-    M = _augmented(A, B, w)
-    lam = max(np.max(np.abs(np.linalg.eigvals(A))), w)
-    t_first = min(h, 1e-4 / lam)
-    edges = np.concatenate([[0.0], np.geomspace(t_first, h, panels)])
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    a, b = edges[:-1, None], edges[1:, None]
-    t = (0.5 * (b - a) * xg[None] + 0.5 * (a + b)).ravel()
-    wt = (0.5 * (b - a) * wg[None]).ravel()
-    Z = scipy.linalg.expm(M[None] * t[:, None, None]) @ z0
-    y = Z[:, :n] @ C[0] + D[0, 0] * Z[:, n]
-    out = {}
-    for k in harmonics:
-        c = (2 * w / np.pi) * np.sum(wt * y * np.exp(-1j * k * w * t))
-        out[k] = 1j * c
-    return out
+    c = np.concatenate([C[0], [D[0, 0], 0.0]])  # y = C x + D sin(w t)
+    return _half_period_harmonics(_augmented(A, B, w), z0, c, w, harmonics)
 
 
-def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), panels=80, order=20,
-                        scan=64):
+def _orbit_samples(M, z0, h, n_uniform=4096, n_geometric=40):
+    """States on ``[0, h)``: a uniform grid (powers of one step's exponential) and, towards the
+    start where a trigger leaves zero, the times ``h / n_uniform * 2^-i`` (repeated square roots
+    replaced by squaring up from the smallest)."""
+    step = scipy.linalg.expm(M * (h / n_uniform))
+    Z = np.empty((n_uniform, z0.size))
+    z = z0.copy()
+    for i in range(n_uniform):
+        Z[i] = z
+        z = step @ z
+    E = scipy.linalg.expm(M * (h / n_uniform) * 2.0**-n_geometric)
+    near = []
+    for _ in range(n_geometric):
+        near.append(E @ z0)
+        E = E @ E
+    return np.vstack([np.array(near), Z])
+
+
+def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), scan=64):
     """Harmonic ratios of a realisation whose resets are triggered by ``v = Ct x + Dt e``.
 
     For a whole reset controller (``ControllerRealization``: linear parts before,
@@ -70,7 +96,7 @@ def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), panel
     ``t1`` is the root of the trigger ``v(t1)`` on that orbit (scanned over half a
     period, refined by Brent's method). The orbit is then checked to have exactly one
     sign change of ``v`` per half period (else ``ValueError``), and the harmonics are
-    Fourier integrals over ``[t1, t1 + pi/w)`` as in ``periodic_harmonics``.
+    the exact Fourier integrals over ``[t1, t1 + pi/w)`` as in ``periodic_harmonics``.
     """
     import scipy.optimize
 
@@ -106,29 +132,21 @@ def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), panel
         if not any(abs(r - u) < 1e-9 * h for u in uniq):
             uniq.append(r)
     roots = uniq
-    lam = max(np.max(np.abs(np.linalg.eigvals(A))), w)
-    t_first = min(h, 1e-4 / lam)
-    edges = np.concatenate([[0.0], np.geomspace(t_first, h, panels)])
-    xg, wg = np.polynomial.legendre.leggauss(order)
-    a, b = edges[:-1, None], edges[1:, None]
-    tau = (0.5 * (b - a) * xg[None] + 0.5 * (a + b)).ravel()
-    wt = (0.5 * (b - a) * wg[None]).ravel()
-    Etau = scipy.linalg.expm(M[None] * tau[:, None, None])
     found = []
     for t1 in roots:
         xp, osc = post_reset(t1)
-        Z = Etau @ np.concatenate([xp, osc])
+        z1 = np.concatenate([xp, osc])
+        Z = _orbit_samples(M, z1, h)
         v = Z[:, :n] @ Ct + Dt * Z[:, n]
         inner = v[np.abs(v) > 1e-9 * np.max(np.abs(v))]
         if inner.size and np.all(np.sign(inner) == np.sign(inner[0])):
-            found.append((t1, Z))
+            found.append((t1, z1))
     if len(found) != 1:
         raise ValueError(f"w = {w:g} rad/s: {len(found)} orbits with one trigger crossing per half period "
                          f"(candidates {roots}); the two-reset periodic orbit is not unique")
-    t1, Z = found[0]
-    y = Z[:, :n] @ C[0] + D[0, 0] * Z[:, n]
-    t = t1 + tau
-    return {k: 1j * (2 * w / np.pi) * np.sum(wt * y * np.exp(-1j * k * w * t)) for k in harmonics}
+    t1, z1 = found[0]
+    c = np.concatenate([C[0], [D[0, 0], 0.0]])
+    return _half_period_harmonics(M, z1, c, w, harmonics, t0=t1)
 
 
 # ---------------------------------------------------------------- H_beta oracles

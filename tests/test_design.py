@@ -17,10 +17,9 @@ RESONANT = control.tf([9671145.0], [1.0, 175.93, 19344000.0, 0.0, 0.0])
 def _oracle_loop(controller, plant, w):
     """SIDF loop L(jw) from the time-domain periodic orbit of the controller's realisation
     (reset instants at the zero crossings of its trigger) times python-control's P(jw):
-    neither clegg.sidf nor loop_margins. Quadrature 24 panels x 12 nodes: 1e-14 of the
-    full oracle on these loops, at a fifth of the cost."""
+    neither clegg.sidf nor loop_margins (its Fourier integral is exact on the orbit)."""
     r = controller.realization()
-    h1 = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w, (1,), panels=24, order=12, scan=16)[1]
+    h1 = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w, (1,), scan=16)[1]
     return h1 * complex(plant(1j * w))
 
 
