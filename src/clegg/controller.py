@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _validate as V
 from .elements import ResetElement, cglp
-from .lti import abcd, as_ss
+from .lti import LinearBlock
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,17 +53,25 @@ class ControllerRealization:
         return self.A_rho[k:, k:]
 
 
+@dataclass(frozen=True, eq=False, init=False)
 class ResetController:
     """A reset element with linear blocks before, in parallel with and after it.
+
+    Immutable: the linear blocks are stored as read-only arrays (``pre_block``,
+    ``parallel_block``, ``post_block``, each a ``clegg.lti.LinearBlock``); ``pre``,
+    ``parallel`` and ``post`` give them as python-control ``StateSpace`` objects.
+    Picklable as it is.
 
     Parameters
     ----------
     reset : ResetElement
         The reset element R.
     pre, parallel, post : linear block, optional
-        python-control LTI objects, numbers, ``(num, den)`` pairs or ``(A, B, C, D)``.
-        Defaults: ``pre = 1``, ``parallel = 0``, ``post = 1``.
+        python-control LTI objects, numbers, ``(num, den)`` pairs, ``(A, B, C, D)``
+        or ``LinearBlock``. Defaults: ``pre = 1``, ``parallel = 0``, ``post = 1``.
     name : str, optional
+    params : dict, optional
+        Parameters of a factory (recorded in settings).
 
     Examples
     --------
@@ -73,35 +81,44 @@ class ResetController:
     1
     """
 
+    reset: ResetElement
+    pre_block: LinearBlock
+    parallel_block: LinearBlock
+    post_block: LinearBlock
+    name: str
+    params: dict
+
     def __init__(self, reset, pre=1.0, parallel=0.0, post=1.0, name=None, params=None):
         if not isinstance(reset, ResetElement):
             raise TypeError(f"reset must be a ResetElement (e.g. clegg.gfore(...)), got {type(reset).__name__}")
-        self.reset = reset
-        self.pre = as_ss(pre, "pre")
-        self.parallel = as_ss(parallel, "parallel")
-        self.post = as_ss(post, "post")
-        self.name = name or f"{reset.name} controller"
-        self.params = dict(params or {})
+        fields = {"reset": reset, "pre_block": LinearBlock.of(pre, "pre"),
+                  "parallel_block": LinearBlock.of(parallel, "parallel"), "post_block": LinearBlock.of(post, "post"),
+                  "name": name or f"{reset.name} controller", "params": dict(params or {})}
+        for k, v in fields.items():
+            object.__setattr__(self, k, v)
 
-    def __getstate__(self):
-        # python-control state-space objects do not pickle: keep their matrices
-        d = dict(self.__dict__)
-        for k in ("pre", "parallel", "post"):
-            d[k] = abcd(d[k])
-        return d
+    @property
+    def pre(self) -> control.StateSpace:
+        """``C_pre`` as a ``control.StateSpace``."""
+        return self.pre_block.ss()
 
-    def __setstate__(self, d):
-        for k in ("pre", "parallel", "post"):
-            d[k] = control.ss(*d[k])
-        self.__dict__.update(d)
+    @property
+    def parallel(self) -> control.StateSpace:
+        """``C_par`` as a ``control.StateSpace``."""
+        return self.parallel_block.ss()
+
+    @property
+    def post(self) -> control.StateSpace:
+        """``C_post`` as a ``control.StateSpace``."""
+        return self.post_block.ss()
 
     # ---------------------------------------------------------------- realisation
     def realization(self) -> ControllerRealization:
         """Realisation with states ordered ``[non-resetting; resetting]``."""
-        Ap, Bp, Cp, Dp = abcd(self.pre)
+        Ap, Bp, Cp, Dp = self.pre_block.abcd()
         Ar, Br, Cr, Dr = self.reset.abcd()
-        Aq, Bq, Cq, Dq = abcd(self.parallel)
-        Ao, Bo, Co, Do = abcd(self.post)
+        Aq, Bq, Cq, Dq = self.parallel_block.abcd()
+        Ao, Bo, Co, Do = self.post_block.abcd()
         n1, n2, n3, n4 = Ap.shape[0], Ar.shape[0], Aq.shape[0], Ao.shape[0]
         Z = np.zeros
         Dm = Dr + Dq  # direct term of the middle (R + C_par)
@@ -132,11 +149,12 @@ class ResetController:
 
     @property
     def nstates(self):
-        return self.pre.nstates + self.reset.nstates + self.parallel.nstates + self.post.nstates
+        return (self.pre_block.nstates + self.reset.nstates + self.parallel_block.nstates
+                + self.post_block.nstates)
 
     def with_reset(self, reset):
         """Copy with another reset element (same linear parts)."""
-        return ResetController(reset, self.pre, self.parallel, self.post, self.name, self.params)
+        return ResetController(reset, self.pre_block, self.parallel_block, self.post_block, self.name, self.params)
 
     def with_gamma(self, gamma):
         """Copy with the reset coefficient of R replaced by ``gamma``."""
@@ -145,7 +163,8 @@ class ResetController:
     def scaled(self, gain):
         """Copy with the output multiplied by ``gain``."""
         g = V.real_scalar("gain", gain)
-        return ResetController(self.reset, self.pre, self.parallel, g * self.post, self.name, self.params)
+        return ResetController(self.reset, self.pre_block, self.parallel_block, self.post_block.scaled(g),
+                               self.name, self.params)
 
     def __repr__(self):
         return f"ResetController({self.name}, reset={self.reset!r}, n={self.nstates})"

@@ -168,11 +168,11 @@ def _harmonic(obj, w, n):
         return _element_hn(obj, w, n)
     c = as_controller(obj, "obj")
     hr = _element_hn(c.reset, w, n)
-    pre = _lin(c.pre, w)
+    pre = _lin(c.pre_block, w)
     if n == 1:
-        return pre * (hr + _lin(c.parallel, w)) * _lin(c.post, w)
+        return pre * (hr + _lin(c.parallel_block, w)) * _lin(c.post_block, w)
     # R's input is |pre| sin(w t + phi), phi = angle pre(jw): its n-th harmonic is shifted by n phi
-    return np.abs(pre) * np.exp(1j * n * np.angle(pre)) * hr * _lin(c.post, n * w)
+    return np.abs(pre) * np.exp(1j * n * np.angle(pre)) * hr * _lin(c.post_block, n * w)
 
 
 def sidf(obj, omega):

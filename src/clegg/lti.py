@@ -6,10 +6,68 @@ scalars (static gains), ``(num, den)`` pairs and ``(A, B, C, D)`` tuples.
 from __future__ import annotations
 
 import numbers
+from dataclasses import dataclass
 
 import control
 import numpy as np
 import scipy.linalg
+
+
+@dataclass(frozen=True, eq=False)
+class LinearBlock:
+    """A SISO continuous-time linear block stored as read-only ``(A, B, C, D)`` arrays.
+
+    Immutable and picklable (python-control 0.10's ``StateSpace`` is neither);
+    ``ss()`` gives the ``control.StateSpace`` view. Build one from any linear block
+    with ``LinearBlock.of``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    def __post_init__(self):
+        A = np.array(self.A, dtype=float, copy=True)
+        n = A.shape[0] if A.ndim == 2 else 0
+        A = A.reshape(n, n)
+        mats = {"A": A, "B": np.array(self.B, float).reshape(n, 1), "C": np.array(self.C, float).reshape(1, n),
+                "D": np.array(self.D, float).reshape(1, 1)}
+        for k, v in mats.items():
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"LinearBlock: {k} has non-finite entries")
+            v.setflags(write=False)
+            object.__setattr__(self, k, v)
+
+    def __reduce__(self):
+        # rebuild through the constructor, so that a loaded block is read-only again
+        return (LinearBlock, (np.array(self.A), np.array(self.B), np.array(self.C), np.array(self.D)))
+
+    @classmethod
+    def of(cls, block, name="block"):
+        """``block`` (anything ``as_ss`` accepts, or a ``LinearBlock``) as a ``LinearBlock``."""
+        if isinstance(block, LinearBlock):
+            return block
+        return cls(*abcd(as_ss(block, name)))
+
+    @property
+    def nstates(self):
+        return self.A.shape[0]
+
+    def abcd(self):
+        return self.A, self.B, self.C, self.D
+
+    def ss(self):
+        """The block as a ``control.StateSpace`` (a new object on each call)."""
+        return control.ss(self.A, self.B, self.C, self.D)
+
+    def scaled(self, gain):
+        """The block times ``gain`` (input matrices scaled, as python-control's ``gain * sys``)."""
+        return LinearBlock(self.A, gain * self.B, self.C, gain * self.D)
+
+    def freqresp(self, omega):
+        """``C (j w I - A)^-1 B + D`` at ``omega`` (rad/s)."""
+        return freqresp(self.A, self.B, self.C, self.D, omega)
 
 
 def as_ss(block, name="block"):
@@ -24,6 +82,8 @@ def as_ss(block, name="block"):
     """
     if isinstance(block, bool):
         raise TypeError(f"{name} must be a linear block (LTI object, number or (num, den)), got {block!r}")
+    if isinstance(block, LinearBlock):
+        return block.ss()
     try:
         if isinstance(block, (numbers.Real, np.floating, np.integer)):
             if not np.isfinite(block):
@@ -70,7 +130,9 @@ def _tf_to_ss(tf, name):
 
 
 def abcd(sys):
-    """Return the (A, B, C, D) float arrays of a ``control.StateSpace``."""
+    """Return the (A, B, C, D) float arrays of a ``control.StateSpace`` or ``LinearBlock``."""
+    if isinstance(sys, LinearBlock):
+        return sys.abcd()
     return (np.asarray(sys.A, float).reshape(sys.nstates, sys.nstates),
             np.asarray(sys.B, float).reshape(sys.nstates, 1),
             np.asarray(sys.C, float).reshape(1, sys.nstates),
