@@ -3,8 +3,11 @@
 ::
 
     e -> C_pre -> v -> [ R  (+)  C_par ] -> C_post -> u
+                  v -> C_s -> s            (reset trigger)
 
-``v`` (the output of ``C_pre``) drives ``R`` and is also its reset trigger.
+``v`` (the output of ``C_pre``) drives ``R``; R resets when ``s = C_s v`` crosses
+zero. The default ``C_s = 1`` makes ``v`` itself the trigger (eq. (1) of the paper);
+a phase-lead ``C_s`` gives a "shaped reset".
 """
 from __future__ import annotations
 
@@ -24,7 +27,8 @@ class ControllerRealization:
 
     States are ordered ``[non-resetting; resetting]``. ``A_rho`` is the full
     ``n x n`` jump map (identity on the non-resetting states). The reset trigger
-    is ``v = Ct x + Dt e``.
+    is ``Ct x + Dt e``; R's input (the output of ``C_pre``) is ``Cv x + Dv e``
+    (the same as the trigger unless the reset is shaped).
     """
 
     A: np.ndarray
@@ -35,6 +39,8 @@ class ControllerRealization:
     Ct: np.ndarray
     Dt: np.ndarray
     n_reset: int
+    Cv: np.ndarray = None
+    Dv: np.ndarray = None
 
     @property
     def nstates(self):
@@ -72,6 +78,10 @@ class ResetController:
     name : str, optional
     params : dict, optional
         Parameters of a factory (recorded in settings).
+    shaping : linear block, optional
+        Reset-shaping filter ``C_s``: R resets when ``C_s`` applied to R's input crosses
+        zero. Default 1 (R's input is the trigger). Its states are part of the
+        realisation (non-resetting) and it has no effect on the output.
 
     Examples
     --------
@@ -87,15 +97,28 @@ class ResetController:
     post_block: LinearBlock
     name: str
     params: dict
+    shaping_block: LinearBlock
 
-    def __init__(self, reset, pre=1.0, parallel=0.0, post=1.0, name=None, params=None):
+    def __init__(self, reset, pre=1.0, parallel=0.0, post=1.0, name=None, params=None, shaping=1.0):
         if not isinstance(reset, ResetElement):
             raise TypeError(f"reset must be a ResetElement (e.g. clegg.gfore(...)), got {type(reset).__name__}")
         fields = {"reset": reset, "pre_block": LinearBlock.of(pre, "pre"),
                   "parallel_block": LinearBlock.of(parallel, "parallel"), "post_block": LinearBlock.of(post, "post"),
-                  "name": name or f"{reset.name} controller", "params": dict(params or {})}
+                  "name": name or f"{reset.name} controller", "params": dict(params or {}),
+                  "shaping_block": LinearBlock.of(shaping, "shaping")}
         for k, v in fields.items():
             object.__setattr__(self, k, v)
+
+    @property
+    def shaping(self) -> control.StateSpace:
+        """``C_s`` (reset-shaping filter) as a ``control.StateSpace``."""
+        return self.shaping_block.ss()
+
+    @property
+    def is_shaped(self) -> bool:
+        """True unless ``C_s = 1`` (no states, unit gain): the trigger is shaped."""
+        s = self.shaping_block
+        return s.nstates > 0 or s.D[0, 0] != 1.0
 
     @property
     def pre(self) -> control.StateSpace:
@@ -114,33 +137,44 @@ class ResetController:
 
     # ---------------------------------------------------------------- realisation
     def realization(self) -> ControllerRealization:
-        """Realisation with states ordered ``[non-resetting; resetting]``."""
+        """Realisation with states ordered ``[non-resetting; resetting]``.
+
+        Before the reordering the states are ``[pre; R; parallel; post; shaping]``;
+        the trigger is ``Ct x + Dt e = C_s (R's input)``.
+        """
         Ap, Bp, Cp, Dp = self.pre_block.abcd()
         Ar, Br, Cr, Dr = self.reset.abcd()
         Aq, Bq, Cq, Dq = self.parallel_block.abcd()
         Ao, Bo, Co, Do = self.post_block.abcd()
-        n1, n2, n3, n4 = Ap.shape[0], Ar.shape[0], Aq.shape[0], Ao.shape[0]
+        As, Bs, Cs, Ds = self.shaping_block.abcd()
+        n1, n2, n3, n4, n5 = Ap.shape[0], Ar.shape[0], Aq.shape[0], Ao.shape[0], As.shape[0]
         Z = np.zeros
         Dm = Dr + Dq  # direct term of the middle (R + C_par)
         A = np.block([
-            [Ap, Z((n1, n2)), Z((n1, n3)), Z((n1, n4))],
-            [Br @ Cp, Ar, Z((n2, n3)), Z((n2, n4))],
-            [Bq @ Cp, Z((n3, n2)), Aq, Z((n3, n4))],
-            [Bo @ Dm @ Cp, Bo @ Cr, Bo @ Cq, Ao],
+            [Ap, Z((n1, n2)), Z((n1, n3)), Z((n1, n4)), Z((n1, n5))],
+            [Br @ Cp, Ar, Z((n2, n3)), Z((n2, n4)), Z((n2, n5))],
+            [Bq @ Cp, Z((n3, n2)), Aq, Z((n3, n4)), Z((n3, n5))],
+            [Bo @ Dm @ Cp, Bo @ Cr, Bo @ Cq, Ao, Z((n4, n5))],
+            [Bs @ Cp, Z((n5, n2)), Z((n5, n3)), Z((n5, n4)), As],
         ])
-        B = np.vstack([Bp, Br @ Dp, Bq @ Dp, Bo @ Dm @ Dp])
-        C = np.hstack([Do @ Dm @ Cp, Do @ Cr, Do @ Cq, Co])
+        B = np.vstack([Bp, Br @ Dp, Bq @ Dp, Bo @ Dm @ Dp, Bs @ Dp])
+        C = np.hstack([Do @ Dm @ Cp, Do @ Cr, Do @ Cq, Co, Z((1, n5))])
         D = Do @ Dm @ Dp
-        Ct = np.hstack([Cp, Z((1, n2 + n3 + n4))])
-        Dt = Dp.copy()
-        n = n1 + n2 + n3 + n4
+        if self.is_shaped:
+            Ct = np.hstack([Ds @ Cp, Z((1, n2 + n3 + n4)), Cs])
+            Dt = Ds @ Dp
+        else:  # C_s = 1: R's input is the trigger
+            Ct = np.hstack([Cp, Z((1, n2 + n3 + n4))])
+            Dt = Dp.copy()
+        n = n1 + n2 + n3 + n4 + n5
         J = np.eye(n)
         J[n1:n1 + n2, n1:n1 + n2] = self.reset.A_rho
         resets = np.zeros(n, bool)
         resets[n1:n1 + n2] = self.reset.reset_mask
         perm = np.concatenate([np.flatnonzero(~resets), np.flatnonzero(resets)])
+        Cv = np.hstack([Cp, Z((1, n2 + n3 + n4 + n5))])
         return ControllerRealization(A[np.ix_(perm, perm)], B[perm], C[:, perm], D, J[np.ix_(perm, perm)],
-                                     Ct[:, perm], Dt, int(resets.sum()))
+                                     Ct[:, perm], Dt, int(resets.sum()), Cv[:, perm], Dp.copy())
 
     def base_linear(self) -> control.StateSpace:
         """The base-linear controller (``A_rho = I``) as a ``control.StateSpace``."""
@@ -150,11 +184,17 @@ class ResetController:
     @property
     def nstates(self):
         return (self.pre_block.nstates + self.reset.nstates + self.parallel_block.nstates
-                + self.post_block.nstates)
+                + self.post_block.nstates + self.shaping_block.nstates)
 
     def with_reset(self, reset):
         """Copy with another reset element (same linear parts)."""
-        return ResetController(reset, self.pre_block, self.parallel_block, self.post_block, self.name, self.params)
+        return ResetController(reset, self.pre_block, self.parallel_block, self.post_block, self.name, self.params,
+                               self.shaping_block)
+
+    def with_shaping(self, shaping):
+        """Copy with the reset-shaping filter ``C_s`` replaced (same R and linear parts)."""
+        return ResetController(self.reset, self.pre_block, self.parallel_block, self.post_block, self.name,
+                               self.params, shaping)
 
     def with_gamma(self, gamma):
         """Copy with the reset coefficient of R replaced by ``gamma``."""
@@ -164,10 +204,11 @@ class ResetController:
         """Copy with the output multiplied by ``gain``."""
         g = V.real_scalar("gain", gain)
         return ResetController(self.reset, self.pre_block, self.parallel_block, self.post_block.scaled(g),
-                               self.name, self.params)
+                               self.name, self.params, self.shaping_block)
 
     def __repr__(self):
-        return f"ResetController({self.name}, reset={self.reset!r}, n={self.nstates})"
+        shaped = ", shaped reset" if self.is_shaped else ""
+        return f"ResetController({self.name}, reset={self.reset!r}, n={self.nstates}{shaped})"
 
 
 def pid(K, wi, wd, wt):
@@ -183,7 +224,7 @@ def pid(K, wi, wd, wt):
 CGLP_ORDERS = ("cglp-first", "pid-first")
 
 
-def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first"):
+def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first", shaping=1.0):
     """CgLp-PID of paper eq. (6) (all frequencies in rad/s).
 
     ``C(s) = K (1 + wi/s) (s/wd + 1)/(s/wt + 1) * CgLp(wr_alpha, wr, wf, gamma)``
@@ -193,6 +234,8 @@ def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first"):
     order : {"cglp-first", "pid-first"}
         ``"cglp-first"`` (default) puts the CgLp first so that its reset is
         triggered by the loop error; ``"pid-first"`` puts the PID in ``pre``.
+    shaping : linear block
+        Reset-shaping filter ``C_s`` on the CgLp's trigger (default 1).
 
     Examples
     --------
@@ -206,8 +249,8 @@ def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first"):
     P = pid(K, wi, wd, wt)
     params = {"K": float(K), "wi": float(wi), "wd": float(wd), "wt": float(wt), **R.params, "order": order}
     if order == "cglp-first":
-        return ResetController(R, pre=1.0, post=P, name="CgLp-PID", params=params)
-    return ResetController(R, pre=P, post=1.0, name="CgLp-PID", params=params)
+        return ResetController(R, pre=1.0, post=P, name="CgLp-PID", params=params, shaping=shaping)
+    return ResetController(R, pre=P, post=1.0, name="CgLp-PID", params=params, shaping=shaping)
 
 
 def as_controller(obj, name="controller"):

@@ -126,37 +126,117 @@ def theta(element, omega):
     if not isinstance(element, ResetElement):
         raise TypeError(f"element must be a ResetElement, got {type(element).__name__}")
     w = V.frequencies("omega", omega)
+    left, Lam = _reset_factors(element, w)
+    eye = np.eye(element.nstates)
+    right = np.swapaxes(np.linalg.solve(np.swapaxes(Lam, 1, 2),
+                                        np.broadcast_to((eye - element.A_rho).T, Lam.shape)), 1, 2)
+    return (2.0 / np.pi) * left @ right
+
+
+def _reset_factors(element, w):
+    """``Del inv(Del_rho)`` and ``(A/w)^2 + I`` on the grid ``w``, conditioning checked."""
     A, Arho = element.A, element.A_rho
-    n = A.shape[0]
-    eye = np.eye(n)
+    eye = np.eye(A.shape[0])
     E = expm_scaled(A, np.pi / w)
     AE = Arho @ E
     A2 = (A @ A)[None] / (w**2)[:, None, None]
     _check_conditioning(w, (("I + A_rho expm(pi A/omega)", AE), ("(A/omega)^2 + I", A2)))
     Del = eye + E
     Del_rho = eye + AE
-    Lam = A2 + eye
-    # Del * inv(Del_rho) * (I - A_rho) * inv(Lam); order matters.
+    # Del * inv(Del_rho); order matters.
     left = np.swapaxes(np.linalg.solve(np.swapaxes(Del_rho, 1, 2), np.swapaxes(Del, 1, 2)), 1, 2)
-    right = np.swapaxes(np.linalg.solve(np.swapaxes(Lam, 1, 2),
-                                        np.broadcast_to((eye - Arho).T, Lam.shape)), 1, 2)
-    return (2.0 / np.pi) * left @ right
+    return left, A2 + eye
 
 
-def _element_hn(element, w, n):
+def element_harmonics(element, omega, harmonics, trigger_phase=None, modal=False):
+    """Harmonic ratios ``H_n`` of a reset element for several ``n`` at once.
+
+    Theta (one batched matrix exponential per frequency) is computed once and
+    serves every harmonic.
+
+    Parameters
+    ----------
+    element : ResetElement
+    omega : array_like
+        Input frequencies in rad/s; the input is ``sin(omega t)``.
+    harmonics : sequence of int
+        Harmonic numbers >= 1 (even ones are exactly 0).
+    trigger_phase : array_like, optional
+        Phase ``theta_s`` (rad, per frequency) of the reset trigger relative to the
+        input: R resets at the zero crossings of ``sin(omega t + theta_s)`` (a shaped
+        reset, ``theta_s = angle C_s(j omega)``). ``None``: the input is the trigger.
+    modal : bool
+        Evaluate ``(A - j n w I)^-1`` for all ``n`` at once through one eigendecomposition
+        of ``A`` (fast for many harmonics; relative error ~``cond(V) eps``). A nearly
+        defective ``A`` (``cond(V) > 1e8``) is solved harmonic by harmonic anyway.
+
+    Returns
+    -------
+    ndarray of complex, shape ``(len(harmonics), len(omega))``.
+
+    Notes
+    -----
+    With a shaped trigger, ``Lam = w^2 I + A^2``, ``zeta = (w cos(theta_s) I -
+    A sin(theta_s)) inv(Lam) B`` and ``Theta_n = (-2 j w e^{j n theta_s} / pi) Del
+    inv(Del_rho) (I - A_rho) zeta``::
+
+        H_1 = R_bl(jw) + C inv(A - j w I) Theta_1,    H_n = C inv(A - j n w I) Theta_n
+
+    (from the half-wave antisymmetric periodic orbit with resets at ``w t = -theta_s
+    + k pi``; at ``theta_s = 0`` this is the unshaped formula).
+    """
+    if not isinstance(element, ResetElement):
+        raise TypeError(f"element must be a ResetElement, got {type(element).__name__}")
+    w = V.frequencies("omega", omega)
+    ns = [V.integer("n", n, low=1) for n in np.atleast_1d(harmonics).tolist()]
     A, B, C, D = element.abcd()
     k = A.shape[0]
-    Th = theta(element, w)
+    eye = np.eye(k)
+    out = np.zeros((len(ns), w.size), complex)
+    odd = [i for i, n in enumerate(ns) if n % 2 == 1]
+    if not odd:
+        return out
     Bv = np.broadcast_to(B, (w.size, k, 1))
-    if n == 1:
-        v = Bv + 1j * (Th @ Bv)
+    if modal:
+        lam, Vec = np.linalg.eig(A)
+        modal = np.linalg.cond(Vec) <= 1e8
+    if modal:
+        CV, Vinv = (C @ Vec)[0], np.linalg.inv(Vec)
+
+        def resolvent(n, v):   # C (A - j n w I)^-1 v, all frequencies
+            return np.sum(CV * (Vinv @ v)[..., 0] / (lam - 1j * n * w[:, None]), axis=1)
     else:
-        v = 1j * (Th @ Bv)
-    M = 1j * n * w[:, None, None] * np.eye(k) - A[None]
-    out = (C[None] @ np.linalg.solve(M, v))[:, 0, 0]
-    if n == 1:
-        out = out + D[0, 0]
+        def resolvent(n, v):
+            return (C[None] @ np.linalg.solve(A[None] - 1j * n * w[:, None, None] * eye, v))[:, 0, 0]
+    if trigger_phase is None:
+        jThB = 1j * (theta(element, w) @ Bv)
+        for i in odd:
+            n = ns[i]
+            if modal:
+                v = -(Bv + jThB if n == 1 else jThB)
+                out[i] = resolvent(n, v) + (D[0, 0] if n == 1 else 0.0)
+            else:
+                v = Bv + jThB if n == 1 else jThB
+                M = 1j * n * w[:, None, None] * eye - A[None]
+                out[i] = (C[None] @ np.linalg.solve(M, v))[:, 0, 0] + (D[0, 0] if n == 1 else 0.0)
+        return out
+    ts = np.broadcast_to(np.asarray(trigger_phase, float), w.shape)
+    left, Lam_w = _reset_factors(element, w)
+    kern = left @ (eye - element.A_rho)[None]
+    lin = w[:, None, None] * np.cos(ts)[:, None, None] * eye - np.sin(ts)[:, None, None] * A[None]
+    zeta = lin @ np.linalg.solve(Lam_w, Bv) / (w**2)[:, None, None]
+    kz = kern @ zeta
+    for i in odd:
+        n = ns[i]
+        Th = (-2j * w * np.exp(1j * n * ts) / np.pi)[:, None, None] * kz
+        out[i] = resolvent(n, Th)
+        if n == 1:
+            out[i] += freqresp(A, B, C, D, w)
     return out
+
+
+def _element_hn(element, w, n, trigger_phase=None):
+    return element_harmonics(element, w, [n], trigger_phase)[0]
 
 
 def _lin(block, w):
@@ -167,7 +247,9 @@ def _harmonic(obj, w, n):
     if isinstance(obj, ResetElement):
         return _element_hn(obj, w, n)
     c = as_controller(obj, "obj")
-    hr = _element_hn(c.reset, w, n)
+    # a shaped trigger C_s v leads R's input v by angle C_s(jw)
+    ts = np.angle(_lin(c.shaping_block, w)) if c.is_shaped else None
+    hr = _element_hn(c.reset, w, n, ts)
     pre = _lin(c.pre_block, w)
     if n == 1:
         return pre * (hr + _lin(c.parallel_block, w)) * _lin(c.post_block, w)

@@ -161,6 +161,36 @@ def freqresp(A, B, C, D, omega):
     return (C[None] @ x)[:, 0, 0] + D[0, 0]
 
 
+#: Eigenvector bases better conditioned than this serve ``freqresp_modal``; worse
+#: (repeated poles such as a double integrator) fall back to ``freqresp``.
+MODAL_CONDITION = 1e8
+
+
+def freqresp_modal(A, B, C, D, omega):
+    """``freqresp`` for many frequencies at once through the modal form of ``A``.
+
+    ``C (jwI - A)^-1 B = sum_i (C v_i)(u_i B) / (jw - lambda_i)``: O(n) per frequency
+    instead of a solve. Relative error ~``cond(V) * eps``; a nearly defective ``A``
+    (``cond(V) > MODAL_CONDITION``) is evaluated by ``freqresp`` instead. ``omega``
+    (rad/s) may have any shape; the result has the same shape.
+    """
+    w = np.asarray(omega, dtype=float)
+    n = A.shape[0]
+    if n == 0:
+        return np.full(w.shape, complex(D[0, 0]))
+    lam, Vec = np.linalg.eig(A)
+    if not np.linalg.cond(Vec) <= MODAL_CONDITION:
+        return freqresp(A, B, C, D, w.ravel()).reshape(w.shape)
+    left = (C @ Vec)[0]
+    right = np.linalg.solve(Vec, B.astype(complex))[:, 0]
+    res = left * right
+    out = np.full(w.shape, complex(D[0, 0]))
+    s = 1j * w
+    for i in range(n):
+        out = out + res[i] / (s - lam[i])
+    return out
+
+
 def series_abcd(first, second):
     """Realisation of ``second * first`` (signal passes ``first`` then ``second``)."""
     A1, B1, C1, D1 = first

@@ -28,6 +28,8 @@ from .lti import abcd, as_ss, freqresp
 VERDICTS = ("certified", "not certified", "undecided")
 TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
            "(paper section IV-A.3)")
+SHAPED_REASON = ("not supported for a shaped reset (trigger C_s * R's input): the H_beta condition here "
+                 "takes the loop error as the trigger; no certificate is attempted")
 
 
 @dataclass(frozen=True)
@@ -199,6 +201,8 @@ def _hbeta(controller, plant, solver, tol, notes):
     n_r = real.n_reset
     n_nr = real.nstates - n_r
     poles = np.linalg.eigvals(A)
+    if as_controller(controller).is_shaped:
+        return HBetaResult("undecided", SHAPED_REASON, notes=tuple(notes), base_linear_poles=poles)
     if np.max(poles.real) >= 0:
         return HBetaResult("not certified", "base-linear closed loop is not Hurwitz (max Re pole "
                            f"{np.max(poles.real):.4g} rad/s); H_beta requires a stable base-linear loop",
@@ -329,6 +333,8 @@ def theta_n_test(controller, plant=None, omega=None):
     poles = np.linalg.eigvals(A)
     wn = np.max(np.abs(poles))
     w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else omega
+    if as_controller(controller).is_shaped:
+        return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON)
     if np.max(poles.real) >= 0:
         return ThetaNResult("not certified", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan),
                             "base-linear closed loop is not Hurwitz")
