@@ -70,20 +70,18 @@ def periodic_harmonics(A, B, C, D, A_rho, w, harmonics=(1, 3, 5)):
 
 def _orbit_samples(M, z0, h, n_uniform=4096, n_geometric=40):
     """States on ``[0, h)``: a uniform grid (powers of one step's exponential) and, towards the
-    start where a trigger leaves zero, the times ``h / n_uniform * 2^-i`` (repeated square roots
-    replaced by squaring up from the smallest)."""
+    start where a trigger leaves zero, the times ``h / n_uniform * 2^-i``, i = 1 .. n_geometric,
+    each from its own exponential (squaring up from the smallest would multiply its round-off by
+    2^n_geometric and invent sign changes of a trigger that is ~1e-14 there)."""
     step = scipy.linalg.expm(M * (h / n_uniform))
     Z = np.empty((n_uniform, z0.size))
     z = z0.copy()
     for i in range(n_uniform):
         Z[i] = z
         z = step @ z
-    E = scipy.linalg.expm(M * (h / n_uniform) * 2.0**-n_geometric)
-    near = []
-    for _ in range(n_geometric):
-        near.append(E @ z0)
-        E = E @ E
-    return np.vstack([np.array(near), Z])
+    dt = (h / n_uniform) * 2.0 ** -np.arange(n_geometric, 0, -1)
+    near = scipy.linalg.expm(M[None] * dt[:, None, None]) @ z0
+    return np.vstack([near, Z])
 
 
 def triggered_harmonics(A, B, C, D, A_rho, Ct, Dt, w, harmonics=(1, 3, 5), scan=64):
