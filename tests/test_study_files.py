@@ -73,3 +73,54 @@ def test_example_scripts_run(tmp_path, monkeypatch):
     for name in ("design_stage", "identify_stage", "tune_tr"):
         runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name="__main__")
         assert (tmp_path / f"{name}.png").is_file()
+
+
+def test_readme_reference_table_is_generated_from_the_schema():
+    import re
+    from clegg.studies.schema import reference_table
+    text = (Path(__file__).parent.parent / "README.md").read_text()
+    m = re.search(r"<!-- study-file reference: start -->\n(.*?)\n<!-- study-file reference: end -->", text, re.S)
+    assert m, "README has no study-file reference table"
+    assert m.group(1) == reference_table()
+
+
+def _strict_json(path):
+    def refuse(name):
+        raise AssertionError(f"{path.name} holds the non-JSON literal {name}")
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_diverged_points_fail_the_run_and_are_counted(tmp_path, capsys):
+    # a plant 10x the nominal gain: the base-linear closed loop is unstable
+    bad = GOOD.replace("num = [3.038e4]", "num = [3.038e6]").replace("freqs_hz = [1.0, 1000.0, 40]",
+                                                                     "freqs_hz = [5.0, 50.0, 2]")
+    f = tmp_path / "unstable.toml"
+    f.write_text(bad)
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "6 of 6 points diverged" in err, err
+    s = _strict_json(tmp_path / "o" / "summary.json")
+    assert s["n_diverged"] == 6 and s["peaks_exclude_diverged"] and set(s["peaks_db"].values()) == {None}
+    assert "diverged" in (tmp_path / "o" / "s_sigma.csv").read_text().splitlines()[0]
+
+
+def test_many_settings_are_drawn_as_a_heat_map(tmp_path):
+    import numpy as np
+    from clegg.studies.plot import MAX_CURVES, plot_study
+    from clegg.metrics import PseudoSensitivity
+    f = np.array([1.0, 10.0, 100.0])
+    ks = [0.5 * i for i in range(MAX_CURVES + 3)]
+    curves = [PseudoSensitivity(f, 1.0, np.full(3, 0.1 + k), np.full(3, 0.1), np.full(3, 2.0), np.ones(3, bool),
+                                np.zeros(3, bool), -np.inf, np.zeros(3)) for k in ks]
+    assert "heat map of 11 settings" in plot_study(curves, ks, "t", tmp_path / "h")
+    assert (tmp_path / "h.png").is_file()
+    assert plot_study(curves[:2], ks[:2], "t", tmp_path / "c") == "2 curves"
+
+
+def test_validation_is_idempotent():
+    # a run's settings.json holds the validated study: validating it again changes nothing
+    from clegg.studies.schema import validate
+    from clegg.studies.study_file import load
+    for f in EXAMPLES.glob("*.toml"):
+        d = load(f)
+        assert validate(d) == d, f.name

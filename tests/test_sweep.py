@@ -65,3 +65,76 @@ def test_plant_gain_and_gamma_settings(loop):
 def test_bad_grids(loop, grid, arg):
     with pytest.raises((ValueError, TypeError), match=arg):
         sweep(loop, grid, [10.0], 1e-3, progress=False)
+
+
+@pytest.mark.parametrize("change, part", [
+    (lambda l: l.with_(controller=l.controller.scaled(1.5)), "controller"),
+    (lambda l: l.with_(controller=l.controller.with_gamma(0.7)), "controller"),
+    (lambda l: l.with_(plant=1.01 * l.plant), "plant"),
+    (lambda l: l.with_(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9),
+                                           clegg.white_noise(1e-7, seed=3))), "sensor"),
+    (lambda l: l.with_(fs=20e3), "fs"),
+    (lambda l: l.with_(delay=1), "delay"),
+    (lambda l: l.with_(reset_coordinates="physical"), "reset_coordinates"),
+    (lambda l: l.with_(time_regularization=clegg.TimeRegularization(1e-3)), "time_regularization"),
+])
+def test_a_folder_of_another_loop_is_refused_naming_what_differs(loop, tmp_path, change, part):
+    f = [5.0]
+    sweep(loop, {"q": [1e-5]}, f, 1e-3, out=tmp_path, progress=False)
+    with pytest.raises(ValueError, match=rf"different sweep \({part} differs\)"):
+        sweep(change(loop), {"q": [1e-5]}, f, 1e-3, out=tmp_path, progress=False)
+    with pytest.raises(ValueError, match=r"freqs_hz differs"):
+        sweep(loop, {"q": [1e-5]}, [6.0], 1e-3, out=tmp_path, progress=False)
+    fresh = sweep(change(loop), {"q": [1e-5]}, f, 1e-3, out=tmp_path, progress=False, resume=False)
+    direct = sweep(change(loop), {"q": [1e-5]}, f, 1e-3, progress=False)
+    assert fresh.rows == direct.rows
+
+
+def test_settings_record_the_realization(loop):
+    g = loop.with_(controller=loop.controller.with_gamma(0.7))
+    assert g.describe()["controller"]["gamma"] == 0.7
+    s = loop.with_(controller=loop.controller.scaled(1.5))
+    assert s.fingerprint() != loop.fingerprint()
+
+    def base_linear_response(settings, w=100.0):  # from the recorded matrices alone
+        m = {k: np.array(v) for k, v in settings["controller"]["realization"].items() if k != "n_reset"}
+        return (m["C"] @ np.linalg.solve(1j * w * np.eye(len(m["A"])) - m["A"], m["B"]) + m["D"])[0, 0]
+    # exact up to round-off of the solve (condition of jwI - A ~ 1e4): 1e-9 relative
+    assert base_linear_response(s.describe()) == pytest.approx(1.5 * base_linear_response(loop.describe()), rel=1e-9)
+    assert loop.fingerprint() == clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                                            clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9))).fingerprint()
+
+
+def test_results_round_trip_save_load(loop, tmp_path):
+    t = np.arange(3000) / loop.fs
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", clegg.DivergenceWarning)
+        for lp in (loop, loop.with_(plant=-1.0 * loop.plant)):  # a converging and a diverging run
+            r = clegg.simulate(lp, t, 1e-3 * np.sin(2 * np.pi * 10 * t))
+            back = clegg.SimulationResult.load(r.save(tmp_path / "sim"))
+            for k, v in vars(r).items():
+                if isinstance(v, np.ndarray):
+                    np.testing.assert_array_equal(getattr(back, k), v, err_msg=k)
+                elif isinstance(v, float) and np.isnan(v):
+                    assert np.isnan(getattr(back, k)), k
+                else:
+                    assert getattr(back, k) == v, k
+            assert back.settings["controller"]["gamma"] == 0.5
+    res = sweep(loop, {"q": [0.0, 1e-5]}, [5.0, 50.0], 1e-3, progress=False)
+    back = clegg.SweepResult.load(res.save(tmp_path / "sweep.json"))
+    assert back.rows == res.rows and back.grid == res.grid
+    np.testing.assert_array_equal(back.freqs_hz, res.freqs_hz)
+
+
+def test_an_unstable_setting_marks_its_rows_and_warns(loop):
+    f = [5.0, 50.0]
+    # plant gain 10: the base-linear closed loop has poles at +270 rad/s (no steady state exists)
+    assert np.max(apply_setting(loop, "plant_gain", 10.0).base_linear_poles().real) > 0
+    with pytest.warns(clegg.DivergenceWarning, match="2 of 4 points diverged"):
+        res = sweep(loop, {"plant_gain": [1.0, 10.0]}, f, 1e-3, progress=False)
+    bad = res.select(plant_gain=10.0)
+    assert all(r["diverged"] and not r["converged"] for r in bad.rows)
+    assert np.all(np.isnan(bad.column("s_meas_db")))
+    good = res.select(plant_gain=1.0)
+    np.testing.assert_array_equal(good.column("s_meas_db"), clegg.pseudo_sensitivity(loop, f, 1e-3).s_meas_db)

@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -18,8 +21,9 @@ class UsageError(Exception):
 
 
 def _cmd_paper(args):
+    from .fileio import ensure_folder
     from .studies.paper import run_paper
-    out = run_paper(Path(args.out), quick=args.quick, jobs=args.jobs, quiet=args.quiet)
+    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, jobs=args.jobs, quiet=args.quiet)
     print(out)
     return 0
 
@@ -28,12 +32,16 @@ def _cmd_run(args):
     # a StudyFileError is a ValueError: main() reports it as one line, exit code 2
     from .studies.study_file import run_study
     out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
-                             jobs=args.jobs, quiet=args.quiet)
+                             jobs=args.jobs, quiet=args.quiet, out_flag="--out")
     m = summary["margins"]
     if not args.quiet:
         print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
               f"{(summary['hbeta'] or {}).get('verdict', 'n/a')}")
     print(out.resolve())
+    if summary["n_diverged"]:
+        print(f"clegg: failed: {summary['n_diverged']} of {summary['n_points']} points diverged (S_sigma NaN, "
+              f"diverged=True in s_sigma.csv; peaks exclude them)", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -45,8 +53,10 @@ def _cmd_check(args):
         ctrl = getattr(systems, f"{args.loop}_controller")()
         plant = getattr(systems, f"{args.loop}_plant")()
     else:
-        from .studies.study_file import build, load
-        loop, _ = build(load(args.loop))
+        from .studies.study_file import build, load, margins
+        study = load(args.loop)
+        loop, _ = build(study)
+        margins(loop, study)
         ctrl, plant = loop.controller, loop.plant
     name = args.loop
     m = loop_margins(ctrl, plant)
@@ -98,6 +108,14 @@ def build_parser():
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"clegg: warning: {str(message).splitlines()[0]}", file=file or sys.stderr)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -107,6 +125,10 @@ def main(argv=None):
     if getattr(args, "jobs", None) is not None and args.jobs < 1:
         print(f"clegg: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return 2
+    old_show, old_term = warnings.showwarning, None
+    warnings.showwarning = _one_line_warning
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _terminate)  # stop as Ctrl-C does: finished points stay
     try:
         return args.func(args)
     except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
@@ -115,9 +137,14 @@ def main(argv=None):
     except RuntimeError as exc:
         print(f"clegg: failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("clegg: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        why = f" ({exc})" if str(exc) else ""
+        print(f"clegg: interrupted{why}; finished points are kept (rerun with --resume)", file=sys.stderr)
         return 1
+    finally:
+        warnings.showwarning = old_show
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -185,12 +185,52 @@ class Loop:
         from .describing import loop_margins
         return loop_margins(self.controller, self.plant, rho=self.rho if self.rho > 0 else None, **kwargs)
 
+    def fingerprint_parts(self):
+        """Everything that determines a simulation of this loop, as named parts of plain data.
+
+        Taken from the realization, not from how the loop was built: the plant's ``A, B, C, D``;
+        every matrix of the controller realization (``A, B, C, D, A_rho`` and the trigger
+        ``Ct, Dt``); the sensor (quantizer step, range and bits, noise kind, level and seed); the
+        time-regularization hold (s, and in samples); ``fs``; the reset coordinates; the delay.
+        Floats are kept exactly (``tolist`` round-trips them).
+        """
+        Ap, Bp, Cp, Dp = abcd(self.plant)
+        real = self.controller.realization()
+        qz, nz = self.sensor.quantizer, self.sensor.noise
+        mats = {k: np.asarray(getattr(real, k)).tolist() for k in ("A", "B", "C", "D", "A_rho", "Ct", "Dt")}
+        return {
+            "plant": {"A": Ap.tolist(), "B": Bp.tolist(), "C": Cp.tolist(), "D": np.asarray(Dp).tolist()},
+            "controller": {**mats, "n_reset": real.n_reset},
+            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.range,
+                       "bits": None if qz is None else qz.bits,
+                       "noise": None if nz is None else {"kind": nz.kind, "level": nz.level, "seed": nz.seed}},
+            "time_regularization": {"rho": self.rho, "hold_samples": self.hold_samples},
+            "fs": self.fs,
+            "reset_coordinates": self.reset_coordinates,
+            "delay": self.delay,
+        }
+
+    def fingerprint(self):
+        """Hash (16 hex digits) of ``fingerprint_parts()``: equal for loops that simulate identically."""
+        import hashlib
+        import json
+        return hashlib.sha256(json.dumps(self.fingerprint_parts(), sort_keys=True).encode()).hexdigest()[:16]
+
     def describe(self):
-        """Plain-data settings of this loop (for JSON)."""
-        P = self.plant
-        return {"plant": {"A": np.asarray(P.A).tolist(), "B": np.asarray(P.B).tolist(),
-                          "C": np.asarray(P.C).tolist()},
-                "controller": {"name": self.controller.name, **self.controller.params},
-                "fs": self.fs, "q": self.sensor.q,
-                "noise": None if self.sensor.noise is None else vars(self.sensor.noise),
-                "rho": self.rho, "reset_coordinates": self.reset_coordinates, "delay": self.delay}
+        """Plain-data settings of this loop (for JSON), read from the realization.
+
+        ``controller.gamma`` is the diagonal of the resetting states' jump map, ``controller.reset``
+        the reset element's own parameters, ``controller.realization`` every matrix; so a copy
+        made with ``with_gamma`` or ``scaled`` records what it is, not the factory's arguments.
+        """
+        parts = self.fingerprint_parts()
+        real = self.controller.realization()
+        g = np.diag(real.A_rho_r).tolist()
+        R = self.controller.reset
+        noise = parts["sensor"]["noise"]
+        return {"plant": {k: parts["plant"][k] for k in ("A", "B", "C")},
+                "controller": {"name": self.controller.name, "gamma": g[0] if len(set(g)) == 1 else g,
+                               "reset": {"name": R.name, **R.params}, "realization": parts["controller"]},
+                "fs": self.fs, "q": self.sensor.q, "noise": noise,
+                "rho": self.rho, "hold_samples": self.hold_samples,
+                "reset_coordinates": self.reset_coordinates, "delay": self.delay}

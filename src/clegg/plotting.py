@@ -197,8 +197,10 @@ def save(fig, path_stem):
     import matplotlib.pyplot as plt
     p = Path(path_stem)
     p.parent.mkdir(parents=True, exist_ok=True)
+    from .fileio import atomic_path
     out = [p.with_suffix(".png"), p.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=130)
-    fig.savefig(out[1])
+    for path, kw in zip(out, ({"dpi": 130}, {})):
+        with atomic_path(path) as tmp:  # whole or absent, whatever interrupts the run
+            fig.savefig(tmp, format=path.suffix[1:], **kw)
     plt.close(fig)
     return out

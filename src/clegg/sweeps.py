@@ -22,18 +22,19 @@ Settings a grid may vary (``apply_setting``):
 """
 from __future__ import annotations
 
-import csv
 import itertools
+import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from . import _validate as V
 from .executors import run_in_process, run_in_processes
+from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points
 from .sensor import Noise, Quantizer, Sensor
+from .simulation import DivergenceWarning
 from .store import ChunkStore
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
@@ -118,15 +119,42 @@ def _rows(ch, loop, A, res, off):
     return rows
 
 
+#: Per-point fields of a setting whose base-linear closed loop is unstable (no steady state exists,
+#: nothing is simulated): S_sigma NaN, flagged diverged, with the reason.
+UNSTABLE_FIELDS = {"s_meas": np.nan, "s_true": np.nan, "resets_per_period": np.nan, "converged": False,
+                   "diverged": True, "t_ss": np.nan, "reason": "base-linear closed loop unstable"}
+
+
+def _is_unstable(loop):
+    return bool(np.any(np.real(loop.base_linear_poles()) >= 0))
+
+
 def run_chunks(chunks, jobs=None):
-    """Run chunks in one kernel call; returns a list of row lists."""
-    points, built = [], []
+    """Run chunks in one kernel call; returns a list of row lists.
+
+    A setting whose base-linear closed loop is unstable is not simulated: its rows are marked
+    (``UNSTABLE_FIELDS``) and the other settings run as usual.
+    """
+    points, built, skipped = [], [], {}
     for ch in chunks:
         loop, A = _chunk_loop(ch)
-        built.append((loop, A, len(points)))
+        if _is_unstable(loop):
+            skipped[ch.index] = (loop, A)
+            continue
+        built.append((ch, loop, A, len(points)))
         points += [SigmaPoint(loop, float(f), A) for f in ch.freqs_hz]
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
-    return [_rows(ch, loop, A, res, off) for ch, (loop, A, off) in zip(chunks, built)]
+    res = s_sigma_points(points, jobs=jobs, **chunks[0].options) if points else {}
+    out = {ch.index: _rows(ch, loop, A, res, off) for ch, loop, A, off in built}
+    for ch in chunks:
+        if ch.index in skipped:
+            loop, A = skipped[ch.index]
+            n = len(ch.freqs_hz)
+            # the same columns as the simulated rows (NaN where the driver has a number)
+            fields = {k: np.full(n, np.nan) for k in res}
+            fields.update({k: np.full(n, v, dtype=object if isinstance(v, str) else None)
+                           for k, v in UNSTABLE_FIELDS.items()})
+            out[ch.index] = _rows(ch, loop, A, fields, 0)
+    return [out[ch.index] for ch in chunks]
 
 
 def _run_in_worker(chunk):
@@ -151,13 +179,24 @@ class SweepResult:
         return SweepResult([r for r in self.rows if all(r.get(k) == v for k, v in settings.items())],
                            self.grid, self.freqs_hz)
 
+    def to_dict(self):
+        return {"rows": self.rows, "grid": self.grid, "freqs_hz": np.asarray(self.freqs_hz).tolist()}
+
+    def save(self, path):
+        """Save the table, grid and frequencies as JSON (atomically); ``SweepResult.load`` reads it."""
+        return atomic_write(path, dumps_exact(self.to_dict()))
+
+    @classmethod
+    def load(cls, path):
+        """Read a table written by ``save``: the same rows, bit for bit."""
+        import json
+        from pathlib import Path
+        d = json.loads(Path(path).read_text())
+        return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+
     def to_csv(self, path):
-        keys = list(self.rows[0].keys())
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=keys)
-            w.writeheader()
-            w.writerows(self.rows)
-        return Path(path)
+        """Write the table as CSV (atomically); returns the path."""
+        return write_csv(path, self.rows)
 
     def __len__(self):
         return len(self.rows)
@@ -190,9 +229,11 @@ def _options_record(options):
     return {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in options.items()}
 
 
-def _manifest(loop, grid, freqs, amplitude, options):
-    return {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
-            "options": _options_record(options)}
+def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
+    """What identifies a sweep's results: the loop's realization (``Loop.fingerprint_parts``) and
+    every analysis argument, as named parts (a folder holding another sweep names those that differ)."""
+    return {**loop.fingerprint_parts(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
+            "fc_hz": fc_hz, "options": _options_record(options)}
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
@@ -230,15 +271,21 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    if jobs is not None:
-        V.integer("jobs", jobs, low=1)
+    jobs = V.jobs(jobs)
+    block = V.integer("block", block, low=1)
+    V.boolean("resume", resume)
+    V.boolean("progress", progress)
     options = {"n_periods": n_periods, "n_tau": n_tau, "min_transient_periods": min_transient_periods, "rtol": rtol}
     fc = loop.margins().fc_hz if "k" in lists else None
+    for name, vals in lists.items():  # every value is checked before anything runs
+        for v in vals:
+            apply_setting(loop, name, v, fc)
     chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
     store = None
     done = {}
     if out is not None:
-        store = ChunkStore(out, _manifest(loop, lists, f, A, options), resume=resume)
+        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, options), n_chunks=len(chunks), rows_per_chunk=len(f),
+                           resume=resume)
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
     bar = None
@@ -263,6 +310,11 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         if bar is not None:
             bar.close()
     rows = [r for i in sorted(done) for r in done[i]]
+    n_div = sum(bool(r["diverged"]) for r in rows)
+    if n_div:
+        bad = [{k: r[k] for k in lists} for r in rows if r["diverged"]]
+        warnings.warn(f"sweep: {n_div} of {len(rows)} points diverged (first at {bad[0]}); their S_sigma is NaN "
+                      "and their rows are marked diverged=True", DivergenceWarning, stacklevel=2)
     return SweepResult(rows, lists, f)
 
 

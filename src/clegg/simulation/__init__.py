@@ -64,12 +64,33 @@ class SimulationResult:
         return int(self.reset_times.size)
 
     def to_dict(self):
+        """Every field as plain data (arrays as lists, the settings as recorded)."""
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in vars(self).items()}
 
     def save(self, path):
-        """Save the traces and settings as ``.npz``."""
-        np.savez(path, t=self.t, r=self.r, y=self.y, y_meas=self.y_meas, u=self.u,
-                 reset_times=self.reset_times, mode=self.mode, diverged=self.diverged)
+        """Save the traces, the divergence fields and the settings as ``.npz`` (``.npz`` is added
+        if missing), atomically; ``SimulationResult.load`` reads it back. Returns the path."""
+        from ..fileio import atomic_path, dumps_json
+        from pathlib import Path
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        arrays = {k: v for k, v in vars(self).items() if isinstance(v, np.ndarray)}
+        meta = {k: v for k, v in vars(self).items() if not isinstance(v, np.ndarray)}
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays, meta=np.array(dumps_json(meta)))
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a result written by ``save``: the same numbers, bit for bit, and the settings."""
+        import json
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+        for k in ("diverged_at", "diverged_value"):  # strict JSON stored NaN as null
+            meta[k] = np.nan if meta[k] is None else meta[k]
+        return cls(**arrays, **meta)
 
     def plot(self, **kwargs):
         from ..plotting import plot_time

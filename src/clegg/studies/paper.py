@@ -7,13 +7,12 @@ a claims table (what the paper says, what clegg measured, reproduced or not).
 """
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
 from .. import systems
+from ..fileio import write_csv, write_json
 from ..describing import describing_response, loop_margins
 from ..loop import Loop, TimeRegularization, rho_for
 from ..metrics import error_cpsd, pseudo_sensitivity
@@ -31,16 +30,13 @@ K_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
 
 
 def _write_csv(path, rows):
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(path, rows)
 
 
 def _save_study(out, name, fig, rows, settings):
     save(fig, out / name)
     _write_csv(out / f"{name}.csv", rows)
-    (out / f"{name}.json").write_text(json.dumps(settings, indent=2, default=float))
+    write_json(out / f"{name}.json", settings)
     return {"name": name, "png": f"{name}.png", "svg": f"{name}.svg", "csv": f"{name}.csv", "json": f"{name}.json"}
 
 
@@ -240,7 +236,7 @@ def study_controllers(out, quick, claims):
                                    [{"omega": float(x), "L_db": float(20 * np.log10(abs(L))),
                                      "L_deg": float(np.degrees(np.angle(L))), "S_db": float(20 * np.log10(abs(S)))}
                                     for x, L, S in zip(m.omega, m.L, m.S)], {**settings, **rows[key]}))
-    (out / "controllers.json").write_text(json.dumps(rows, indent=2, default=float))
+    write_json(out / "controllers.json", rows)
     st = rows["stage"]["margins"]
     claims.append({"id": 0, "claim": "precision stage CgLp-PID: 150 Hz bandwidth, 40 deg phase margin (Table II)",
                    "measured": f"SIDF crossover {st['fc_hz']:.2f} Hz, PM {st['pm_deg']:.2f} deg; H_beta: stage "
@@ -275,7 +271,7 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
     studies += study_noise(out, quick, jobs, claims, base, fc)
     bar.update()
     claims.sort(key=lambda c: c["id"])
-    (out / "claims.json").write_text(json.dumps(claims, indent=2, default=float))
+    write_json(out / "claims.json", claims)
     write_report(out, studies, claims, ctrl_rows, quick)
     bar.update()
     bar.close()

@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 
 from .. import __version__
+from ..fileio import atomic_write
 
 
 def _table(rows, cols):
@@ -46,5 +46,5 @@ its data (CSV) and settings (JSON) beside it. The mass system's reference amplit
 <h2>Figures</h2>{''.join(figs)}
 </body></html>
 """
-    (out / "index.html").write_text(doc)
+    atomic_write(out / "index.html", doc)
     return out / "index.html"

@@ -1,33 +1,76 @@
 """``clegg run``: margins, H_beta and the S_sigma sweep of a study file, into a folder."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
-from .build import build
-from .plot import curves_from_sweep, plot_study
+import numpy as np
+
+from ..fileio import ensure_folder, remove_stale_temps
+from ..store import StoreMismatch
+from .build import build, margins
+from ..progress import Stages
+from ..simulation import DivergenceWarning
+from .plot import MAX_CURVES, curves_from_sweep, plot_study
 from .save import save_run
-from .schema import load
+from .schema import StudyFileError, load
+
+#: Which study-file keys a part of a sweep's manifest comes from (for the resume message).
+STUDY_KEYS = {"plant": "[plant]", "controller": "[controller]", "sensor": "[sensor]", "fs": "simulation.fs",
+              "reset_coordinates": "simulation.reset_coordinates", "delay": "simulation.delay",
+              "time_regularization": "study.tr_k", "grid": "study.tr_k", "fc_hz": "[controller]",
+              "freqs_hz": "study.freqs_hz", "amplitude": "study.amplitude", "options": "the analysis options"}
 
 
-def run_study(path, out, resume=False, jobs=None, quiet=False):
-    """Run a study file into ``out``; returns ``(out, summary dict)``."""
+def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out"):
+    """Run a study file into the folder ``out``; returns ``(out, summary dict)``.
+
+    The study file is checked before the folder is made; ``out_flag`` is how messages name the
+    folder (the command line says ``--out``).
+    """
     from ..stability import hbeta
     from ..sweeps import sweep
+    stage = Stages(quiet)
     d = load(path)
     loop, opt = build(d)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    m = loop.margins()
+    out = ensure_folder(out, out_flag)
+    remove_stale_temps(out)
+    with stage("SIDF margins"):
+        m = margins(loop, d)
+    with stage("H_beta LMI"):
+        try:
+            hb = hbeta(loop).to_dict() if loop.controller.realization().n_reset else None
+        except ValueError as exc:
+            hb = {"verdict": "undecided", "reason": str(exc)}
+    n_pts = len(opt["tr_k"]) * len(opt["freqs_hz"])
     try:
-        hb = hbeta(loop).to_dict() if loop.controller.realization().n_reset else None
-    except ValueError as exc:
-        hb = {"verdict": "undecided", "reason": str(exc)}
-    res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep", resume=resume,
-                jobs=jobs, progress=not quiet)
+        with stage(f"S_sigma sweep, {n_pts} points"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
+            res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep",
+                        resume=resume, jobs=jobs, progress=not quiet)
+    except StoreMismatch as exc:
+        keys = ", ".join(dict.fromkeys(STUDY_KEYS.get(k, k) for k in exc.differ))
+        raise StudyFileError(f"{out_flag} {str(out)!r} holds a run of a different study ({keys} changed): "
+                             f"choose another {out_flag}, or run without --resume to replace it") from None
     name = d.get("name", Path(path).stem)
     curves = curves_from_sweep(res, opt["tr_k"], opt["freqs_hz"], opt["amplitude"])
-    plot_study(curves, f"S_sigma: {name}", out / "s_sigma")
-    summary = {"name": name, "margins": m.to_dict(), "hbeta": hb,
-               "peaks_db": {c.label: c.peak_db for c in curves}}
+    with stage("figure"):
+        drawn = plot_study(curves, opt["tr_k"], f"S_sigma: {name}", out / "s_sigma")
+    if len(curves) > MAX_CURVES:
+        stage.note(f"s_sigma.png: {drawn}")
+    summary = {"name": name, "margins": m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
     save_run(out, d, res, summary)
     return out, summary
+
+
+def peaks(curves):
+    """S_sigma peaks per curve, with the diverged points counted: a peak is over the points that
+    did not diverge, and says so (``peaks_exclude_diverged``); ``null`` when every point diverged."""
+    peak, n_div = {}, {}
+    for c in curves:
+        ok = ~np.asarray(c.diverged, bool)
+        peak[c.label] = float(np.nanmax(c.s_meas_db[ok])) if ok.any() else None
+        n_div[c.label] = int((~ok).sum())
+    total = sum(n_div.values())
+    return {"peaks_db": peak, "diverged_points": n_div, "n_points": sum(len(c.freqs_hz) for c in curves),
+            "n_diverged": total, "peaks_exclude_diverged": total > 0}

@@ -1,74 +1,400 @@
-"""Study-file schema: the sections and keys of a study file and their checks.
+"""Study-file schema: every section and key of a study file, its type, unit and range, in one
+table (``KEYS``). The checks, the error messages and the reference table of the README
+(``reference_table()``, or ``python -m clegg.studies.schema``) are all derived from it.
 
-Every problem is reported as one ``StudyFileError`` naming the key.
+Why a table and not a schema library: the file is small (six sections, ~40 keys, a few rules
+between keys such as "q, or range and bits"), the messages must have one exact shape
+(``section.key: what is wrong, got VALUE (allowed ...)``, with the nearest valid key for a
+misspelling) and the same rows must print as documentation; a plain table does all three without
+a runtime dependency, and a key is added by adding one row.
+
+``validate(d)`` checks a parsed file once and returns it normalised (defaults filled in);
+``load(path)`` reads TOML or JSON (or a run's ``settings.json``) and validates it. Every problem
+is one ``StudyFileError`` whose message starts with the file, section or ``section.key``.
 """
 from __future__ import annotations
 
+import difflib
 import json
+import math
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
-
-SECTIONS = {"name", "plant", "controller", "sensor", "simulation", "study"}
-CGLP_KEYS = ("K", "wi", "wd", "wt", "wr_alpha", "wr", "wf", "gamma")
 
 
 class StudyFileError(ValueError):
-    """A study file problem: ``key: what is wrong``."""
+    """A study file problem: ``section.key: what is wrong``."""
 
 
-def _num(d, key, where, *, positive=False, nonneg=False, default=None, integer=False):
-    if key not in d:
-        if default is not None:
-            return default
-        raise StudyFileError(f"{where}.{key}: missing (required)")
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-        raise StudyFileError(f"{where}.{key}: must be a{'n integer' if integer else ' number'}, got {v!r}")
-    if not np.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
-        raise StudyFileError(f"{where}.{key}: must be {'> 0' if positive else '>= 0' if nonneg else 'finite'}, got {v!r}")
+CONTROLLER_TYPES = ("cglp_pid", "design", "matrices")
+ALL = CONTROLLER_TYPES
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a study file.
+
+    ``kind`` is one of ``number``, ``integer``, ``string``, ``numbers`` (a list of numbers),
+    ``matrix`` (a list of rows), ``grid`` (``[start, stop, n]``). ``low``/``high`` bound numbers
+    (``open_low``: strictly above ``low``); ``types`` lists the controller types a controller key
+    belongs to.
+    """
+
+    section: str
+    name: str
+    kind: str
+    unit: str
+    doc: str
+    required: str = ""        # "" optional; otherwise when it is required ("yes", or a condition)
+    default: object = None
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    choices: tuple = ()
+    types: tuple = ALL
+
+    @property
+    def path(self):
+        return self.name if self.section == "" else f"{self.section}.{self.name}"
+
+    def allowed(self):
+        """What is allowed, in words (used in messages and in the reference table)."""
+        if self.choices:
+            return "one of " + ", ".join(json.dumps(c) for c in self.choices)
+        if self.kind == "grid":
+            return "[start, stop, n]: 0 < start < stop < fs/2, n an integer >= 1 (log-spaced)"
+        what = {"number": "a number", "integer": "an integer", "string": "a string",
+                "numbers": "a non-empty list of numbers", "matrix": "a matrix (list of rows of numbers)"}[self.kind]
+        if self.kind == "integer" and self.low is not None and self.high is not None and self.high - self.low < 4:
+            return "one of the integers " + ", ".join(str(i) for i in range(int(self.low), int(self.high) + 1))
+        rng = []
+        if self.low is not None:
+            rng.append(f"{'>' if self.open_low else '>='} {self.low:g}")
+        if self.high is not None:
+            rng.append(f"<= {self.high:g}")
+        if rng:
+            what += (", each " if self.kind == "numbers" else " ") + " and ".join(rng)
+        return what
+
+
+_CG = ("cglp_pid",)
+_DS = ("design",)
+_MX = ("matrices",)
+_CGDS = ("cglp_pid", "design")
+
+KEYS = (
+    Key("", "name", "string", "", "title of the study (default: the file's name)"),
+    # plant: num/den or A/B/C
+    Key("plant", "num", "numbers", "", "numerator coefficients, descending powers of s", "with den"),
+    Key("plant", "den", "numbers", "", "denominator coefficients, descending powers of s", "with num"),
+    Key("plant", "A", "matrix", "", "state matrix (n x n)", "with B, C"),
+    Key("plant", "B", "matrix", "", "input matrix (n x 1)", "with A, C"),
+    Key("plant", "C", "matrix", "", "output matrix (1 x n); the plant is strictly proper", "with A, B"),
+    # controller
+    Key("controller", "type", "string", "", "how the controller is given", default="cglp_pid",
+        choices=CONTROLLER_TYPES),
+    Key("controller", "K", "number", "", "gain of the CgLp-PID (paper eq. 6)", "yes", low=0, open_low=True,
+        types=_CG),
+    Key("controller", "wi", "number", "rad/s", "integrator corner", "yes", low=0, types=_CG),
+    Key("controller", "wd", "number", "rad/s", "lead zero", "yes", low=0, open_low=True, types=_CG),
+    Key("controller", "wt", "number", "rad/s", "lead pole (taming)", "yes", low=0, open_low=True, types=_CG),
+    Key("controller", "wr_alpha", "number", "rad/s", "corner of the CgLp's GFORE", "yes", low=0, open_low=True,
+        types=_CG),
+    Key("controller", "wr", "number", "rad/s", "CgLp lead zero (design: optional, fixes it)", "cglp_pid",
+        low=0, open_low=True, types=_CGDS),
+    Key("controller", "wf", "number", "rad/s", "CgLp lead pole (design: optional, default wf_factor wc)",
+        "cglp_pid", low=0, open_low=True, types=_CGDS),
+    Key("controller", "gamma", "number", "", "reset coefficient (design: default 0)", "cglp_pid", low=-1,
+        high=1, types=_CGDS),
+    Key("controller", "order", "string", "", "where the CgLp sits", default="cglp-first",
+        choices=("cglp-first", "pid-first"), types=_CGDS),
+    Key("controller", "fc_hz", "number", "Hz", "requested crossover", "yes", low=0, open_low=True, types=_DS),
+    Key("controller", "pm_deg", "number", "deg", "requested phase margin (needed unless a and wr are given)",
+        low=0, high=180, types=_DS),
+    Key("controller", "cglp_share", "number", "", "share of the lead at wc given by the CgLp", default=0.5,
+        low=0, high=1, types=_DS),
+    Key("controller", "a", "number", "", "lead ratio of D (wd = wc/a, wt = wc a)", low=1, types=_DS),
+    Key("controller", "wi_factor", "number", "", "wi = wc / wi_factor", default=10.0, low=0, open_low=True,
+        types=_DS),
+    Key("controller", "wf_factor", "number", "", "wf = wf_factor wc", default=10.0, low=0, open_low=True,
+        types=_DS),
+    Key("controller", "A", "matrix", "", "controller state matrix, states [non-resetting; resetting]", "yes",
+        types=_MX),
+    Key("controller", "B", "matrix", "", "controller input matrix", "yes", types=_MX),
+    Key("controller", "C", "matrix", "", "controller output matrix", "yes", types=_MX),
+    Key("controller", "D", "matrix", "", "controller feedthrough", "yes", types=_MX),
+    Key("controller", "A_rho", "matrix", "", "reset matrix (n x n)", "yes", types=_MX),
+    # sensor
+    Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
+    Key("sensor", "range", "number", "plant output unit", "measurement range; q = range / 2**bits", "with bits",
+        low=0, open_low=True),
+    Key("sensor", "bits", "integer", "", "quantizer bits", "with range", low=1, high=64),
+    Key("sensor", "noise", "string", "", "sensor noise", choices=("gaussian", "uniform")),
+    Key("sensor", "noise_level", "number", "plant output unit", "std (gaussian) or max amplitude (uniform)",
+        "with noise", low=0),
+    Key("sensor", "seed", "integer", "", "noise seed", default=0, low=0, high=2**63 - 1),
+    # simulation
+    Key("simulation", "fs", "number", "Hz", "controller sampling rate", "yes", low=0, open_low=True),
+    Key("simulation", "reset_coordinates", "string", "", "which discrete state the reset acts on",
+        default="tustin", choices=("tustin", "physical")),
+    Key("simulation", "delay", "integer", "samples", "computational delay", default=0, low=0, high=1),
+    # study
+    Key("study", "amplitude", "number", "plant output unit", "reference amplitude A", "yes", low=0,
+        open_low=True),
+    Key("study", "freqs_hz", "grid", "Hz", "S_sigma frequencies", "yes"),
+    Key("study", "tr_k", "numbers", "", "TR safety factors k (rho = 1/(2 k f_c)); 0: standard reset",
+        default=[0], low=0),
+)
+
+SECTIONS = ("plant", "controller", "sensor", "simulation", "study")
+REQUIRED_SECTIONS = ("plant", "controller", "simulation", "study")
+_TOP = ("name",) + SECTIONS
+
+
+def _show(v, limit=60):
+    """A value as the user wrote it (TOML/JSON spelling), shortened."""
+    try:
+        s = json.dumps(v, ensure_ascii=False, allow_nan=True)
+    except (TypeError, ValueError):
+        s = repr(v)
+    return s if len(s) <= limit else s[:limit - 3] + "..."
+
+
+def _nearest(word, options):
+    """The option nearest to a misspelt ``word`` (case-insensitive), or None."""
+    low = {o.lower(): o for o in options}
+    m = difflib.get_close_matches(str(word).lower(), list(low), n=1, cutoff=0.5)
+    return low[m[0]] if m else None
+
+
+def _unknown(where, key, options, what="key"):
+    near = _nearest(key, options)
+    hint = f"did you mean {near!r}? " if near else ""
+    path = f"{where}.{key}" if where else str(key)
+    return StudyFileError(f"{path}: unknown {what} ({hint}allowed: {', '.join(options)})")
+
+
+def _is_num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _bad(key, v, extra=""):
+    return StudyFileError(f"{key.path}: must be {key.allowed()}{extra}, got {_show(v)}")
+
+
+def _check_number(key, v):
+    if not _is_num(v) or (key.kind == "integer" and not isinstance(v, int)) or not math.isfinite(v):
+        raise _bad(key, v)
+    if key.low is not None and (v < key.low or (key.open_low and v == key.low)):
+        raise _bad(key, v)
+    if key.high is not None and v > key.high:
+        raise _bad(key, v)
     return v
 
 
-def _list(d, key, where, n=None):
-    v = d.get(key)
-    if not isinstance(v, list) or not v or not all(isinstance(x, (int, float, list)) and not isinstance(x, bool)
-                                                    for x in v):
-        raise StudyFileError(f"{where}.{key}: must be a non-empty list of numbers, got {v!r}")
-    if n is not None and len(v) != n:
-        raise StudyFileError(f"{where}.{key}: must have {n} entries, got {len(v)}")
-    return v
+def check_value(key, v):
+    """Check one value against its key; returns the value (a plain Python object)."""
+    if key.kind in ("number", "integer"):
+        return _check_number(key, v)
+    if key.kind == "string":
+        if not isinstance(v, str) or (key.choices and v not in key.choices):
+            raise _bad(key, v)
+        return v
+    if key.kind == "numbers":
+        if not isinstance(v, list) or not v:
+            raise _bad(key, v)
+        for x in v:
+            try:
+                _check_number(key, x)
+            except StudyFileError:
+                raise _bad(key, v, f" (entry {_show(x)} is not)") from None
+        return v
+    if key.kind == "matrix":
+        rows = [[v]] if _is_num(v) else v
+        if (not isinstance(rows, list) or not rows or not all(isinstance(r, list) and r for r in rows)
+                or not all(_is_num(x) and math.isfinite(x) for r in rows for x in r)):
+            raise _bad(key, v)
+        if len({len(r) for r in rows}) != 1:
+            raise _bad(key, v, " with rows of equal length")
+        return rows
+    if key.kind == "grid":
+        ok = (isinstance(v, list) and len(v) == 3 and all(_is_num(x) and math.isfinite(x) for x in v)
+              and 0 < v[0] < v[1] and isinstance(v[2], int) and v[2] >= 1)
+        if not ok:
+            raise _bad(key, v)
+        return v
+    raise AssertionError(key.kind)  # pragma: no cover - the table uses only the kinds above
+
+
+def _keys_of(section, ctype=None):
+    return {k.name: k for k in KEYS if k.section == section and (ctype is None or ctype in k.types)}
+
+
+def _shape(key, m):
+    return len(m), len(m[0])
+
+
+def _require_together(sec, d, names):
+    have = [n for n in names if n in d]
+    if have and len(have) != len(names):
+        missing = [n for n in names if n not in d]
+        raise StudyFileError(f"{sec}.{missing[0]}: missing (give {', '.join(names)} together; "
+                             f"found {', '.join(have)})")
+
+
+def _check_plant(d):
+    keys = _keys_of("plant")
+    if "num" in d or "den" in d:
+        if any(k in d for k in ("A", "B", "C")):
+            raise StudyFileError("plant: give num and den, or A, B and C, not both")
+        _require_together("plant", d, ("num", "den"))
+        if all(x == 0 for x in d["den"]):
+            raise _bad(keys["den"], d["den"], " with a nonzero entry")
+        if len(d["num"]) >= len(d["den"]):
+            raise StudyFileError(f"plant.num: the plant must be strictly proper (fewer num than den "
+                                 f"coefficients), got num {_show(d['num'])} and den {_show(d['den'])}")
+    elif any(k in d for k in ("A", "B", "C")):
+        _require_together("plant", d, ("A", "B", "C"))
+        n, m = _shape(keys["A"], d["A"])
+        for name, want in (("A", (n, n)), ("B", (n, 1)), ("C", (1, n))):
+            got = _shape(keys[name], d[name])
+            if n != m or got != want:
+                raise StudyFileError(f"plant.{name}: must have shape {want[0]}x{want[1]} "
+                                     f"(plant.A is {n}x{m}), got {got[0]}x{got[1]}")
+    else:
+        raise StudyFileError("plant: give num and den, or A, B and C")
+
+
+def _check_sensor(d):
+    if "q" in d and ("range" in d or "bits" in d):
+        raise StudyFileError("sensor.q: give q, or range and bits, not both")
+    _require_together("sensor", d, ("range", "bits"))
+    for k in ("noise_level", "seed"):
+        if k in d and "noise" not in d:
+            raise StudyFileError(f"sensor.{k}: needs sensor.noise (\"gaussian\" or \"uniform\")")
+    if "noise" in d and "noise_level" not in d:
+        raise StudyFileError("sensor.noise_level: missing (required with sensor.noise)")
+
+
+def _section(d, sec, ctype=None):
+    """Check the keys of one section (unknown keys, kinds, ranges); fill defaults."""
+    if not isinstance(d, dict):
+        raise StudyFileError(f"{sec}: must be a table ([{sec}]), got {_show(d)}")
+    keys = _keys_of(sec, ctype)
+    out = {}
+    for name, v in d.items():
+        if name not in keys:
+            other = [t for t in CONTROLLER_TYPES if name in _keys_of(sec, t)] if sec == "controller" else []
+            if other:
+                raise StudyFileError(f"controller.{name}: not a key of type {ctype!r} (it belongs to type "
+                                     f"{' / '.join(map(repr, other))}; keys of {ctype!r}: {', '.join(keys)})")
+            raise _unknown(sec, name, list(keys))
+        out[name] = check_value(keys[name], v)
+    for name, k in keys.items():
+        if k.required == "yes" and name not in out:
+            raise StudyFileError(f"{sec}.{name}: missing (required"
+                                 f"{f' for type {ctype!r}' if ctype else ''})")
+        if k.required == ctype and ctype and name not in out:
+            raise StudyFileError(f"{sec}.{name}: missing (required for type {ctype!r})")
+        if name not in out and k.default is not None:
+            out[name] = k.default
+    return out
+
+
+def validate(d):
+    """Check a parsed study file; returns it normalised (defaults filled in).
+
+    Raises
+    ------
+    StudyFileError
+        The first problem, as ``section.key: what is wrong, got VALUE``.
+    """
+    if not isinstance(d, dict):
+        raise StudyFileError(f"study: the file must hold a table of sections, got {_show(d)}")
+    for name in d:
+        if name not in _TOP:
+            raise _unknown("", name, list(_TOP), "section")
+    out = {}
+    if "name" in d:
+        out["name"] = check_value(_keys_of("")["name"], d["name"])
+    for sec in REQUIRED_SECTIONS:
+        if sec not in d:
+            raise StudyFileError(f"{sec}: missing section ([{sec}])")
+    out["plant"] = _section(d["plant"], "plant")
+    _check_plant(out["plant"])
+    c = d["controller"]
+    ctype = c.get("type", "cglp_pid") if isinstance(c, dict) else None
+    if isinstance(c, dict):
+        check_value(_keys_of("controller")["type"], ctype)
+    out["controller"] = _section(c, "controller", ctype)
+    if ctype == "design" and "pm_deg" not in out["controller"] and not {"a", "wr"} <= set(out["controller"]):
+        raise StudyFileError("controller.pm_deg: missing (required unless both a and wr are given)")
+    out["sensor"] = _section(d.get("sensor", {}), "sensor")
+    _check_sensor(d.get("sensor", {}))  # on the keys the user wrote, not the defaults
+    if "noise" not in out["sensor"]:
+        out["sensor"].pop("seed", None)  # the seed's default belongs to a noise (validate stays idempotent)
+    out["simulation"] = _section(d["simulation"], "simulation")
+    out["study"] = _section(d["study"], "study")
+    fr, fs = out["study"]["freqs_hz"], out["simulation"]["fs"]
+    if fr[1] >= fs / 2:
+        raise StudyFileError(f"study.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
+                             f"(simulation.fs = {fs:g}), got {_show(fr)}")
+    return out
+
+
+def _read_text(p):
+    if p.is_dir():
+        raise StudyFileError(f"{p}: is a folder, not a study file")
+    if not p.exists():
+        raise StudyFileError(f"{p}: no such study file")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise StudyFileError(f"{p}: cannot read the study file ({exc.strerror or exc})") from None
+    try:
+        return raw.decode("utf-8-sig")  # a byte-order mark is not part of the text
+    except UnicodeDecodeError as exc:
+        raise StudyFileError(f"{p}: not a text study file (not UTF-8: byte 0x{raw[exc.start]:02x} at "
+                             f"offset {exc.start})") from None
 
 
 def load(path):
-    """Read a study file (TOML or JSON) into a plain dict."""
+    """Read a study file (TOML or JSON, or a run's ``settings.json``) and validate it.
+
+    Returns
+    -------
+    dict
+        The normalised study (``validate``).
+    """
     p = Path(path)
-    if not p.is_file():
-        raise StudyFileError(f"{path}: no such study file")
+    text = _read_text(p)
+    if "\x00" in text:
+        raise StudyFileError(f"{p}: not a text study file (it holds NUL bytes)")
     try:
-        if p.suffix == ".json":
-            d = json.loads(p.read_text())
-        else:
-            d = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise StudyFileError(f"{path}: not valid {'JSON' if p.suffix == '.json' else 'TOML'}: {exc}") from None
+        d = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        kind = "JSON" if p.suffix == ".json" else "TOML"
+        raise StudyFileError(f"{p}: not valid {kind}: {str(exc).splitlines()[0] if str(exc) else 'too deep'}") \
+            from None
     if isinstance(d, dict) and "study_file" in d:  # a run's settings.json
         d = d["study_file"]
     return validate(d)
 
 
-def validate(d):
-    if not isinstance(d, dict):
-        raise StudyFileError("study: the file must hold a table of sections")
-    unknown = set(d) - SECTIONS
-    if unknown:
-        raise StudyFileError(f"{sorted(unknown)[0]}: unknown section (allowed: {', '.join(sorted(SECTIONS))})")
-    for sec in ("plant", "controller", "simulation", "study"):
-        if not isinstance(d.get(sec), dict):
-            raise StudyFileError(f"{sec}: missing section")
-    from .build import build
-    build(d)  # every semantic check happens while building
-    return d
+def reference_table():
+    """The study-file reference as a Markdown table (one row per key)."""
+    lines = ["| key | type | unit | allowed | default | required | meaning |",
+             "|---|---|---|---|---|---|---|"]
+    for k in KEYS:
+        scope = "" if k.section != "controller" or k.types == ALL else f" (type {', '.join(k.types)})"
+        req = {"": "", "yes": "yes"}.get(k.required, k.required)
+        if k.required in CONTROLLER_TYPES:
+            req = f"for {k.required}"
+        default = "" if k.default is None else _show(k.default)
+        lines.append(f"| `{k.path}` | {k.kind} | {k.unit} | {k.allowed().replace('|', '/')} | {default} | "
+                     f"{req} | {k.doc}{scope} |")
+    return "\n".join(lines)
 
 
+if __name__ == "__main__":  # pragma: no cover
+    print(reference_table())

@@ -36,8 +36,8 @@ Every problem is reported as one ``StudyFileError`` naming the key.
 """
 from __future__ import annotations
 
-from .build import build
+from .build import build, margins
 from .run import run_study
-from .schema import StudyFileError, load, validate
+from .schema import StudyFileError, load, reference_table, validate
 
-__all__ = ["StudyFileError", "load", "validate", "build", "run_study"]
+__all__ = ["StudyFileError", "load", "validate", "build", "margins", "run_study", "reference_table"]

@@ -1,0 +1,29 @@
+"""Progress of long runs: one plain line per stage on stderr (readable in a log as on a
+terminal), with the time each stage took; the sweep adds a tqdm bar on a terminal."""
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+
+
+class Stages:
+    """Announce stages: ``with stages("H_beta LMI"): ...`` prints ``clegg: H_beta LMI ...`` and,
+    when it ends, ``clegg: H_beta LMI: 2.1 s``. ``quiet=True`` prints nothing."""
+
+    def __init__(self, quiet=False, prefix="clegg", stream=None):
+        self.quiet = quiet
+        self.prefix = prefix
+        self.stream = stream
+
+    def note(self, text):
+        """One line of information (e.g. what a figure shows instead of too many curves)."""
+        if not self.quiet:
+            print(f"{self.prefix}: {text}", file=self.stream or sys.stderr, flush=True)
+
+    @contextlib.contextmanager
+    def __call__(self, what):
+        t0 = time.monotonic()
+        self.note(f"{what} ...")
+        yield
+        self.note(f"{what}: {time.monotonic() - t0:.1f} s")
