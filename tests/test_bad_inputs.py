@@ -83,6 +83,9 @@ STUDY_FILES = [
      ["sensor: must be a table", "3"]),
     ("missing section", sub("[simulation]\nfs = 10000.0\n", ""), 2, ["simulation: missing section"]),
     ("missing key", sub("wt = 1679.0\n", ""), 2, ["controller.wt: missing"]),
+    ("work above the budget", add("study", "max_steps = 1000"), 2, ["study.max_steps", "raise max_steps"]),
+    ("lowest frequency far too low for the budget", sub("freqs_hz = [5.0, 50.0, 2]", "freqs_hz = [1e-5, 50.0, 2]"),
+     2, ["study.max_steps", "1e-05 Hz"]),
 ]
 
 

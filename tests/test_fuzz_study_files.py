@@ -17,6 +17,7 @@ from clegg.studies.schema import SECTIONS
 from study_texts import study
 
 BASE = tomllib.loads(study(freqs="[20.0, 200.0, 2]", name="fuzz"))
+BASE["study"]["max_steps"] = 3e8  # a budget: no generated file may start hours of work (a few s at most)
 
 scalars = st.one_of(
     st.integers(-3, 3), st.integers(min_value=-2**63, max_value=2**63 - 1), st.booleans(),

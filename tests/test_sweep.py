@@ -129,11 +129,11 @@ def test_results_round_trip_save_load(loop, tmp_path):
 
 def test_an_unstable_setting_marks_its_rows_and_warns(loop):
     f = [5.0, 50.0]
-    # plant gain 10: the base-linear closed loop has poles at +270 rad/s (no steady state exists)
-    assert np.max(apply_setting(loop, "plant_gain", 10.0).base_linear_poles().real) > 0
+    # plant gain 100: the sampled base-linear loop has a pole at |z| = 1.44 and the reset loop diverges
+    assert not apply_setting(loop, "plant_gain", 100.0).sampled_stability().stable
     with pytest.warns(clegg.DivergenceWarning, match="2 of 4 points diverged"):
-        res = sweep(loop, {"plant_gain": [1.0, 10.0]}, f, 1e-3, progress=False)
-    bad = res.select(plant_gain=10.0)
+        res = sweep(loop, {"plant_gain": [1.0, 100.0]}, f, 1e-3, progress=False)
+    bad = res.select(plant_gain=100.0)
     assert all(r["diverged"] and not r["converged"] for r in bad.rows)
     assert np.all(np.isnan(bad.column("s_meas_db")))
     good = res.select(plant_gain=1.0)

@@ -32,7 +32,8 @@ from . import _validate as V
 from .executors import run_in_process, run_in_processes
 from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
-from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points
+from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
+from .simulation.sinusoid import DEFAULT_MAX_STEPS
 from .sensor import Noise, Quantizer, Sensor
 from .simulation import DivergenceWarning
 from .store import ChunkStore
@@ -96,6 +97,9 @@ def _chunk_loop(ch):
 #: Row columns in front of the per-point fields of the S_sigma driver (which follow in the order
 #: the driver returns them, so that new fields flow into the table without a change here).
 _DB_FIELDS = ("s_meas", "s_true")
+#: (n, 3) fields of quantiles of the per-period maxima, one dB column each.
+_BAND_FIELDS = {"s_meas_band": "s_meas", "s_true_band": "s_true"}
+_BAND_COLUMNS = ("p05", "median", "p95")
 
 
 def _plain(v):
@@ -112,6 +116,9 @@ def _rows(ch, loop, A, res, off):
         for name, arr in res.items():
             if name in _DB_FIELDS:
                 row[f"{name}_db"] = float(20 * np.log10(arr[i]))
+            elif name in _BAND_FIELDS:
+                for col, v in zip(_BAND_COLUMNS, arr[i]):
+                    row[f"{_BAND_FIELDS[name]}_{col}_db"] = float(20 * np.log10(v))
             else:
                 row[name] = _plain(arr[i])
         row["floor_db"] = quantization_floor_db(loop.sensor.q, A)
@@ -119,42 +126,19 @@ def _rows(ch, loop, A, res, off):
     return rows
 
 
-#: Per-point fields of a setting whose base-linear closed loop is unstable (no steady state exists,
-#: nothing is simulated): S_sigma NaN, flagged diverged, with the reason.
-UNSTABLE_FIELDS = {"s_meas": np.nan, "s_true": np.nan, "resets_per_period": np.nan, "converged": False,
-                   "diverged": True, "t_ss": np.nan, "reason": "base-linear closed loop unstable"}
-
-
-def _is_unstable(loop):
-    return bool(np.any(np.real(loop.base_linear_poles()) >= 0))
-
-
 def run_chunks(chunks, jobs=None):
     """Run chunks in one kernel call; returns a list of row lists.
 
-    A setting whose base-linear closed loop is unstable is not simulated: its rows are marked
-    (``UNSTABLE_FIELDS``) and the other settings run as usual.
+    A setting whose loop is unstable is simulated like the others: the S_sigma driver detects the
+    divergence and marks its rows (``diverged``, ``reason``); the other settings are not affected.
     """
-    points, built, skipped = [], [], {}
+    points, built = [], []
     for ch in chunks:
         loop, A = _chunk_loop(ch)
-        if _is_unstable(loop):
-            skipped[ch.index] = (loop, A)
-            continue
-        built.append((ch, loop, A, len(points)))
+        built.append((loop, A, len(points)))
         points += [SigmaPoint(loop, float(f), A) for f in ch.freqs_hz]
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options) if points else {}
-    out = {ch.index: _rows(ch, loop, A, res, off) for ch, loop, A, off in built}
-    for ch in chunks:
-        if ch.index in skipped:
-            loop, A = skipped[ch.index]
-            n = len(ch.freqs_hz)
-            # the same columns as the simulated rows (NaN where the driver has a number)
-            fields = {k: np.full(n, np.nan) for k in res}
-            fields.update({k: np.full(n, v, dtype=object if isinstance(v, str) else None)
-                           for k, v in UNSTABLE_FIELDS.items()})
-            out[ch.index] = _rows(ch, loop, A, fields, 0)
-    return [out[ch.index] for ch in chunks]
+    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    return [_rows(ch, loop, A, res, off) for ch, (loop, A, off) in zip(chunks, built)]
 
 
 def _run_in_worker(chunk):
@@ -237,7 +221,8 @@ def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          n_periods=3, n_tau=8.0, min_transient_periods=2, rtol=0.02):
+          steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+          rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
     Parameters
@@ -260,7 +245,15 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     progress : bool
         Show a progress bar (points done, time left).
     block : int
-        Settings per kernel call in-process.
+        Settings per kernel call in-process, >= 1.
+    steady : SteadyState, optional
+        Options of the steady-state detection (recorded in the folder's manifest).
+    max_steps : float
+        Work budget in loop-steps of each kernel batch; a batch whose worst case exceeds it is
+        refused before it runs, with the estimate (not part of the manifest: it does not change
+        results).
+    n_periods, n_tau, min_transient_periods, rtol
+        Deprecated: use ``steady``.
 
     Returns
     -------
@@ -275,7 +268,9 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     block = V.integer("block", block, low=1)
     V.boolean("resume", resume)
     V.boolean("progress", progress)
-    options = {"n_periods": n_periods, "n_tau": n_tau, "min_transient_periods": min_transient_periods, "rtol": rtol}
+    steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
+                            rtol=rtol)
+    options = {"steady": steady, "max_steps": max_steps}
     fc = loop.margins().fc_hz if "k" in lists else None
     for name, vals in lists.items():  # every value is checked before anything runs
         for v in vals:
@@ -284,8 +279,9 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     store = None
     done = {}
     if out is not None:
-        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, options), n_chunks=len(chunks), rows_per_chunk=len(f),
-                           resume=resume)
+        # keyed on what determines the results: the work budget does not
+        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, {"steady": steady}), n_chunks=len(chunks),
+                           rows_per_chunk=len(f), resume=resume)
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
     bar = None

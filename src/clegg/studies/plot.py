@@ -20,10 +20,18 @@ def curves_from_sweep(res, tr_k, freqs_hz, amplitude):
     for k in tr_k:
         sel = res.select(k=k)
         rho = sel.rows[0]["rho"]
+        extra = {}
+        for e in ("meas", "true"):  # the spread of per-period maxima, where the table has it
+            cols = [f"s_{e}_{q}_db" for q in ("p05", "median", "p95")]
+            if all(c in sel.rows[0] for c in cols):
+                extra[f"s_{e}_band"] = 10 ** (np.column_stack([sel.column(c) for c in cols]) / 20)
+        if "reason" in sel.rows[0]:
+            extra["reasons"] = tuple(str(r) for r in sel.column("reason"))
         curves.append(PseudoSensitivity(freqs_hz, amplitude, 10 ** (sel.column("s_meas_db") / 20),
                                         10 ** (sel.column("s_true_db") / 20), sel.column("resets_per_period"),
-                                        sel.column("converged"), sel.column("diverged"), sel.rows[0]["floor_db"],
-                                        sel.column("t_ss"), np.pi / rho if rho else np.inf, label=k_label(k)))
+                                        sel.column("converged"), sel.column("diverged"), sel.column("floor_db"),
+                                        sel.column("t_ss"), np.pi / rho if rho else np.inf, label=k_label(k),
+                                        **extra))
     return curves
 
 

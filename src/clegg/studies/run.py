@@ -46,12 +46,17 @@ def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out"):
     try:
         with stage(f"S_sigma sweep, {n_pts} points"), warnings.catch_warnings():
             warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
+            budget = {"max_steps": opt["max_steps"]} if "max_steps" in opt else {}
             res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep",
-                        resume=resume, jobs=jobs, progress=not quiet)
+                        resume=resume, jobs=jobs, progress=not quiet, **budget)
     except StoreMismatch as exc:
         keys = ", ".join(dict.fromkeys(STUDY_KEYS.get(k, k) for k in exc.differ))
         raise StudyFileError(f"{out_flag} {str(out)!r} holds a run of a different study ({keys} changed): "
                              f"choose another {out_flag}, or run without --resume to replace it") from None
+    except ValueError as exc:
+        if not str(exc).startswith("max_steps:"):
+            raise
+        raise StudyFileError(f"study.{exc}") from None  # the budget is a study-file key
     name = d.get("name", Path(path).stem)
     curves = curves_from_sweep(res, opt["tr_k"], opt["freqs_hz"], opt["amplitude"])
     with stage("figure"):
