@@ -2,19 +2,10 @@
 S_sigma results, the verdict wording of the claims table and ranges of amplitudes."""
 from __future__ import annotations
 
-import csv
-import json
-
 import numpy as np
 
+from ..fileio import write_csv, write_json
 from ..plotting import save
-
-
-def write_csv(path, rows):
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def save_study(out, name, fig, rows, settings, caption):
@@ -23,7 +14,7 @@ def save_study(out, name, fig, rows, settings, caption):
     ``caption`` says what to look at in the figure (shown under it in the report)."""
     save(fig, out / name)
     write_csv(out / f"{name}.csv", rows)
-    (out / f"{name}.json").write_text(json.dumps(settings, indent=2, default=float))
+    write_json(out / f"{name}.json", settings)
     return {"name": name, "png": f"{name}.png", "svg": f"{name}.svg", "csv": f"{name}.csv", "json": f"{name}.json",
             "caption": caption}
 

@@ -2,7 +2,6 @@
 the table claims (stage: 150 Hz, 40 deg; mass: wc = 942 rad/s)."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 
@@ -11,6 +10,7 @@ from ..describing import describing_response
 from ..margins import loop_margins
 from ..stability import hbeta
 from .common import claim, save_study
+from ..fileio import write_json
 
 
 def study_controllers(out, quick):
@@ -43,7 +43,7 @@ def study_controllers(out, quick):
                                   f"The {key} loop on the SIDF: |L|, its phase (unwrapped around -180 deg) and "
                                   f"|S_DF|; the red dashed line is the SIDF crossover ({m.wc:.1f} rad/s), where the "
                                   "phase's distance above -180 deg is the phase margin."))
-    (out / "controllers.json").write_text(json.dumps(rows, indent=2, default=float))
+    write_json(out / "controllers.json", rows)
     st, ms = rows["stage"]["margins"], rows["mass"]["margins"]
     wc = systems.MASS["wc"]
     claims = [claim("0", "precision stage CgLp-PID: 150 Hz bandwidth, 40 deg phase margin (Table II)",

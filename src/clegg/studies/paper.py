@@ -10,7 +10,6 @@ a verdict ("reproduced", "reproduced under assumption: X" or "not reproduced (re
 """
 from __future__ import annotations
 
-import json
 import time
 import warnings
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 from ..simulation import ConvergenceWarning, DivergenceWarning
 from . import amplitude, band_law, controllers, k_study, mass, stage
 from .report import write_report
+from ..fileio import write_json
 
 #: How the report's mass-system amplitude is chosen (``amplitude.choose_amplitude``).
 CRITERION = ("chosen where the most of claims 1a, 1b, 1c and 3 hold, in the middle (log A) of the longest "
@@ -81,7 +81,7 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
     summary = {"amplitude_m": A, "q_m": quant.sensor.q, "criterion": CRITERION, "ranges": amplitude.range_rows(amap),
                "band_law": law, "fc_design_hz": mass.design_fc_hz(), "fc_sidf_hz": fc_sidf, "timings_s": timings, "warnings": seen,
                "quick": quick}
-    (out / "claims.json").write_text(json.dumps(claims, indent=2, default=float))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    write_json(out / "claims.json", claims)
+    write_json(out / "summary.json", summary)
     write_report(out, studies, claims, ctrl_rows, summary)
     return out

@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 from .. import __version__
+from ..fileio import atomic_write
 
 _CSS = """body{font-family:sans-serif;max-width:1280px;margin:auto;padding:1em;line-height:1.35}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 6px;font-size:13px;vertical-align:top}
@@ -122,5 +123,5 @@ so a map over (f, Q/A) gives for each claim the range of A where it holds (table
 <p>Time per study: {html.escape(times)}.</p>
 </body></html>
 """
-    (out / "index.html").write_text(doc)
+    atomic_write(out / "index.html", doc)
     return out / "index.html"
