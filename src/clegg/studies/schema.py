@@ -144,6 +144,8 @@ KEYS = (
     Key("study", "freqs_hz", "grid", "Hz", "S_sigma frequencies", "yes"),
     Key("study", "tr_k", "numbers", "", "TR safety factors k (rho = 1/(2 k f_c)); 0: standard reset",
         default=[0], low=0),
+    Key("study", "tr_fc_hz", "number", "Hz", "design crossover f_c of the TR rule (default: the SIDF crossover of "
+        "the loop)", low=0, open_low=True),
     Key("study", "max_steps", "number", "loop-steps", "work budget of each S_sigma batch (default: about four "
         "minutes of the kernel); above it the run is refused with the estimate", low=0, open_low=True),
 )
