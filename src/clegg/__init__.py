@@ -16,6 +16,8 @@ from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noi
 from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
+from .uncertainty import Distribution, Uncertainty
+from .robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
@@ -35,6 +37,7 @@ __all__ = [
     "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
+    "monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "Distribution", "Uncertainty",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
     "degraded_band", "measured_degraded_band", "DegradedBand",

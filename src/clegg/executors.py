@@ -1,5 +1,6 @@
-"""Executors for independent chunks of work: in this process (the kernel's threads) or in
-worker processes.
+"""Executors for independent chunks of work: in this process (the kernel's threads), in
+worker processes, or on any ``concurrent.futures.Executor`` (e.g. a Dask cluster's
+``Client(...).get_executor()``).
 
 An executor takes the chunks still to do and calls ``finish(chunk, result)`` in the caller's
 process as each one completes, so that the caller can store it at once (an interrupted run
@@ -19,7 +20,7 @@ import os
 import signal
 import sys
 import threading
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed, wait
 
 #: How often a worker checks that its parent is alive where the OS cannot tell it (s).
 PARENT_POLL_S = 0.25
@@ -110,3 +111,54 @@ def run_in_processes(work, chunks, finish, *, workers):
         ex.shutdown(wait=True, cancel_futures=True)
         raise
     ex.shutdown(wait=True)
+
+
+#: Chunks in flight per ``run_in_executor`` call when the executor does not say how many workers it
+#: has: enough to keep a cluster of a few dozen workers busy, few enough that an interrupted run
+#: wastes little and the scheduler's queue stays short.
+IN_FLIGHT = 64
+
+
+def check_executor(executor, jobs=None):
+    """``executor`` as given (``None`` or a ``concurrent.futures.Executor``); ``jobs`` must then be None."""
+    if executor is None:
+        return None
+    if not isinstance(executor, Executor):
+        raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
+                        f".get_executor()), got {type(executor).__name__}")
+    if jobs is not None:
+        raise ValueError(f"give jobs or executor, not both (got jobs={jobs!r} and an executor)")
+    return executor
+
+
+def run_in_executor(work, chunks, finish, executor, *, in_flight=IN_FLIGHT):
+    """Run ``work(chunk)`` on ``executor``, at most ``in_flight`` chunks at a time.
+
+    Results come back to this process and ``finish(chunk, result)`` is called here, once per chunk,
+    as each completes (the executor's workers never write). A failed chunk raises here after the
+    chunks still queued are cancelled; the executor is the caller's and is not shut down. A
+    distributed executor that loses a worker reruns its chunks itself (Dask does), and each chunk's
+    result is still taken once: from the future that completed.
+    """
+    it = iter(chunks)
+    pending = {}
+
+    def submit_more():
+        while len(pending) < in_flight:
+            c = next(it, None)
+            if c is None:
+                return
+            pending[executor.submit(work, c)] = c
+
+    try:
+        submit_more()
+        while pending:
+            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            for fu in done:
+                c = pending.pop(fu)
+                finish(c, fu.result())
+            submit_more()
+    except BaseException:
+        for fu in pending:
+            fu.cancel()
+        raise

@@ -141,6 +141,57 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     return fig
 
 
+def plot_monte_carlo(results, ax=None, title=None, nominal=None):
+    """S_sigma percentiles of Monte Carlo results over frequency (Hz): the median as a line, the
+    band between the lowest and highest percentile reported (5-95 % by default) shaded, the spec
+    mask (black, dashed) and the nominal loop's quantization floor (grey). An infinite upper
+    percentile (more samples diverged than it leaves out) is drawn as a triangle at the top.
+
+    Parameters
+    ----------
+    results : sequence of MonteCarloResult
+    nominal : sequence of PseudoSensitivity, optional
+        Curves to draw beside the bands (e.g. the nominal loop's), thin and dotted.
+    """
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    specs = set()
+    for i, r in enumerate(results):
+        pc = r.s_meas_pct_db if r.which == "meas" else r.s_true_pct_db
+        lo, hi = pc[0], pc[-1]
+        med = r.median_db if 50.0 in r.percentiles else pc[len(pc) // 2]
+        name = r.label or f"result {i}"
+        line, = ax.semilogx(r.freqs_hz, np.where(np.isfinite(med), med, np.nan), marker=".", ms=3,
+                            label=f"{name}: median (n = {r.n})")
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        ax.fill_between(r.freqs_hz, np.where(finite, lo, np.nan), np.where(finite, hi, np.nan),
+                        color=line.get_color(), alpha=0.2, lw=0,
+                        label=f"{r.percentiles[0]:g}-{r.percentiles[-1]:g} %")
+        inf = np.isinf(hi)
+        if np.any(inf):
+            ax.semilogx(r.freqs_hz[inf], np.ones(int(inf.sum())), "^", color=line.get_color(), ms=6,
+                        transform=ax.get_xaxis_transform(), clip_on=False)
+        if r.spec is not None and tuple(r.spec.max_db) not in specs:
+            specs.add(tuple(r.spec.max_db))
+            ok = np.isfinite(r.spec_db)
+            lbl = "spec" + ("" if r.violation_fraction is None else f" ({100 * r.violation_fraction:.3g} % violate)")
+            ax.semilogx(r.freqs_hz[ok], r.spec_db[ok], "k--", lw=1.2, label=lbl)
+        if i == 0 and np.all(np.isfinite(r.floor_db)):
+            ax.semilogx(r.freqs_hz, r.floor_db, color="gray", ls=":", lw=0.8, label="Q/A (nominal)")
+    for c in nominal or ():
+        ax.semilogx(c.freqs_hz, c.s_meas_db, ":", lw=1.0, label=c.label or "nominal")
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel(r"$S_\sigma$ [dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Monte Carlo S_sigma: median and percentile band (triangles: upper percentile "
+                 "infinite, diverged samples)", fontsize=9)
+    return fig
+
+
 def plot_time(res, ax=None, title=None, periods=None):
     """Error traces (measured and true) of a SimulationResult, resets marked."""
     import matplotlib.pyplot as plt

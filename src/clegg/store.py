@@ -25,10 +25,10 @@ class ResultStoreWarning(UserWarning):
 class StoreMismatch(ValueError):
     """The folder holds results of another computation; ``differ`` names the parts."""
 
-    def __init__(self, folder, differ):
+    def __init__(self, folder, differ, what="sweep"):
         self.folder = Path(folder)
         self.differ = list(differ)
-        super().__init__(f"out={str(folder)!r} holds the results of a different sweep ({describe_differ(differ)}); "
+        super().__init__(f"out={str(folder)!r} holds the results of a different {what} ({describe_differ(differ)}); "
                          "use another folder, or resume=False to replace them")
 
 
@@ -56,15 +56,19 @@ class ChunkStore:
         Created if missing.
     parts : dict
         Named parts of plain data that identify the computation (their hashes are compared).
-    n_chunks, rows_per_chunk : int
-        Shape of the computation: a chunk file with another index range or row count is damaged.
+    n_chunks : int
+        Number of chunks: a chunk file with an index outside ``0 .. n_chunks - 1`` is damaged.
+    rows_per_chunk : int or sequence of int
+        Rows of every chunk, or of each chunk by index: a chunk file with another row count is damaged.
     resume : bool
         Keep the finished chunks of the same computation (``True``), or start over.
+    what : str
+        What the folder holds, for messages ("sweep", "Monte Carlo run").
     """
 
     MANIFEST = "sweep.json"
 
-    def __init__(self, folder, parts, *, n_chunks, rows_per_chunk, resume=True):
+    def __init__(self, folder, parts, *, n_chunks, rows_per_chunk, resume=True, what="sweep"):
         self.folder = ensure_folder(folder, "out")
         self.parts = parts
         self.part_hashes = {k: digest(v) for k, v in parts.items()}
@@ -72,6 +76,11 @@ class ChunkStore:
         self.n_chunks = n_chunks
         self.rows_per_chunk = rows_per_chunk
         self.resume = resume
+        self.what = what
+
+    def _rows_of(self, index):
+        r = self.rows_per_chunk
+        return r if isinstance(r, int) else r[index]
 
     def _chunk_path(self, index):
         return self.folder / f"chunk_{index:05d}.json"
@@ -100,8 +109,8 @@ class ChunkStore:
                 raise ValueError(f"it belongs to sweep {d['sweep']}, not {self.hash}")
             if not (isinstance(d["index"], int) and 0 <= d["index"] < self.n_chunks):
                 raise ValueError(f"index {d['index']!r} outside 0..{self.n_chunks - 1}")
-            if len(rows) != d["n_rows"] or len(rows) != self.rows_per_chunk:
-                raise ValueError(f"it holds {len(rows)} of its {self.rows_per_chunk} rows")
+            if len(rows) != d["n_rows"] or len(rows) != self._rows_of(d["index"]):
+                raise ValueError(f"it holds {len(rows)} of its {self._rows_of(d['index'])} rows")
             if _rows_digest(rows) != d["sha256"]:
                 raise ValueError("checksum mismatch")
         except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
@@ -125,7 +134,7 @@ class ChunkStore:
             theirs = old["part_hashes"]
             differ = [k for k in dict.fromkeys([*self.part_hashes, *theirs])
                       if self.part_hashes.get(k) != theirs.get(k)]
-            raise StoreMismatch(self.folder, differ or ["the manifest"])
+            raise StoreMismatch(self.folder, differ or ["the manifest"], self.what)
         chunks = sorted(self.folder.glob("chunk_*.json"))
         if not self.resume:
             for p in chunks:

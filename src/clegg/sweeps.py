@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as V
-from .executors import run_in_process, run_in_processes
+from .executors import check_executor, run_in_executor, run_in_process, run_in_processes
 from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
@@ -107,24 +107,28 @@ def _plain(v):
     return v.item() if hasattr(v, "item") else v
 
 
+def point_fields(res, i):
+    """Every per-point field of the S_sigma driver's result ``res`` at point ``i`` as plain values,
+    in the driver's order: S_sigma ratios as dB (``s_meas_db``, ``s_true_db``), the bands as three
+    dB columns each (``s_meas_p05_db``, ``s_meas_median_db``, ``s_meas_p95_db``, ...)."""
+    out = {}
+    for name, arr in res.items():
+        if name in _DB_FIELDS:
+            out[f"{name}_db"] = float(20 * np.log10(arr[i]))
+        elif name in _BAND_FIELDS:
+            for col, v in zip(_BAND_COLUMNS, arr[i]):
+                out[f"{_BAND_FIELDS[name]}_{col}_db"] = float(20 * np.log10(v))
+        else:
+            out[name] = _plain(arr[i])
+    return out
+
+
 def _rows(ch, loop, A, res, off):
     """One row per frequency of chunk ``ch``: its settings, the point and every per-point field
-    of ``res`` (S_sigma ratios as dB)."""
-    rows = []
-    for j, f in enumerate(ch.freqs_hz):
-        i = off + j
-        row = {**ch.settings, "freq_hz": f, "amplitude": A, "rho": loop.rho, "q": loop.sensor.q}
-        for name, arr in res.items():
-            if name in _DB_FIELDS:
-                row[f"{name}_db"] = float(20 * np.log10(arr[i]))
-            elif name in _BAND_FIELDS:
-                for col, v in zip(_BAND_COLUMNS, arr[i]):
-                    row[f"{_BAND_FIELDS[name]}_{col}_db"] = float(20 * np.log10(v))
-            else:
-                row[name] = _plain(arr[i])
-        row["floor_db"] = quantization_floor_db(loop.sensor.q, A)
-        rows.append(row)
-    return rows
+    of ``res`` (``point_fields``)."""
+    return [{**ch.settings, "freq_hz": f, "amplitude": A, "rho": loop.rho, "q": loop.sensor.q,
+             **point_fields(res, off + j), "floor_db": quantization_floor_db(loop.sensor.q, A)}
+            for j, f in enumerate(ch.freqs_hz)]
 
 
 def run_chunks(chunks, jobs=None):
@@ -221,8 +225,8 @@ def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
             "fc_hz": fc_hz, "options": _options_record(options)}
 
 
-def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, executor=None, progress=True,
+          block=8, fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
@@ -243,6 +247,10 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     jobs : int, optional
         ``None``: in this process, all cores through the kernel's threads;
         ``N > 1``: N worker processes, one chunk each.
+    executor : concurrent.futures.Executor, optional
+        Run the settings there instead (one chunk per task), e.g. a Dask cluster's
+        ``dask.distributed.Client(address).get_executor()``; results come back to this process,
+        which alone writes ``out``. Not together with ``jobs``.
     progress : bool
         Show a progress bar (points done, time left).
     block : int
@@ -271,6 +279,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
     jobs = V.jobs(jobs)
+    executor = check_executor(executor, jobs)
     block = V.integer("block", block, low=1)
     V.boolean("resume", resume)
     V.boolean("progress", progress)
@@ -306,7 +315,9 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
             bar.update(len(rows))
 
     try:
-        if jobs is not None and jobs > 1 and len(todo) > 1:
+        if executor is not None:
+            run_in_executor(_run_in_worker, todo, finish, executor)
+        elif jobs is not None and jobs > 1 and len(todo) > 1:
             run_in_processes(_run_in_worker, todo, finish, workers=jobs)
         else:
             run_in_process(run_chunks, todo, finish, block=block, jobs=jobs)

@@ -10,9 +10,59 @@ from . import _validate as V
 from .loop import Loop, rho_for
 from .metrics import pseudo_sensitivity
 from .sensor import Sensor
-from .sweeps import sweep
+from .sweeps import apply_setting, sweep
 
-__all__ = ["rho_for", "tune_time_regularization", "TRTuning"]
+__all__ = ["rho_for", "tune_time_regularization", "TRTuning", "RobustTRChoice"]
+
+
+@dataclass(frozen=True)
+class RobustTRChoice:
+    """The k chosen over a spread of plants and sensors (``tune_time_regularization(uncertainty=...)``).
+
+    The statistic: for each k (and without TR) a Monte Carlo run over the same samples gives the
+    ``percentile``-th percentile S_sigma curve. A k is *admissible* when that curve's peak stays
+    within ``peak_tol_db`` of the same peak without TR; the robust choice is the admissible k
+    with the largest mean reduction of that percentile over the degraded band (``band_hz`` of the
+    nominal study), ties going to the smaller k (the longer hold). Without a band it is the
+    smallest admissible k, as the nominal rule on the percentile curves.
+
+    Attributes
+    ----------
+    percentile, n, seed : the statistic and the samples (drawn from ``(seed, index)``).
+    k : the safety factors tried; ``peak_pct_db`` the percentile curve's peak per k,
+        ``peak_pct_no_tr_db`` without TR (``inf`` when more samples diverged than the percentile
+        leaves out); ``lf_improvement_pct_db`` its mean reduction over the band per k.
+    admissible : per k, whether the percentile peak holds.
+    recommended_k : the robust choice (None if no k is admissible).
+    nominal_k : the nominal rule's choice; ``differ`` whether the two differ, ``note`` how.
+    diverged_fraction : per k (and ``no_tr``) the fraction of samples that diverged.
+    runs : the Monte Carlo results, the no-TR run first.
+    """
+
+    percentile: float
+    n: int
+    seed: int
+    k: np.ndarray
+    peak_pct_db: np.ndarray
+    peak_pct_no_tr_db: float
+    lf_improvement_pct_db: np.ndarray
+    admissible: np.ndarray
+    recommended_k: float | None
+    nominal_k: float | None
+    note: str
+    diverged_fraction: dict
+    runs: tuple = field(default=(), repr=False)
+
+    @property
+    def differ(self):
+        return self.recommended_k != self.nominal_k
+
+    def to_dict(self):
+        return {"percentile": self.percentile, "n": self.n, "seed": self.seed, "k": self.k.tolist(),
+                "peak_pct_db": self.peak_pct_db.tolist(), "peak_pct_no_tr_db": self.peak_pct_no_tr_db,
+                "lf_improvement_pct_db": self.lf_improvement_pct_db.tolist(), "admissible": self.admissible.tolist(),
+                "recommended_k": self.recommended_k, "nominal_k": self.nominal_k, "differ": self.differ,
+                "note": self.note, "diverged_fraction": self.diverged_fraction}
 
 
 @dataclass(frozen=True)
@@ -31,6 +81,7 @@ class TRTuning:
     robustness : one row per plant gain: the peaks with and without TR at the
         recommended k (rho kept at its nominal value), and whether the peak still holds.
     table : the whole sweep (SweepResult), one row per (gain, k, frequency).
+    robust : RobustTRChoice over the ``uncertainty`` given (None without one).
     """
 
     k: np.ndarray
@@ -44,6 +95,7 @@ class TRTuning:
     fc_hz: float
     robustness: list = field(default_factory=list)
     table: object = field(default=None, repr=False)
+    robust: RobustTRChoice | None = None
 
     def rows(self):
         return [{"k": float(k), "rho_s": float(r), "peak_db": float(p), "lf_improvement_db": float(i)}
@@ -52,7 +104,7 @@ class TRTuning:
     def to_dict(self):
         return {"rows": self.rows(), "peak_no_tr_db": self.peak_no_tr_db, "band_hz": self.band_hz,
                 "recommended_k": self.recommended_k, "peak_tol_db": self.peak_tol_db, "fc_hz": self.fc_hz,
-                "robustness": self.robustness}
+                "robustness": self.robustness, "robust": None if self.robust is None else self.robust.to_dict()}
 
     def plot(self, **kwargs):
         from .plotting import plot_tr_tuning
@@ -60,7 +112,8 @@ class TRTuning:
 
 
 def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0.5, band_excess_db=3.0,
-                             gains=None, fc_hz=None, jobs=None, progress=False, out=None):
+                             gains=None, fc_hz=None, jobs=None, progress=False, out=None, uncertainty=None, n=64,
+                             seed=0, percentile=95.0, executor=None):
     """Run the paper's k study on ``loop`` and recommend a safety factor.
 
     Parameters
@@ -84,7 +137,14 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         Design crossover in Hz of the tuning rule; default: the SIDF crossover of ``loop``. The
         band of low-frequency improvement is taken below it.
     out : path, optional
-        Folder for the sweep's incremental results (resumable).
+        Folder for the sweep's incremental results (resumable); the Monte Carlo runs go to its
+        subfolders ``mc_k_<k>``.
+    uncertainty : Uncertainty, optional
+        Also choose k over this spread (``RobustTRChoice``): ``n`` samples drawn from ``seed``, the
+        same samples for every k (rho kept at its nominal value), judged on their ``percentile``-th
+        percentile S_sigma curve.
+    executor : concurrent.futures.Executor, optional
+        Runs the sweep and the Monte Carlo chunks there (not together with ``jobs``).
 
     Returns
     -------
@@ -102,7 +162,10 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, jobs=jobs,
+    if uncertainty is not None:
+        n = V.integer("n", n, low=1)
+        percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
+    res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, jobs=jobs, executor=executor,
                 progress=progress, out=out, fc_hz=fc_hz)
     f = res.freqs_hz
     ideal = pseudo_sensitivity(nominal.with_(sensor=Sensor()), f, A, jobs=jobs)
@@ -125,4 +188,53 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         rob.append({"plant_gain": g, "peak_no_tr_db": p0, "peak_recommended_db": pr,
                     "holds": bool(k_rec is not None and pr <= p0 + tol)})
     band_hz = (float(f[band].min()), float(f[band].max())) if band.any() else None
-    return TRTuning(ks, np.array([rho_for(fc, k) for k in ks]), peaks, impr, peak0, band_hz, k_rec, tol, fc, rob, res)
+    robust = None
+    if uncertainty is not None:
+        robust = _robust_choice(nominal, uncertainty, ks, f, A, fc, band, tol, k_rec, n=n, seed=seed,
+                                percentile=percentile, jobs=jobs, executor=executor, progress=progress, out=out)
+    return TRTuning(ks, np.array([rho_for(fc, k) for k in ks]), peaks, impr, peak0, band_hz, k_rec, tol, fc, rob, res,
+                    robust)
+
+
+def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed, percentile, jobs, executor, progress,
+                   out):
+    """Monte Carlo runs for no TR and each k over the same samples, and the choice they give."""
+    from pathlib import Path
+
+    from .robustness import monte_carlo
+    runs = []
+    for k in [0.0, *ks]:
+        sub = None if out is None else Path(out) / f"mc_k_{k:g}"
+        runs.append(monte_carlo(apply_setting(nominal, "k", k, fc), unc, f, A, n=n, seed=seed,
+                                percentiles=(percentile,), jobs=jobs, executor=executor, progress=progress, out=sub,
+                                label="no TR" if k == 0 else f"TR - {k:g} fc"))
+    curves = [r.percentile_db(percentile) for r in runs]
+    peaks = np.array([float(np.max(c)) for c in curves])
+    with np.errstate(invalid="ignore"):
+        gain = np.array([float(np.mean((curves[0] - c)[band])) if band.any() else np.nan for c in curves[1:]])
+    ok = peaks[1:] <= peaks[0] + tol
+    scored = ok & np.isfinite(gain)
+    if not ok.any():
+        k_rob = None
+    elif scored.any():
+        best = np.max(gain[scored])
+        k_rob = float(min(k for k, g, a in zip(ks, gain, scored) if a and g == best))
+    else:  # no band (or no finite improvement in it): the nominal rule on the percentile curves
+        k_rob = float(ks[ok].min())
+    p = f"{percentile:g}th-percentile"
+    if k_rob == k_nominal:
+        note = f"the nominal and the robust ({p}) choices agree" + ("" if k_rob is not None else ": no k holds the peak")
+    elif k_rob is None:
+        note = f"no k keeps the {p} peak within {tol:g} dB of the no-TR {p} peak (nominal choice: k = {k_nominal:g})"
+    else:
+        i = list(ks).index(k_rob)
+        why = "" if k_nominal is None else (
+            f"; k = {k_nominal:g} raises the {p} peak by {peaks[1 + list(ks).index(k_nominal)] - peaks[0]:.2f} dB"
+            if not ok[list(ks).index(k_nominal)] else
+            f"; k = {k_nominal:g} holds the peak but improves the band's {p} less "
+            f"({gain[list(ks).index(k_nominal)]:.2f} dB against {gain[i]:.2f} dB)")
+        note = (f"robust choice k = {k_rob:g} ({p} peak {peaks[1 + i]:.2f} dB, band improvement {gain[i]:.2f} dB), "
+                f"nominal choice k = {'none' if k_nominal is None else f'{k_nominal:g}'}{why}")
+    div = {("no_tr" if k == 0 else f"{k:g}"): r.diverged_fraction for k, r in zip([0.0, *ks], runs)}
+    return RobustTRChoice(float(percentile), n, seed, ks, peaks[1:], float(peaks[0]), gain, ok, k_rob, k_nominal, note,
+                          div, tuple(runs))

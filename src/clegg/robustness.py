@@ -1,0 +1,557 @@
+"""Monte Carlo robustness: S_sigma over a spread of plants and sensors (``clegg.Uncertainty``).
+
+``monte_carlo`` draws ``n`` samples (each reproducible from ``(seed, sample index)``, see
+``clegg.uncertainty``), simulates each sample's loop at every frequency with the S_sigma driver
+and returns a ``MonteCarloResult``: per-frequency percentiles of S_sigma and of the resets per
+period, the fraction of samples that violate a spec mask, the diverged and non-converged
+fractions, and every sample as a tidy table.
+
+Samples run in chunks of ``chunk`` consecutive samples, in this process (the kernel's threads),
+in worker processes (``jobs``) or on any ``concurrent.futures.Executor`` (``executor``, e.g. a
+Dask cluster); results are gathered here, and with ``out`` every finished chunk is stored (a
+``clegg.store.ChunkStore``), so an interrupted run resumes. A sample's numbers depend only on
+the loop, the uncertainty, ``seed`` and its index: the table is identical whatever ``jobs``,
+``executor``, ``block`` or resumption.
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate as V
+from .executors import check_executor, run_in_executor, run_in_process, run_in_processes
+from .fileio import atomic_path
+from .loop import Loop
+from .metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
+from .simulation import ConvergenceWarning, DivergenceWarning
+from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points
+from .store import ChunkStore
+from .sweeps import point_fields
+from .uncertainty import Nominal, Uncertainty, draw, sample_loop
+
+#: Samples per chunk (the unit of work shipped to a worker and stored on disk): with 30
+#: frequencies of a 10 kHz loop, one chunk is ~1e8 loop-steps, seconds of one core, so that
+#: scheduling (milliseconds per task on Dask) and a worker's first compilation are amortised.
+CHUNK = 8
+#: Samples per kernel call in this process (chunks are grouped to about this many).
+BLOCK_SAMPLES = 64
+DEFAULT_PERCENTILES = (5.0, 50.0, 95.0)
+
+
+# ------------------------------------------------------------------ the spec mask
+@dataclass(frozen=True)
+class SpecMask:
+    """An upper bound on S_sigma: ``max_db`` (dB) at ``freqs_hz`` (Hz), linear in dB over log f
+    between its points; no bound outside ``[freqs_hz[0], freqs_hz[-1]]``. One point: a flat bound
+    at every frequency."""
+
+    freqs_hz: tuple
+    max_db: tuple
+
+    def __post_init__(self):
+        f = V.frequencies("spec freqs_hz", self.freqs_hz)
+        try:
+            m = np.atleast_1d(np.asarray(self.max_db, dtype=float))
+        except (TypeError, ValueError):
+            raise TypeError(f"spec max_db must be numbers (dB), got {self.max_db!r}") from None
+        if m.shape != f.shape:
+            raise ValueError(f"spec: one max_db per frequency ({f.size}), got {m.size}")
+        if not np.all(np.isfinite(m)):
+            raise ValueError(f"spec max_db must be finite (dB), got {m.tolist()}")
+        if np.any(np.diff(f) <= 0):
+            raise ValueError(f"spec freqs_hz must be increasing, got {f.tolist()}")
+        object.__setattr__(self, "freqs_hz", tuple(map(float, f)))
+        object.__setattr__(self, "max_db", tuple(map(float, m)))
+
+    @classmethod
+    def of(cls, spec):
+        """A ``SpecMask`` from itself, a number (flat bound, dB) or a pair ``(freqs_hz, max_db)``."""
+        if spec is None or isinstance(spec, SpecMask):
+            return spec
+        if np.ndim(spec) == 0:
+            return cls((1.0,), (V.real_scalar("spec", spec),))
+        try:
+            f, m = spec
+        except (TypeError, ValueError):
+            raise TypeError(f"spec must be a SpecMask, a number (dB) or a pair (freqs_hz, max_db), got {spec!r}") \
+                from None
+        return cls(tuple(np.atleast_1d(f)), tuple(np.atleast_1d(m)))
+
+    def at(self, freqs_hz):
+        """The bound (dB) at each frequency; NaN where the mask says nothing."""
+        f = np.asarray(freqs_hz, float)
+        fm, mm = np.array(self.freqs_hz), np.array(self.max_db)
+        if fm.size == 1:
+            return np.full(f.shape, mm[0])
+        out = np.interp(np.log(f), np.log(fm), mm)
+        out[(f < fm[0]) | (f > fm[-1])] = np.nan
+        return out
+
+    def to_dict(self):
+        return {"freqs_hz": list(self.freqs_hz), "max_db": list(self.max_db)}
+
+
+# ------------------------------------------------------------------ the table of samples
+#: Columns of the sample table that hold one value per sample (the rest hold one per frequency).
+_SAMPLE_COLUMNS = ("sample",)
+
+
+@dataclass(frozen=True, eq=False)
+class SampleTable:
+    """Every sample of a Monte Carlo run: per-sample columns (``sample`` and the drawn values,
+    shape ``(n,)``) and per-point columns (S_sigma in dB, bands, resets per period, ``converged``,
+    ``diverged``, ``reason``, ..., shape ``(n, n_freqs)``).
+
+    ``rows()`` gives it tidy (one dict per sample and frequency, sample-major), ``to_pandas()``
+    as a pandas DataFrame (pandas is optional and imported only there).
+    """
+
+    freqs_hz: np.ndarray
+    per_sample: dict
+    per_point: dict
+
+    @classmethod
+    def from_records(cls, freqs_hz, records):
+        """From per-sample records (``{"sample": i, <values>, "points": {column: [one per frequency]}}``)."""
+        names = list(dict.fromkeys(k for r in records for k in r if k != "points"))
+        per_sample = {k: np.array([r.get(k, np.nan) for r in records]) for k in names}
+        cols = list(records[0]["points"]) if records else []
+        per_point = {k: np.array([r["points"][k] for r in records]) for k in cols}
+        return cls(np.asarray(freqs_hz, float), per_sample, per_point)
+
+    @property
+    def n(self):
+        return len(self.per_sample.get("sample", ()))
+
+    def __len__(self):
+        return self.n * self.freqs_hz.size
+
+    def column(self, name):
+        """One column as a tidy (flat, sample-major) array of ``len(self)`` values."""
+        nf = self.freqs_hz.size
+        if name == "freq_hz":
+            return np.tile(self.freqs_hz, self.n)
+        if name in self.per_sample:
+            return np.repeat(self.per_sample[name], nf)
+        if name in self.per_point:
+            return self.per_point[name].reshape(-1)
+        raise KeyError(f"no column {name!r} (columns: {', '.join(self.columns())})")
+
+    def columns(self):
+        return [*self.per_sample, "freq_hz", *self.per_point]
+
+    def rows(self):
+        """Tidy rows: one dict per (sample, frequency), sample-major."""
+        cols = {k: self.column(k).tolist() for k in self.columns()}
+        return [dict(zip(cols, vals)) for vals in zip(*cols.values())]
+
+    def to_pandas(self):
+        """The tidy table as a ``pandas.DataFrame`` (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("to_pandas needs pandas (pip install pandas); rows() gives the same table as dicts") \
+                from None
+        return pd.DataFrame({k: self.column(k) for k in self.columns()})
+
+    def to_dict(self):
+        return {"freqs_hz": self.freqs_hz.tolist(), "per_sample": {k: v.tolist() for k, v in self.per_sample.items()},
+                "per_point": {k: v.tolist() for k, v in self.per_point.items()}}
+
+
+# ------------------------------------------------------------------ the result
+def _pct(x, pcts):
+    """Empirical percentiles along axis 0, no interpolation (inverted CDF): a diverged sample's
+    ``+inf`` stays ``inf``, never NaN; all-NaN columns give NaN."""
+    out = np.full((len(pcts), x.shape[1]), np.nan)
+    for j in range(x.shape[1]):
+        col = x[:, j]
+        col = col[~np.isnan(col)]
+        if col.size:
+            out[:, j] = np.percentile(col, pcts, method="inverted_cdf")
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """Outcome of ``monte_carlo``.
+
+    Attributes
+    ----------
+    freqs_hz : frequencies in Hz; ``amplitude`` the reference amplitude per frequency.
+    n, seed : samples and the seed they were drawn with.
+    percentiles : the percentiles reported (default 5, 50, 95).
+    s_meas_pct_db, s_true_pct_db : (n_percentiles, n_freqs) S_sigma percentiles in dB on the
+        measured and the true error. A diverged sample counts as ``+inf`` (its loop has no
+        finite S_sigma), so a percentile above ``1 - diverged_fraction`` is ``inf``. Samples
+        whose steady state was not established keep their value (a lower bound).
+    resets_pct : (n_percentiles, n_freqs) resets per input period, over the samples that did
+        not diverge there.
+    diverged_fraction : samples with a diverged point (their loop is unstable or its envelope grows).
+    nonconverged_fraction : samples, not diverged, with a point whose steady state was not established.
+    diverged_by_freq, nonconverged_by_freq : the same per frequency.
+    spec : the ``SpecMask`` checked (or None); ``spec_db`` its bound per frequency (NaN: none).
+    violation_fraction : samples above the mask at any frequency (``which`` error), diverged samples
+        included; None without a mask. ``violation_by_freq``: the same per frequency.
+    floor_db : quantization floor ``20 log10(Q/A)`` of the nominal loop.
+    samples : SampleTable, every sample.
+    settings : the nominal loop, the uncertainty, the steady-state options (plain data).
+    """
+
+    freqs_hz: np.ndarray
+    amplitude: np.ndarray
+    n: int
+    seed: int
+    percentiles: tuple
+    s_meas_pct_db: np.ndarray
+    s_true_pct_db: np.ndarray
+    resets_pct: np.ndarray
+    diverged_fraction: float
+    nonconverged_fraction: float
+    diverged_by_freq: np.ndarray
+    nonconverged_by_freq: np.ndarray
+    spec: SpecMask | None
+    spec_db: np.ndarray | None
+    violation_fraction: float | None
+    violation_by_freq: np.ndarray | None
+    floor_db: np.ndarray
+    samples: SampleTable = field(repr=False)
+    which: str = "meas"
+    settings: dict = field(default_factory=dict, repr=False)
+    label: str = ""
+
+    @classmethod
+    def from_samples(cls, samples, amplitude, seed, *, percentiles=DEFAULT_PERCENTILES, spec=None, which="meas",
+                     floor_db=None, settings=None, label=""):
+        """Summarise a ``SampleTable`` (what ``monte_carlo`` and ``load`` do)."""
+        f = samples.freqs_hz
+        P = samples.per_point
+        div = np.asarray(P["diverged"], bool)
+        conv = np.asarray(P["converged"], bool)
+        db = {e: np.where(div, np.inf, P[f"s_{e}_db"]) for e in ("meas", "true")}
+        pcts = tuple(float(p) for p in percentiles)
+        resets = np.where(div, np.nan, P["resets_per_period"])
+        spec = SpecMask.of(spec)
+        spec_db = viol = viol_f = None
+        if spec is not None:
+            spec_db = spec.at(f)
+            over = div | (db[which] > np.where(np.isnan(spec_db), np.inf, spec_db))
+            viol_f = over.mean(axis=0)
+            viol = float(over.any(axis=1).mean())
+        sdiv = div.any(axis=1)
+        return cls(f, np.asarray(amplitude, float), samples.n, int(seed), pcts, _pct(db["meas"], pcts),
+                   _pct(db["true"], pcts), _pct(resets, pcts), float(sdiv.mean()),
+                   float(((~conv & ~div).any(axis=1) & ~sdiv).mean()), div.mean(axis=0), (~conv & ~div).mean(axis=0),
+                   spec, spec_db, viol, viol_f,
+                   np.full(f.size, -np.inf) if floor_db is None else np.asarray(floor_db, float), samples, which,
+                   settings or {}, label)
+
+    def percentile_db(self, p, which=None):
+        """The S_sigma curve (dB) of percentile ``p`` (one of ``percentiles``)."""
+        i = self.percentiles.index(float(p))
+        return (self.s_meas_pct_db if (which or self.which) == "meas" else self.s_true_pct_db)[i]
+
+    @property
+    def median_db(self):
+        """The median S_sigma curve (dB) on the ``which`` error (needs 50 in ``percentiles``)."""
+        return self.percentile_db(50.0)
+
+    def rows(self):
+        """The percentile table: one row per frequency."""
+        out = []
+        for j, fr in enumerate(self.freqs_hz):
+            r = {"freq_hz": float(fr), "amplitude": float(self.amplitude[j])}
+            for i, p in enumerate(self.percentiles):
+                r[f"s_meas_p{p:g}_db"] = float(self.s_meas_pct_db[i, j])
+            for i, p in enumerate(self.percentiles):
+                r[f"s_true_p{p:g}_db"] = float(self.s_true_pct_db[i, j])
+            for i, p in enumerate(self.percentiles):
+                r[f"resets_p{p:g}"] = float(self.resets_pct[i, j])
+            r["diverged_fraction"] = float(self.diverged_by_freq[j])
+            r["nonconverged_fraction"] = float(self.nonconverged_by_freq[j])
+            if self.spec is not None:
+                r["spec_db"] = float(self.spec_db[j])
+                r["violation_fraction"] = float(self.violation_by_freq[j])
+            r["floor_db"] = float(self.floor_db[j])
+            out.append(r)
+        return out
+
+    def summary(self):
+        """The headline numbers (plain data)."""
+        return {"n": self.n, "seed": self.seed, "diverged_fraction": self.diverged_fraction,
+                "nonconverged_fraction": self.nonconverged_fraction, "violation_fraction": self.violation_fraction,
+                "spec": None if self.spec is None else self.spec.to_dict(), "which": self.which,
+                **{f"peak_p{p:g}_db": float(np.max(self.percentile_db(p))) for p in self.percentiles}}
+
+    def to_dict(self):
+        return {**self.summary(), "label": self.label, "percentiles": list(self.percentiles), "table": self.rows(),
+                "settings": self.settings, "samples": self.samples.to_dict()}
+
+    def to_pandas(self):
+        """The samples as a tidy pandas DataFrame (``samples.to_pandas()``)."""
+        return self.samples.to_pandas()
+
+    def plot(self, ax=None, **kwargs):
+        """Median line, the band between the lowest and highest percentile, the spec mask."""
+        from .plotting import plot_monte_carlo
+        return plot_monte_carlo([self], ax=ax, **kwargs)
+
+    def save(self, path):
+        """Write the samples and settings as ``.npz`` (atomically); ``MonteCarloResult.load`` reads
+        back the same numbers. Returns the path."""
+        from pathlib import Path
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        meta = {"amplitude": self.amplitude.tolist(), "seed": self.seed, "percentiles": list(self.percentiles),
+                "spec": None if self.spec is None else self.spec.to_dict(), "which": self.which,
+                "floor_db": [float(x) for x in self.floor_db], "settings": self.settings, "label": self.label,
+                "per_sample": list(self.samples.per_sample), "per_point": list(self.samples.per_point)}
+        arrays = {f"s_{k}": v for k, v in self.samples.per_sample.items()}
+        arrays.update({f"p_{k}": v for k, v in self.samples.per_point.items()})
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, freqs_hz=self.samples.freqs_hz, meta=np.array(json.dumps(meta, allow_nan=True)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a result written by ``save``."""
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
+            per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
+            f = z["freqs_hz"]
+        spec = SpecMask(**meta["spec"]) if meta["spec"] else None
+        return cls.from_samples(SampleTable(f, per_sample, per_point), meta["amplitude"], meta["seed"],
+                                percentiles=meta["percentiles"], spec=spec, which=meta["which"],
+                                floor_db=meta["floor_db"], settings=meta["settings"], label=meta["label"])
+
+
+# ------------------------------------------------------------------ chunks of samples
+@dataclass(frozen=True)
+class MCChunk:
+    """Samples ``start .. stop - 1`` of a run, all frequencies: independent and picklable."""
+
+    index: int
+    start: int
+    stop: int
+    loop: Loop
+    uncertainty: Uncertainty
+    seed: int
+    freqs_hz: tuple
+    amplitude: tuple
+    options: dict
+
+    @property
+    def n(self):
+        return self.stop - self.start
+
+
+def _records(ch, res, off, values, floors):
+    """One record per sample of chunk ``ch``: its index, drawn values and per-point columns."""
+    recs = []
+    nf = len(ch.freqs_hz)
+    for s, (vals, fl) in enumerate(zip(values, floors)):
+        pts = [point_fields(res, off + s * nf + j) for j in range(nf)]
+        cols = {k: [p[k] for p in pts] for k in pts[0]}
+        recs.append({"sample": ch.start + s, **vals, "points": {**cols, "floor_db": fl}})
+    return recs
+
+
+def run_mc_chunks(chunks, jobs=None):
+    """Run the samples of ``chunks`` in one S_sigma driver call; returns one record list per chunk."""
+    points, built = [], []
+    for ch in chunks:
+        nominal = Nominal.of(ch.loop, ch.uncertainty)
+        off, vals, floors = len(points), [], []
+        for i in range(ch.start, ch.stop):
+            v, fac = draw(ch.uncertainty, nominal, ch.seed, i)
+            lp = sample_loop(ch.uncertainty, nominal, v, fac)
+            vals.append(v)
+            floors.append(quantization_floor_db(lp.sensor.q, np.array(ch.amplitude)).tolist())
+            points += [SigmaPoint(lp, f, a) for f, a in zip(ch.freqs_hz, ch.amplitude)]
+        built.append((off, vals, floors))
+    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    return [_records(ch, res, *b) for ch, b in zip(chunks, built)]
+
+
+def _run_in_worker(chunk):
+    import numba
+    numba.set_num_threads(1)
+    return run_mc_chunks([chunk], jobs=1)[0]
+
+
+def _manifest(loop, unc, n, seed, chunk, freqs, amps, steady):
+    return {**loop.fingerprint_parts(), "uncertainty": unc.to_dict(), "n": n, "seed": seed, "chunk": chunk,
+            "freqs_hz": list(map(float, freqs)), "amplitude": list(map(float, amps)),
+            "options": {"steady": steady.to_dict()}}
+
+
+def mc_points(loop, uncertainty, freqs_hz, amplitude, n, seed=0):
+    """The S_sigma points of the first ``n`` samples (for ``estimate_steps``): the loops are built
+    as the run builds them."""
+    nominal = Nominal.of(loop, uncertainty)
+    f = _check_freqs(loop, freqs_hz)
+    A = amplitudes(amplitude, f)
+    pts = []
+    for i in range(n):
+        lp = sample_loop(uncertainty, nominal, *draw(uncertainty, nominal, seed, i))
+        pts += [SigmaPoint(lp, float(x), float(a)) for x, a in zip(f, A)]
+    return pts
+
+
+def estimate_mc_steps(loop, uncertainty, freqs_hz, amplitude, n, seed=0, steady=None, probe=16):
+    """``(first round, worst case)`` loop-steps of a Monte Carlo run of ``n`` samples, estimated
+    from its first ``probe`` samples (exact for ``n <= probe``)."""
+    m = min(n, V.integer("probe", probe, low=1))
+    first, worst = estimate_steps(mc_points(loop, uncertainty, freqs_hz, amplitude, m, seed), steady)
+    return int(round(first * n / m)), int(round(worst * n / m))
+
+
+def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None, which="meas",
+                percentiles=DEFAULT_PERCENTILES, out=None, resume=True, jobs=None, executor=None, chunk=CHUNK,
+                block=None, progress=True, steady=None, max_steps=DEFAULT_MAX_STEPS, label=""):
+    """S_sigma of ``n`` random samples of an uncertain loop.
+
+    Parameters
+    ----------
+    loop : Loop
+        The nominal loop (its controller, time regularization and sampling are kept).
+    uncertainty : Uncertainty
+        Distributions of plant gain, mass, resonance, damping, quantizer step, noise level (or a
+        callable plant); see ``clegg.uncertainty``.
+    freqs_hz : array_like
+        Reference frequencies in Hz, below ``fs/2``.
+    amplitude : float, array_like or callable
+        Reference amplitude (plant output unit), as in ``pseudo_sensitivity``.
+    n : int
+        Number of samples, >= 1.
+    seed : int
+        Sample ``i`` is drawn from ``(seed, i)`` alone.
+    spec : SpecMask, number or (freqs_hz, max_db), optional
+        Upper bound on S_sigma (dB); the result counts the samples above it.
+    which : {"meas", "true"}
+        The error the mask and ``median_db`` refer to (measured ``r - y_m`` or true ``r - y``).
+    percentiles : sequence of float
+        Percentiles to report, in [0, 100].
+    out : path, optional
+        Folder for incremental results (one file per chunk, a manifest keyed on the loop's
+        realization and every argument that changes results); an interrupted run resumes there.
+    resume : bool
+        Keep the finished chunks found in ``out`` (``False``: start over).
+    jobs : int, optional
+        ``None``: this process, all cores through the kernel's threads; ``N > 1``: N worker processes.
+    executor : concurrent.futures.Executor, optional
+        Run the chunks there (e.g. ``dask.distributed.Client(address).get_executor()``); results
+        are gathered and written by this process only. Not together with ``jobs``.
+    chunk : int
+        Samples per chunk (the unit shipped to a worker and stored), >= 1. Part of the folder's
+        key, not of the results.
+    block : int, optional
+        Chunks per kernel call in this process (default: about 64 samples).
+    progress : bool
+        Show a progress bar (samples).
+    steady : SteadyState, optional
+        Steady-state detection of every point.
+    max_steps : float
+        Work budget of each kernel call (loop-steps), checked before it runs.
+    label : str
+
+    Returns
+    -------
+    MonteCarloResult
+        Warns ``DivergenceWarning`` when samples diverged and ``ConvergenceWarning`` when some
+        steady states were not established (their fractions are in the result).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2))
+    >>> mc = clegg.monte_carlo(loop, unc, [20.0, 150.0], 30e-6, n=4, progress=False)
+    >>> mc.s_meas_pct_db.shape
+    (3, 2)
+    """
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+    nominal = Nominal.of(loop, uncertainty)
+    f = _check_freqs(loop, freqs_hz)
+    A = amplitudes(amplitude, f)
+    n = V.integer("n", n, low=1)
+    seed = V.integer("seed", seed, low=0, high=2**63 - 1)
+    V.choice("which", which, {"meas", "true"})
+    pcts = tuple(V.real_scalar("percentiles", p, low=0.0, high=100.0) for p in percentiles)
+    if not pcts:
+        raise ValueError("percentiles must not be empty")
+    spec = SpecMask.of(spec)
+    jobs = V.jobs(jobs)
+    executor = check_executor(executor, jobs)
+    chunk = V.integer("chunk", chunk, low=1)
+    block = max(1, BLOCK_SAMPLES // chunk) if block is None else V.integer("block", block, low=1)
+    V.boolean("resume", resume)
+    V.boolean("progress", progress)
+    steady = steady_options(steady)
+    max_steps = V.real_scalar("max_steps", max_steps, positive=True)
+    draw(uncertainty, nominal, seed, 0)  # a bad distribution or plant callable fails here, before any work
+    if uncertainty.plant is not None:
+        sample_loop(uncertainty, nominal, *draw(uncertainty, nominal, seed, 0))
+    options = {"steady": steady, "max_steps": max_steps}
+    ff, aa = tuple(map(float, f)), tuple(map(float, A))
+    chunks = [MCChunk(i, s, min(s + chunk, n), loop, uncertainty, seed, ff, aa, options)
+              for i, s in enumerate(range(0, n, chunk))]
+    done, store = {}, None
+    if out is not None:
+        store = ChunkStore(out, _manifest(loop, uncertainty, n, seed, chunk, f, A, steady), n_chunks=len(chunks),
+                           rows_per_chunk=[c.n for c in chunks], resume=resume, what="Monte Carlo run")
+        done = store.open()
+    todo = [c for c in chunks if c.index not in done]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=n, initial=sum(chunks[i].n for i in done), unit="sample", desc="Monte Carlo",
+                   disable=None, leave=False)
+
+    def finish(c, recs):
+        done[c.index] = recs
+        if store is not None:
+            store.save(c.index, recs)
+        if bar is not None:
+            bar.update(len(recs))
+
+    try:
+        if executor is not None:
+            run_in_executor(_run_in_worker, todo, finish, executor)
+        elif jobs is not None and jobs > 1 and len(todo) > 1:
+            run_in_processes(_run_in_worker, todo, finish, workers=jobs)
+        else:
+            run_in_process(run_mc_chunks, todo, finish, block=block, jobs=jobs)
+    finally:
+        if bar is not None:
+            bar.close()
+    records = [r for i in sorted(done) for r in done[i]]
+    table = SampleTable.from_records(f, records)
+    settings = {"loop": loop.describe(), "uncertainty": uncertainty.to_dict(), "n": n, "seed": seed,
+                "steady": steady.to_dict(), "chunk": chunk}
+    res = MonteCarloResult.from_samples(table, A, seed, percentiles=pcts, spec=spec, which=which,
+                                        floor_db=quantization_floor_db(loop.sensor.q, A), settings=settings,
+                                        label=label)
+    _warn(res)
+    return res
+
+
+def _warn(res):
+    if res.diverged_fraction > 0:
+        warnings.warn(f"monte_carlo: {res.diverged_fraction:.3g} of {res.n} samples diverged (unstable or growing "
+                      "loops); they count as +inf in the S_sigma percentiles and as violating a spec",
+                      DivergenceWarning, stacklevel=3)
+    if res.nonconverged_fraction > 0:
+        warnings.warn(f"monte_carlo: {res.nonconverged_fraction:.3g} of {res.n} samples have points without an "
+                      "established steady state; their values may be too low", ConvergenceWarning, stacklevel=3)
+
+
+__all__ = ["monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "estimate_mc_steps"]

@@ -1,0 +1,97 @@
+"""Any concurrent.futures executor runs sweeps and Monte Carlo chunks: the same table as in this
+process, results written by the caller only, a bounded number of chunks in flight, failures raised."""
+import threading
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+from clegg.executors import run_in_executor
+
+
+@pytest.fixture(scope="module")
+def loop():
+    return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+
+
+def test_sweep_on_an_executor_equals_in_process(loop, tmp_path):
+    f = np.array([4.0, 40.0])
+    grid = {"k": [0, 2.5], "noise_level": [0.0, 1e-6]}
+    a = clegg.sweep(loop, grid, f, 1e-3, progress=False)
+    with ThreadPoolExecutor(2) as ex:
+        b = clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, out=tmp_path)
+    assert a.rows == b.rows
+    assert len(list(tmp_path.glob("chunk_*.json"))) == 4
+    with pytest.raises(ValueError, match="jobs or executor, not both"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, jobs=2)
+    with pytest.raises(TypeError, match="executor must be"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor="dask")
+
+
+def test_monte_carlo_on_an_executor_equals_in_process(loop):
+    f = np.array([5.0, 60.0])
+    unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.7, 1.3))
+    a = clegg.monte_carlo(loop, unc, f, 1e-3, n=5, chunk=2, progress=False)
+    with ThreadPoolExecutor(2) as ex:
+        b = clegg.monte_carlo(loop, unc, f, 1e-3, n=5, chunk=2, progress=False, executor=ex)
+    assert a.samples.rows() == b.samples.rows()
+
+
+class Recording(Executor):
+    """Runs submissions on a thread pool and records how many were in flight at once."""
+
+    def __init__(self, fail_on=None):
+        self.inner = ThreadPoolExecutor(4)
+        self.lock = threading.Lock()
+        self.running = self.peak = self.submitted = 0
+        self.fail_on = fail_on
+        self.cancelled = 0
+
+    def submit(self, fn, *args, **kwargs):
+        with self.lock:
+            self.submitted += 1
+            self.running += 1
+            self.peak = max(self.peak, self.running)
+        fu = Future()
+
+        def run():
+            try:
+                if args and args[0] == self.fail_on:
+                    raise RuntimeError(f"chunk {args[0]} failed")
+                fu.set_result(fn(*args, **kwargs))
+            except Exception as exc:
+                fu.set_exception(exc)
+            finally:
+                with self.lock:
+                    self.running -= 1
+        if args and self.fail_on is not None and args[0] > self.fail_on:
+            original = fu.cancel
+
+            def cancel():
+                self.cancelled += 1
+                return original()
+            fu.cancel = cancel
+            return fu  # never started: only a cancel can end it
+        self.inner.submit(run)
+        return fu
+
+
+def test_run_in_executor_bounds_the_chunks_in_flight_and_finishes_each_once():
+    ex = Recording()
+    got = []
+    run_in_executor(lambda c: c * c, range(50), lambda c, r: got.append((c, r)), ex, in_flight=3)
+    assert sorted(got) == [(c, c * c) for c in range(50)]
+    assert ex.submitted == 50 and ex.peak <= 3
+
+
+def test_run_in_executor_raises_a_failed_chunk_and_cancels_the_queued_ones():
+    ex = Recording(fail_on=1)
+    got = []
+    with pytest.raises(RuntimeError, match="chunk 1 failed"):
+        run_in_executor(lambda c: c, range(10), lambda c, r: got.append(c), ex, in_flight=4)
+    assert got in ([], [0])
+    # every chunk submitted but never started (all after chunk 1) was cancelled; no more were submitted
+    assert ex.cancelled == ex.submitted - 2 and ex.submitted <= 5

@@ -1,0 +1,282 @@
+"""Monte Carlo robustness: distributions and sampled plants against independent constructions,
+S_sigma percentiles against the sampled closed loop's frequency response, spec and divergence
+fractions against the table, and a table that is the same whatever the chunking, workers or
+resumption."""
+import warnings
+
+import control
+import numpy as np
+import pytest
+import scipy.stats
+
+import clegg
+from clegg import systems
+from clegg.lti import abcd
+from clegg.robustness import SampleTable
+from clegg.uncertainty import Nominal, draw, plant_form, sample_loop
+
+D = clegg.Distribution
+
+
+@pytest.fixture(scope="module")
+def stage():
+    return clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3, clegg.Sensor(clegg.Quantizer(q=80e-9)))
+
+
+def s_d(loop, f_hz):
+    """|S| of the sampled base-linear closed loop at f_hz, from its matrices (e = r - y)."""
+    A, B = loop.sampled_closed_loop()
+    Cp = abcd(loop.plant)[2]
+    Ce = np.zeros((1, A.shape[0]))
+    Ce[0, :Cp.shape[1]] = -Cp[0]
+    z = np.exp(2j * np.pi * f_hz / loop.fs)
+    return abs(1 + (Ce @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B[:, :1]))[0, 0])
+
+
+# ------------------------------------------------------------------ distributions and samples
+def test_draws_follow_their_distributions(stage):
+    unc = clegg.Uncertainty(gain=D.uniform(0.7, 1.3), mass=D.normal(1.0, 0.05, relative=True),
+                            damping=D.lognormal(0.02, 0.3))
+    nom = Nominal.of(stage, unc)
+    vals = [draw(unc, nom, 7, i)[0] for i in range(3000)]
+    g = np.array([v["gain"] for v in vals])
+    m = np.array([v["mass"] for v in vals]) / nom.values["mass"]
+    z = np.array([v["damping"] for v in vals])
+    # Kolmogorov-Smirnov at the 1e-3 level: a correct sampler fails one run in a thousand
+    assert scipy.stats.kstest(g, scipy.stats.uniform(0.7, 0.6).cdf).pvalue > 1e-3
+    assert scipy.stats.kstest(m, scipy.stats.norm(1.0, 0.05).cdf).pvalue > 1e-3
+    assert scipy.stats.kstest(np.log(z / 0.02), scipy.stats.norm(0, 0.3).cdf).pvalue > 1e-3
+    # independent streams: the gain and the mass of a sample are uncorrelated (|r| < 4 / sqrt(n))
+    assert abs(np.corrcoef(g, m)[0, 1]) < 4 / np.sqrt(g.size)
+    # a sample depends on (seed, index, name) only: adding a parameter leaves the others' draws
+    alone = clegg.Uncertainty(gain=D.uniform(0.7, 1.3))
+    assert draw(alone, Nominal.of(stage, alone), 7, 11)[0]["gain"] == vals[11]["gain"]
+    # per-sample noise seeds, distinct
+    noisy = clegg.Uncertainty(noise_level=D.fixed(1e-8))
+    seeds = {draw(noisy, Nominal.of(stage, noisy), 7, i)[0]["noise_seed"] for i in range(200)}
+    assert len(seeds) == 200
+
+
+def test_a_normal_on_a_positive_parameter_is_truncated_at_zero(stage):
+    unc = clegg.Uncertainty(gain=D.normal(0.5, 0.5))
+    nom = Nominal.of(stage, unc)
+    g = np.array([draw(unc, nom, 0, i)[0]["gain"] for i in range(3000)])
+    assert g.min() > 0
+    truncated = scipy.stats.truncnorm(-1.0, np.inf, loc=0.5, scale=0.5)
+    assert scipy.stats.kstest(g, truncated.cdf).pvalue > 1e-3
+
+
+def test_plant_forms_are_recognised():
+    f = plant_form(clegg.lti.as_ss(systems.stage_plant()))
+    assert f.kind == "second-order"
+    assert f.mass == pytest.approx(1 / 3.038e4, rel=1e-12)
+    assert f.resonance_hz == pytest.approx(np.sqrt(243.3) / (2 * np.pi), rel=1e-12)
+    assert f.damping == pytest.approx(0.7413 / (2 * np.sqrt(243.3)), rel=1e-12)
+    assert plant_form(clegg.lti.as_ss(systems.mass_plant())).kind == "mass"
+    assert plant_form(clegg.lti.as_ss(control.tf([1.0], [1.0, 2.0, 0.0]))) is None    # 1/(s (s + 2))
+    assert plant_form(clegg.lti.as_ss(control.tf([1.0, 1.0], [1.0, 2.0, 3.0]))) is None  # a zero
+    assert plant_form(clegg.lti.as_ss(control.tf([1.0], [1.0, 2.0, 3.0, 4.0]))) is None
+
+
+def test_sampled_second_order_plant_is_the_physical_one(stage):
+    """mass at fixed spring and damper; resonance and damping set them at the nominal mass."""
+    unc = clegg.Uncertainty(gain=D.uniform(0.8, 1.2), mass=D.normal(1.0, 0.1, relative=True),
+                            resonance_hz=D.uniform(2.0, 3.0), damping=D.uniform(0.01, 0.05))
+    nom = Nominal.of(stage, unc)
+    m0 = nom.values["mass"]
+    for i in range(5):
+        v, fac = draw(unc, nom, 3, i)
+        lp = sample_loop(unc, nom, v, fac)
+        w0 = 2 * np.pi * v["resonance_hz"]
+        k, c = m0 * w0**2, 2 * v["damping"] * w0 * m0
+        ref = control.tf([v["gain"]], [v["mass"], c, k])
+        w = np.array([1.0, 10.0, w0 * np.sqrt(m0 / v["mass"]), 300.0, 5000.0])
+        # two constructions of the same rational function: round-off only
+        np.testing.assert_allclose(lp.plant(1j * w), ref(1j * w), rtol=1e-10)
+        assert lp.controller is stage.controller and lp.sensor == stage.sensor
+
+
+def test_mass_plant_and_sensor_samples():
+    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9), clegg.uniform_noise(1e-7, seed=4)))
+    unc = clegg.Uncertainty(mass=D.uniform(0.9, 1.1), q=D.uniform(0.5, 2.0, relative=True),
+                            noise_level=D.fixed(3e-7))
+    nom = Nominal.of(loop, unc)
+    v, fac = draw(unc, nom, 0, 2)
+    lp = sample_loop(unc, nom, v, fac)
+    np.testing.assert_allclose(lp.plant(10j), 1 / (v["mass"] * (10j) ** 2), rtol=1e-12)
+    assert lp.sensor.q == pytest.approx(v["q"]) and 0.5 * loop.sensor.q <= v["q"] <= 2 * loop.sensor.q
+    assert lp.sensor.noise.kind == "uniform" and lp.sensor.noise.level == 3e-7
+    assert lp.sensor.noise.seed == v["noise_seed"] != 4
+    with pytest.raises(ValueError, match="resonance_hz.*no resonance"):
+        Nominal.of(loop, clegg.Uncertainty(resonance_hz=D.uniform(1, 2)))
+
+
+def test_fixed_nominal_factors_rebuild_the_nominal_loop_bit_for_bit(stage):
+    f = np.array([8.0, 120.0])
+    unc = clegg.Uncertainty(mass=D.fixed(1.0, relative=True), resonance_hz=D.fixed(1.0, relative=True),
+                            gain=D.fixed(1.0))
+    mc = clegg.monte_carlo(stage, unc, f, 30e-6, n=2, progress=False)
+    ps = clegg.pseudo_sensitivity(stage, f, 30e-6)
+    for i in range(2):
+        np.testing.assert_array_equal(mc.samples.per_point["s_meas_db"][i], ps.s_meas_db)
+
+
+# ------------------------------------------------------------------ S_sigma statistics
+def test_percentiles_match_the_sampled_closed_loop_response():
+    """Base-linear controller (gamma = 1) and ideal sensor: S_sigma of each sample is |S_d| of its
+    sampled closed loop at f, sampled on the grid: between |S_d| cos(pi f/fs) (the nearest sample
+    is at most half a sample step of phase from the crest) and |S_d| (plus 1e-3 dB for what is left
+    of the transient after 8 time constants, e^-8 relative)."""
+    base = clegg.Loop(systems.stage_plant(), systems.stage_controller(gamma=1.0), 10e3)
+    f = np.array([3.0, 40.0, 150.0, 700.0])
+    mc = clegg.monte_carlo(base, clegg.Uncertainty(gain=D.uniform(0.5, 2.0)), f, 30e-6, n=12, progress=False,
+                           percentiles=(0, 25, 50, 75, 100))
+    g = mc.samples.per_sample["gain"]
+    an = np.array([[20 * np.log10(s_d(base.with_(plant=gi * base.plant), fi)) for fi in f] for gi in g])
+    sim = mc.samples.per_point["s_meas_db"]
+    assert np.all(sim <= an + 1e-3)
+    assert np.all(sim >= an + 20 * np.log10(np.cos(np.pi * f / base.fs)) - 1e-3)
+    # percentiles are the empirical ones (inverted CDF) of the samples
+    np.testing.assert_array_equal(mc.s_meas_pct_db, np.percentile(sim, [0, 25, 50, 75, 100], axis=0,
+                                                                  method="inverted_cdf"))
+    assert mc.diverged_fraction == 0 and mc.nonconverged_fraction == 0
+    np.testing.assert_array_equal(mc.percentile_db(100), sim.max(axis=0))
+
+
+def unstable_when_negative(values):
+    """A plant callable of the tests: the stage's plant, with the sign of ``sign``."""
+    return np.sign(values["sign"]) * systems.stage_plant()
+
+
+def test_spec_and_divergence_fractions_against_the_table(stage):
+    f = np.array([10.0, 100.0, 400.0])
+    unc = clegg.Uncertainty(plant=unstable_when_negative, params={"sign": D.uniform(-0.3, 1.0)},
+                            gain=D.uniform(0.8, 1.2))
+    spec = clegg.SpecMask((5.0, 150.0), (-30.0, 2.0))
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        mc = clegg.monte_carlo(stage, unc, f, 30e-6, n=20, seed=5, spec=spec, progress=False)
+    neg = mc.samples.per_sample["sign"] < 0
+    assert 0 < neg.sum() < 20
+    div = mc.samples.per_point["diverged"]
+    np.testing.assert_array_equal(div.any(axis=1), neg)  # exactly the reversed plants diverge
+    assert mc.diverged_fraction == neg.mean()
+    assert any(issubclass(x.category, clegg.DivergenceWarning) for x in w)
+    # by hand: the mask at 10 Hz (log-linear between its points) and 100 Hz, none at 400 Hz
+    bound = np.array([-30 + 32 * np.log(10 / 5) / np.log(150 / 5), -30 + 32 * np.log(100 / 5) / np.log(150 / 5),
+                      np.nan])
+    np.testing.assert_allclose(mc.spec_db, bound, rtol=1e-12)
+    s = mc.samples.per_point["s_meas_db"]
+    over = div | (s > np.nan_to_num(bound, nan=np.inf))
+    assert mc.violation_fraction == over.any(axis=1).mean()
+    np.testing.assert_array_equal(mc.violation_by_freq, over.mean(axis=0))
+    # diverged samples are +inf in the percentiles: the 100th percentile is inf, the 0th finite
+    mc2 = clegg.MonteCarloResult.from_samples(mc.samples, mc.amplitude, mc.seed, percentiles=(0, 100))
+    assert np.all(np.isinf(mc2.s_meas_pct_db[1])) and np.all(np.isfinite(mc2.s_meas_pct_db[0]))
+
+
+# ------------------------------------------------------------------ reproducibility and resumption
+def test_table_is_the_same_whatever_chunks_blocks_processes_or_n(stage):
+    f = np.array([20.0, 200.0])
+    unc = clegg.Uncertainty(gain=D.uniform(0.8, 1.2), noise_level=D.uniform(0, 2e-8))
+    a = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=1, progress=False)
+    b = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=2, block=1, progress=False)
+    c = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=2, jobs=2, progress=False)
+    more = clegg.monte_carlo(stage, unc, f, 30e-6, n=7, seed=3, chunk=3, progress=False)
+    assert a.samples.rows() == b.samples.rows() == c.samples.rows() == more.samples.rows()[:10]
+    np.testing.assert_array_equal(a.s_meas_pct_db, c.s_meas_pct_db)
+    other = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=4, chunk=1, progress=False)
+    assert other.samples.rows() != a.samples.rows()
+
+
+def test_resume_reruns_only_missing_chunks_and_refuses_another_run(stage, tmp_path, monkeypatch):
+    f = np.array([30.0, 300.0])
+    unc = clegg.Uncertainty(gain=D.uniform(0.8, 1.2))
+    first = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, chunk=2, out=tmp_path, progress=False)
+    files = sorted(tmp_path.glob("chunk_*.json"))
+    assert len(files) == 3
+    files[1].unlink()
+    import clegg.robustness as rb
+    calls = []
+    real = rb.run_mc_chunks
+    monkeypatch.setattr(rb, "run_mc_chunks", lambda ch, jobs=None: calls.append([c.index for c in ch]) or real(ch, jobs))
+    again = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, chunk=2, out=tmp_path, progress=False)
+    assert calls == [[1]]
+    assert again.samples.rows() == first.samples.rows()
+    with pytest.raises(ValueError, match=r"different Monte Carlo run \(uncertainty differs\)"):
+        clegg.monte_carlo(stage, clegg.Uncertainty(gain=D.uniform(0.8, 1.3)), f, 30e-6, n=5, chunk=2, out=tmp_path,
+                          progress=False)
+
+
+def test_save_load_plot_and_tables(stage, tmp_path):
+    f = np.array([10.0, 150.0])
+    mc = clegg.monte_carlo(stage, clegg.Uncertainty(gain=D.uniform(0.8, 1.2)), f, 30e-6, n=4, spec=0.0,
+                           progress=False, label="stage")
+    back = clegg.MonteCarloResult.load(mc.save(tmp_path / "mc"))
+    assert back.samples.rows() == mc.samples.rows()
+    np.testing.assert_array_equal(back.s_meas_pct_db, mc.s_meas_pct_db)
+    assert back.summary() == mc.summary() and back.label == "stage" and back.spec == mc.spec
+    pd = pytest.importorskip("pandas")
+    df = mc.to_pandas()
+    assert isinstance(df, pd.DataFrame) and len(df) == 8
+    assert df.to_dict("records") == mc.samples.rows()
+    rows = mc.rows()
+    assert [r["s_meas_p95_db"] for r in rows] == mc.percentile_db(95).tolist()
+    import matplotlib
+    matplotlib.use("Agg")
+    fig = mc.plot()
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("median" in t for t in labels) and any("5-95 %" in t for t in labels) and any("spec" in t for t in labels)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"uncertainty": "gain"}, "uncertainty must be a clegg.Uncertainty"),
+    ({"n": 0}, "n must be >= 1"),
+    ({"n": 2.5}, "n must be an integer"),
+    ({"seed": -1}, "seed must be >= 0"),
+    ({"which": "both"}, "which must be one of"),
+    ({"percentiles": (5, 101)}, "percentiles must be <= 100"),
+    ({"chunk": 0}, "chunk must be >= 1"),
+    ({"executor": object()}, "executor must be a concurrent.futures.Executor"),
+    ({"spec": "low"}, "spec must be"),
+    ({"spec": ([10, 5], [0, 0])}, "spec freqs_hz must be increasing"),
+    ({"uncertainty": clegg.Uncertainty(q=D.uniform(0.5, 2, relative=True))}, "q: relative to a nominal q of 0"),
+    ({"uncertainty": clegg.Uncertainty(gain=D.uniform(-1, 2))}, "gain: uniform.*outside gain > 0"),
+])
+def test_bad_arguments(kwargs, match):
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    args = {"uncertainty": clegg.Uncertainty(gain=D.uniform(0.8, 1.2)), "n": 2, **kwargs}
+    with pytest.raises((ValueError, TypeError), match=match):
+        clegg.monte_carlo(loop, args.pop("uncertainty"), [10.0], 30e-6, progress=False, **args)
+
+
+def test_bad_uncertainties():
+    with pytest.raises(ValueError, match="std must be >= 0"):
+        D.normal(1, -0.1)
+    with pytest.raises(ValueError, match="high must be >= low"):
+        D.uniform(2, 1)
+    with pytest.raises(ValueError, match="lognormal.*median"):
+        D.from_dict({"dist": "lognormal", "median": 1.0})
+    with pytest.raises(ValueError, match="dist must be one of"):
+        D.from_dict({"dist": "gamma", "k": 1})
+    with pytest.raises(ValueError, match="params.*need plant="):
+        clegg.Uncertainty(params={"a": D.fixed(1)})
+    with pytest.raises(ValueError, match="built-in"):
+        clegg.Uncertainty(plant=unstable_when_negative, params={"gain": D.fixed(1)})
+    with pytest.raises(ValueError, match="noise_seed must be one of"):
+        clegg.Uncertainty(noise_seed="random")
+    resonant = clegg.Loop(control.tf([1.0], [1.0, 1.0, 100.0, 1.0]), systems.stage_controller(), 10e3)
+    with pytest.raises(ValueError, match="not of a recognised form"):
+        Nominal.of(resonant, clegg.Uncertainty(mass=D.uniform(0.9, 1.1)))
+    Nominal.of(resonant, clegg.Uncertainty(gain=D.uniform(0.9, 1.1)))  # a gain works on any plant
+
+
+def test_sample_table_columns():
+    t = SampleTable.from_records([1.0, 2.0], [{"sample": 0, "gain": 1.5, "points": {"x": [3, 4]}},
+                                              {"sample": 1, "gain": 0.5, "points": {"x": [5, 6]}}])
+    assert t.rows() == [{"sample": 0, "gain": 1.5, "freq_hz": 1.0, "x": 3}, {"sample": 0, "gain": 1.5, "freq_hz": 2.0, "x": 4},
+                        {"sample": 1, "gain": 0.5, "freq_hz": 1.0, "x": 5}, {"sample": 1, "gain": 0.5, "freq_hz": 2.0, "x": 6}]
+    with pytest.raises(KeyError, match="no column 'y'"):
+        t.column("y")
