@@ -122,6 +122,16 @@ CONTROLLERS = {
 }
 
 
+def check_against_triggered_orbit(C, omegas, harmonics=(1, 3, 5)):
+    """clegg.hosidf of a whole controller against the orbit oracle of its realisation."""
+    r = C.realization()
+    for w in omegas:
+        ref = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w, harmonics)
+        for n in harmonics:
+            got = clegg.hosidf(C, w, n)[0]
+            assert abs(got - ref[n]) <= RTOL * abs(ref[n]) + 1e-12 * abs(ref[1]), (C, w, n, got, ref[n])
+
+
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_controller_hosidf_matches_orbit_triggered_by_actual_reset_input(name):
     # The oracle finds the reset instants as the zero crossings of the trigger of the
@@ -129,13 +139,7 @@ def test_controller_hosidf_matches_orbit_triggered_by_actual_reset_input(name):
     # and integrates the output of the whole controller (pre, parallel, post included):
     # it uses neither Theta nor the product of frequency responses. Same 1e-6 tolerance
     # as for the elements (quadrature error ~1e-12, plus the conditioning of expm).
-    C, omegas = CONTROLLERS[name]
-    r = C.realization()
-    for w in omegas:
-        ref = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w)
-        for n in (1, 3, 5):
-            got = clegg.hosidf(C, w, n)[0]
-            assert abs(got - ref[n]) <= RTOL * abs(ref[n]) + 1e-12 * abs(ref[1]), (name, w, n, got, ref[n])
+    check_against_triggered_orbit(*CONTROLLERS[name])
 
 
 def test_harmonic_through_pre_carries_n_times_its_phase():

@@ -8,7 +8,7 @@ import pytest
 import clegg
 from clegg import systems
 from clegg.describing import element_harmonics
-from oracles import triggered_harmonics
+from test_describing import check_against_triggered_orbit
 
 WC = 942.5
 LEAD = control.tf([1 / (WC / 3), 1.0], [1 / (3 * WC), 1.0])        # +53 deg at the stage's crossover
@@ -109,13 +109,7 @@ def test_shaped_hosidf_matches_the_time_domain_orbit(name):
     # the two published variants: e^{+j n angle C_s} and the matrix exponential agree to
     # ~1e-14; e^{-j n angle C_s} is 28-200 % off, elementwise exp 13-95 % off (CgLp).
     # Tolerance as for the unshaped HOSIDF: 1e-6 relative.
-    C, omegas = SHAPED[name]
-    r = C.realization()
-    for w in omegas:
-        ref = triggered_harmonics(r.A, r.B, r.C, r.D, r.A_rho, r.Ct, r.Dt, w)
-        for n in (1, 3, 5):
-            got = clegg.hosidf(C, w, n)[0]
-            assert abs(got - ref[n]) <= 1e-6 * abs(ref[n]) + 1e-12 * abs(ref[1]), (name, w, n, got, ref[n])
+    check_against_triggered_orbit(*SHAPED[name])
 
 
 @pytest.mark.parametrize("el", [clegg.gfore(30.0, 0.3), clegg.cglp(160.0, 172.0, 9420.0, 0.5),

@@ -132,6 +132,41 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     return fig
 
 
+def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
+    """Frequency-domain S_inf (and |S_z1|) in dB over frequency (Hz), beside time-domain S_sigma.
+
+    Points where the closed-loop prediction is not valid are drawn as x on a thin line.
+
+    Parameters
+    ----------
+    cl : ClosedLoopHOSIDF
+    pseudo_sensitivity : PseudoSensitivity or list of them, optional
+        Time-domain results to draw beside it (measured-error S_sigma).
+    """
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    f, y = cl.freqs_hz, cl.s_inf_db
+    ok = np.where(cl.valid, y, np.nan)
+    line, = ax.semilogx(f, ok, lw=2, label=f"S_inf ({cl.method})")
+    ax.semilogx(f, y, lw=0.6, color=line.get_color(), alpha=0.6)
+    if np.any(~cl.valid):
+        ax.semilogx(f[~cl.valid], y[~cl.valid], "x", ms=4, color=line.get_color(), label="not valid")
+    ax.semilogx(f, 20 * np.log10(np.abs(cl.s_z1)), "--", lw=1, label="|S_z1| (first harmonic)")
+    if pseudo_sensitivity is not None:
+        ps_list = pseudo_sensitivity if isinstance(pseudo_sensitivity, (list, tuple)) else [pseudo_sensitivity]
+        for i, r in enumerate(ps_list):
+            ax.semilogx(r.freqs_hz, r.s_meas_db, "o", ms=3, label=r.label or f"time-domain S_sigma {i}")
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("[dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)", fontsize=9)
+    return fig
+
+
 def plot_time(res, ax=None, title=None, periods=None):
     """Error traces (measured and true) of a SimulationResult, resets marked."""
     import matplotlib.pyplot as plt
