@@ -2,6 +2,7 @@
 sampled-data simulation under quantization and time regularization."""
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from .bands import DegradedBand, degraded_band, measured_degraded_band
 from .closed_loop import ClosedLoopHOSIDF, closed_loop_hosidf
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
@@ -18,6 +19,7 @@ from .sweeps import SweepResult, sweep
 from .tuning import TRTuning, tune_time_regularization
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
 
 try:
     __version__ = _version("clegg")
@@ -36,5 +38,7 @@ __all__ = [
     "CumulativePSD", "sweep", "SweepResult",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
+    "degraded_band", "measured_degraded_band", "DegradedBand",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
+    "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
 ]

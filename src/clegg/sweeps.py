@@ -8,8 +8,9 @@ This module expands grids and builds the tables; ``clegg.executors`` runs the ch
 Settings a grid may vary (``apply_setting``):
 
 =============== ==========================================================
-``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the SIDF
-                crossover of the loop; ``0`` means no time regularization
+``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
+                crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
+                crossover); ``0`` means no time regularization
 ``rho``         TR hold in s (``0``: none)
 ``q``           quantization step (``0``: none)
 ``bits``        quantizer bits over the loop's quantizer range (or ``range``)
@@ -197,13 +198,16 @@ def _options_record(options):
     return {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in options.items()}
 
 
-def _manifest(loop, grid, freqs, amplitude, options):
-    return {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
-            "options": _options_record(options)}
+def _manifest(loop, grid, freqs, amplitude, options, fc_hz=None):
+    d = {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
+         "options": _options_record(options)}
+    if fc_hz is not None:  # an explicit crossover for the k setting (the default follows from the loop)
+        d["fc_hz"] = float(fc_hz)
+    return d
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+          fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
@@ -228,6 +232,10 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         Show a progress bar (points done, time left).
     block : int
         Settings per kernel call in-process.
+    fc_hz : float, optional
+        Design crossover in Hz that a ``k`` setting refers to (``rho = 1/(2 k fc_hz)``); default:
+        the SIDF crossover of ``loop`` (a paper's table may state another, e.g. the mass
+        system's wc = 942 rad/s where its SIDF loop crosses at 1075.5 rad/s).
 
     Returns
     -------
@@ -243,13 +251,15 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                             rtol=rtol)
     options = {"steady": steady, "max_steps": max_steps}
-    fc = loop.margins().fc_hz if "k" in lists else None
+    if fc_hz is not None:
+        fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
+    fc = (fc_hz if fc_hz is not None else loop.margins().fc_hz) if "k" in lists else None
     chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
     store = None
     done = {}
     if out is not None:
         # keyed on what determines the results: the work budget does not
-        store = ChunkStore(out, _manifest(loop, lists, f, A, {"steady": steady}), resume=resume)
+        store = ChunkStore(out, _manifest(loop, lists, f, A, {"steady": steady}, fc_hz), resume=resume)
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
     bar = None
