@@ -138,3 +138,23 @@ def test_validation_is_idempotent():
     for f in EXAMPLES.glob("*.toml"):
         d = load(f)
         assert validate(d) == d, f.name
+
+
+def test_shaped_reset_in_a_study_file(tmp_path):
+    """[controller] shaping_num/shaping_den give the trigger filter C_s (shaped reset)."""
+    import control
+    import numpy as np
+    from clegg.studies.study_file import build, load
+    f = tmp_path / "shaped.toml"
+    f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [0.01, 1.0]\nshaping_den = [0.001, 1.0]"))
+    loop, _ = build(load(f))
+    assert loop.controller.is_shaped
+    r = loop.controller.realization()
+    w = np.logspace(0, 4, 7)
+    # the trigger is C_s times R's input (pre = 1 here: the loop error)
+    np.testing.assert_allclose(control.ss(r.A, r.B, r.Ct, r.Dt)(1j * w),
+                               control.tf([0.01, 1.0], [0.001, 1.0])(1j * w), rtol=1e-10)
+    f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [0.01, 1.0]"))
+    assert main(["check", str(f)]) == 2
+    f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [1.0, 0.0, 1.0]\nshaping_den = [1.0, 1.0]"))
+    assert main(["check", str(f)]) == 2

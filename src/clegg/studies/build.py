@@ -64,6 +64,12 @@ def build(d):
     """
     plant = _plant(d["plant"])
     ctrl = _controller(d["controller"], plant)
+    c = d["controller"]
+    if "shaping_num" in c:
+        try:
+            ctrl = ctrl.with_shaping(control.tf(c["shaping_num"], c["shaping_den"]))
+        except (ValueError, TypeError, ZeroDivisionError) as exc:
+            raise StudyFileError(f"controller.shaping_num: {_first_line(exc)}") from None
     sim = d["simulation"]
     try:
         loop = Loop(plant, ctrl, sim["fs"], _sensor(d["sensor"]), reset_coordinates=sim["reset_coordinates"],

@@ -124,6 +124,10 @@ KEYS = (
     Key("controller", "C", "matrix", "", "controller output matrix", "yes", types=_MX),
     Key("controller", "D", "matrix", "", "controller feedthrough", "yes", types=_MX),
     Key("controller", "A_rho", "matrix", "", "reset matrix (n x n)", "yes", types=_MX),
+    Key("controller", "shaping_num", "numbers", "", "shaped reset: numerator of the trigger filter C_s (the reset "
+        "fires when C_s times R's input crosses zero), descending powers of s", "with shaping_den"),
+    Key("controller", "shaping_den", "numbers", "", "denominator of C_s (proper), descending powers of s",
+        "with shaping_num"),
     # sensor
     Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
     Key("sensor", "range", "number", "plant output unit", "measurement range; q = range / 2**bits", "with bits",
@@ -333,6 +337,7 @@ def validate(d):
     out["controller"] = _section(c, "controller", ctype)
     if ctype == "design" and "pm_deg" not in out["controller"] and not {"a", "wr"} <= set(out["controller"]):
         raise StudyFileError("controller.pm_deg: missing (required unless both a and wr are given)")
+    _require_together("controller", out["controller"], ("shaping_num", "shaping_den"))
     out["sensor"] = _section(d.get("sensor", {}), "sensor")
     _check_sensor(d.get("sensor", {}))  # on the keys the user wrote, not the defaults
     if "noise" not in out["sensor"]:
