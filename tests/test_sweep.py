@@ -138,3 +138,20 @@ def test_an_unstable_setting_marks_its_rows_and_warns(loop):
     assert np.all(np.isnan(bad.column("s_meas_db")))
     good = res.select(plant_gain=1.0)
     np.testing.assert_array_equal(good.column("s_meas_db"), clegg.pseudo_sensitivity(loop, f, 1e-3).s_meas_db)
+
+
+def test_a_sweep_is_refused_as_a_whole_before_it_runs(loop, monkeypatch):
+    """5,000 tr_k values: the whole sweep's worst case is estimated (not one block of 8 at a
+    time) and refused with the estimate before any kernel runs."""
+    import time
+    import clegg.sweeps as sw
+    calls = []
+    monkeypatch.setattr(sw, "run_chunks", lambda *a, **k: calls.append(1))
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="max_steps.*loop-steps"):
+        sweep(loop, {"k": list(np.linspace(0.5, 5, 5000))}, np.logspace(0, 3, 40), 1e-3, progress=False)
+    assert calls == [] and time.perf_counter() - t0 < 30
+    monkeypatch.undo()
+    # a small sweep fits a budget raised to its estimate
+    small = sweep(loop, {"k": [1.0, 2.5]}, [50.0, 200.0], 1e-3, progress=False, max_steps=1e8)
+    assert len(small) == 4

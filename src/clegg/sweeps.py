@@ -34,7 +34,7 @@ from .executors import run_in_process, run_in_processes
 from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
-from .simulation.sinusoid import DEFAULT_MAX_STEPS
+from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from .sensor import Noise, Quantizer, Sensor
 from .simulation import DivergenceWarning
 from .store import ChunkStore
@@ -85,6 +85,28 @@ class SweepChunk:
     amplitude: float
     fc_hz: float
     options: dict
+
+
+#: Settings that change the sampled base-linear loop, hence the transient and so the work of a
+#: point; the others (hold, quantizer, noise, gamma, amplitude) do not.
+_WORK_SETTINGS = ("plant_gain",)
+
+
+def check_budget(chunks, steady, max_steps):
+    """Refuse a sweep, before anything runs, whose worst case (every point running to
+    ``steady.max_periods``) needs more than ``max_steps`` loop-steps in all."""
+    max_steps = V.real_scalar("max_steps", max_steps, positive=True)
+    groups = {}
+    for ch in chunks:
+        key = tuple((k, ch.settings[k]) for k in _WORK_SETTINGS if k in ch.settings)
+        groups.setdefault(key, []).append(ch)
+    worst = 0
+    for members in groups.values():
+        loop, A = _chunk_loop(members[0])
+        _, w = estimate_steps([SigmaPoint(loop, float(x), A) for x in members[0].freqs_hz], steady)
+        worst += w * len(members)
+    if worst > max_steps:
+        refuse_budget(chunks[0].freqs_hz, worst, max_steps, steady)
 
 
 def _chunk_loop(ch):
@@ -292,6 +314,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
                            rows_per_chunk=len(f), resume=resume)
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
+    check_budget(todo, steady, max_steps)
     bar = None
     if progress:
         from tqdm.auto import tqdm

@@ -108,8 +108,9 @@ def estimate_steps(points, steady=None):
     return int(k_first.sum()), int(k_worst.sum())
 
 
-def _refuse(points, worst, max_steps, opts):
-    f = np.array([p.freq_hz for p in points])
+def refuse_budget(freqs_hz, worst, max_steps, opts):
+    """Raise the ``max_steps`` refusal, with the estimate and how to get under the budget."""
+    f = np.asarray(freqs_hz, float)
     secs = worst / NOMINAL_STEPS_PER_SECOND
     lowest = float(f.min())
     raise ValueError(
@@ -165,7 +166,7 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
     prepared, rec_from, fT, k_first, k_worst = plan(points, opts)
     worst = int(k_worst.sum())
     if worst > max_steps:
-        _refuse(points, worst, max_steps, opts)
+        refuse_budget([p.freq_hz for p in points], worst, max_steps, opts)
     res["t_ss"] = rec_from / (fT * np.array([p.loop.fs for p in points]))
     groups = {}
     for i, p in enumerate(points):
