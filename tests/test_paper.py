@@ -160,7 +160,7 @@ def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
     for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_amplitude_map", "mass_band_law",
                  "mass_s_sigma", "mass_periods", "mass_tr_effects", "mass_k_study", "stage_10nm", "stage_80nm",
-                 "stage_noise_cpsd"):
+                 "stage_noise_cpsd", "prediction_stage", "prediction_mass"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 
@@ -182,3 +182,15 @@ def test_report_renders_in_headless_chromium(paper, tmp_path):
     from PIL import Image  # matplotlib depends on pillow
     im = Image.open(shot).convert("L")
     assert im.getextrema()[0] < 100  # some dark pixels: text and plots rendered
+
+
+def test_report_sets_the_frequency_domain_prediction_beside_simulation(paper):
+    """Issue 13: S_inf from the frequency domain over the simulated S_sigma, ideal and quantized:
+    it is valid somewhere on both loops, and under quantization the simulated S_sigma rises far
+    (> 10 dB) above anything the prediction shows -- the degradation the paper is about."""
+    import json
+    out, _ = paper
+    pred = json.loads((out / "summary.json").read_text())["prediction"]
+    for key in ("stage", "mass"):
+        assert pred[key]["orbit_valid_points"] > 0
+        assert pred[key]["quantized_gap_db"] > 10

@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 
 from ..simulation import ConvergenceWarning, DivergenceWarning
-from . import amplitude, band_law, controllers, k_study, mass, stage
+from . import amplitude, band_law, controllers, k_study, mass, prediction, stage
 from .report import write_report
 from ..fileio import write_json
 
@@ -34,7 +34,8 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
     from tqdm.auto import tqdm
     steps = ["controllers: SIDF, margins, H_beta", "mass system: S_sigma over (f, Q/A)",
              "mass system at the report's A: S_sigma, periods, TR effects", "mass system: k study, two crossovers",
-             "precision stage at 10 nm and 80 nm", "noise study"]
+             "precision stage at 10 nm and 80 nm", "noise study",
+             "frequency-domain prediction of S_sigma (closed-loop HOSIDF, exact orbit)"]
     bar = tqdm(total=len(steps), desc="clegg paper", unit="study", disable=True if quiet else None, leave=False)
     timings, claims, studies = {}, [], []
     seen = []
@@ -77,9 +78,12 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
             st, cl = timed(i, fn, *args)
             studies += st
             claims += cl
+        st, predicted = timed(6, prediction.study_prediction, out, quick, jobs, quant, A)
+        studies += st
     bar.close()
     summary = {"amplitude_m": A, "q_m": quant.sensor.q, "criterion": CRITERION, "ranges": amplitude.range_rows(amap),
-               "band_law": law, "fc_design_hz": mass.design_fc_hz(), "fc_sidf_hz": fc_sidf, "timings_s": timings, "warnings": seen,
+               "band_law": law, "fc_design_hz": mass.design_fc_hz(), "fc_sidf_hz": fc_sidf, "timings_s": timings,
+               "warnings": seen, "prediction": predicted,
                "quick": quick}
     write_json(out / "claims.json", claims)
     write_json(out / "summary.json", summary)
