@@ -280,3 +280,16 @@ def test_sample_table_columns():
                         {"sample": 1, "gain": 0.5, "freq_hz": 1.0, "x": 5}, {"sample": 1, "gain": 0.5, "freq_hz": 2.0, "x": 6}]
     with pytest.raises(KeyError, match="no column 'y'"):
         t.column("y")
+
+
+def test_the_whole_run_is_checked_against_the_budget_before_it_runs(stage, monkeypatch):
+    f = np.array([2.0, 50.0])
+    unc = clegg.Uncertainty(gain=D.uniform(0.9, 1.1))
+    from clegg.robustness import estimate_mc_steps, mc_points
+    first, worst = estimate_mc_steps(stage, unc, f, 30e-6, 40, probe=40)
+    exact = clegg.simulation.sinusoid.estimate_steps(mc_points(stage, unc, f, 30e-6, 40))
+    assert (first, worst) == exact
+    import clegg.robustness as rb
+    monkeypatch.setattr(rb, "run_mc_chunks", lambda *a, **k: pytest.fail("ran despite the budget"))
+    with pytest.raises(ValueError, match=r"max_steps: .* more than max_steps = 1e\+06"):
+        clegg.monte_carlo(stage, unc, f, 30e-6, n=40, max_steps=1e6, progress=False)

@@ -52,11 +52,12 @@ def warm_workers(client, loop):
 
 
 @contextlib.contextmanager
-def dask_executor(address, loop=None, timeout=CONNECT_TIMEOUT_S):
+def dask_executor(address, loop=None, timeout=None):
     """Connect to the Dask scheduler at ``address`` and yield an executor for ``executor=``.
 
     The workers must run the same clegg version as this process (checked); with ``loop`` they are
     warmed for its orders (``warm_workers``). The client is closed on exit; the cluster keeps running.
+    ``timeout`` defaults to ``CONNECT_TIMEOUT_S``.
 
     Raises
     ------
@@ -65,6 +66,7 @@ def dask_executor(address, loop=None, timeout=CONNECT_TIMEOUT_S):
         workers, or its workers run another clegg.
     """
     Client = _require_dask()
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
     try:
         client = Client(address, timeout=timeout)
     except (OSError, TimeoutError, ValueError) as exc:

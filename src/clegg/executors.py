@@ -162,3 +162,31 @@ def run_in_executor(work, chunks, finish, executor, *, in_flight=IN_FLIGHT):
         for fu in pending:
             fu.cancel()
         raise
+
+
+def run_stored(todo, done, *, local, remote, store=None, bar=None, jobs=None, executor=None, block=8):
+    """Run the chunks ``todo`` and collect their results in ``done`` (``{chunk.index: result}``).
+
+    ``executor`` given: ``remote(chunk)`` on it; ``jobs > 1``: ``remote`` in worker processes;
+    otherwise ``local(part, jobs=jobs)`` in this process on parts of ``block`` chunks. Each result
+    is stored at once (``store.save(index, result)``, by this process only) and counted on the
+    progress ``bar`` (``len(result)``), which is closed at the end.
+    """
+    def finish(chunk, result):
+        done[chunk.index] = result
+        if store is not None:
+            store.save(chunk.index, result)
+        if bar is not None:
+            bar.update(len(result))
+
+    try:
+        if executor is not None:
+            run_in_executor(remote, todo, finish, executor)
+        elif jobs is not None and jobs > 1 and len(todo) > 1:
+            run_in_processes(remote, todo, finish, workers=jobs)
+        else:
+            run_in_process(local, todo, finish, block=block, jobs=jobs)
+    finally:
+        if bar is not None:
+            bar.close()
+    return done

@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as V
-from .executors import check_executor, run_in_executor, run_in_process, run_in_processes
+from .executors import check_executor, run_stored
 from .fileio import atomic_path
 from .loop import Loop
 from .metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
 from .simulation import ConvergenceWarning, DivergenceWarning
-from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points
+from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
 from .store import ChunkStore
 from .sweeps import point_fields
 from .uncertainty import Nominal, Uncertainty, draw, sample_loop
@@ -458,7 +458,9 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     steady : SteadyState, optional
         Steady-state detection of every point.
     max_steps : float
-        Work budget of each kernel call (loop-steps), checked before it runs.
+        Work budget of the whole run in loop-steps: its worst case (every point running to
+        ``steady.max_periods``, estimated from the first samples, ``estimate_mc_steps``) is
+        checked before anything runs and refused above it, with the estimate.
     label : str
 
     Returns
@@ -510,29 +512,19 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
                            rows_per_chunk=[c.n for c in chunks], resume=resume, what="Monte Carlo run")
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
+    n_todo = sum(c.n for c in todo)
+    if n_todo:  # the whole run's worst case, estimated from its first samples, before anything runs
+        worst = estimate_mc_steps(loop, uncertainty, f, A, n_todo, seed, steady)[1]
+        if worst > max_steps:
+            refuse_budget(f, worst, max_steps, steady)
     bar = None
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=n, initial=sum(chunks[i].n for i in done), unit="sample", desc="Monte Carlo",
                    disable=None, leave=False)
 
-    def finish(c, recs):
-        done[c.index] = recs
-        if store is not None:
-            store.save(c.index, recs)
-        if bar is not None:
-            bar.update(len(recs))
-
-    try:
-        if executor is not None:
-            run_in_executor(_run_in_worker, todo, finish, executor)
-        elif jobs is not None and jobs > 1 and len(todo) > 1:
-            run_in_processes(_run_in_worker, todo, finish, workers=jobs)
-        else:
-            run_in_process(run_mc_chunks, todo, finish, block=block, jobs=jobs)
-    finally:
-        if bar is not None:
-            bar.close()
+    run_stored(todo, done, local=run_mc_chunks, remote=_run_in_worker, store=store, bar=bar, jobs=jobs,
+               executor=executor, block=block)
     records = [r for i in sorted(done) for r in done[i]]
     table = SampleTable.from_records(f, records)
     settings = {"loop": loop.describe(), "uncertainty": uncertainty.to_dict(), "n": n, "seed": seed,
