@@ -6,7 +6,8 @@
    clegg.simulate against the same loop in python-control (discrete ``nlsys`` +
    ``input_output_response``, clegg.simulation.reference) and against a plain numpy loop.
    All three return the same outputs (checked here).
-2. A batched S_sigma sweep, 60 frequencies x 4 TR settings: loop-steps per second.
+2. A batched S_sigma sweep, 60 frequencies x 4 TR settings: loop-steps per second (the lane
+   kernel where it applies; benchmarks/lanes.py compares it with the scalar kernel).
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ import numpy as np
 import clegg
 from clegg import systems
 from clegg.metrics import SigmaPoint, s_sigma_points
-from clegg.simulation import batch, scalar
+from clegg.simulation import batch, lanes, scalar
 from clegg.simulation.reference import reference_simulate
 
 
@@ -91,19 +92,22 @@ def main():
     steps = int(res_sw["n_steps"].sum())
     # the kernel calls alone (discretization and steady-state bookkeeping excluded)
     kernel_times = []
-    real_run = scalar.run_batch
+    real_runs = scalar.run_batch, lanes.run_lanes
 
-    def timed_kernel(*a):
-        t0 = time.perf_counter()
-        real_run(*a)
-        kernel_times.append(time.perf_counter() - t0)
-    batch.scalar.run_batch = timed_kernel
+    def timed(fn):
+        def kernel(*a):
+            t0 = time.perf_counter()
+            out = fn(*a)
+            kernel_times.append(time.perf_counter() - t0)
+            return out
+        return kernel
+    batch.scalar.run_batch, batch.lanes_kernel.run_lanes = map(timed, real_runs)
     runs = []
     for _ in range(3):
         kernel_times.clear()
         s_sigma_points(pts)
         runs.append(sum(kernel_times))
-    batch.scalar.run_batch = real_run
+    batch.scalar.run_batch, batch.lanes_kernel.run_lanes = real_runs
     t_kernel = min(runs)
 
     lines = [f"machine: {numba.config.NUMBA_NUM_THREADS} threads, numba {numba.__version__}", "",

@@ -6,7 +6,8 @@ import numba
 import numpy as np
 
 from .. import _validate as V
-from . import products, scalar
+from . import lanes as lanes_kernel
+from . import pack, products, scalar
 from .cache import call_rebuilding
 from .pack import LoopArrays, Packed, loop_arrays, sampled_closed_loop  # noqa: F401 (re-exported)
 
@@ -17,16 +18,27 @@ STEPS_PER_CALL = 10_000_000
 MIN_SLICE = 4096
 #: The compiled functions whose cache files are rebuilt when numba finds them damaged.
 _DISPATCHERS = (scalar.run_batch, scalar.run_one, products._affine_arrays, products._dot_acc_arrays,
-                products._store_array)
+                products._store_array, lanes_kernel._run_share, lanes_kernel._segment)
+_NO_TABLE = np.zeros((1, 1))
 
 
-def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None):
+def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, lanes=None):
     """Advance loops ``idx`` of ``packed`` to sample ``k_target`` (one value or one per index).
 
     Loops that diverge stop there. ``progress(n)`` is called after each kernel call with the
     number of loop-steps it ran. ``generic=True`` runs the non-unrolled oracle specialisation.
+
+    ``lanes``: ``None`` (default) runs the lane kernel (``clegg.simulation.lanes``) while at least
+    ``lanes.MIN_ACTIVE`` loops per thread are live (and no traces are recorded), the scalar
+    kernel for the rest; ``True`` / ``False`` force one or the other throughout. Both give the
+    same numbers bit for bit, so the choice may change from one kernel call to the next.
     """
     jobs = V.jobs(jobs)
+    if lanes is not None:
+        lanes = V.boolean("lanes", lanes)
+        if lanes and (generic or packed.trace.shape[2] > 0):
+            raise ValueError("lanes: the lane kernel has no generic form and records no traces; "
+                             "use lanes=None or False with generic=True or traces")
     idx = np.asarray(idx, np.int64).reshape(-1)
     if idx.size == 0:
         return
@@ -39,17 +51,49 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None):
         if not live.any():
             return
         act, tgt = idx[live], target[live]
-        slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
-        k_stop = packed.k.copy()
-        k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
-        todo = k_stop[act] - packed.k[act]
-        order = act[np.argsort(-todo, kind="stable")]
         before = int(packed.k[act].sum())
-        call_rebuilding(scalar.run_batch, _DISPATCHERS, packed.P, packed.IP, packed.S, packed.IS, packed.stats,
-                        packed.trace, packed.trace_reset, packed.r_tab, packed.d_tab, order, k_stop,
-                        int(min(act.size, threads)), zp, zc)
+        if lanes or (lanes is None and not generic and packed.trace.shape[2] == 0
+                     and act.size >= lanes_kernel.MIN_ACTIVE * min(act.size, threads)):
+            if _call_lanes(packed, act, tgt, threads, zp, zc, 1 if lanes else lanes_kernel.MIN_ACTIVE) == 0:
+                _call_scalar(packed, act, tgt, threads, zp, zc)
+        else:
+            _call_scalar(packed, act, tgt, threads, zp, zc)
         if progress is not None:
             progress(int(packed.k[act].sum()) - before)
+
+
+def _call_scalar(packed, act, tgt, threads, zp, zc):
+    """One scalar kernel call: every loop advanced by at most one time slice."""
+    slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
+    k_stop = packed.k.copy()
+    k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
+    todo = k_stop[act] - packed.k[act]
+    order = act[np.argsort(-todo, kind="stable")]
+    call_rebuilding(scalar.run_batch, _DISPATCHERS, packed.P, packed.IP, packed.S, packed.IS, packed.stats,
+                    packed.trace, packed.trace_reset, packed.r_tab, packed.d_tab, order, k_stop,
+                    int(min(act.size, threads)), zp, zc)
+
+
+def _call_lanes(packed, act, tgt, threads, zp, zc, min_active):
+    """One lane kernel call: every loop towards its target, longest first, until about
+    ``STEPS_PER_CALL`` loop-steps are done (not sliced per loop: the lanes stay balanced).
+    Returns the loop-steps done (0: too few loops to keep ``min_active`` lanes busy)."""
+    k_stop = packed.k.copy()
+    k_stop[act] = tgt
+    order = act[np.argsort(-(tgt - packed.k[act]), kind="stable")]
+    n_threads = int(min(act.size, threads))
+    ip = packed.IP[act]
+    zn = (0.0,) if np.any(ip[:, pack.I_NOISE_KIND] != 0) else ()
+    tables = bool(np.any(ip[:, pack.I_R_ROW] >= 0) or np.any(ip[:, pack.I_D_ROW] >= 0))
+    zt = (0.0,) if tables else ()
+    r_tab, d_tab = packed.r_tab, packed.d_tab
+    if not tables or r_tab.size == 0:
+        r_tab = _NO_TABLE
+    if not tables or d_tab.size == 0:
+        d_tab = _NO_TABLE
+    return call_rebuilding(lanes_kernel.run_lanes, _DISPATCHERS, packed.P, packed.IP, packed.S, packed.IS,
+                           packed.stats, r_tab, d_tab, order, k_stop, n_threads, max(1, STEPS_PER_CALL // n_threads),
+                           min_active, zp, zc, zn, zt)
 
 
 #: Bytes per sample that ``simulate_traces`` needs: reference (and disturbance) table and reset

@@ -86,6 +86,13 @@ def affine(M, v, x, inp):
     return np.array(out)
 
 
+def select(c, a, b):
+    """``a`` where ``c`` else ``b``, element by element (a branch-free choice between vectors)."""
+    if isinstance(a, tuple):
+        return a if c else b
+    return np.where(c, a, b)
+
+
 # ----------------------------------------------------------------------------- generic path
 
 @njit(cache=True)
@@ -177,4 +184,14 @@ def _ov_affine(M, v, x, inp):
 
     def impl(M, v, x, inp):
         return _affine_arrays(M, v, x, inp)
+    return impl
+
+
+@overload(select, inline="always")
+def _ov_select(c, a, b):
+    if _is_tuple(a):
+        return _compile(_tuple_src("c, a, b", [f"a[{i}] if c else b[{i}]" for i in range(len(a))]))
+
+    def impl(c, a, b):
+        return a.copy() if c else b.copy()
     return impl

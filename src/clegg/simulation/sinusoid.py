@@ -119,7 +119,8 @@ def _refuse(points, worst, max_steps, opts):
         f"drop the lowest frequencies (lowest: {lowest:.3g} Hz, {len(f)} points)")
 
 
-def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False):
+def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False,
+                   lanes=None):
     """S_sigma of many independent points, batched, with steady-state detection.
 
     Parameters
@@ -134,6 +135,9 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
         Called with the number of loop-steps of each kernel call.
     generic : bool
         Use the non-unrolled kernel specialisation (the oracle of the fast one).
+    lanes : bool, optional
+        Lane kernel or scalar kernel (``batch.advance``; default: chosen per call). The same
+        numbers either way.
 
     Returns
     -------
@@ -149,6 +153,8 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
         raise TypeError(f"steady must be a clegg.SteadyState, got {type(opts).__name__}")
     jobs = V.jobs(jobs)
     max_steps = V.real_scalar("max_steps", max_steps, positive=True)
+    if lanes is not None:
+        V.boolean("lanes", lanes)
     n = len(points)
     res = {k: np.full(n, np.nan) for k in ("s_meas", "s_true", "resets_per_period", "t_ss")}
     res["s_meas_band"] = np.full((n, 3), np.nan)
@@ -188,7 +194,7 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
             live = np.flatnonzero(~done[idx])
             if live.size:
                 batch.advance(pk, live, first_sample_of_period(rec_from[idx][live] + target[idx][live], fT[idx][live]),
-                              jobs=jobs, generic=generic, progress=progress)
+                              jobs=jobs, generic=generic, progress=progress, lanes=lanes)
         for idx, pk, arrs in runs:
             for j, i in enumerate(idx):
                 if done[i]:

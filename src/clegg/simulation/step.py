@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-from .products import affine, dot_acc
+from .products import affine, dot_acc, select
 from .rng import splitmix, unit
 
 #: Noise kinds, as stored in the kernels' integer parameters.
@@ -69,6 +69,17 @@ def quantize(v, q, mode):
     return v
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def quantize_sel(v, q, mode):
+    """``quantize`` without branches (the lane kernel): both modes and ``v`` itself are
+    evaluated and one is selected, so the value is ``quantize``'s bit for bit (``v / q`` with
+    ``q = 0`` is computed and discarded)."""
+    t = v / q
+    t = t if mode == QUANT_FLOOR else t + 0.5
+    w = q * np.floor(t)
+    return w if q > 0.0 else v
+
+
 @njit(cache=True, inline="always")
 def sine_reference(k, fT, amp, sn, cs, cw, sw):
     """``amp sin(2 pi fT k)`` by rotation: returns ``(r_k, sin, cos of sample k + 1)``.
@@ -77,10 +88,21 @@ def sine_reference(k, fT, amp, sn, cs, cw, sw):
     phase step. At every multiple of ``SINE_RESYNC`` they are recomputed from the exact phase.
     """
     if (k & (SINE_RESYNC - 1)) == 0:
-        cyc = fT * k
-        ph = 2.0 * np.pi * (cyc - np.floor(cyc))
-        sn = np.sin(ph)
-        cs = np.cos(ph)
+        sn, cs = sine_resync(k, fT)
+    return sine_rotate(amp, sn, cs, cw, sw)
+
+
+@njit(cache=True, inline="always")
+def sine_resync(k, fT):
+    """Sine and cosine of sample ``k``'s phase ``2 pi fT k``, from its fractional cycle."""
+    cyc = fT * k
+    ph = 2.0 * np.pi * (cyc - np.floor(cyc))
+    return np.sin(ph), np.cos(ph)
+
+
+@njit(cache=True, inline="always")
+def sine_rotate(amp, sn, cs, cw, sw):
+    """``(amp sn, sin and cos one sample later)``: one rotation by the phase step."""
     return amp * sn, sn * cw + cs * sw, cs * cw - sn * sw
 
 
@@ -104,6 +126,15 @@ def reset_decision(v, last_sign, k, k_last, hold):
 
 
 @njit(cache=True, inline="always")
+def reset_decision_sel(v, last_sign, k, k_last, hold):
+    """``reset_decision`` without branches (the lane kernel): the same ``(reset, last sign)``."""
+    s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    nz = s != 0.0
+    reset = nz & (last_sign != 0.0) & (s != last_sign) & ((k - k_last) > hold)
+    return reset, (s if nz else last_sign)
+
+
+@njit(cache=True, inline="always")
 def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold):
     """Steps 3-4 of the contract: trigger, reset, output, state update.
 
@@ -117,6 +148,37 @@ def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, 
         k_last = k
     u = dot_acc(Kd * e, Kc, x)
     x = affine(Ka, Kb, x, e)
+    return u, x, reset, last_sign, k_last
+
+
+@njit(cache=True, inline="always")
+def reset_test(Tc, Td, x, e, last_sign, k, k_last, hold):
+    """Step 3's decision without branches (the lane kernel): ``(reset, last_sign, k_last)``."""
+    v = dot_acc(Td * e, Tc, x)
+    reset, last_sign = reset_decision_sel(v, last_sign, k, k_last, hold)
+    return reset, last_sign, (k if reset else k_last)
+
+
+@njit(cache=True, inline="always")
+def reset_map(Rm, Rn, x, e, reset):
+    """Step 3's reset without branches: ``Rn e + Rm x`` evaluated and selected where ``reset``."""
+    return select(reset, affine(Rm, Rn, x, e), x)
+
+
+@njit(cache=True, inline="always")
+def controller_update(Ka, Kb, Kc, Kd, x, e):
+    """Step 4: ``(u, next x)``."""
+    return dot_acc(Kd * e, Kc, x), affine(Ka, Kb, x, e)
+
+
+@njit(cache=True, inline="always")
+def controller_step_sel(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold):
+    """``controller_step`` without branches, from the pieces the lane kernel runs in turn
+    (``reset_test``, ``reset_map``, ``controller_update``): the same sums, the same results
+    bit for bit."""
+    reset, last_sign, k_last = reset_test(Tc, Td, x, e, last_sign, k, k_last, hold)
+    x = reset_map(Rm, Rn, x, e, reset)
+    u, x = controller_update(Ka, Kb, Kc, Kd, x, e)
     return u, x, reset, last_sign, k_last
 
 

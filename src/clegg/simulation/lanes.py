@@ -1,0 +1,522 @@
+"""The lane kernel: ``LANES`` independent loops advanced one sample at a time together, as
+structure-of-arrays lanes that LLVM vectorises (SPEC section 7, the batched fast path).
+
+It computes exactly what ``clegg.simulation.scalar.run_batch`` computes -- the same states,
+statistics, divergence records, bit for bit (fastmath off) -- from the same packed buffers, by
+the same per-sample contract (``clegg.simulation.step``: its branch-free forms
+``quantize_sel``, ``reset_test``, ``reset_map``, ``controller_update``, tested against the
+scalar ones). What differs is the schedule:
+
+* each thread owns ``LANES`` lanes; the loop in lane ``i`` keeps its parameters and state in
+  row ``j`` of one flat buffer per kind (``W`` float, ``WI`` int) at ``W[j * LANES + i]``. Row
+  offsets follow from the orders (tuple lengths, compile-time constants), so LLVM sees literal
+  offsets and can prove the rows disjoint: the inner loops over the lanes vectorise;
+* the lane bodies have no branches (selects, ``&``) and ``error_model='numpy'`` (no division
+  check). Each sample is three passes over the lanes: (A) plant output, sensor, error, reset
+  decision, statistics; (B) the reset map, run only when some lane resets at that sample (it
+  is a third of the arithmetic, and resets are rare); (C) controller output and update, plant,
+  divergence test;
+* work that is not per sample -- the exact re-synchronisation of the sine every
+  ``SINE_RESYNC`` samples, a loop reaching its stop sample, the next loop taking its lane, the
+  sensor noise (``log``/``cos``, which LLVM cannot vectorise: drawn ahead, ``NOISE_BLOCK``
+  samples per lane) -- is done between *segments*: runs of samples in which no lane meets any of
+  these events. Each lane keeps its own sample index, so a loop may start or resume at any
+  sample (not only at multiples of 1024), and a loop stopped between segments is saved exactly
+  as the scalar kernel saves it;
+* lanes are persistent: the lane of a loop that ends takes the next loop of the thread's share
+  of the batch at once, so lanes do not idle behind the longest loop; when the share is
+  exhausted and fewer than ``min_active`` lanes are busy, the thread hands its loops back (the
+  driver finishes them with the scalar kernel);
+* the two rare per-lane events inside a segment are found by reductions over the lanes and
+  handled after the sample: a completed input period (its statistics are written to ``stats``
+  and the next period started) and a divergence (the segment ends there, and the loop is
+  retired with the scalar kernel's record).
+
+The lane kernel records no traces (single loops with traces go to the scalar kernel) and has
+only the tuple-specialised (unrolled) form; the generic oracle is the scalar kernel's.
+Specialisations: plant and controller orders, noise or not, tables or not; each compiles once
+(about 15-30 s) and is cached by numba.
+"""
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from numba import njit
+from numba.extending import overload
+
+from . import pack as K
+from .products import _compile, _is_tuple, affine, dot
+from .scalar import _flush_period
+from .step import (NOISE_NONE, SINE_RESYNC, controller_update, noise, quantize_sel, reset_map, reset_test, rng_from_int,
+                   sine_resync, sine_rotate)
+
+#: Loops per thread advanced together (a literal for LLVM: 16 vectorises, with 256-bit vectors
+#: by default on AVX-512 machines too; 8 would be unrolled before the vectoriser runs).
+LANES = 16
+#: Samples of sensor noise drawn ahead per lane (the draws are scalar ``log``/``cos`` calls).
+NOISE_BLOCK = 128
+#: A thread whose share of the batch is exhausted hands its loops back (to the scalar kernel)
+#: when fewer lanes than this are busy: the idle lanes would cost more than they save.
+MIN_ACTIVE = 4
+
+# integer rows after the packed IP and IS blocks
+_NI = K.N_IPARAM                 # IS block starts here
+H_B = K.N_IPARAM + K.N_ISTATE    # index of the lane's loop in the batch, -1 if idle
+H_STOP, H_NEXT, H_DIV, H_RNG_END, H_RESET = range(H_B + 1, H_B + 6)
+N_IROWS = H_B + 6
+#: "Never" as a sample index.
+NEVER = 1 << 62
+
+
+@njit(cache=True, inline="always")
+def float_rows(npl, nc):
+    """Rows of the float lane buffer: ``(n_float, CW, SW, state, G_Y, G_E, n_rows)``.
+
+    Rows ``0 .. n_float - 1`` hold the packed parameters (``pack.Layout`` order), ``CW``/``SW``
+    the phase step of the sine, ``state ..`` the packed float state, ``G_Y`` and ``G_E`` the
+    plant output (also the divergence record) and the error of the current sample.
+    """
+    nf = K.N_FIXED + npl * npl + 2 * npl + 2 * nc * nc + 4 * nc
+    st = nf + 2
+    g = st + npl + nc + K.N_SSCALAR
+    return nf, nf, nf + 1, st, g, g + 1, g + 2
+
+
+# ----------------------------------------------------------------------------- lane vectors
+# Plain-Python definitions (NUMBA_DISABLE_JIT=1); under the JIT the overloads replace them.
+
+def load_lanes(buf, off, i, like):
+    """``len(like)`` values of lane ``i`` from rows ``off/LANES ..``: ``buf[off + j LANES + i]``."""
+    return tuple(float(buf[off + j * LANES + i]) for j in range(len(like)))
+
+
+def load_lanes_square(buf, off, i, like):
+    """Row-major ``n x n`` matrix of lane ``i`` (``n = len(like)``), flat, from ``buf[off + j LANES + i]``."""
+    return tuple(float(buf[off + j * LANES + i]) for j in range(len(like) ** 2))
+
+
+def store_lanes(buf, off, i, x):
+    for j in range(len(x)):
+        buf[off + j * LANES + i] = x[j]
+
+
+@overload(load_lanes, inline="always")
+def _ov_load_lanes(buf, off, i, like):
+    if _is_tuple(like):
+        items = "".join(f"buf[off + {j * LANES} + i], " for j in range(len(like)))
+        return _compile(f"def impl(buf, off, i, like):\n    return ({items})\n")
+
+
+@overload(load_lanes_square, inline="always")
+def _ov_load_lanes_square(buf, off, i, like):
+    if _is_tuple(like):
+        items = "".join(f"buf[off + {j * LANES} + i], " for j in range(len(like) ** 2))
+        return _compile(f"def impl(buf, off, i, like):\n    return ({items})\n")
+
+
+@overload(store_lanes, inline="always")
+def _ov_store_lanes(buf, off, i, x):
+    if _is_tuple(x):
+        body = "".join(f"    buf[off + {j * LANES} + i] = x[{j}]\n" for j in range(len(x)))
+        return _compile("def impl(buf, off, i, x):\n" + (body or "    pass\n"))
+
+
+# ----------------------------------------------------------------------------- lane bookkeeping
+
+@njit(cache=True, inline="always")
+def period(k, fT, rec0):
+    """The scalar kernel's period index of sample ``k``: ``floor(fT k) - rec_from``."""
+    return int(np.floor(fT * k)) - rec0
+
+
+@njit(cache=True)
+def next_period_start(k, fT, rec0):
+    """First sample after ``k`` whose ``period`` differs from sample ``k``'s (``NEVER`` if none):
+    ``period`` does not decrease with ``k``, so it is the first whose period is larger."""
+    p = period(k, fT, rec0)
+    if not fT > 0.0:
+        return NEVER
+    est = (p + rec0 + 1) / fT
+    if not est < 4e18:
+        return NEVER
+    j = max(k + 1, np.int64(np.ceil(est)))
+    while j > k + 1 and period(j - 1, fT, rec0) != p:
+        j -= 1
+    while period(j, fT, rec0) == p:
+        j += 1
+    return j
+
+
+@njit(cache=True, inline="always")
+def diverges(y, u, thresh):
+    """The scalar kernel's divergence test of one sample."""
+    return not ((abs(y) < thresh) & (abs(u) < 1e300))
+
+
+@njit(cache=True)
+def _end_of_run(stats, b, k, fT, rec0, cur_p, cur_e, cur_em, cur_res, diverged):
+    """The scalar kernel's last act: a period is complete when the next sample starts another."""
+    if stats.shape[1] > 0 and (diverged or period(k, fT, rec0) != cur_p):
+        _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+
+
+@njit(cache=True)
+def _idle(W, WI, i, npl, nc):
+    """Lane ``i`` holds no loop: zero parameters and state, so that it computes zeros, never
+    diverges (threshold 1e300) and never completes a period."""
+    nrows = float_rows(npl, nc)[6]
+    for j in range(nrows):
+        W[j * LANES + i] = 0.0
+    W[K.F_THRESH * LANES + i] = 1e300
+    for j in range(N_IROWS):
+        WI[j * LANES + i] = 0
+    WI[K.I_R_ROW * LANES + i] = -1
+    WI[K.I_D_ROW * LANES + i] = -1
+    WI[H_B * LANES + i] = -1
+    WI[H_NEXT * LANES + i] = NEVER
+
+
+@njit(cache=True)
+def _start_period(W, WI, i, stats, k, npl, nc):
+    """What the scalar kernel does first at sample ``k`` of lane ``i``'s loop when ``k`` starts
+    a period: write the completed one, start afresh. Then note where the next one starts."""
+    if stats.shape[1] == 0:
+        return
+    SS = float_rows(npl, nc)[3] + npl + nc
+    fT = W[K.F_FT * LANES + i]
+    rec0 = WI[K.I_REC_FROM * LANES + i]
+    p = period(k, fT, rec0)
+    if p != WI[(_NI + K.J_CUR_P) * LANES + i]:
+        _flush_period(stats, WI[H_B * LANES + i], WI[(_NI + K.J_CUR_P) * LANES + i], W[(SS + K.S_CUR_E) * LANES + i],
+               W[(SS + K.S_CUR_EM) * LANES + i], WI[(_NI + K.J_CUR_RES) * LANES + i])
+        WI[(_NI + K.J_CUR_P) * LANES + i] = p
+        W[(SS + K.S_CUR_E) * LANES + i] = 0.0
+        W[(SS + K.S_CUR_EM) * LANES + i] = 0.0
+        WI[(_NI + K.J_CUR_RES) * LANES + i] = 0
+    WI[H_NEXT * LANES + i] = next_period_start(k, fT, rec0)
+
+
+@njit(cache=True)
+def _assign(W, WI, i, b, P, IP, S, IS, stats, k_stop, npl, nc):
+    """Load loop ``b`` of the batch into lane ``i``."""
+    nf, CW, SW, ST, _, _, _ = float_rows(npl, nc)
+    for j in range(nf):
+        W[j * LANES + i] = P[b, j]
+    fT = P[b, K.F_FT]
+    W[CW * LANES + i] = np.cos(2.0 * np.pi * fT)
+    W[SW * LANES + i] = np.sin(2.0 * np.pi * fT)
+    for j in range(S.shape[1]):
+        W[(ST + j) * LANES + i] = S[b, j]
+    for j in range(K.N_IPARAM):
+        WI[j * LANES + i] = IP[b, j]
+    for j in range(K.N_ISTATE):
+        WI[(_NI + j) * LANES + i] = IS[b, j]
+    WI[H_B * LANES + i] = b
+    WI[H_STOP * LANES + i] = k_stop[b]
+    WI[H_DIV * LANES + i] = 0
+    WI[H_NEXT * LANES + i] = NEVER
+    _start_period(W, WI, i, stats, IS[b, K.J_K], npl, nc)
+
+
+@njit(cache=True)
+def _retire(W, WI, i, S, IS, stats, npl, nc):
+    """Lane ``i``'s loop has reached its stop sample or diverged: write it back, free the lane."""
+    ST = float_rows(npl, nc)[3]
+    GY = float_rows(npl, nc)[4]
+    SS = ST + npl + nc
+    b = WI[H_B * LANES + i]
+    k = WI[(_NI + K.J_K) * LANES + i]
+    diverged = WI[H_DIV * LANES + i] != 0
+    if diverged:
+        WI[(_NI + K.J_DIV_K) * LANES + i] = k - 1
+        WI[(_NI + K.J_STATUS) * LANES + i] = K.DIVERGED
+        W[(SS + K.S_DIV_V) * LANES + i] = W[GY * LANES + i]
+    _end_of_run(stats, b, k, W[K.F_FT * LANES + i], WI[K.I_REC_FROM * LANES + i],
+                WI[(_NI + K.J_CUR_P) * LANES + i], W[(SS + K.S_CUR_E) * LANES + i],
+                W[(SS + K.S_CUR_EM) * LANES + i], WI[(_NI + K.J_CUR_RES) * LANES + i], diverged)
+    for j in range(S.shape[1]):
+        S[b, j] = W[(ST + j) * LANES + i]
+    for j in range(K.N_ISTATE):
+        IS[b, j] = WI[(_NI + j) * LANES + i]
+    _idle(W, WI, i, npl, nc)
+
+
+@njit(cache=True)
+def _draw_noise(W, WI, NB, n):
+    """The next ``n`` samples of sensor noise of every noisy lane, into ``NB[t LANES + i]``;
+    the generator state after them in row ``H_RNG_END``."""
+    for i in range(LANES):
+        kind = WI[K.I_NOISE_KIND * LANES + i]
+        if WI[H_B * LANES + i] >= 0 and kind != NOISE_NONE:
+            level = W[K.F_NOISE * LANES + i]
+            rng = rng_from_int(WI[(_NI + K.J_RNG) * LANES + i])
+            for t in range(n):
+                rng, nv = noise(rng, kind, level)
+                NB[t * LANES + i] = nv
+            WI[H_RNG_END * LANES + i] = np.int64(rng)
+
+
+@njit(cache=True)
+def _advance_noise(W, WI, steps, drawn):
+    """Generator state of each noisy lane after ``steps`` of the ``drawn`` samples it drew ahead."""
+    for i in range(LANES):
+        kind = WI[K.I_NOISE_KIND * LANES + i]
+        if WI[H_B * LANES + i] >= 0 and kind != NOISE_NONE:
+            if steps == drawn:
+                WI[(_NI + K.J_RNG) * LANES + i] = WI[H_RNG_END * LANES + i]
+            else:
+                level = W[K.F_NOISE * LANES + i]
+                rng = rng_from_int(WI[(_NI + K.J_RNG) * LANES + i])
+                for _ in range(steps):
+                    rng, nv = noise(rng, kind, level)
+                WI[(_NI + K.J_RNG) * LANES + i] = np.int64(rng)
+
+
+@njit(cache=True)
+def _period_ends(WI, W, stats, t, npl, nc):
+    """Inside a segment, after its sample ``k0 + t``: the lanes whose next sample starts a
+    period write the completed one and start afresh, as the scalar kernel does at the start of
+    that sample. (At a segment's end this is left to the next event pass, so that a loop
+    stopped there is saved exactly as the scalar kernel saves it.)"""
+    for i in range(LANES):
+        k1 = WI[(_NI + K.J_K) * LANES + i] + t + 1
+        if WI[H_B * LANES + i] >= 0 and k1 == WI[H_NEXT * LANES + i]:
+            _start_period(W, WI, i, stats, k1, npl, nc)
+
+
+# ----------------------------------------------------------------------------- the lane loop
+
+@njit(cache=True, error_model="numpy")
+def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
+    """Advance every lane by ``n`` samples (none reaches its stop or a multiple of
+    ``SINE_RESYNC`` inside), or up to the first sample at which a lane diverges.
+    Returns ``(samples done, whether a lane diverged)``.
+
+    Each sample runs in three passes over the lanes, each a vectorised loop: (A) output,
+    sensor, error, reset decision, statistics; (B) the reset map, only when some lane resets
+    at this sample; (C) controller output and update, plant, divergence test.
+    """
+    npl = len(zp)
+    nc = len(zc)
+    _, CW, SW, ST, GY, GE, _ = float_rows(npl, nc)
+    PA = K.N_FIXED * LANES
+    PB = PA + npl * npl * LANES
+    PC = PB + npl * LANES
+    KA = PC + npl * LANES
+    KB = KA + nc * nc * LANES
+    KC = KB + nc * LANES
+    RM = KC + nc * LANES
+    RN = RM + nc * nc * LANES
+    TC = RN + nc * LANES
+    XP = ST * LANES
+    XC = XP + npl * LANES
+    SS = ST + npl + nc
+    rec = stats.shape[1] > 0
+    nr = r_tab.shape[1] - 1
+    nd = d_tab.shape[1] - 1
+    for t in range(n):
+        n_reset = 0
+        n_period = 0
+        n_div = 0
+        # ---------------------------------------------------- A: steps 1-3 up to the decision
+        for i in range(LANES):
+            Pc = load_lanes(W, PC, i, zp)
+            Tc = load_lanes(W, TC, i, zc)
+            xp = load_lanes(W, XP, i, zp)
+            x = load_lanes(W, XC, i, zc)
+            q = W[K.F_Q * LANES + i]
+            qmode = WI[K.I_QMODE * LANES + i]
+            k = WI[(_NI + K.J_K) * LANES + i] + t
+            sn = W[(SS + K.S_SIN) * LANES + i]
+            cs = W[(SS + K.S_COS) * LANES + i]
+            y = dot(Pc, xp)
+            ym = y
+            if len(zn) > 0:
+                nv = NB[t * LANES + i]
+                ym = (ym + nv) if WI[K.I_NOISE_KIND * LANES + i] != NOISE_NONE else ym
+            ym = quantize_sel(ym, q, qmode)
+            r, sn1, cs1 = sine_rotate(W[K.F_AMP * LANES + i], sn, cs, W[CW * LANES + i], W[SW * LANES + i])
+            if len(zt) > 0:
+                r_row = WI[K.I_R_ROW * LANES + i]
+                tab = r_row >= 0
+                rt = r_tab[max(r_row, 0), min(k, nr)]
+                r = rt if tab else r
+                sn1 = sn if tab else sn1
+                cs1 = cs if tab else cs1
+            e = r - ym
+            reset, last_sign, k_last = reset_test(Tc, W[K.F_TD * LANES + i], x, e,
+                                                  W[(SS + K.S_LAST_SIGN) * LANES + i], k,
+                                                  WI[(_NI + K.J_K_LAST) * LANES + i], WI[K.I_HOLD * LANES + i])
+            one = 1 if reset else 0
+            # per-period statistics (the period itself is started by _period_ends before its first sample)
+            cur_e = W[(SS + K.S_CUR_E) * LANES + i]
+            cur_em = W[(SS + K.S_CUR_EM) * LANES + i]
+            cur_res = WI[(_NI + K.J_CUR_RES) * LANES + i]
+            a = abs(r - y)
+            ce = a if a > cur_e else cur_e
+            a = abs(e)
+            cem = a if a > cur_em else cur_em
+            W[(SS + K.S_CUR_E) * LANES + i] = ce if rec else cur_e
+            W[(SS + K.S_CUR_EM) * LANES + i] = cem if rec else cur_em
+            WI[(_NI + K.J_CUR_RES) * LANES + i] = (cur_res + one) if rec else cur_res
+            n_period += 1 if k + 1 == WI[H_NEXT * LANES + i] else 0
+            W[GY * LANES + i] = y
+            W[GE * LANES + i] = e
+            W[(SS + K.S_LAST_SIGN) * LANES + i] = last_sign
+            W[(SS + K.S_SIN) * LANES + i] = sn1
+            W[(SS + K.S_COS) * LANES + i] = cs1
+            WI[(_NI + K.J_K_LAST) * LANES + i] = k_last
+            WI[(_NI + K.J_RESETS) * LANES + i] += one
+            WI[H_RESET * LANES + i] = one
+            n_reset += one
+        # ---------------------------------------------------- B: the reset map
+        if n_reset > 0:
+            for i in range(LANES):
+                Rm = load_lanes_square(W, RM, i, zc)
+                Rn = load_lanes(W, RN, i, zc)
+                x = load_lanes(W, XC, i, zc)
+                x = reset_map(Rm, Rn, x, W[GE * LANES + i], WI[H_RESET * LANES + i] != 0)
+                store_lanes(W, XC, i, x)
+        # ---------------------------------------------------- C: steps 4-5
+        for i in range(LANES):
+            Pa = load_lanes_square(W, PA, i, zp)
+            Pb = load_lanes(W, PB, i, zp)
+            Ka = load_lanes_square(W, KA, i, zc)
+            Kb = load_lanes(W, KB, i, zc)
+            Kc = load_lanes(W, KC, i, zc)
+            xp = load_lanes(W, XP, i, zp)
+            x = load_lanes(W, XC, i, zc)
+            e = W[GE * LANES + i]
+            u, x = controller_update(Ka, Kb, Kc, W[K.F_KD * LANES + i], x, e)
+            u_prev = W[(SS + K.S_U_PREV) * LANES + i]
+            ua = u_prev if WI[K.I_DELAY * LANES + i] == 1 else u
+            if len(zt) > 0:
+                d_row = WI[K.I_D_ROW * LANES + i]
+                dt = d_tab[max(d_row, 0), min(WI[(_NI + K.J_K) * LANES + i] + t, nd)]
+                ua = (ua + dt) if d_row >= 0 else ua
+            xp = affine(Pa, Pb, xp, ua)
+            n_div += 1 if diverges(W[GY * LANES + i], u, W[K.F_THRESH * LANES + i]) else 0
+            store_lanes(W, XP, i, xp)
+            store_lanes(W, XC, i, x)
+            W[(SS + K.S_U_PREV) * LANES + i] = u
+        if n_div > 0:
+            return t + 1, True
+        if n_period > 0 and t + 1 < n:
+            _period_ends(WI, W, stats, t, npl, nc)
+    return n, False
+
+
+@njit(cache=True, nogil=True)
+def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt):
+    """Thread ``c``'s share of the batch, ``order[c::n_chunks]``, through its ``LANES`` lanes.
+
+    Between segments (the event pass) the lanes whose loop has reached its stop or diverged
+    are written back and take the next loops of the share. The call returns, every loop written
+    back where it is (resumable, exactly as the scalar kernel would have saved it there), when
+    all loops have reached their stop, when about ``budget`` loop-steps are done, or when the
+    share is exhausted and fewer than ``min_active`` lanes are busy (the caller finishes those
+    loops with the scalar kernel). Returns the loop-steps done.
+    """
+    npl = len(zp)
+    nc = len(zc)
+    _, _, _, ST, GY, _, nrows = float_rows(npl, nc)
+    SS = ST + npl + nc
+    W = np.zeros(nrows * LANES)
+    WI = np.zeros(N_IROWS * LANES, np.int64)
+    NB = np.zeros((NOISE_BLOCK if len(zn) > 0 else 1) * LANES)
+    for i in range(LANES):
+        _idle(W, WI, i, npl, nc)
+    m = np.int64(c)
+    stride = np.int64(n_chunks)
+    nb = order.shape[0]
+    done_steps = 0
+    while True:
+        # ------------------------------------------------ event pass: retire, refill
+        stop_all = done_steps >= budget
+        active = 0
+        for i in range(LANES):
+            b = WI[H_B * LANES + i]
+            if b >= 0 and (stop_all or WI[(_NI + K.J_K) * LANES + i] >= WI[H_STOP * LANES + i]
+                           or WI[H_DIV * LANES + i] != 0):
+                _retire(W, WI, i, S, IS, stats, npl, nc)
+                b = -1
+            while b < 0 and m < nb and not stop_all:
+                bb = order[m]
+                m += stride
+                if IS[bb, K.J_STATUS] == K.DIVERGED:
+                    continue
+                if IS[bb, K.J_K] >= k_stop[bb]:
+                    _end_of_run(stats, bb, IS[bb, K.J_K], P[bb, K.F_FT], IP[bb, K.I_REC_FROM], IS[bb, K.J_CUR_P],
+                                S[bb, SS - ST + K.S_CUR_E], S[bb, SS - ST + K.S_CUR_EM], IS[bb, K.J_CUR_RES], False)
+                    continue
+                _assign(W, WI, i, bb, P, IP, S, IS, stats, k_stop, npl, nc)
+                b = bb
+            if b >= 0:
+                active += 1
+        if active == 0:
+            return done_steps
+        if m >= nb and active < min_active:
+            for i in range(LANES):
+                if WI[H_B * LANES + i] >= 0:
+                    _retire(W, WI, i, S, IS, stats, npl, nc)
+            return done_steps
+        # ------------------------------------------------ per-lane work at the segment start
+        n = NEVER
+        for i in range(LANES):
+            if WI[H_B * LANES + i] >= 0:
+                k = WI[(_NI + K.J_K) * LANES + i]
+                if k == WI[H_NEXT * LANES + i]:
+                    _start_period(W, WI, i, stats, k, npl, nc)
+                if WI[K.I_R_ROW * LANES + i] < 0 and (k & (SINE_RESYNC - 1)) == 0:
+                    sn, cs = sine_resync(k, W[K.F_FT * LANES + i])
+                    W[(SS + K.S_SIN) * LANES + i] = sn
+                    W[(SS + K.S_COS) * LANES + i] = cs
+                n = min(n, min(WI[H_STOP * LANES + i], (k | (SINE_RESYNC - 1)) + 1) - k)
+        if len(zn) > 0:
+            n = min(n, NOISE_BLOCK)
+            _draw_noise(W, WI, NB, n)
+        done, div = _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt)
+        if len(zn) > 0:
+            _advance_noise(W, WI, done, n)
+        for i in range(LANES):
+            if WI[H_B * LANES + i] >= 0:
+                WI[(_NI + K.J_K) * LANES + i] += done
+                if div and diverges(W[GY * LANES + i], W[(SS + K.S_U_PREV) * LANES + i], W[K.F_THRESH * LANES + i]):
+                    WI[H_DIV * LANES + i] = 1
+                done_steps += done
+
+
+_pool = None
+_pool_lock = threading.Lock()
+
+
+def _threads(n):
+    """A process-wide pool of at least ``n`` worker threads (the kernels release the GIL)."""
+    global _pool
+    with _pool_lock:
+        if _pool is None or _pool._max_workers < n:
+            old, _pool = _pool, ThreadPoolExecutor(max_workers=n, thread_name_prefix="clegg-lanes")
+            if old is not None:
+                old.shutdown(wait=False)
+        return _pool
+
+
+def run_lanes(P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, n_threads, budget, min_active, zp, zc, zn, zt):
+    """Advance the loops ``order`` towards their ``k_stop`` as ``scalar.run_batch`` does (same
+    buffers, same results), ``LANES`` loops at a time per thread on ``n_threads`` threads, each
+    thread taking ``order[c::n_threads]`` and stopping after about ``budget`` loop-steps, or
+    when its share is exhausted and fewer than ``min_active`` lanes are busy (its loops are then
+    written back where they are, resumable). Returns the loop-steps done.
+
+    ``zn``: a 1-tuple when some loop has sensor noise, else empty; ``zt``: a 1-tuple when some
+    loop reads a reference or disturbance table (both tables then at least 1 x 1), else empty.
+    Both select the specialisation, as ``zp``, ``zc`` do. Diverged loops are skipped.
+    """
+    args = (P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt)
+    if n_threads == 1:
+        return _run_share(0, 1, *args)
+    futures = [_threads(n_threads - 1).submit(_run_share, c, n_threads, *args) for c in range(1, n_threads)]
+    done = _run_share(0, n_threads, *args)
+    return done + sum(f.result() for f in futures)
