@@ -18,8 +18,9 @@ scalar ones). What differs is the schedule:
   divergence test;
 * work that is not per sample -- the exact re-synchronisation of the sine every
   ``SINE_RESYNC`` samples, a loop reaching its stop sample, the next loop taking its lane, the
-  sensor noise (``log``/``cos``, which LLVM cannot vectorise: drawn ahead, ``NOISE_BLOCK``
-  samples per lane) -- is done between *segments*: runs of samples in which no lane meets any of
+  sensor noise (``log``/``cos``, which LLVM cannot vectorise) and the reference and
+  disturbance table entries (gathers, which would keep the passes from vectorising), both
+  staged ``INPUT_BLOCK`` samples ahead per lane -- is done between *segments*: runs of samples in which no lane meets any of
   these events. Each lane keeps its own sample index, so a loop may start or resume at any
   sample (not only at multiples of 1024), and a loop stopped between segments is saved exactly
   as the scalar kernel saves it;
@@ -55,11 +56,16 @@ from .step import (NOISE_NONE, SINE_RESYNC, controller_update, noise, quantize_s
 #: Loops per thread advanced together (a literal for LLVM: 16 vectorises, with 256-bit vectors
 #: by default on AVX-512 machines too; 8 would be unrolled before the vectoriser runs).
 LANES = 16
-#: Samples of sensor noise drawn ahead per lane (the draws are scalar ``log``/``cos`` calls).
-NOISE_BLOCK = 128
-#: A thread whose share of the batch is exhausted hands its loops back (to the scalar kernel)
-#: when fewer lanes than this are busy: the idle lanes would cost more than they save.
-MIN_ACTIVE = 4
+#: Samples of sensor noise and table entries staged ahead per lane (scalar ``log``/``cos``
+#: calls and gathers, outside the vectorised passes).
+INPUT_BLOCK = 128
+# the staged inputs of sample t of a segment, rows of the input block
+_IN_NOISE, _IN_R, _IN_D = range(3)
+#: When a thread's share of the batch is exhausted, its busy lanes are gathered at the bottom
+#: and only the groups of ``LANE_GROUP`` lanes they fill are run (the vector width).
+LANE_GROUP = 4
+#: ... and it hands its loops back (to the scalar kernel) when fewer lanes than this are busy.
+MIN_ACTIVE = 2
 
 # integer rows after the packed IP and IS blocks
 _NI = K.N_IPARAM                 # IS block starts here
@@ -189,8 +195,9 @@ def _start_period(W, WI, i, stats, k, npl, nc):
     rec0 = WI[K.I_REC_FROM * LANES + i]
     p = period(k, fT, rec0)
     if p != WI[(_NI + K.J_CUR_P) * LANES + i]:
-        _flush_period(stats, WI[H_B * LANES + i], WI[(_NI + K.J_CUR_P) * LANES + i], W[(SS + K.S_CUR_E) * LANES + i],
-               W[(SS + K.S_CUR_EM) * LANES + i], WI[(_NI + K.J_CUR_RES) * LANES + i])
+        _flush_period(stats, WI[H_B * LANES + i], WI[(_NI + K.J_CUR_P) * LANES + i],
+                      W[(SS + K.S_CUR_E) * LANES + i], W[(SS + K.S_CUR_EM) * LANES + i],
+                      WI[(_NI + K.J_CUR_RES) * LANES + i])
         WI[(_NI + K.J_CUR_P) * LANES + i] = p
         W[(SS + K.S_CUR_E) * LANES + i] = 0.0
         W[(SS + K.S_CUR_EM) * LANES + i] = 0.0
@@ -221,6 +228,26 @@ def _assign(W, WI, i, b, P, IP, S, IS, stats, k_stop, npl, nc):
 
 
 @njit(cache=True)
+def _compact(W, WI, npl, nc):
+    """Move the busy lanes to the lowest lane indices (an idle lane computes nothing useful)."""
+    nrows = float_rows(npl, nc)[6]
+    lo = 0
+    hi = LANES - 1
+    while True:
+        while lo < LANES and WI[H_B * LANES + lo] >= 0:
+            lo += 1
+        while hi >= 0 and WI[H_B * LANES + hi] < 0:
+            hi -= 1
+        if lo >= hi:
+            return
+        for j in range(nrows):
+            W[j * LANES + lo] = W[j * LANES + hi]
+        for j in range(N_IROWS):
+            WI[j * LANES + lo] = WI[j * LANES + hi]
+        _idle(W, WI, hi, npl, nc)
+
+
+@njit(cache=True)
 def _retire(W, WI, i, S, IS, stats, npl, nc):
     """Lane ``i``'s loop has reached its stop sample or diverged: write it back, free the lane."""
     ST = float_rows(npl, nc)[3]
@@ -244,18 +271,32 @@ def _retire(W, WI, i, S, IS, stats, npl, nc):
 
 
 @njit(cache=True)
-def _draw_noise(W, WI, NB, n):
-    """The next ``n`` samples of sensor noise of every noisy lane, into ``NB[t LANES + i]``;
-    the generator state after them in row ``H_RNG_END``."""
+def _stage_inputs(W, WI, IB, r_tab, d_tab, n, zn, zt):
+    """Sensor noise (``zn``) and table entries (``zt``) of the next ``n`` samples of every busy
+    lane, into ``IB[(3 t + row) LANES + i]``; the noise generator state after them in row
+    ``H_RNG_END``."""
+    nr = r_tab.shape[1] - 1
+    nd = d_tab.shape[1] - 1
     for i in range(LANES):
+        if WI[H_B * LANES + i] < 0:
+            continue
         kind = WI[K.I_NOISE_KIND * LANES + i]
-        if WI[H_B * LANES + i] >= 0 and kind != NOISE_NONE:
+        if len(zn) > 0 and kind != NOISE_NONE:
             level = W[K.F_NOISE * LANES + i]
             rng = rng_from_int(WI[(_NI + K.J_RNG) * LANES + i])
             for t in range(n):
                 rng, nv = noise(rng, kind, level)
-                NB[t * LANES + i] = nv
+                IB[(3 * t + _IN_NOISE) * LANES + i] = nv
             WI[H_RNG_END * LANES + i] = np.int64(rng)
+        if len(zt) > 0:
+            k0 = WI[(_NI + K.J_K) * LANES + i]
+            r_row = WI[K.I_R_ROW * LANES + i]
+            d_row = WI[K.I_D_ROW * LANES + i]
+            for t in range(n):
+                k = min(k0 + t, nr)
+                IB[(3 * t + _IN_R) * LANES + i] = r_tab[r_row, k] if r_row >= 0 else 0.0
+                k = min(k0 + t, nd)
+                IB[(3 * t + _IN_D) * LANES + i] = d_tab[d_row, k] if d_row >= 0 else 0.0
 
 
 @njit(cache=True)
@@ -289,8 +330,8 @@ def _period_ends(WI, W, stats, t, npl, nc):
 # ----------------------------------------------------------------------------- the lane loop
 
 @njit(cache=True, error_model="numpy")
-def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
-    """Advance every lane by ``n`` samples (none reaches its stop or a multiple of
+def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
+    """Advance lanes ``0 .. nl - 1`` by ``n`` samples (none reaches its stop or a multiple of
     ``SINE_RESYNC`` inside), or up to the first sample at which a lane diverges.
     Returns ``(samples done, whether a lane diverged)``.
 
@@ -314,14 +355,12 @@ def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
     XC = XP + npl * LANES
     SS = ST + npl + nc
     rec = stats.shape[1] > 0
-    nr = r_tab.shape[1] - 1
-    nd = d_tab.shape[1] - 1
     for t in range(n):
         n_reset = 0
         n_period = 0
         n_div = 0
         # ---------------------------------------------------- A: steps 1-3 up to the decision
-        for i in range(LANES):
+        for i in range(nl):
             Pc = load_lanes(W, PC, i, zp)
             Tc = load_lanes(W, TC, i, zc)
             xp = load_lanes(W, XP, i, zp)
@@ -334,14 +373,14 @@ def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
             y = dot(Pc, xp)
             ym = y
             if len(zn) > 0:
-                nv = NB[t * LANES + i]
+                nv = IB[(3 * t + _IN_NOISE) * LANES + i]
                 ym = (ym + nv) if WI[K.I_NOISE_KIND * LANES + i] != NOISE_NONE else ym
             ym = quantize_sel(ym, q, qmode)
             r, sn1, cs1 = sine_rotate(W[K.F_AMP * LANES + i], sn, cs, W[CW * LANES + i], W[SW * LANES + i])
             if len(zt) > 0:
                 r_row = WI[K.I_R_ROW * LANES + i]
                 tab = r_row >= 0
-                rt = r_tab[max(r_row, 0), min(k, nr)]
+                rt = IB[(3 * t + _IN_R) * LANES + i]
                 r = rt if tab else r
                 sn1 = sn if tab else sn1
                 cs1 = cs if tab else cs1
@@ -373,14 +412,14 @@ def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
             n_reset += one
         # ---------------------------------------------------- B: the reset map
         if n_reset > 0:
-            for i in range(LANES):
+            for i in range(nl):
                 Rm = load_lanes_square(W, RM, i, zc)
                 Rn = load_lanes(W, RN, i, zc)
                 x = load_lanes(W, XC, i, zc)
                 x = reset_map(Rm, Rn, x, W[GE * LANES + i], WI[H_RESET * LANES + i] != 0)
                 store_lanes(W, XC, i, x)
         # ---------------------------------------------------- C: steps 4-5
-        for i in range(LANES):
+        for i in range(nl):
             Pa = load_lanes_square(W, PA, i, zp)
             Pb = load_lanes(W, PB, i, zp)
             Ka = load_lanes_square(W, KA, i, zc)
@@ -394,7 +433,7 @@ def _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt):
             ua = u_prev if WI[K.I_DELAY * LANES + i] == 1 else u
             if len(zt) > 0:
                 d_row = WI[K.I_D_ROW * LANES + i]
-                dt = d_tab[max(d_row, 0), min(WI[(_NI + K.J_K) * LANES + i] + t, nd)]
+                dt = IB[(3 * t + _IN_D) * LANES + i]
                 ua = (ua + dt) if d_row >= 0 else ua
             xp = affine(Pa, Pb, xp, ua)
             n_div += 1 if diverges(W[GY * LANES + i], u, W[K.F_THRESH * LANES + i]) else 0
@@ -425,7 +464,8 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
     SS = ST + npl + nc
     W = np.zeros(nrows * LANES)
     WI = np.zeros(N_IROWS * LANES, np.int64)
-    NB = np.zeros((NOISE_BLOCK if len(zn) > 0 else 1) * LANES)
+    staged = len(zn) > 0 or len(zt) > 0
+    IB = np.zeros((3 * INPUT_BLOCK if staged else 1) * LANES)
     for i in range(LANES):
         _idle(W, WI, i, npl, nc)
     m = np.int64(c)
@@ -462,6 +502,12 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
                 if WI[H_B * LANES + i] >= 0:
                     _retire(W, WI, i, S, IS, stats, npl, nc)
             return done_steps
+        nl = LANES
+        if m >= nb:
+            # no loops left to start: gather the busy lanes at the bottom, run only as many
+            # groups of LANE_GROUP lanes as they fill
+            _compact(W, WI, npl, nc)
+            nl = min(LANES, -(-active // LANE_GROUP) * LANE_GROUP)
         # ------------------------------------------------ per-lane work at the segment start
         n = NEVER
         for i in range(LANES):
@@ -474,10 +520,10 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
                     W[(SS + K.S_SIN) * LANES + i] = sn
                     W[(SS + K.S_COS) * LANES + i] = cs
                 n = min(n, min(WI[H_STOP * LANES + i], (k | (SINE_RESYNC - 1)) + 1) - k)
-        if len(zn) > 0:
-            n = min(n, NOISE_BLOCK)
-            _draw_noise(W, WI, NB, n)
-        done, div = _segment(W, WI, NB, r_tab, d_tab, stats, n, zp, zc, zn, zt)
+        if staged:
+            n = min(n, INPUT_BLOCK)
+            _stage_inputs(W, WI, IB, r_tab, d_tab, n, zn, zt)
+        done, div = _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt)
         if len(zn) > 0:
             _advance_noise(W, WI, done, n)
         for i in range(LANES):
