@@ -92,9 +92,9 @@ def test_next_period_start_is_the_first_sample_of_the_next_period(k, f, rec0):
 @pytest.mark.parametrize("npl, nc", [(1, 4), (2, 4), (3, 7)])
 def test_lane_rows_follow_the_packed_layout(npl, nc):
     L = Layout(npl, nc)
-    nf, cw, sw, state, gy, ge, n = lanes.float_rows(npl, nc)
+    nf, cw, sw, state, gy, ge, gsn, gcs, n = lanes.float_rows(npl, nc)
     assert nf == L.n_float and (cw, sw, state) == (nf, nf + 1, nf + 2) and gy == state + L.n_state
-    assert (ge, n) == (gy + 1, gy + 2)
+    assert (ge, gsn, gcs, n) == (gy + 1, gy + 2, gy + 3, gy + 4)
 
 
 # ----------------------------------------------------------------------------- whole batches

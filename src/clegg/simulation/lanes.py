@@ -16,18 +16,19 @@ scalar ones). What differs is the schedule:
   decision, statistics; (B) the reset map, run only when some lane resets at that sample (it
   is a third of the arithmetic, and resets are rare); (C) controller output and update, plant,
   divergence test;
-* work that is not per sample -- the exact re-synchronisation of the sine every
-  ``SINE_RESYNC`` samples, a loop reaching its stop sample, the next loop taking its lane, the
-  sensor noise (``log``/``cos``, which LLVM cannot vectorise) and the reference and
-  disturbance table entries (gathers, which would keep the passes from vectorising), both
-  staged ``INPUT_BLOCK`` samples ahead per lane -- is done between *segments*: runs of samples in which no lane meets any of
-  these events. Each lane keeps its own sample index, so a loop may start or resume at any
-  sample (not only at multiples of 1024), and a loop stopped between segments is saved exactly
+* work that is not per sample is done between *segments* (runs of 1024-2047 samples unless a
+  loop stops or the staged inputs run out): the exact sine at each lane's next multiple of ``SINE_RESYNC``
+  (selected in the lane pass at that sample), a loop reaching its stop sample and the next loop
+  taking its lane, and the inputs staged ``INPUT_BLOCK`` samples ahead per lane -- sensor noise
+  (``log``/``cos``, which LLVM cannot vectorise) and reference and disturbance table entries
+  (gathers, which kept the passes from vectorising). Each lane keeps its own sample index, so a
+  loop may start or resume at any sample, and a loop stopped between segments is saved exactly
   as the scalar kernel saves it;
 * lanes are persistent: the lane of a loop that ends takes the next loop of the thread's share
-  of the batch at once, so lanes do not idle behind the longest loop; when the share is
-  exhausted and fewer than ``min_active`` lanes are busy, the thread hands its loops back (the
-  driver finishes them with the scalar kernel);
+  of the batch at once, so lanes do not idle behind the longest loop; once the share is
+  exhausted the busy lanes are gathered into the fewest groups of ``LANE_GROUP`` (the vector
+  width) and only those are run, and when fewer than ``min_active`` lanes are busy the thread
+  hands its loops back (the driver finishes them with the scalar kernel);
 * the two rare per-lane events inside a segment are found by reductions over the lanes and
   handled after the sample: a completed input period (its statistics are written to ``stats``
   and the next period started) and a divergence (the segment ends there, and the loop is
@@ -70,24 +71,25 @@ MIN_ACTIVE = 2
 # integer rows after the packed IP and IS blocks
 _NI = K.N_IPARAM                 # IS block starts here
 H_B = K.N_IPARAM + K.N_ISTATE    # index of the lane's loop in the batch, -1 if idle
-H_STOP, H_NEXT, H_DIV, H_RNG_END, H_RESET = range(H_B + 1, H_B + 6)
-N_IROWS = H_B + 6
+H_STOP, H_NEXT, H_DIV, H_RNG_END, H_RESET, H_RESYNC = range(H_B + 1, H_B + 7)
+N_IROWS = H_B + 7
 #: "Never" as a sample index.
 NEVER = 1 << 62
 
 
 @njit(cache=True, inline="always")
 def float_rows(npl, nc):
-    """Rows of the float lane buffer: ``(n_float, CW, SW, state, G_Y, G_E, n_rows)``.
+    """Rows of the float lane buffer: ``(n_float, CW, SW, state, G_Y, G_E, G_SN, G_CS, n_rows)``.
 
     Rows ``0 .. n_float - 1`` hold the packed parameters (``pack.Layout`` order), ``CW``/``SW``
     the phase step of the sine, ``state ..`` the packed float state, ``G_Y`` and ``G_E`` the
-    plant output (also the divergence record) and the error of the current sample.
+    plant output (also the divergence record) and the error of the current sample, ``G_SN`` and
+    ``G_CS`` the exact sine and cosine at the lane's next re-synchronisation (sample ``H_RESYNC``).
     """
     nf = K.N_FIXED + npl * npl + 2 * npl + 2 * nc * nc + 4 * nc
     st = nf + 2
     g = st + npl + nc + K.N_SSCALAR
-    return nf, nf, nf + 1, st, g, g + 1, g + 2
+    return nf, nf, nf + 1, st, g, g + 1, g + 2, g + 3, g + 4
 
 
 # ----------------------------------------------------------------------------- lane vectors
@@ -172,7 +174,7 @@ def _end_of_run(stats, b, k, fT, rec0, cur_p, cur_e, cur_em, cur_res, diverged):
 def _idle(W, WI, i, npl, nc):
     """Lane ``i`` holds no loop: zero parameters and state, so that it computes zeros, never
     diverges (threshold 1e300) and never completes a period."""
-    nrows = float_rows(npl, nc)[6]
+    nrows = float_rows(npl, nc)[8]
     for j in range(nrows):
         W[j * LANES + i] = 0.0
     W[K.F_THRESH * LANES + i] = 1e300
@@ -182,6 +184,7 @@ def _idle(W, WI, i, npl, nc):
     WI[K.I_D_ROW * LANES + i] = -1
     WI[H_B * LANES + i] = -1
     WI[H_NEXT * LANES + i] = NEVER
+    WI[H_RESYNC * LANES + i] = -1
 
 
 @njit(cache=True)
@@ -208,7 +211,7 @@ def _start_period(W, WI, i, stats, k, npl, nc):
 @njit(cache=True)
 def _assign(W, WI, i, b, P, IP, S, IS, stats, k_stop, npl, nc):
     """Load loop ``b`` of the batch into lane ``i``."""
-    nf, CW, SW, ST, _, _, _ = float_rows(npl, nc)
+    nf, CW, SW, ST, _, _, _, _, _ = float_rows(npl, nc)
     for j in range(nf):
         W[j * LANES + i] = P[b, j]
     fT = P[b, K.F_FT]
@@ -224,13 +227,14 @@ def _assign(W, WI, i, b, P, IP, S, IS, stats, k_stop, npl, nc):
     WI[H_STOP * LANES + i] = k_stop[b]
     WI[H_DIV * LANES + i] = 0
     WI[H_NEXT * LANES + i] = NEVER
+    WI[H_RESYNC * LANES + i] = -1
     _start_period(W, WI, i, stats, IS[b, K.J_K], npl, nc)
 
 
 @njit(cache=True)
 def _compact(W, WI, npl, nc):
     """Move the busy lanes to the lowest lane indices (an idle lane computes nothing useful)."""
-    nrows = float_rows(npl, nc)[6]
+    nrows = float_rows(npl, nc)[8]
     lo = 0
     hi = LANES - 1
     while True:
@@ -331,8 +335,8 @@ def _period_ends(WI, W, stats, t, npl, nc):
 
 @njit(cache=True, error_model="numpy")
 def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
-    """Advance lanes ``0 .. nl - 1`` by ``n`` samples (none reaches its stop or a multiple of
-    ``SINE_RESYNC`` inside), or up to the first sample at which a lane diverges.
+    """Advance lanes ``0 .. nl - 1`` by ``n`` samples (none reaches its stop inside, nor a
+    second multiple of ``SINE_RESYNC``), or up to the first sample at which a lane diverges.
     Returns ``(samples done, whether a lane diverged)``.
 
     Each sample runs in three passes over the lanes, each a vectorised loop: (A) output,
@@ -341,7 +345,7 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
     """
     npl = len(zp)
     nc = len(zc)
-    _, CW, SW, ST, GY, GE, _ = float_rows(npl, nc)
+    _, CW, SW, ST, GY, GE, GSN, GCS, _ = float_rows(npl, nc)
     PA = K.N_FIXED * LANES
     PB = PA + npl * npl * LANES
     PC = PB + npl * LANES
@@ -368,8 +372,13 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
             q = W[K.F_Q * LANES + i]
             qmode = WI[K.I_QMODE * LANES + i]
             k = WI[(_NI + K.J_K) * LANES + i] + t
+            resync = k == WI[H_RESYNC * LANES + i]
             sn = W[(SS + K.S_SIN) * LANES + i]
             cs = W[(SS + K.S_COS) * LANES + i]
+            sn_exact = W[GSN * LANES + i]       # both loaded, then selected (no conditional load)
+            cs_exact = W[GCS * LANES + i]
+            sn = sn_exact if resync else sn
+            cs = cs_exact if resync else cs
             y = dot(Pc, xp)
             ym = y
             if len(zn) > 0:
@@ -460,7 +469,7 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
     """
     npl = len(zp)
     nc = len(zc)
-    _, _, _, ST, GY, _, nrows = float_rows(npl, nc)
+    _, _, _, ST, GY, _, GSN, GCS, nrows = float_rows(npl, nc)
     SS = ST + npl + nc
     W = np.zeros(nrows * LANES)
     WI = np.zeros(N_IROWS * LANES, np.int64)
@@ -515,11 +524,16 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
                 k = WI[(_NI + K.J_K) * LANES + i]
                 if k == WI[H_NEXT * LANES + i]:
                     _start_period(W, WI, i, stats, k, npl, nc)
-                if WI[K.I_R_ROW * LANES + i] < 0 and (k & (SINE_RESYNC - 1)) == 0:
-                    sn, cs = sine_resync(k, W[K.F_FT * LANES + i])
-                    W[(SS + K.S_SIN) * LANES + i] = sn
-                    W[(SS + K.S_COS) * LANES + i] = cs
-                n = min(n, min(WI[H_STOP * LANES + i], (k | (SINE_RESYNC - 1)) + 1) - k)
+                # the next re-synchronisation of the sine, at a multiple of SINE_RESYNC: its
+                # exact values are selected in the lane pass at that sample; the segment ends
+                # before the one after it
+                kr = (k + SINE_RESYNC - 1) & ~np.int64(SINE_RESYNC - 1)
+                if WI[K.I_R_ROW * LANES + i] < 0 and kr != WI[H_RESYNC * LANES + i]:
+                    sn, cs = sine_resync(kr, W[K.F_FT * LANES + i])
+                    W[GSN * LANES + i] = sn
+                    W[GCS * LANES + i] = cs
+                    WI[H_RESYNC * LANES + i] = kr
+                n = min(n, min(WI[H_STOP * LANES + i], kr + SINE_RESYNC) - k)
         if staged:
             n = min(n, INPUT_BLOCK)
             _stage_inputs(W, WI, IB, r_tab, d_tab, n, zn, zt)
