@@ -233,7 +233,7 @@ def _assign(W, WI, i, b, P, IP, S, IS, stats, k_stop, npl, nc):
 
 @njit(cache=True)
 def _compact(W, WI, npl, nc):
-    """Move the busy lanes to the lowest lane indices (an idle lane computes nothing useful)."""
+    """Move the busy lanes to the lowest lane indices; returns their number."""
     nrows = float_rows(npl, nc)[8]
     lo = 0
     hi = LANES - 1
@@ -243,7 +243,7 @@ def _compact(W, WI, npl, nc):
         while hi >= 0 and WI[H_B * LANES + hi] < 0:
             hi -= 1
         if lo >= hi:
-            return
+            return lo
         for j in range(nrows):
             W[j * LANES + lo] = W[j * LANES + hi]
         for j in range(N_IROWS):
@@ -461,7 +461,9 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
     """Thread ``c``'s share of the batch, ``order[c::n_chunks]``, through its ``LANES`` lanes.
 
     Between segments (the event pass) the lanes whose loop has reached its stop or diverged
-    are written back and take the next loops of the share. The call returns, every loop written
+    are written back, the busy lanes are gathered at the bottom, and free lanes take the next
+    loops of the share up to a width of as many lanes as the remaining work fills while its
+    longest loop runs (run in groups of ``LANE_GROUP``). The call returns, every loop written
     back where it is (resumable, exactly as the scalar kernel would have saved it there), when
     all loops have reached their stop, when about ``budget`` loop-steps are done, or when the
     share is exhausted and fewer than ``min_active`` lanes are busy (the caller finishes those
@@ -480,43 +482,52 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
     m = np.int64(c)
     stride = np.int64(n_chunks)
     nb = order.shape[0]
+    queued = 0          # loop-steps of the share's loops not started yet (longest first)
+    for j in range(m, nb, stride):
+        if IS[order[j], K.J_STATUS] != K.DIVERGED:
+            queued += max(0, k_stop[order[j]] - IS[order[j], K.J_K])
     done_steps = 0
     while True:
         # ------------------------------------------------ event pass: retire, refill
         stop_all = done_steps >= budget
-        active = 0
         for i in range(LANES):
-            b = WI[H_B * LANES + i]
-            if b >= 0 and (stop_all or WI[(_NI + K.J_K) * LANES + i] >= WI[H_STOP * LANES + i]
-                           or WI[H_DIV * LANES + i] != 0):
+            if WI[H_B * LANES + i] >= 0 and (stop_all or WI[(_NI + K.J_K) * LANES + i] >= WI[H_STOP * LANES + i]
+                                             or WI[H_DIV * LANES + i] != 0):
                 _retire(W, WI, i, S, IS, stats, npl, nc)
-                b = -1
-            while b < 0 and m < nb and not stop_all:
-                bb = order[m]
-                m += stride
-                if IS[bb, K.J_STATUS] == K.DIVERGED:
-                    continue
-                if IS[bb, K.J_K] >= k_stop[bb]:
-                    _end_of_run(stats, bb, IS[bb, K.J_K], P[bb, K.F_FT], IP[bb, K.I_REC_FROM], IS[bb, K.J_CUR_P],
-                                S[bb, SS - ST + K.S_CUR_E], S[bb, SS - ST + K.S_CUR_EM], IS[bb, K.J_CUR_RES], False)
-                    continue
-                _assign(W, WI, i, bb, P, IP, S, IS, stats, k_stop, npl, nc)
-                b = bb
-            if b >= 0:
-                active += 1
-        if active == 0:
+        busy = _compact(W, WI, npl, nc)
+        # width: as many lanes as the remaining work fills while its longest loop runs (a loop
+        # advances one sample per pass, and a pass over 16 lanes costs ~3x one over 4: when a
+        # few long loops dominate, narrower passes finish sooner)
+        todo = queued
+        longest = 0
+        for i in range(busy):
+            left = WI[H_STOP * LANES + i] - WI[(_NI + K.J_K) * LANES + i]
+            todo += left
+            longest = max(longest, left)
+        if m < nb:
+            longest = max(longest, k_stop[order[m]] - IS[order[m], K.J_K])
+        width = LANES
+        if longest > 0:
+            width = min(LANES, max(LANE_GROUP, -(-todo // (longest * LANE_GROUP)) * LANE_GROUP))
+        while busy < width and m < nb and not stop_all:
+            bb = order[m]
+            m += stride
+            if IS[bb, K.J_STATUS] == K.DIVERGED:
+                continue
+            queued -= max(0, k_stop[bb] - IS[bb, K.J_K])
+            if IS[bb, K.J_K] >= k_stop[bb]:
+                _end_of_run(stats, bb, IS[bb, K.J_K], P[bb, K.F_FT], IP[bb, K.I_REC_FROM], IS[bb, K.J_CUR_P],
+                            S[bb, SS - ST + K.S_CUR_E], S[bb, SS - ST + K.S_CUR_EM], IS[bb, K.J_CUR_RES], False)
+                continue
+            _assign(W, WI, busy, bb, P, IP, S, IS, stats, k_stop, npl, nc)
+            busy += 1
+        if busy == 0:
             return done_steps
-        if m >= nb and active < min_active:
-            for i in range(LANES):
-                if WI[H_B * LANES + i] >= 0:
-                    _retire(W, WI, i, S, IS, stats, npl, nc)
+        if m >= nb and busy < min_active:
+            for i in range(busy):
+                _retire(W, WI, i, S, IS, stats, npl, nc)
             return done_steps
-        nl = LANES
-        if m >= nb:
-            # no loops left to start: gather the busy lanes at the bottom, run only as many
-            # groups of LANE_GROUP lanes as they fill
-            _compact(W, WI, npl, nc)
-            nl = min(LANES, -(-active // LANE_GROUP) * LANE_GROUP)
+        nl = min(LANES, -(-busy // LANE_GROUP) * LANE_GROUP)
         # ------------------------------------------------ per-lane work at the segment start
         n = NEVER
         for i in range(LANES):
