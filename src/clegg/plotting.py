@@ -36,6 +36,15 @@ def plot_describing(resp, title=None):
     return fig
 
 
+def unwrapped_phase_deg(omega, L, wc):
+    """Phase of ``L`` in degrees, unwrapped along ``omega`` and shifted by a multiple of 360 so
+    that at the crossover ``wc`` it lies in (-360, 0] -- around -180 deg, where a Bode plot's
+    phase margin is read (``180 + angle L(j wc)``)."""
+    ph = np.degrees(np.unwrap(np.angle(L)))
+    at = np.interp(np.log(wc), np.log(omega), ph) if np.isfinite(wc) else ph[0]
+    return ph - 360.0 * np.ceil(at / 360.0)
+
+
 def plot_loop(margins, title=None):
     """Open loop ``|L|``, its phase and ``|S_DF|`` with crossover, PM and SIDF validity marked.
 
@@ -47,7 +56,7 @@ def plot_loop(margins, title=None):
     w = margins.omega
     am.semilogx(w, 20 * np.log10(np.abs(margins.L)))
     am.axhline(0, color="k", lw=0.7)
-    ph = np.degrees(np.unwrap(np.angle(margins.L)))
+    ph = unwrapped_phase_deg(w, margins.L, margins.wc)
     ap.semilogx(w, ph)
     ap.axhline(-180, color="k", lw=0.7)
     asens.semilogx(w, 20 * np.log10(np.abs(margins.S)))
@@ -129,6 +138,41 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     ax.legend(fontsize=8)
     ax.set_title(title or "pseudo-sensitivity (shaded: 5-95 % of per-period maxima; x: steady state not "
                  "established; dotted: pi/rho)", fontsize=9)
+    return fig
+
+
+def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
+    """Frequency-domain S_inf (and |S_z1|) in dB over frequency (Hz), beside time-domain S_sigma.
+
+    Points where the closed-loop prediction is not valid are drawn as x on a thin line.
+
+    Parameters
+    ----------
+    cl : ClosedLoopHOSIDF
+    pseudo_sensitivity : PseudoSensitivity or list of them, optional
+        Time-domain results to draw beside it (measured-error S_sigma).
+    """
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    f, y = cl.freqs_hz, cl.s_inf_db
+    ok = np.where(cl.valid, y, np.nan)
+    line, = ax.semilogx(f, ok, lw=2, label=f"S_inf ({cl.method})")
+    ax.semilogx(f, y, lw=0.6, color=line.get_color(), alpha=0.6)
+    if np.any(~cl.valid):
+        ax.semilogx(f[~cl.valid], y[~cl.valid], "x", ms=4, color=line.get_color(), label="not valid")
+    ax.semilogx(f, 20 * np.log10(np.abs(cl.s_z1)), "--", lw=1, label="|S_z1| (first harmonic)")
+    if pseudo_sensitivity is not None:
+        ps_list = pseudo_sensitivity if isinstance(pseudo_sensitivity, (list, tuple)) else [pseudo_sensitivity]
+        for i, r in enumerate(ps_list):
+            ax.semilogx(r.freqs_hz, r.s_meas_db, "o", ms=3, label=r.label or f"time-domain S_sigma {i}")
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("[dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)", fontsize=9)
     return fig
 
 
@@ -220,8 +264,10 @@ def save(fig, path_stem):
     import matplotlib.pyplot as plt
     p = Path(path_stem)
     p.parent.mkdir(parents=True, exist_ok=True)
+    from .fileio import atomic_path
     out = [p.with_suffix(".png"), p.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=130)
-    fig.savefig(out[1])
+    for path, kw in zip(out, ({"dpi": 130}, {})):
+        with atomic_path(path) as tmp:  # whole or absent, whatever interrupts the run
+            fig.savefig(tmp, format=path.suffix[1:], **kw)
     plt.close(fig)
     return out

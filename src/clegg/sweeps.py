@@ -8,8 +8,9 @@ This module expands grids and builds the tables; ``clegg.executors`` runs the ch
 Settings a grid may vary (``apply_setting``):
 
 =============== ==========================================================
-``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the SIDF
-                crossover of the loop; ``0`` means no time regularization
+``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
+                crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
+                crossover); ``0`` means no time regularization
 ``rho``         TR hold in s (``0``: none)
 ``q``           quantization step (``0``: none)
 ``bits``        quantizer bits over the loop's quantizer range (or ``range``)
@@ -22,19 +23,20 @@ Settings a grid may vary (``apply_setting``):
 """
 from __future__ import annotations
 
-import csv
 import itertools
+import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from . import _validate as V
 from .executors import run_in_process, run_in_processes
+from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
-from .simulation.sinusoid import DEFAULT_MAX_STEPS
+from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from .sensor import Noise, Quantizer, Sensor
+from .simulation import DivergenceWarning
 from .store import ChunkStore
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
@@ -85,6 +87,28 @@ class SweepChunk:
     options: dict
 
 
+#: Settings that change the sampled base-linear loop, hence the transient and so the work of a
+#: point; the others (hold, quantizer, noise, gamma, amplitude) do not.
+_WORK_SETTINGS = ("plant_gain",)
+
+
+def check_budget(chunks, steady, max_steps):
+    """Refuse a sweep, before anything runs, whose worst case (every point running to
+    ``steady.max_periods``) needs more than ``max_steps`` loop-steps in all."""
+    max_steps = V.real_scalar("max_steps", max_steps, positive=True)
+    groups = {}
+    for ch in chunks:
+        key = tuple((k, ch.settings[k]) for k in _WORK_SETTINGS if k in ch.settings)
+        groups.setdefault(key, []).append(ch)
+    worst = 0
+    for members in groups.values():
+        loop, A = _chunk_loop(members[0])
+        _, w = estimate_steps([SigmaPoint(loop, float(x), A) for x in members[0].freqs_hz], steady)
+        worst += w * len(members)
+    if worst > max_steps:
+        refuse_budget(chunks[0].freqs_hz, worst, max_steps, steady)
+
+
 def _chunk_loop(ch):
     loop = ch.loop
     # plant gain first so that k refers to the nominal crossover (the paper's robustness question)
@@ -126,7 +150,11 @@ def _rows(ch, loop, A, res, off):
 
 
 def run_chunks(chunks, jobs=None):
-    """Run chunks in one kernel call; returns a list of row lists."""
+    """Run chunks in one kernel call; returns a list of row lists.
+
+    A setting whose loop is unstable is simulated like the others: the S_sigma driver detects the
+    divergence and marks its rows (``diverged``, ``reason``); the other settings are not affected.
+    """
     points, built = [], []
     for ch in chunks:
         loop, A = _chunk_loop(ch)
@@ -158,13 +186,24 @@ class SweepResult:
         return SweepResult([r for r in self.rows if all(r.get(k) == v for k, v in settings.items())],
                            self.grid, self.freqs_hz)
 
+    def to_dict(self):
+        return {"rows": self.rows, "grid": self.grid, "freqs_hz": np.asarray(self.freqs_hz).tolist()}
+
+    def save(self, path):
+        """Save the table, grid and frequencies as JSON (atomically); ``SweepResult.load`` reads it."""
+        return atomic_write(path, dumps_exact(self.to_dict()))
+
+    @classmethod
+    def load(cls, path):
+        """Read a table written by ``save``: the same rows, bit for bit."""
+        import json
+        from pathlib import Path
+        d = json.loads(Path(path).read_text())
+        return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+
     def to_csv(self, path):
-        keys = list(self.rows[0].keys())
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=keys)
-            w.writeheader()
-            w.writerows(self.rows)
-        return Path(path)
+        """Write the table as CSV (atomically); returns the path."""
+        return write_csv(path, self.rows)
 
     def __len__(self):
         return len(self.rows)
@@ -197,13 +236,15 @@ def _options_record(options):
     return {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in options.items()}
 
 
-def _manifest(loop, grid, freqs, amplitude, options):
-    return {"loop": loop.describe(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
-            "options": _options_record(options)}
+def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
+    """What identifies a sweep's results: the loop's realization (``Loop.fingerprint_parts``) and
+    every analysis argument, as named parts (a folder holding another sweep names those that differ)."""
+    return {**loop.fingerprint_parts(), "grid": grid, "freqs_hz": list(map(float, freqs)), "amplitude": amplitude,
+            "fc_hz": fc_hz, "options": _options_record(options)}
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, progress=True, block=8,
-          steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
+          fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
 
@@ -227,7 +268,20 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     progress : bool
         Show a progress bar (points done, time left).
     block : int
-        Settings per kernel call in-process.
+        Settings per kernel call in-process, >= 1.
+    steady : SteadyState, optional
+        Options of the steady-state detection (recorded in the folder's manifest).
+    max_steps : float
+        Work budget in loop-steps of each kernel batch; a batch whose worst case exceeds it is
+        refused before it runs, with the estimate (not part of the manifest: it does not change
+        results).
+    n_periods, n_tau, min_transient_periods, rtol
+        Deprecated: use ``steady``.
+    fc_hz : float, optional
+        Design crossover in Hz that a ``k`` setting refers to (``rho = 1/(2 k fc_hz)``); default:
+        the SIDF crossover of ``loop`` (a paper's table may state another, e.g. the mass
+        system's wc = 942 rad/s where its SIDF loop crosses at 1075.5 rad/s). Recorded in the
+        folder's manifest.
 
     Returns
     -------
@@ -238,20 +292,29 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    if jobs is not None:
-        V.integer("jobs", jobs, low=1)
+    jobs = V.jobs(jobs)
+    block = V.integer("block", block, low=1)
+    V.boolean("resume", resume)
+    V.boolean("progress", progress)
     steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                             rtol=rtol)
     options = {"steady": steady, "max_steps": max_steps}
-    fc = loop.margins().fc_hz if "k" in lists else None
+    if fc_hz is not None:
+        fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
+    fc = (fc_hz if fc_hz is not None else loop.margins().fc_hz) if "k" in lists else None
+    for name, vals in lists.items():  # every value is checked before anything runs
+        for v in vals:
+            apply_setting(loop, name, v, fc)
     chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
     store = None
     done = {}
     if out is not None:
         # keyed on what determines the results: the work budget does not
-        store = ChunkStore(out, _manifest(loop, lists, f, A, {"steady": steady}), resume=resume)
+        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, {"steady": steady}), n_chunks=len(chunks),
+                           rows_per_chunk=len(f), resume=resume)
         done = store.open()
     todo = [c for c in chunks if c.index not in done]
+    check_budget(todo, steady, max_steps)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -274,6 +337,11 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         if bar is not None:
             bar.close()
     rows = [r for i in sorted(done) for r in done[i]]
+    n_div = sum(bool(r["diverged"]) for r in rows)
+    if n_div:
+        bad = [{k: r[k] for k in lists} for r in rows if r["diverged"]]
+        warnings.warn(f"sweep: {n_div} of {len(rows)} points diverged (first at {bad[0]}); their S_sigma is NaN "
+                      "and their rows are marked diverged=True", DivergenceWarning, stacklevel=2)
     return SweepResult(rows, lists, f)
 
 

@@ -31,13 +31,14 @@
     amplitude = 30e-6
     freqs_hz = [1.0, 1000.0, 40]   # start, stop, number of log-spaced points
     tr_k = [0, 2.5, 1.0]           # 0 = standard reset
+    tr_fc_hz = 150.0               # design crossover f_c of rho = 1/(2 k f_c), Hz (default: SIDF crossover)
 
 Every problem is reported as one ``StudyFileError`` naming the key.
 """
 from __future__ import annotations
 
-from .build import build
+from .build import build, margins
 from .run import run_study
-from .schema import StudyFileError, load, validate
+from .schema import StudyFileError, load, reference_table, validate
 
-__all__ = ["StudyFileError", "load", "validate", "build", "run_study"]
+__all__ = ["StudyFileError", "load", "validate", "build", "margins", "run_study", "reference_table"]
