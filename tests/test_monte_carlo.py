@@ -293,3 +293,40 @@ def test_the_whole_run_is_checked_against_the_budget_before_it_runs(stage, monke
     monkeypatch.setattr(rb, "run_mc_chunks", lambda *a, **k: pytest.fail("ran despite the budget"))
     with pytest.raises(ValueError, match=r"max_steps: .* more than max_steps = 1e\+06"):
         clegg.monte_carlo(stage, unc, f, 30e-6, n=40, max_steps=1e6, progress=False)
+
+
+def test_percentile_lookup_and_single_percentile_plot(stage):
+    import matplotlib
+    matplotlib.use("Agg")
+    mc = clegg.monte_carlo(stage, clegg.Uncertainty(gain=D.uniform(0.9, 1.1)), [100.0], 30e-6, n=2,
+                           percentiles=(95, 5, 95), progress=False)
+    assert mc.percentiles == (5.0, 95.0)
+    with pytest.raises(ValueError, match=r"p must be one of the percentiles of this result \[5.0, 95.0\], got 50"):
+        mc.median_db
+    one = clegg.MonteCarloResult.from_samples(mc.samples, mc.amplitude, mc.seed, percentiles=(95,))
+    labels = [t.get_text() for t in one.plot().axes[0].get_legend().get_texts()]
+    assert labels[0].endswith("95 % (n = 2)") and not any("-" in t and "%" in t for t in labels[1:])
+
+
+def test_progress_bar_counts_samples_and_starts_at_the_resumed_ones(stage, tmp_path, monkeypatch):
+    import tqdm.auto
+    bars = []
+
+    class Bar:
+        def __init__(self, total, initial=0, **kw):
+            self.total, self.count, self.closed = total, initial, False
+            self.initial = initial
+            bars.append(self)
+
+        def update(self, k):
+            self.count += k
+
+        def close(self):
+            self.closed = True
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
+    unc = clegg.Uncertainty(gain=D.uniform(0.8, 1.2))
+    clegg.monte_carlo(stage, unc, [300.0], 30e-6, n=5, chunk=2, out=tmp_path, progress=True)
+    (tmp_path / "chunk_00001.json").unlink()
+    clegg.monte_carlo(stage, unc, [300.0], 30e-6, n=5, chunk=2, out=tmp_path, progress=True)
+    assert [(b.total, b.initial, b.count, b.closed) for b in bars] == [(5, 0, 5, True), (5, 3, 5, True)]

@@ -55,3 +55,18 @@ def test_robust_tuning_arguments():
         clegg.tune_time_regularization(loop, [2.5], [10.0], 1e-3, uncertainty=unc, n=0)
     with pytest.raises(ValueError, match="percentile must be <= 100"):
         clegg.tune_time_regularization(loop, [2.5], [10.0], 1e-3, uncertainty=unc, percentile=120)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"seed": -1}, "seed must be >= 0"),
+    ({"uncertainty": clegg.Uncertainty(resonance_hz=clegg.Distribution.uniform(10, 20))},
+     r"resonance_hz: the plant 1/\(m s\^2\) has no resonance"),
+    ({"uncertainty": "gain 10 %"}, "uncertainty must be a clegg.Uncertainty"),
+])
+def test_robust_tuning_arguments_are_checked_before_the_nominal_sweep(monkeypatch, kwargs, match):
+    import clegg.tuning
+    monkeypatch.setattr(clegg.tuning, "sweep", lambda *a, **k: pytest.fail("the nominal sweep ran"))
+    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3)
+    kw = {"uncertainty": clegg.Uncertainty(gain=clegg.Distribution.uniform(0.9, 1.1)), **kwargs}
+    with pytest.raises((ValueError, TypeError), match=match):
+        clegg.tune_time_regularization(loop, [2.5], [10.0], 1e-3, fc_hz=150.0, **kw)

@@ -10,6 +10,14 @@ def _figure(nrows=2, sharex=True, figsize=(7.0, 5.5)):
     return fig, np.atleast_1d(axes)
 
 
+def _axes(ax, figsize=(7.0, 4.5)):
+    """``(figure, axes)``: a new figure of one axes, or ``ax`` and its figure."""
+    if ax is not None:
+        return ax.figure, ax
+    import matplotlib.pyplot as plt
+    return plt.subplots(figsize=figsize, constrained_layout=True)
+
+
 def plot_describing(resp, title=None):
     """Bode plot of a SIDF beside its base-linear system, with HOSIDF magnitudes.
 
@@ -101,11 +109,7 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     loop's steady state is a distribution; the line is its maximum); points whose steady state
     was not established are marked x, diverged points as a triangle at the top of the axes.
     """
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax)
     floors = set()
     for i, r in enumerate(results):
         y = r.s_true_db if true_error else r.s_meas_db
@@ -153,23 +157,22 @@ def plot_monte_carlo(results, ax=None, title=None, nominal=None):
     nominal : sequence of PseudoSensitivity, optional
         Curves to draw beside the bands (e.g. the nominal loop's), thin and dotted.
     """
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax)
     specs = set()
     for i, r in enumerate(results):
         pc = r.s_meas_pct_db if r.which == "meas" else r.s_true_pct_db
         lo, hi = pc[0], pc[-1]
-        med = r.median_db if 50.0 in r.percentiles else pc[len(pc) // 2]
+        mid = 50.0 if 50.0 in r.percentiles else r.percentiles[len(pc) // 2]
+        med = r.percentile_db(mid)
         name = r.label or f"result {i}"
+        what = "median" if mid == 50.0 else f"{mid:g} %"
         line, = ax.semilogx(r.freqs_hz, np.where(np.isfinite(med), med, np.nan), marker=".", ms=3,
-                            label=f"{name}: median (n = {r.n})")
+                            label=f"{name}: {what} (n = {r.n})")
         finite = np.isfinite(lo) & np.isfinite(hi)
-        ax.fill_between(r.freqs_hz, np.where(finite, lo, np.nan), np.where(finite, hi, np.nan),
-                        color=line.get_color(), alpha=0.2, lw=0,
-                        label=f"{r.percentiles[0]:g}-{r.percentiles[-1]:g} %")
+        if len(r.percentiles) > 1:
+            ax.fill_between(r.freqs_hz, np.where(finite, lo, np.nan), np.where(finite, hi, np.nan),
+                            color=line.get_color(), alpha=0.2, lw=0,
+                            label=f"{r.percentiles[0]:g}-{r.percentiles[-1]:g} %")
         inf = np.isinf(hi)
         if np.any(inf):
             ax.semilogx(r.freqs_hz[inf], np.ones(int(inf.sum())), "^", color=line.get_color(), ms=6,

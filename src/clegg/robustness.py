@@ -251,7 +251,10 @@ class MonteCarloResult:
 
     def percentile_db(self, p, which=None):
         """The S_sigma curve (dB) of percentile ``p`` (one of ``percentiles``)."""
-        i = self.percentiles.index(float(p))
+        p = V.real_scalar("p", p)
+        if p not in self.percentiles:
+            raise ValueError(f"p must be one of the percentiles of this result {list(self.percentiles)}, got {p:g}")
+        i = self.percentiles.index(p)
         return (self.s_meas_pct_db if (which or self.which) == "meas" else self.s_true_pct_db)[i]
 
     @property
@@ -437,7 +440,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     which : {"meas", "true"}
         The error the mask and ``median_db`` refer to (measured ``r - y_m`` or true ``r - y``).
     percentiles : sequence of float
-        Percentiles to report, in [0, 100].
+        Percentiles to report, in [0, 100] (sorted; the plot's band spans the lowest and highest).
     out : path, optional
         Folder for incremental results (one file per chunk, a manifest keyed on the loop's
         realization and every argument that changes results); an interrupted run resumes there.
@@ -487,7 +490,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     n = V.integer("n", n, low=1)
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     V.choice("which", which, {"meas", "true"})
-    pcts = tuple(V.real_scalar("percentiles", p, low=0.0, high=100.0) for p in percentiles)
+    pcts = tuple(sorted({V.real_scalar("percentiles", p, low=0.0, high=100.0) for p in percentiles}))
     if not pcts:
         raise ValueError("percentiles must not be empty")
     spec = SpecMask.of(spec)

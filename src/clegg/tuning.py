@@ -162,8 +162,11 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    if uncertainty is not None:
+    if uncertainty is not None:  # checked before the nominal sweep runs
+        from .uncertainty import Nominal
+        Nominal.of(nominal, uncertainty)
         n = V.integer("n", n, low=1)
+        seed = V.integer("seed", seed, low=0, high=2**63 - 1)
         percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
     res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, jobs=jobs, executor=executor,
                 progress=progress, out=out, fc_hz=fc_hz)
