@@ -22,6 +22,7 @@ from .robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
+from .cluster import ClusterError, dask_executor, warm_workers
 
 try:
     __version__ = _version("clegg")
@@ -39,6 +40,7 @@ __all__ = [
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "Distribution", "Uncertainty",
+    "dask_executor", "warm_workers", "ClusterError",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
     "degraded_band", "measured_degraded_band", "DegradedBand",

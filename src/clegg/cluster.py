@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 
-from . import __version__
+from . import _validate as V
 
 #: Seconds to wait for the scheduler when connecting.
 CONNECT_TIMEOUT_S = 20
@@ -46,8 +46,18 @@ def warm_kernel(loop):
     return True
 
 
+def _check_loop(loop):
+    from .loop import Loop
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+
+
 def warm_workers(client, loop):
-    """Run ``warm_kernel(loop)`` once on every worker of ``client``; returns the number of workers."""
+    """Run ``warm_kernel(loop)`` once on every worker of ``client`` (a ``dask.distributed.Client``);
+    returns the number of workers."""
+    _check_loop(loop)
+    if not callable(getattr(client, "run", None)):
+        raise TypeError(f"client must be a dask.distributed.Client, got {type(client).__name__}")
     return len(client.run(warm_kernel, loop))
 
 
@@ -65,8 +75,13 @@ def dask_executor(address, loop=None, timeout=None):
         Dask is not installed, the scheduler does not answer within ``timeout`` s, it has no
         workers, or its workers run another clegg.
     """
+    from . import __version__
+    if not isinstance(address, str) or not address.strip():
+        raise TypeError(f"address must be a scheduler address such as 'tcp://host:8786', got {address!r}")
+    if loop is not None:
+        _check_loop(loop)
+    timeout = CONNECT_TIMEOUT_S if timeout is None else V.real_scalar("timeout", timeout, positive=True)
     Client = _require_dask()
-    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
     try:
         client = Client(address, timeout=timeout)
     except (OSError, TimeoutError, ValueError) as exc:
