@@ -26,6 +26,7 @@ paper: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/monte_carlo.py --study-n 200
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
