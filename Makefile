@@ -1,18 +1,19 @@
 # Quick start: `make paper` and `make test`. Both create .venv on first use.
 # `make test` runs the whole suite (what CI runs); `make quick` (or a plain `pytest`) leaves out
-# the long studies marked `slow`.
+# the long studies marked `slow`. `make docs` builds the method notes and the API reference into
+# docs/_build/html (warnings are errors; the test suite builds them too).
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.clegg-installed
 OUT    ?= results/paper
 
-.PHONY: test quick paper bench clean
+.PHONY: test quick paper bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,docs]'
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -27,5 +28,9 @@ paper: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
+docs: $(STAMP)
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs/_build/html/index.html"
+
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) results .pytest_cache docs/_build docs/generated

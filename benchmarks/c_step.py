@@ -40,7 +40,7 @@ def loops():
     tr = clegg.TimeRegularization.from_crossover(150.0, 2.5)
     return {
         "mass": clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                           clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)), tr),
+                           clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)), tr),
         "stage": clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
                             clegg.Sensor(clegg.Quantizer(q=10e-9)), tr),
     }

@@ -27,7 +27,7 @@ from clegg.simulation.reference import reference_simulate
 
 def mass_loop():
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
 
 
 def numpy_loop(loop, r):

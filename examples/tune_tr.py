@@ -6,7 +6,7 @@ from clegg import systems
 
 if __name__ == "__main__":
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), fs=10e3,
-                      sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     tu = clegg.tune_time_regularization(loop, k_grid=[0.5, 1, 1.5, 2, 2.5, 3, 4, 5],
                                         freqs_hz=np.logspace(np.log10(0.5), 3, 30), amplitude=1e-3,
                                         gains=[0.7, 0.85, 1.15, 1.3], progress=True)

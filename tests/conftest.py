@@ -6,7 +6,7 @@ import pytest
 
 from clegg import systems
 
-# The paper's two loops (SPEC section 10). Their numbers live once, in clegg.systems.
+# The paper's two loops. Their numbers live once, in clegg.systems.
 
 
 @pytest.fixture

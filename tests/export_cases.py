@@ -39,7 +39,7 @@ def paper_loop(system, coords="tustin", delay=0, tr=True, noise=True):
     """The mass loop (9-bit sensor over 5 mm) or the stage (80 nm encoder), white sensor noise
     of a fifth of the step, TR - 5/2 f_c with the paper's 150 Hz."""
     if system == "mass":
-        plant, ctrl, qz = systems.mass_plant(), systems.mass_controller(), clegg.Quantizer(range=5000e-6, bits=9)
+        plant, ctrl, qz = systems.mass_plant(), systems.mass_controller(), clegg.Quantizer(full_scale=5000e-6, bits=9)
     else:
         plant, ctrl, qz = systems.stage_plant(), systems.stage_controller(), clegg.Quantizer(q=80e-9)
     nz = clegg.white_noise(qz.q / 5, seed=7) if noise else None

@@ -178,7 +178,7 @@ def _jacobi_min_eig(M):
 
 
 def verify_certificate(A, Cy, n_p, n_r, A_rho_r, P, beta):
-    """Margins of an H_beta certificate ``(P, beta)`` in the coordinates of ``A`` (SPEC section 4):
+    """Margins of an H_beta certificate ``(P, beta)`` in the coordinates of ``A`` (docs/notes/stability.md):
     ``P > 0``, ``A^T P + P A < 0``, ``P B_0 = C_0^T`` with ``C_0 = [beta C_p, 0, P_rho]`` and
     ``A_rho^T P_rho A_rho - P_rho <= 0`` (``P_rho = P[R, R]``).
 

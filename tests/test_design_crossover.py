@@ -44,7 +44,7 @@ def test_sweep_resume_refuses_another_crossover(ideal, tmp_path):
 
 
 def test_tune_time_regularization_takes_the_design_crossover(ideal):
-    quant = ideal.with_(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    quant = ideal.with_(sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     tu = clegg.tune_time_regularization(quant, [2.5], [20.0, 150.0], 1e-3, fc_hz=FC_TABLE)
     assert tu.fc_hz == FC_TABLE
     assert tu.rho[0] == clegg.rho_for(FC_TABLE, 2.5)

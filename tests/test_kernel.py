@@ -88,7 +88,7 @@ def test_a_run_continued_in_slices_equals_one_run(monkeypatch):
 def test_resets_per_period_and_maxima_match_a_trace():
     """The kernel's per-period statistics equal what the full trace of simulate() gives."""
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     f = 23.0
     pk, stop = _sine_batch([loop], f, 10, 10)
     batch.advance(pk, [0], stop)

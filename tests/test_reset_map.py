@@ -1,4 +1,4 @@
-"""Which state the reset acts on in sampled mode (SPEC section 7): with
+"""Which state the reset acts on in sampled mode (docs/notes/sampled-data.md): with
 ``reset_coordinates="physical"`` the continuous-time state ``x = W^-1 (xi + (T/2) B e)``,
 ``W = I - A T/2``, jumps exactly as ``A_rho x``; with ``"tustin"`` the Tustin state ``xi`` does."""
 import control

@@ -12,14 +12,14 @@ Q_MASS = 5000e-6 / 2**9
 
 
 def mass_loop(**kw):
-    kw.setdefault("sensor", clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    kw.setdefault("sensor", clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3, **kw)
 
 
 def test_quantizer_rounds_half_up():
     q = clegg.Quantizer(q=1.0)
     np.testing.assert_array_equal(q([0.5, -0.5, 2.5, -2.5, 0.49, 1.51]), [1, 0, 3, -2, 0, 2])
-    assert clegg.Quantizer(range=5000e-6, bits=9).q == pytest.approx(9.765625e-6)
+    assert clegg.Quantizer(full_scale=5000e-6, bits=9).q == pytest.approx(9.765625e-6)
     np.testing.assert_array_equal(clegg.quantize([0.3, -0.7], 0.0), [0.3, -0.7])
 
 
@@ -181,7 +181,7 @@ def test_error_cpsd_reaches_variance():
 
 @pytest.mark.parametrize("call, arg", [
     (lambda: clegg.Loop(systems.mass_plant(), systems.mass_controller(), 0.0), "fs"),
-    (lambda: clegg.Quantizer(range=1.0, bits=0), "bits"),
+    (lambda: clegg.Quantizer(full_scale=1.0, bits=0), "bits"),
     (lambda: clegg.Quantizer(q=-1.0), "q"),
     (lambda: clegg.TimeRegularization(-1e-3), "rho"),
     (lambda: clegg.TimeRegularization.from_crossover(0.0), "fc_hz"),
@@ -226,13 +226,13 @@ def test_subpackage_is_importable_beside_the_simulate_function():
 
 
 def test_resetting_the_physical_state_chatters_on_the_mass_loop():
-    """SPEC section 7: at 10 kHz resetting the Tustin state converges, while resetting the
+    """docs/notes/sampled-data.md: at 10 kHz resetting the Tustin state converges, while resetting the
     continuous (physical) state with the trapezoidal update chatters. Measured: with the 9-bit
     quantizer at 5 Hz the error exceeds the 1 mm reference (~400x the Tustin-state error); with an
     ideal sensor at 10 Hz it is ~100x larger. 30x leaves margin on both."""
     t = np.arange(20000) / 1e4
     late = t > 1.0
-    for sensor, f in ((clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)), 5.0), (None, 10.0)):
+    for sensor, f in ((clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)), 5.0), (None, 10.0)):
         r = 1e-3 * np.sin(2 * np.pi * f * t)
         tus = clegg.simulate(mass_loop(sensor=sensor), t, r)
         phy = clegg.simulate(mass_loop(sensor=sensor, reset_coordinates="physical"), t, r)
@@ -242,7 +242,7 @@ def test_resetting_the_physical_state_chatters_on_the_mass_loop():
 
 @pytest.mark.parametrize("m", [1, 2, 3, 5, 6, 7])
 def test_hold_of_exactly_m_samples_allows_a_reset_after_m_plus_1(m):
-    """SPEC section 5: rho = m T allows a reset after m + 1 samples, never after m, whatever the
+    """docs/notes/sampled-data.md (the hold in samples): rho = m T allows a reset after m + 1 samples, never after m, whatever the
     round-off of rho * fs (3e-4 * 1e4 = 2.9999999999999996); the python-control reference uses
     the same integer."""
     rho = float(f"{m}e-4")  # 3e-4 and 6e-4 are just below m T in floating point

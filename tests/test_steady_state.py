@@ -1,4 +1,4 @@
-"""S_sigma's steady state (SPEC section 8): it is really reached, or the point says it is not.
+"""S_sigma's steady state (docs/notes/s-sigma.md): it is really reached, or the point says it is not.
 
 Oracles: a long run through ``simulate`` (the trace path, not the kernel's per-period
 statistics), and synthetic sequences for the detector itself."""
@@ -11,7 +11,7 @@ import clegg
 from clegg import systems
 from clegg.simulation.steady import assess
 
-MASS_Q = clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9))
+MASS_Q = clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9))
 RHO_942 = 1 / (2 * 942 / (2 * np.pi))   # TR - 1 f_c with the table's 942 rad/s
 
 
@@ -194,7 +194,7 @@ def test_amplitude_per_frequency():
 
 def test_truncating_quantizer_moves_the_true_error_floor_not_the_measured_curve():
     """A truncating encoder (mode="floor") reads y in [y_m, y_m + Q): the loop keeps the measured
-    error near zero as with rounding, but the true error then reaches Q, not Q/2 (SPEC section 6)."""
+    error near zero as with rounding, but the true error then reaches Q, not Q/2 (docs/notes/quantization.md)."""
     q, A = 80e-9, 30e-6
     f = [0.5, 1.0]  # low enough that the tracking error is small against Q
     rnd = clegg.pseudo_sensitivity(stage(sensor=clegg.Sensor(clegg.Quantizer(q=q))), f, A)

@@ -11,7 +11,7 @@ from clegg.sweeps import apply_setting, sweep
 @pytest.fixture
 def loop():
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
 
 
 def test_sweep_table_matches_direct_computation(loop):
@@ -21,7 +21,7 @@ def test_sweep_table_matches_direct_computation(loop):
     fc = loop.margins().fc_hz
     direct = clegg.pseudo_sensitivity(
         loop.with_(time_regularization=clegg.TimeRegularization.from_crossover(fc, 2.5),
-                   sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=10))), f, 1e-3)
+                   sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=10))), f, 1e-3)
     got = res.select(k=2.5, bits=10)
     np.testing.assert_array_equal(got.column("s_meas_db"), direct.s_meas_db)
     assert got.rows[0]["rho"] == pytest.approx(1 / (2 * 2.5 * fc))
@@ -71,7 +71,7 @@ def test_bad_grids(loop, grid, arg):
     (lambda l: l.with_(controller=l.controller.scaled(1.5)), "controller"),
     (lambda l: l.with_(controller=l.controller.with_gamma(0.7)), "controller"),
     (lambda l: l.with_(plant=1.01 * l.plant), "plant"),
-    (lambda l: l.with_(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9),
+    (lambda l: l.with_(sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9),
                                            clegg.white_noise(1e-7, seed=3))), "sensor"),
     (lambda l: l.with_(fs=20e3), "fs"),
     (lambda l: l.with_(delay=1), "delay"),
@@ -102,7 +102,7 @@ def test_settings_record_the_realization(loop):
     # exact up to round-off of the solve (condition of jwI - A ~ 1e4): 1e-9 relative
     assert base_linear_response(s.describe()) == pytest.approx(1.5 * base_linear_response(loop.describe()), rel=1e-9)
     assert loop.fingerprint() == clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                                            clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9))).fingerprint()
+                                            clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9))).fingerprint()
 
 
 def test_results_round_trip_save_load(loop, tmp_path):

@@ -8,7 +8,7 @@ from clegg import systems
 @pytest.fixture(scope="module")
 def tuning():
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     f = np.logspace(np.log10(0.5), 3, 16)
     return clegg.tune_time_regularization(loop, [1.0, 2.5, 5.0], f, 1e-3, gains=[0.7, 1.3])
 

@@ -218,7 +218,7 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     >>> import clegg
     >>> from clegg import systems
     >>> loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-    ...                   clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    ...                   clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     >>> band = clegg.degraded_band(loop, 1e-3)
     >>> round(band.lower_hz, 1), round(band.upper_hz, 1)
     (6.2, 30.8)

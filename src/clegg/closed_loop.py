@@ -53,7 +53,7 @@ from . import _validate as V
 from .controller import as_controller
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 from .loop import base_linear_closed_loop
-from .lti import LinearBlock, freqresp_modal
+from .lti import MODAL_CONDITION, LinearBlock, freqresp_modal
 
 METHODS = ("hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is
@@ -66,6 +66,9 @@ REFINE_STEPS = 3
 #: assumption). Calibrated on the paper's loops against simulation: at 0.19-0.32 deg the
 #: first three odd harmonics of e are within 1-3 %, at 1.3-1.8 deg within 1-17 %.
 MAX_RESET_SHIFT_DEG = 0.15
+#: A sample of the orbit's trigger counts towards a sign change only if its magnitude exceeds this
+#: fraction of the largest one: at both resets the trigger is zero up to round-off.
+TRIGGER_CLEARANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -142,7 +145,7 @@ class ClosedLoopHOSIDF:
         return d
 
     def plot(self, pseudo_sensitivity=None, **kwargs):
-        """S_inf and |S_z1| over frequency (Hz) with the points that are not valid marked;
+        """S_inf and ``|S_z1|`` over frequency (Hz) with the points that are not valid marked;
         optionally beside one or more time-domain ``PseudoSensitivity`` results."""
         from .plotting import plot_closed_loop_hosidf
         return plot_closed_loop_hosidf(self, pseudo_sensitivity, **kwargs)
@@ -276,7 +279,7 @@ def _orbit(c, P, w, ns):
     q = ((eye + E) @ (-(Mm @ xbl1[..., None])))[..., 0]     # (I + E) x_d(t_1+)
     lam, Vec = np.linalg.eig(A)
     Vq = np.linalg.solve(Vec, q.T.astype(complex)).T        # modal coordinates of q, (K, n)
-    modal = np.linalg.cond(Vec) <= 1e8
+    modal = np.linalg.cond(Vec) <= MODAL_CONDITION
     coef = (-2j * w / np.pi)[:, None] * np.exp(-1j * ns[None] * th1[:, None])   # (K, H)
     nw = w[:, None] * ns[None]
     out = {}
@@ -333,7 +336,7 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
         dev = np.stack([(expm_scaled(A, tk) @ zk) @ Ct[0] for tk, zk in zip(tau, z)])
     s = first + dev
     # sign changes between samples clear of round-off (the trigger is ~0 at both resets)
-    big = np.abs(s) > 1e-9 * np.max(np.abs(s), axis=1, keepdims=True)
+    big = np.abs(s) > TRIGGER_CLEARANCE * np.max(np.abs(s), axis=1, keepdims=True)
     cols = np.arange(s.shape[1])
     last = np.maximum.accumulate(np.where(big, cols[None], -1), axis=1)   # last clear sample so far
     neg = np.signbit(s)

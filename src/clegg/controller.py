@@ -1,4 +1,4 @@
-"""Reset controllers: a reset element with linear parts around it (SPEC section 2).
+"""Reset controllers: a reset element with linear parts around it (method notes: ``docs/notes/reset-elements.md``).
 
 ::
 

@@ -1,4 +1,4 @@
-"""Describing functions of reset elements and controllers (SPEC section 3).
+"""Describing functions of reset elements and controllers (method notes: ``docs/notes/describing-functions.md``).
 
 All frequencies ``omega`` are angular frequencies in rad/s.
 
@@ -28,7 +28,7 @@ import scipy.linalg
 from . import _validate as V
 from .controller import ResetController, as_controller
 from .elements import ResetElement
-from .lti import abcd, break_frequencies, freqresp, frequency_grid
+from .lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
 
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
@@ -168,7 +168,7 @@ def element_harmonics(element, omega, harmonics, trigger_phase=None, modal=False
     modal : bool
         Evaluate ``(A - j n w I)^-1`` for all ``n`` at once through one eigendecomposition
         of ``A`` (fast for many harmonics; relative error ~``cond(V) eps``). A nearly
-        defective ``A`` (``cond(V) > 1e8``) is solved harmonic by harmonic anyway.
+        defective ``A`` (``cond(V) > clegg.lti.MODAL_CONDITION``) is solved harmonic by harmonic anyway.
 
     Returns
     -------
@@ -199,7 +199,7 @@ def element_harmonics(element, omega, harmonics, trigger_phase=None, modal=False
     Bv = np.broadcast_to(B, (w.size, k, 1))
     if modal:
         lam, Vec = np.linalg.eig(A)
-        modal = np.linalg.cond(Vec) <= 1e8
+        modal = np.linalg.cond(Vec) <= MODAL_CONDITION
     if modal:
         CV, Vinv = (C @ Vec)[0], np.linalg.inv(Vec)
 

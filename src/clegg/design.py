@@ -1,4 +1,4 @@
-"""Design tools (SPEC section 9): CgLp-PID from a bandwidth and phase margin.
+"""Design tools: CgLp-PID from a bandwidth and phase margin.
 
 The recipe of both of the paper's tables::
 
@@ -9,7 +9,7 @@ The recipe of both of the paper's tables::
 
 The phase lead needed at wc is split between D (through ``a``) and the CgLp
 (through ``wr``); the split is an explicit input. All frequencies in rad/s except
-those named ``_hz``.
+those named ``_hz``. Method notes: ``docs/notes/design.md``.
 
 Every design is checked on the SIDF loop it produces (achieved crossover, phase and
 gain margins) and on the stability of its base-linear closed loop; a design that
@@ -30,7 +30,7 @@ from . import _validate as V
 from .controller import cglp_pid, pid
 from .describing import sidf
 from .elements import cglp
-from .lti import abcd, as_ss, break_frequencies, freqresp
+from .lti import ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp
 from .margins import loop_margins
 from .stability import closed_loop_matrix
 
@@ -44,6 +44,14 @@ PM_TOL_DEG = 0.5
 #: the plant's nonzero poles and zeros: a model says nothing that far from its own
 #: dynamics, and the loop's time scales become too disparate for its checks.
 MAX_DECADES_FROM_PLANT = 6.0
+#: ``wr_alpha`` (unit CgLp gain at wc) is searched within this factor either side of ``wr``.
+WR_ALPHA_SPAN = 1e3
+#: ``wr`` (the CgLp's lead at wc) is searched from ``wc / WR_SPAN`` up to just below ``wf``.
+WR_SPAN = 1e3
+#: Relative tolerances of those root searches (frequencies to ~1e-12 of their scale: far below
+#: any effect on the margins, which are checked afterwards to ``FC_RTOL`` and ``PM_TOL_DEG``).
+ROOT_XTOL = 1e-12
+WR_XTOL = 1e-10
 
 
 class DesignError(ValueError):
@@ -62,11 +70,11 @@ def cglp_unity_gain_wr_alpha(wc, wr, wf, gamma):
     """``wr_alpha`` (rad/s) that makes the CgLp's SIDF gain exactly 1 at ``wc``."""
     def g(x):
         return np.log(abs(sidf(cglp(x, wr, wf, gamma), wc)[0]))
-    lo, hi = wr * 1e-3, wr * 1e3
+    lo, hi = wr / WR_ALPHA_SPAN, wr * WR_ALPHA_SPAN
     if g(lo) * g(hi) > 0:
         raise ValueError(f"no wr_alpha gives unit CgLp gain at wc = {wc:g} rad/s for wr = {wr:g}, "
                          f"wf = {wf:g}, gamma = {gamma:g}")
-    return float(scipy.optimize.brentq(g, lo, hi, xtol=1e-12 * wr, rtol=1e-13))
+    return float(scipy.optimize.brentq(g, lo, hi, xtol=ROOT_XTOL * wr, rtol=1e-13))
 
 
 def cglp_phase_deg(wc, wr, wf, gamma):
@@ -251,7 +259,7 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
 def _check_reach(P, fc, wi, wf):
     """Refuse a crossover too far from the plant's dynamics (before any computation)."""
     wn = np.abs(break_frequencies(*abcd(P)))
-    wn = wn[wn > 1e-12 * max(float(np.max(wn, initial=0.0)), 1.0)]
+    wn = wn[wn > ORIGIN_RTOL * max(float(np.max(wn, initial=0.0)), 1.0)]
     if wn.size == 0:
         return
     lo, hi = float(np.min(wn)), float(np.max(wn))
@@ -290,10 +298,10 @@ def _wr_for_phase(wc, wf, gamma, phi_deg):
     if phi_deg <= 0:
         raise ValueError(f"the CgLp would need {phi_deg:.2f} deg of lead; choose a smaller D share")
     # the lead (s/wr + 1)/(s/wf + 1) needs wr < wf; the CgLp's lead at wc falls as wr grows
-    lo, hi = wc * 1e-3, wf * (1 - 1e-6)
+    lo, hi = wc / WR_SPAN, wf * (1 - 1e-6)   # wr < wf strictly
     f_lo = cglp_phase_deg(wc, lo, wf, gamma) - phi_deg
     if f_lo < 0:
         raise ValueError(f"a CgLp with gamma = {gamma:g} and wf = {wf:g} rad/s gives at most "
                          f"{f_lo + phi_deg:.1f} deg at wc, {phi_deg:.1f} deg requested: lower cglp_share or gamma")
     return float(scipy.optimize.brentq(lambda x: cglp_phase_deg(wc, x, wf, gamma) - phi_deg, lo, hi,
-                                       xtol=1e-10 * wc))
+                                       xtol=WR_XTOL * wc))

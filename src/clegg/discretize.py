@@ -1,4 +1,5 @@
-"""Discretization of the loop and the coordinates in which the reset acts (SPEC section 7).
+"""Discretization of the loop and the coordinates in which the reset acts (method notes:
+``docs/notes/sampled-data.md``).
 
 Controller: Tustin (bilinear). With ``W = I - A T/2`` the discrete state is
 ``xi_k = W x_k - (T/2) B e_k`` and::

@@ -1,4 +1,4 @@
-"""Reset elements (SPEC section 1) and their factories.
+"""Reset elements and their factories.
 
 A reset element flows as its base-linear system and jumps ``x+ = A_rho x``
 when its input crosses zero::

@@ -44,7 +44,7 @@ def hold_samples(rho, fs):
     """The time-regularization hold as an integer number of samples.
 
     A reset is allowed when ``n * T > rho`` for the ``n`` samples since the last reset, i.e.
-    when ``n > hold_samples(rho, fs)`` (SPEC section 5). The conversion is done once, here:
+    when ``n > hold_samples(rho, fs)`` (``docs/notes/sampled-data.md``, "The hold in samples"). The conversion is done once, here:
     ``floor(rho * fs)``, except that a product within ``HOLD_ROUNDOFF`` (relative) of an integer
     ``m`` gives ``m`` -- so ``rho = m T`` allows a reset after ``m + 1`` samples, never after ``m``,
     whatever the round-off of ``rho`` and ``fs``.
@@ -77,7 +77,7 @@ def hold_samples(rho, fs):
 def base_linear_closed_loop(plant, realization):
     """The continuous base-linear closed loop (``A_rho = I``) of a plant and a controller.
 
-    The one builder of the closed-loop matrix (SPEC section 4): ``Loop``, the H_beta and theta_N
+    The one builder of the closed-loop matrix (``docs/notes/stability.md``): ``Loop``, the H_beta and theta_N
     tests and the continuous simulation mode all use it. Unity negative feedback ``e = r - y``,
     input disturbance ``d`` added to the plant input::
 
@@ -106,7 +106,8 @@ def base_linear_closed_loop(plant, realization):
 
 
 def sampled_closed_loop(plant, realization, T, delay=0):
-    """The sampled base-linear closed loop, as the sampled-data simulation runs it (SPEC section 7).
+    """The sampled base-linear closed loop, as the sampled-data simulation runs it
+    (``docs/notes/sampled-data.md``).
 
     ZOH plant ``(Pa, Pb, C_p)``, the controller's Tustin realisation
     (``clegg.discretize.tustin_controller``: ``xi+ = Ad xi + Bd e``, ``u = Cd xi + Dd e``), ``A_rho = I``.
@@ -164,7 +165,7 @@ class SampledStability:
     stable : bool
         All discrete poles strictly inside the unit circle.
     max_abs_z : float
-        Largest pole magnitude |z| (dimensionless).
+        Largest pole magnitude ``|z|`` (dimensionless).
     poles : ndarray
         Discrete poles (z-plane).
     fs : float
@@ -362,7 +363,7 @@ class Loop:
         return {
             "plant": {"A": Ap.tolist(), "B": Bp.tolist(), "C": Cp.tolist(), "D": np.asarray(Dp).tolist()},
             "controller": {**mats, "n_reset": real.n_reset},
-            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.range,
+            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.full_scale,
                        "bits": None if qz is None else qz.bits,
                        "noise": None if nz is None else {"kind": nz.kind, "level": nz.level, "seed": nz.seed}},
             "time_regularization": {"rho": self.rho, "hold_samples": self.hold_samples},

@@ -217,9 +217,16 @@ def break_frequencies(A, B, C, D):
     Ez = np.zeros_like(R)
     Ez[:n, :n] = np.eye(n)
     z = scipy.linalg.eigvals(R, Ez)
-    zeros = z[np.isfinite(z) & (np.abs(z) < 1e300)]
+    zeros = z[np.isfinite(z) & (np.abs(z) < INFINITE_ZERO)]
     return np.concatenate([poles, zeros])
 
+
+#: A root whose magnitude is below this fraction of the largest one (or of 1 rad/s) counts as a
+#: root at the origin (an integrator), which has no break frequency.
+ORIGIN_RTOL = 1e-12
+#: Generalised eigenvalues of the Rosenbrock pencil above this magnitude are the infinite zeros
+#: of a strictly proper system (LAPACK returns them as huge or inf), not finite zeros.
+INFINITE_ZERO = 1e300
 
 #: Density of the derived frequency grids: 200 points per decade (steps of 1.2 %),
 #: plus a fine local grid around every lightly damped pole or zero (below).
@@ -252,7 +259,7 @@ def frequency_grid(roots, lo=None, hi=None):
     """
     r = np.asarray(roots, complex).ravel()
     wn = np.abs(r)
-    tiny = 1e-12 * max(float(np.max(wn, initial=0.0)), 1.0)
+    tiny = ORIGIN_RTOL * max(float(np.max(wn, initial=0.0)), 1.0)
     keep = wn > tiny
     r, wn = r[keep], wn[keep]
     if wn.size:

@@ -1,5 +1,9 @@
-"""Performance metrics (SPEC section 8): pseudo-sensitivity S_sigma, reset counts,
-quantization floor, cumulative PSD of the error."""
+"""Performance metrics: pseudo-sensitivity S_sigma, reset counts,
+quantization floor, cumulative PSD of the error.
+
+Method notes: ``docs/notes/s-sigma.md`` (S_sigma and its steady state) and
+``docs/notes/quantization.md`` (the floor).
+"""
 from __future__ import annotations
 
 import math
@@ -18,7 +22,7 @@ from .simulation.steady import SteadyState
 
 @dataclass(frozen=True)
 class PseudoSensitivity:
-    """S_sigma(f) = max_{t >= t_ss} |e(t)| / A for ``r = A sin(2 pi f t)`` (paper eq. 5).
+    """``S_sigma(f) = max_{t >= t_ss} |e(t)| / A`` for ``r = A sin(2 pi f t)`` (paper eq. 5).
 
     The maximum is over the whole steady state, established per frequency by extending the run
     until the running maximum has stopped growing (and, for an ideal sensor, a periodic steady
@@ -90,7 +94,7 @@ class PseudoSensitivity:
 
     @property
     def s_meas_band_db(self):
-        """(n, 3): 5 %, median and 95 % of the per-period maxima of |e_meas| / A, in dB."""
+        """(n, 3): 5 %, median and 95 % of the per-period maxima of ``|e_meas| / A``, in dB."""
         with np.errstate(divide="ignore"):
             return 20 * np.log10(self.s_meas_band)
 

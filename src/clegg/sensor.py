@@ -1,4 +1,4 @@
-"""Sensor model (SPEC section 6): ``y_m = q(y + n)``.
+"""Sensor model (method notes: ``docs/notes/quantization.md``): ``y_m = q(y + n)``.
 
 ``q`` is a rounding quantizer ``q(v) = Q floor(v/Q + 1/2)`` (not round-half-even)
 and ``n`` seeded sensor noise. Lengths are in the plant's output unit (m for the
@@ -6,6 +6,8 @@ paper's systems).
 """
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,49 +18,66 @@ NOISE_KINDS = {"none": 0, "gaussian": 1, "uniform": 2}
 QUANTIZER_MODES = ("round", "floor")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Quantizer:
-    """Quantizer with step ``q``, or ``range / 2**bits``: rounding (SPEC section 6) or truncating.
+    """Quantizer with step ``q``, or ``full_scale / 2**bits``: rounding (the paper's) or truncating.
 
     Parameters
     ----------
     q : float, optional
-        Quantization step (resolution). ``0`` means no quantization.
-    range : float, optional
-        Measurement range; with ``bits`` gives ``q = range / 2**bits``.
+        Quantization step (resolution), in the plant output unit. ``0`` means no quantization.
+    full_scale : float, optional
+        Measurement range (full scale) of the sensor, in the plant output unit; with ``bits`` it
+        gives ``q = full_scale / 2**bits``.
     bits : int, optional
         Number of bits, >= 1.
     mode : {"round", "floor"}
         ``"round"``: ``Q floor(v/Q + 1/2)`` (the paper's quantizer, error within +-Q/2);
         ``"floor"``: ``Q floor(v/Q)``, a truncating encoder (error in [0, Q), mean Q/2).
+    range : float, optional
+        Deprecated name of ``full_scale`` (it shadowed a builtin and named no unit); warns with a
+        ``DeprecationWarning``. Will be removed after one release.
 
     Examples
     --------
-    >>> Quantizer(range=5000e-6, bits=9).q
+    >>> Quantizer(full_scale=5000e-6, bits=9).q
     9.765625e-06
     """
 
-    q: float | None = None
-    range: float | None = None
-    bits: int | None = None
-    mode: str = "round"
+    q: float | None
+    full_scale: float | None
+    bits: int | None
+    mode: str
 
-    def __post_init__(self):
-        V.choice("mode", self.mode, set(QUANTIZER_MODES))
-        if self.q is not None:
-            if self.range is not None or self.bits is not None:
-                raise ValueError("Quantizer: give either q, or range and bits, not both "
-                                 f"(got q={self.q!r}, range={self.range!r}, bits={self.bits!r})")
-            object.__setattr__(self, "q", V.real_scalar("q", self.q, nonnegative=True))
+    def __init__(self, q=None, full_scale=None, bits=None, mode="round", *, range=None):
+        if range is not None:
+            warnings.warn("Quantizer(range=...) is deprecated: use Quantizer(full_scale=...), the measurement "
+                          "range in the plant output unit", DeprecationWarning, stacklevel=2)
+            if full_scale is not None:
+                raise ValueError(f"Quantizer: give full_scale or the deprecated range, not both "
+                                 f"(got full_scale={full_scale!r}, range={range!r})")
+            full_scale = range
+        V.choice("mode", mode, set(QUANTIZER_MODES))
+        if q is not None:
+            if full_scale is not None or bits is not None:
+                raise ValueError("Quantizer: give either q, or full_scale and bits, not both "
+                                 f"(got q={q!r}, full_scale={full_scale!r}, bits={bits!r})")
+            q = V.real_scalar("q", q, nonnegative=True)
         else:
-            if self.range is None or self.bits is None:
-                raise ValueError("Quantizer needs q, or both range and bits "
-                                 f"(got range={self.range!r}, bits={self.bits!r})")
-            r = V.real_scalar("range", self.range, positive=True)
-            b = V.integer("bits", self.bits, low=1, high=64)
-            object.__setattr__(self, "range", r)
-            object.__setattr__(self, "bits", b)
-            object.__setattr__(self, "q", r / 2.0**b)
+            if full_scale is None or bits is None:
+                raise ValueError("Quantizer needs q, or both full_scale and bits "
+                                 f"(got full_scale={full_scale!r}, bits={bits!r})")
+            full_scale = V.real_scalar("full_scale", full_scale, positive=True)
+            bits = V.integer("bits", bits, low=1, high=64)
+            q = full_scale / 2.0**bits
+        for k, v in (("q", q), ("full_scale", full_scale), ("bits", bits), ("mode", mode)):
+            object.__setattr__(self, k, v)
+
+    @property
+    def range(self):
+        """Deprecated: ``full_scale``."""
+        warnings.warn("Quantizer.range is deprecated: use Quantizer.full_scale", DeprecationWarning, stacklevel=2)
+        return self.full_scale
 
     def __call__(self, v):
         return quantize(v, self.q, self.mode)
@@ -78,17 +97,26 @@ def quantize(v, q, mode="round"):
 
 @dataclass(frozen=True)
 class Noise:
-    """Seeded sensor noise.
+    """Seeded white sensor noise, in the plant output unit.
 
     Parameters
     ----------
     kind : {"gaussian", "uniform"}
-        White Gaussian with standard deviation ``level``, or uniform on
-        ``[-level, level]`` (``level`` is the maximum amplitude).
+        White Gaussian noise with standard deviation ``level``, or uniform on
+        ``[-level, level]`` (``level`` is then the maximum amplitude).
     level : float
-        Standard deviation (gaussian) or maximum amplitude (uniform), >= 0.
+        The kind's own parameter, >= 0: the standard deviation (gaussian) or the maximum amplitude
+        (uniform). ``std`` and ``max_amplitude`` give both quantities for either kind.
     seed : int
         Seed; the same seed gives the same sequence in every run and batch.
+
+    Examples
+    --------
+    >>> n = uniform_noise(700e-9)
+    >>> n.max_amplitude, round(n.std * 1e9, 1)
+    (7e-07, 404.1)
+    >>> white_noise(2e-9).std, white_noise(2e-9).max_amplitude
+    (2e-09, inf)
     """
 
     kind: str = "gaussian"
@@ -99,6 +127,16 @@ class Noise:
         V.choice("kind", self.kind, set(NOISE_KINDS) - {"none"})
         object.__setattr__(self, "level", V.real_scalar("level", self.level, nonnegative=True))
         object.__setattr__(self, "seed", V.integer("seed", self.seed, low=0, high=2**63 - 1))
+
+    @property
+    def std(self) -> float:
+        """Standard deviation (plant output unit): ``level`` (gaussian) or ``level / sqrt(3)`` (uniform)."""
+        return self.level if self.kind == "gaussian" else self.level / math.sqrt(3.0)
+
+    @property
+    def max_amplitude(self) -> float:
+        """Largest possible magnitude of one sample: ``level`` (uniform), ``inf`` (gaussian, unbounded)."""
+        return self.level if self.kind == "uniform" else math.inf
 
 
 def white_noise(sigma, seed=0):
@@ -131,7 +169,7 @@ class Sensor:
 
     @property
     def noise_level(self) -> float:
-        """Noise std or maximum amplitude, 0 without noise."""
+        """``Noise.level`` (std for gaussian, maximum amplitude for uniform noise), 0 without noise."""
         return 0.0 if self.noise is None else float(self.noise.level)
 
     @property

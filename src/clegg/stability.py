@@ -1,4 +1,4 @@
-"""Quadratic stability of reset control loops: the H_beta condition (SPEC section 4).
+"""Quadratic stability of reset control loops: the H_beta condition (method notes: ``docs/notes/stability.md``).
 
 Closed loop with plant ``(A_p, B_p, C_p, 0)`` and controller ``(A_c, B_c, C_c, D_c)``,
 states ``[x_p; x_nonreset; x_reset]``::
@@ -135,6 +135,12 @@ def _scaling(A, n_r):
 #: Absolute bound (relative to ``||P||``) on the equality residual ``P B_0 - C_0^T`` and on the
 #: partial-reset condition accepted by the re-check: the solver's feasibility tolerance is ~1e-8.
 EQUALITY_TOL = 1e-7
+#: theta_N's default grid: from ``10^-THETA_N_DECADES[0]`` to ``10^THETA_N_DECADES[1]`` times the
+#: largest closed-loop pole magnitude, ``THETA_N_POINTS`` points.
+THETA_N_DECADES = (6, 4)
+THETA_N_POINTS = 4000
+#: A frequency where ``|Re G_1|`` is below this fraction of ``|N(w)|`` constrains only ``Re G_2 > 0``.
+THETA_N_ZERO = 1e-12
 
 CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing about the sampled "
                    "implementation, whose base-linear stability is reported beside it")
@@ -332,7 +338,8 @@ def theta_n_test(controller, plant=None, omega=None):
         raise ValueError(f"theta_n_test needs exactly one reset state, the controller has {real.n_reset}")
     poles = np.linalg.eigvals(A)
     wn = np.max(np.abs(poles))
-    w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else omega
+    lo, hi = THETA_N_DECADES
+    w = np.logspace(np.log10(wn) - lo, np.log10(wn) + hi, THETA_N_POINTS) if omega is None else omega
     if as_controller(controller).is_shaped:
         return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON)
     if np.max(poles.real) >= 0:
@@ -349,7 +356,7 @@ def theta_n_test(controller, plant=None, omega=None):
     ok = True
     for a, c in zip(g1, g2):
         scale = np.hypot(a, c)
-        if abs(a) <= 1e-12 * scale:
+        if abs(a) <= THETA_N_ZERO * scale:
             ok &= c > 0
         elif a > 0:
             lo = max(lo, -c / a)

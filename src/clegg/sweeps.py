@@ -59,9 +59,9 @@ def apply_setting(loop, name, value, fc_hz=None):
         return loop.with_(sensor=Sensor(Quantizer(q=q) if q > 0 else None, loop.sensor.noise))
     if name == "bits":
         qz = loop.sensor.quantizer
-        if qz is None or qz.range is None:
-            raise ValueError("bits: the loop's quantizer needs a range (Quantizer(range=..., bits=...))")
-        return loop.with_(sensor=Sensor(Quantizer(range=qz.range, bits=value), loop.sensor.noise))
+        if qz is None or qz.full_scale is None:
+            raise ValueError("bits: the loop's quantizer needs a full scale (Quantizer(full_scale=..., bits=...))")
+        return loop.with_(sensor=Sensor(Quantizer(full_scale=qz.full_scale, bits=value), loop.sensor.noise))
     if name in ("noise_level", "noise_seed"):
         nz = loop.sensor.noise or Noise("gaussian", 0.0, 0)
         nz = Noise(nz.kind, value, nz.seed) if name == "noise_level" else Noise(nz.kind, nz.level, value)

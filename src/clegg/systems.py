@@ -1,4 +1,4 @@
-"""The paper's two systems (SPEC section 10), ready to use.
+"""The paper's two systems (its Tables I and II), ready to use.
 
 Lengths are in metres, times in seconds, frequencies in rad/s unless named ``_hz``.
 """

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import string
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -22,7 +23,7 @@ from ..loop import Loop
 from ..simulation.pack import loop_arrays
 
 PRECISIONS = ("double", "single")
-#: The hold counter is a C ``unsigned long`` (at least 32 bits) saturated at ``hold + 1``.
+#: The hold counter is a C ``unsigned long`` (at least 32 bits) saturated at ``hold_samples + 1``.
 MAX_HOLD = 2**32 - 2
 _C_KEYWORDS = {
     "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum", "extern",
@@ -69,7 +70,7 @@ class CExport:
     name : str
         C prefix of every identifier.
     precision : {"double", "single"}
-    nstates, hold, delay : int
+    nstates, hold_samples, delay : int
         Controller states, time-regularization hold in samples, computational delay in samples.
     ops : OpCount
         Worst case of one step (a step that resets).
@@ -84,16 +85,23 @@ class CExport:
     name: str
     precision: str
     nstates: int
-    hold: int
+    hold_samples: int
     delay: int
     ops: OpCount
     ops_no_reset: OpCount
     loop: dict
 
+    @property
+    def hold(self):
+        """Deprecated: ``hold_samples``."""
+        warnings.warn("CExport.hold is deprecated: use hold_samples (the hold in samples; the loop's rho is in s)",
+                      DeprecationWarning, stacklevel=2)
+        return self.hold_samples
+
     def summary(self):
         """Lines for the command line: files and the cost of one step."""
         return [f"wrote {self.header} and {self.source} ({self.precision} precision, "
-                f"{self.nstates} states, hold {self.hold} samples)",
+                f"{self.nstates} states, hold {self.hold_samples} samples)",
                 f"one step, worst case (with a reset): {self.ops}",
                 f"one step without a reset: {self.ops_no_reset}"]
 
@@ -195,7 +203,7 @@ def _loop_lines(loop, a):
              f"  reset element {c.reset.name}" + (f" ({rp})" if rp else "")
              + f"; {real.nstates} states, {real.n_reset} of them resetting (ordered last)",
              f"Sampling: fs = {loop.fs:.10g} Hz, Tustin discretization",
-             ("Time regularization: rho = %.10g s, hold = %d samples" % (loop.rho, a.hold)) if loop.rho > 0
+             ("Time regularization: rho = %.10g s, hold = %d samples" % (loop.rho, a.hold_samples)) if loop.rho > 0
              else "Time regularization: none (hold = 0 samples)",
              f"Reset coordinates: {_coordinates(loop.reset_coordinates)}",
              f"Computational delay in the simulated loop: {loop.delay} sample(s)",
@@ -269,8 +277,8 @@ def render(loop, name="reset_ctrl", precision="double"):
     name = _check_name(name)
     V.choice("precision", precision, set(PRECISIONS))
     a = loop_arrays(loop)
-    if a.hold > MAX_HOLD:
-        raise ValueError(f"the time-regularization hold of {a.hold} samples (rho = {loop.rho:g} s at fs = "
+    if a.hold_samples > MAX_HOLD:
+        raise ValueError(f"the time-regularization hold of {a.hold_samples} samples (rho = {loop.rho:g} s at fs = "
                          f"{loop.fs:g} Hz) exceeds {MAX_HOLD}, the largest the C counter holds")
     n = a.Ka.shape[0]
     code, ops, ops_no_reset = _step_code(a, name, precision)
@@ -302,21 +310,21 @@ def render(loop, name="reset_ctrl", precision="double"):
         "loop_comment": _comment(["Exported from a clegg Loop:"] + ["  " + ln for ln in lines]),
         "ops_comment": _comment(ops_lines), "delay_comment": "\n".join(delay),
         "precision_comment": prec_h, "precision_contract": "\n".join(prec),
-        "real": real, "nx": n, "hold": a.hold, "coordinates_comment": _coordinates(loop.reset_coordinates),
+        "real": real, "nx": n, "hold": a.hold_samples, "coordinates_comment": _coordinates(loop.reset_coordinates),
         "coordinates": loop.reset_coordinates,
         "coefficients_comment": "\n".join(coef), "zero": "0.0f" if precision == "single" else "0.0",
         **code,
     }
     header = _template("controller.h.in").substitute(subs)
     source = _template("controller.c.in").substitute(subs)
-    info = {"name": name, "precision": precision, "nstates": n, "hold": a.hold, "delay": loop.delay,
+    info = {"name": name, "precision": precision, "nstates": n, "hold_samples": a.hold_samples, "delay": loop.delay,
             "ops": ops, "ops_no_reset": ops_no_reset, "loop": _loop_dict(loop, a)}
     return header, source, info
 
 
 def _loop_dict(loop, a):
     c = loop.controller
-    return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold,
+    return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold_samples,
             "reset_coordinates": loop.reset_coordinates, "delay": loop.delay}
 
 

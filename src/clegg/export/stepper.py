@@ -8,6 +8,7 @@ loop's discretized controller (``clegg.simulation.pack.loop_arrays``), so that f
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ _K, _K_LAST = 0, 1
 
 
 @njit(cache=True)
-def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, hold, x, last_sign, ist, e, u):
+def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, hold_samples, x, last_sign, ist, e, u):
     """Run ``controller_step`` over ``e`` into ``u``; the state (``x``, ``last_sign[0]``,
     ``ist``) is updated in place, so that a run continues where the previous one stopped."""
     k = ist[_K]
@@ -31,7 +32,7 @@ def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, hold, x, last_sign, ist, e, u):
     ls = last_sign[0]
     xs = x.copy()
     for i in range(e.shape[0]):
-        u[i], xs, _, ls, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, xs, e[i], ls, k, k_last, hold)
+        u[i], xs, _, ls, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, xs, e[i], ls, k, k_last, hold_samples)
         k += 1
     x[:] = xs
     last_sign[0] = ls
@@ -105,7 +106,7 @@ class ControllerStepper:
         a = loop_arrays(loop)
         self.loop = loop
         self._params = (a.Ka.ravel().copy(), a.Kb.copy(), a.Kc.copy(), float(a.Kd), a.Rm.ravel().copy(),
-                        a.Rn.copy(), a.Tc.copy(), float(a.Td), int(a.hold))
+                        a.Rn.copy(), a.Tc.copy(), float(a.Td), int(a.hold_samples))
         self._x = np.zeros(a.Ka.shape[0])
         self._last_sign = np.zeros(1)
         self._ist = np.zeros(2, np.int64)
@@ -119,9 +120,16 @@ class ControllerStepper:
         return self._x.size
 
     @property
-    def hold(self):
+    def hold_samples(self):
         """Time-regularization hold in samples: a reset needs more samples than this since the last."""
         return self._params[-1]
+
+    @property
+    def hold(self):
+        """Deprecated: ``hold_samples``."""
+        warnings.warn("ControllerStepper.hold is deprecated: use hold_samples (the hold in samples; "
+                      "loop.rho is the hold in s)", DeprecationWarning, stacklevel=2)
+        return self.hold_samples
 
     @property
     def delay(self):
@@ -193,5 +201,5 @@ class ControllerStepper:
         return u
 
     def __repr__(self):
-        return (f"ControllerStepper({self.loop.controller.name}, fs={self.loop.fs:g} Hz, hold={self.hold} samples, "
+        return (f"ControllerStepper({self.loop.controller.name}, fs={self.loop.fs:g} Hz, hold={self.hold_samples} samples, "
                 f"coordinates={self.reset_coordinates!r}, delay={self.delay})")

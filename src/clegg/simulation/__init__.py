@@ -118,10 +118,28 @@ def _time_grid(t):
     return t
 
 
-def divergence_threshold(*signals, q=0.0, noise=0.0):
-    scale = max([float(np.max(np.abs(s))) if np.size(s) else 0.0 for s in signals] + [q, noise, 1e-12])
-    return 1e8 * scale
+#: A run of ``simulate`` has diverged when ``|y|`` reaches ``DIVERGENCE_FACTOR`` times the largest
+#: signal the loop is given (reference, disturbance, quantization step, noise level): 160 dB above
+#: it, where no stable loop's transient comes (S_sigma runs use ``SIGMA_DIVERGENCE_FACTOR``).
+DIVERGENCE_FACTOR = 1e8
+#: Smallest signal scale of that bound (a run with a zero reference, no disturbance and an ideal
+#: sensor still diverges above ``DIVERGENCE_FACTOR * MIN_SIGNAL_SCALE``).
+MIN_SIGNAL_SCALE = 1e-12
+#: The continuous mode bounds the norm of the whole state (plant and controller) rather than
+#: ``|y|``; controller states exceed the output by the controller's gains (up to ~1e6 on the
+#: paper's mass loop), so its bound is this factor wider.
+STATE_NORM_FACTOR = 1e3
 
+
+def divergence_threshold(*signals, q=0.0, noise=0.0):
+    """Bound on ``|y|`` beyond which a run has diverged: ``DIVERGENCE_FACTOR`` times the largest of
+    ``max |s|`` over ``signals``, ``q`` and ``noise`` (at least ``MIN_SIGNAL_SCALE``)."""
+    scale = max([float(np.max(np.abs(s))) if np.size(s) else 0.0 for s in signals] + [q, noise, MIN_SIGNAL_SCALE])
+    return DIVERGENCE_FACTOR * scale
+
+
+#: In sampled mode ``t`` must be the sample grid: spacings equal to ``1/fs`` to this relative tolerance.
+SAMPLE_GRID_RTOL = 1e-6
 
 #: Default memory budget of one ``simulate`` call, bytes.
 DEFAULT_MAX_BYTES = 4e9
@@ -198,7 +216,7 @@ def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v, decimate=1):
 
 def _simulate_sampled(loop, t, r, d, decimate=1):
     T = loop.T
-    if not np.allclose(np.diff(t), T, rtol=1e-6, atol=0):
+    if not np.allclose(np.diff(t), T, rtol=SAMPLE_GRID_RTOL, atol=0):
         raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
     a = batch.loop_arrays(loop)
     thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
@@ -222,7 +240,7 @@ def _simulate_continuous(loop, t, r, d):
     J[npl:, npl:] = real.A_rho
     w = np.column_stack([r, np.zeros_like(r) if d is None else d])
     thr = divergence_threshold(r, d if d is not None else [])
-    Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * 1e3)
+    Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * STATE_NORM_FACTOR)
     y = Z[:, :npl] @ Cp[0]
     u = Z[:, npl:] @ real.C[0] + real.D[0, 0] * (r - y)
     div_k, div_v = (-1, 0.0) if div is None else (div[0], div[1])

@@ -8,7 +8,7 @@ import numpy as np
 from .. import _validate as V
 from . import products, scalar
 from .cache import call_rebuilding
-from .pack import LoopArrays, Packed, loop_arrays, sampled_closed_loop  # noqa: F401 (re-exported)
+from .pack import OVERFLOW_BOUND, LoopArrays, Packed, loop_arrays, sampled_closed_loop  # noqa: F401 (re-exported)
 
 #: Loop-steps per kernel call (all loops of the call together): about 0.2-0.5 s of work on one
 #: core of this project's machines, the latency of Ctrl-C and of progress updates.
@@ -59,7 +59,7 @@ def trace_bytes(n_samples, decimate=1, disturbance=False):
     return int(n_samples * (8 + (8 if disturbance else 0) + 1) + 24 * -(-n_samples // decimate))
 
 
-def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False, decimate=1):
+def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=False, decimate=1):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
     Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``: the

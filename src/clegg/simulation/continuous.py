@@ -1,5 +1,6 @@
-"""Continuous-time reference mode (SPEC section 7): the hybrid system of SPEC
-section 1 with an LTI plant, propagated exactly between events.
+"""Continuous-time reference mode: the hybrid system of a reset controller (flow, jump at a
+zero crossing of the trigger) with an LTI plant, propagated exactly between events. Method
+notes: ``docs/notes/sampled-data.md`` ("The continuous-time reference mode").
 
 Flow ``z' = A z + B w(t)`` with the input ``w`` linear between grid points (exact
 for piecewise-linear inputs), trigger ``v = Ct z + Dt w``, jump ``z+ = J z`` at a
@@ -12,6 +13,12 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+
+
+#: The grid must be uniform to this relative tolerance (one exponential serves every step).
+GRID_RTOL = 1e-9
+#: Default tolerance of a located zero crossing, as a fraction of the step.
+CROSSING_XTOL = 1e-9
 
 
 def _augment(A, B):
@@ -42,9 +49,9 @@ def propagate_hybrid(A, B, Ct, Dt, J, t, w, rho=0.0, thresh=np.inf, xtol=None):
     n, m = A.shape[0], B.shape[1]
     N = t.size
     h = float(t[1] - t[0])
-    if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0):
+    if not np.allclose(np.diff(t), h, rtol=GRID_RTOL, atol=0):
         raise ValueError("t must be a uniform time grid in continuous mode")
-    xtol = h * 1e-9 if xtol is None else xtol
+    xtol = h * CROSSING_XTOL if xtol is None else xtol
     M = _augment(A, B)
     Eh = scipy.linalg.expm(M * h)
     Z = np.full((N, n), np.nan)

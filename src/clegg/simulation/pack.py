@@ -28,7 +28,7 @@ from .step import rng_state
 # float parameters: fixed scalars first
 F_Q, F_NOISE, F_AMP, F_FT, F_THRESH, F_KD, F_TD = range(7)
 N_FIXED = 7
-# integer parameters
+# integer parameters (I_HOLD: the time-regularization hold in samples, ``Loop.hold_samples``)
 I_NOISE_KIND, I_QMODE, I_HOLD, I_DELAY, I_SEED, I_REC_FROM, I_R_ROW, I_D_ROW, I_DECIMATE = range(9)
 N_IPARAM = 9
 # float state scalars (after the plant and controller states)
@@ -41,6 +41,9 @@ N_ISTATE = 8
 RUNNING, DIVERGED = 0, 2
 #: ``stats[b, p, :]``
 ST_E_TRUE, ST_E_MEAS, ST_RESETS = 0, 1, 2
+#: Magnitudes at or beyond this are overflow, not signal values: the kernels stop a loop whose
+#: ``|u|`` reaches it, and it is the divergence threshold on ``|y|`` of a run given none.
+OVERFLOW_BOUND = 1e300
 #: ``IS[:, J_K_LAST]`` before the first reset: far enough in the past for any hold.
 NO_RESET_YET = -(1 << 62)
 
@@ -131,7 +134,7 @@ class LoopArrays:
     noise_kind: int
     noise_level: float
     seed: int
-    hold: int
+    hold_samples: int
     delay: int
     coordinates: str
 
@@ -207,7 +210,7 @@ class Packed:
         ivec = lambda x, default: np.full(nb, default, np.int64) if x is None else np.asarray(x, np.int64).reshape(nb)
         P[:, F_AMP] = vec(amp, 0.0)
         P[:, F_FT] = vec(fT, 0.0)
-        P[:, F_THRESH] = vec(thresh, 1e300)
+        P[:, F_THRESH] = vec(thresh, OVERFLOW_BOUND)
         IP[:, I_REC_FROM] = ivec(rec_from, 0)
         IP[:, I_R_ROW] = ivec(r_rows, -1)
         IP[:, I_D_ROW] = ivec(d_rows, -1)
@@ -225,7 +228,7 @@ class Packed:
             p[L.RN:L.TC] = a.Rn
             p[L.TC:L.n_float] = a.Tc
             IP[b, I_NOISE_KIND], IP[b, I_QMODE], IP[b, I_HOLD], IP[b, I_DELAY] = (a.noise_kind, a.quant_mode,
-                                                                                  a.hold, a.delay)
+                                                                                  a.hold_samples, a.delay)
             IP[b, I_SEED] = rng_state(a.seed)
         IS[:, J_K_LAST] = NO_RESET_YET
         IS[:, J_RNG] = IP[:, I_SEED]

@@ -10,7 +10,7 @@ shares none of the kernel's code or discretization (it imports nothing from
   ``control.c2d(..., "zoh")``; the blocks run in series, so the reset trigger is literally the
   output of the discretized ``C_pre`` (the Tustin transform commutes with series connection,
   so this is the same controller as clegg's combined realisation, reached another way);
-* the reset logic is plain Python (SPEC section 7): sign change of the trigger against the last
+* the reset logic is plain Python (``docs/notes/sampled-data.md``): sign change of the trigger against the last
   nonzero sign, the integer hold ``Loop.hold_samples``;
 * ``reset_coordinates="physical"`` resets the continuous-time states, recovered from each
   block's Tustin state as the trapezoidal mean ``x_k = ((I + Ad) xi_k + Bd in_k) / 2``
@@ -76,7 +76,7 @@ def reference_system(loop):
     cuts = np.cumsum(sizes)
     n_lin = int(cuts[-1])
     q = loop.sensor.q
-    hold = loop.hold_samples  # integer samples: the same rule as every sampled mode
+    hold_samples = loop.hold_samples  # integers: the same rule as every sampled mode
 
     def step(t, x, inp):
         xp, xpre, xr, xq, xo = np.split(x[:n_lin], cuts[:-1])
@@ -88,7 +88,7 @@ def reference_system(loop):
         e = r - ym
         v = pre.out(xpre, e)  # the reset trigger: C_pre's output
         s = float(np.sign(v))
-        reset = s != 0 and last_sign != 0 and s != last_sign and (k - k_last) > hold
+        reset = s != 0 and last_sign != 0 and s != last_sign and (k - k_last) > hold_samples
         if s != 0:
             last_sign = s
         if reset:

@@ -1,5 +1,5 @@
 """The batched scalar kernel: independent sampled-data reset loops, one loop per core at a
-time, each advanced from its saved state up to its stop sample (SPEC section 7).
+time, each advanced from its saved state up to its stop sample (``docs/notes/sampled-data.md``).
 
 ``run_batch`` takes the packed buffers of ``clegg.simulation.pack`` and two shape markers
 ``zp``, ``zc`` that select the specialisation: zero tuples of the plant and controller orders
@@ -61,7 +61,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     Td = row[K.F_TD]
     kind = IP[b, K.I_NOISE_KIND]
     qmode = IP[b, K.I_QMODE]
-    hold = IP[b, K.I_HOLD]
+    hold_samples = IP[b, K.I_HOLD]
     delay = IP[b, K.I_DELAY]
     rec0 = IP[b, K.I_REC_FROM]
     r_row = IP[b, K.I_R_ROW]
@@ -104,7 +104,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
         e = r - ym
         # 3-4: controller
         u, x, reset, last_sign, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k,
-                                                         k_last, hold)
+                                                         k_last, hold_samples)
         if reset:
             count += 1
         # 5: held input, plant
@@ -136,7 +136,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
                 cur_em = a
             if reset:
                 cur_res += 1
-        if not (abs(y) < thresh) or not (abs(u) < 1e300):
+        if not (abs(y) < thresh) or not (abs(u) < K.OVERFLOW_BOUND):
             IS[b, K.J_DIV_K] = k
             st[SS + K.S_DIV_V] = y
             diverged = True

@@ -31,6 +31,9 @@ DEFAULT_MAX_STEPS = 10_000_000_000
 SIGMA_DIVERGENCE_FACTOR = 1e4
 #: Throughput assumed when a refusal message estimates the time a run would take.
 NOMINAL_STEPS_PER_SECOND = 4e7
+#: The transient ``t_ss f`` (in input periods) is rounded up to whole periods after subtracting
+#: this, so that a product that is an integer up to round-off is not rounded up one more.
+PERIOD_ROUNDOFF = 1e-9
 
 
 class DivergenceWarning(RuntimeWarning):
@@ -94,7 +97,7 @@ def plan(points, steady=None):
         t_ss = opts.min_transient_periods / f
         if np.isfinite(pl.settle):
             t_ss = max(t_ss, pl.settle)
-        rec_from[i] = int(math.ceil(t_ss * f - 1e-9))
+        rec_from[i] = int(math.ceil(t_ss * f - PERIOD_ROUNDOFF))
         fT[i] = f / p.loop.fs
     first = np.array([first_target(opts, prepared[id(p.loop)].arrays.ideal_sensor) for p in points], np.int64)
     k_first = first_sample_of_period(rec_from + first, fT)

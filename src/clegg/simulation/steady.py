@@ -1,4 +1,4 @@
-"""Steady-state detection for S_sigma (SPEC section 8).
+"""Steady-state detection for S_sigma (method notes: ``docs/notes/s-sigma.md``).
 
 S_sigma is the maximum of ``|e|`` over the *whole* steady state. A deterministic loop can
 settle on a period of several input periods (time regularization skips resets on some

@@ -1,4 +1,4 @@
-"""One sample of the sampled-data reset loop (SPEC section 7): the single definition that every
+"""One sample of the sampled-data reset loop: the single definition that every
 driver follows -- the batched kernel (``clegg.simulation.scalar``), its generic oracle, the
 per-sample controller stepper and the generated C code -- in the same order.
 
@@ -11,7 +11,7 @@ multiply-add; ``clegg.simulation.products`` evaluates them)::
        e   = r_k - ym                                         measured error
     3  v   = Td e + Tc0 x0 + Tc1 x1 + ...                     reset trigger
        s   = sign(v); a reset when s != 0, the last nonzero sign exists and differs from s,
-             and k - k_last > hold (integer samples); a zero sample neither triggers nor
+             and k - k_last > hold_samples (integers); a zero sample neither triggers nor
              replaces the last nonzero sign
        x   = Rn e + Rm x         (row i: Rn_i e + Rm_i0 x0 + ...)       if reset
     4  u   = Kd e + Kc0 x0 + Kc1 x1 + ...                     controller output
@@ -35,7 +35,7 @@ from .rng import splitmix, unit
 
 #: Noise kinds, as stored in the kernels' integer parameters.
 NOISE_NONE, NOISE_GAUSSIAN, NOISE_UNIFORM = 0, 1, 2
-#: Quantizer modes: rounding ``Q floor(v/Q + 1/2)`` (SPEC section 6) or truncation ``Q floor(v/Q)``.
+#: Quantizer modes: rounding ``Q floor(v/Q + 1/2)`` (the paper's) or truncation ``Q floor(v/Q)``.
 QUANT_ROUND, QUANT_FLOOR = 0, 1
 #: The sinusoidal reference is advanced by rotation and re-synchronised with the exact sine
 #: every ``SINE_RESYNC`` samples (a power of two), so that round-off cannot accumulate.
@@ -85,12 +85,12 @@ def sine_reference(k, fT, amp, sn, cs, cw, sw):
 
 
 @njit(cache=True, inline="always")
-def reset_decision(v, last_sign, k, k_last, hold):
+def reset_decision(v, last_sign, k, k_last, hold_samples):
     """Zero-crossing test of the trigger ``v`` with the hold of time regularization.
 
     Returns ``(reset, last nonzero sign after this sample)``. A reset when ``sign(v)`` is
-    nonzero and differs from the last nonzero sign, and more than ``hold`` samples have passed
-    since the last reset (``k - k_last > hold``, integers). ``v == 0`` changes nothing.
+    nonzero and differs from the last nonzero sign, and more than ``hold_samples`` samples have
+    passed since the last reset (``k - k_last > hold_samples``, integers). ``v == 0`` changes nothing.
     """
     s = 0.0
     if v > 0.0:
@@ -99,19 +99,19 @@ def reset_decision(v, last_sign, k, k_last, hold):
         s = -1.0
     if s == 0.0:
         return False, last_sign
-    reset = last_sign != 0.0 and s != last_sign and (k - k_last) > hold
+    reset = last_sign != 0.0 and s != last_sign and (k - k_last) > hold_samples
     return reset, s
 
 
 @njit(cache=True, inline="always")
-def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold):
+def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold_samples):
     """Steps 3-4 of the contract: trigger, reset, output, state update.
 
     Returns ``(u, x, reset, last_sign, k_last)``; ``x`` is a tuple (fast path) or an array
     (generic path), matrices are flat row-major.
     """
     v = dot_acc(Td * e, Tc, x)
-    reset, last_sign = reset_decision(v, last_sign, k, k_last, hold)
+    reset, last_sign = reset_decision(v, last_sign, k, k_last, hold_samples)
     if reset:
         x = affine(Rm, Rn, x, e)
         k_last = k

@@ -51,7 +51,7 @@ def _sensor(s):
     if "q" in s:
         q = Quantizer(q=s["q"])
     elif "range" in s:
-        q = Quantizer(range=s["range"], bits=s["bits"])
+        q = Quantizer(full_scale=s["range"], bits=s["bits"])
     noise = Noise(s["noise"], s["noise_level"], s["seed"]) if "noise" in s else None
     return Sensor(q, noise)
 

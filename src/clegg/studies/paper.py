@@ -1,4 +1,4 @@
-"""``clegg paper``: regenerate the paper's studies (SPEC section 10, claims 1-7).
+"""``clegg paper``: regenerate the paper's studies (claims 1-7).
 
 Each study is a small recipe in its own module (``controllers``, ``amplitude``, ``band_law``,
 ``mass``, ``k_study``, ``stage``): it builds loops from ``clegg.systems``, computes with the

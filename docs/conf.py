@@ -1,0 +1,54 @@
+"""Sphinx configuration of clegg's documentation: method notes (Markdown) and the API reference
+(autodoc + numpydoc). Built by ``make docs``; the test suite builds it with warnings as errors."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "src"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+project = "clegg"
+author = "the clegg developers"
+copyright = "the clegg developers, BSD-3-Clause"
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "myst_parser",
+]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "generated/README.md"]
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+
+autodoc_member_order = "bysource"
+autodoc_typehints = "none"
+autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+html_theme = "alabaster"
+html_static_path = []
+html_title = "clegg"
+
+
+def _generate(app):
+    """Pages generated from the code: the study-file reference from ``clegg.studies.schema``."""
+    from clegg.studies.schema import reference_table
+
+    out = HERE / "generated"
+    out.mkdir(exist_ok=True)
+    text = reference_table() + "\n"
+    target = out / "study_file_keys.md"
+    if not target.exists() or target.read_text() != text:
+        target.write_text(text)
+
+
+def setup(app):
+    app.connect("builder-inited", _generate)

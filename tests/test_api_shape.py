@@ -1,0 +1,77 @@
+"""Names with units: ``Quantizer.full_scale`` (``range`` deprecated), ``Noise.std`` /
+``Noise.max_amplitude``, hold lengths in samples (``hold_samples``; ``hold`` deprecated), and the
+divergence constants named where they are used."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+
+
+def test_quantizer_full_scale_and_the_deprecated_range():
+    q = clegg.Quantizer(full_scale=5000e-6, bits=9)
+    assert q.q == 5000e-6 / 2**9 and q.full_scale == 5000e-6 and q.bits == 9
+    with pytest.warns(DeprecationWarning, match="full_scale"):
+        old = clegg.Quantizer(range=5000e-6, bits=9)
+    assert old == q                               # the same quantizer, field for field
+    with pytest.warns(DeprecationWarning, match="full_scale"):
+        assert old.range == 5000e-6
+    with pytest.raises(ValueError, match="full_scale or the deprecated range"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        clegg.Quantizer(full_scale=1.0, range=1.0, bits=3)
+    with pytest.raises(ValueError, match="full_scale"):
+        clegg.Quantizer(full_scale=-1.0, bits=3)
+    with pytest.raises(ValueError, match="either q, or full_scale and bits"):
+        clegg.Quantizer(q=1e-6, full_scale=1.0, bits=3)
+    # the positional order is unchanged: q, full scale, bits, mode
+    assert clegg.Quantizer(None, 1.0, 2, "floor") == clegg.Quantizer(full_scale=1.0, bits=2, mode="floor")
+
+
+def test_loop_fingerprint_is_unchanged_by_the_new_name():
+    # the fingerprint keeps its key "range": folders of earlier sweeps stay valid
+    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
+    assert loop.fingerprint_parts()["sensor"]["range"] == 5000e-6
+
+
+def test_noise_std_and_max_amplitude():
+    g, u = clegg.white_noise(3e-9, seed=1), clegg.uniform_noise(700e-9, seed=1)
+    assert (g.std, g.max_amplitude) == (3e-9, math.inf)
+    # oracle: a uniform density on [-a, a] has variance a^2 / 3
+    assert u.max_amplitude == 700e-9 and u.std == pytest.approx(700e-9 / math.sqrt(3), rel=1e-15)
+
+
+def test_noise_std_matches_the_kernel_noise():
+    """The simulated sensor noise has the standard deviation the accessor names (sample statistics of
+    20000 samples: the relative standard error of a sample std is about 1/sqrt(2 N) = 0.5 %, so 3 %
+    is six of them)."""
+    P = systems.stage_plant()
+    for noise in (clegg.white_noise(1e-6, seed=3), clegg.uniform_noise(1e-6, seed=3)):
+        loop = clegg.Loop(P, systems.stage_controller(), 10e3, clegg.Sensor(noise=noise))
+        t = np.arange(20000) / loop.fs
+        res = clegg.simulate(loop, t, 0.0)
+        n = res.y_meas - res.y
+        assert np.std(n) == pytest.approx(noise.std, rel=0.03)
+        assert np.max(np.abs(n)) <= noise.max_amplitude
+
+
+def test_hold_in_samples_and_the_deprecated_hold(tmp_path):
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
+                      time_regularization=clegg.TimeRegularization.from_crossover(150.0, k=2.5))
+    st = clegg.ControllerStepper(loop)
+    assert st.hold_samples == loop.hold_samples == 13
+    with pytest.warns(DeprecationWarning, match="hold_samples"):
+        assert st.hold == 13
+    ex = clegg.export_c(loop, tmp_path)
+    assert ex.hold_samples == 13
+    with pytest.warns(DeprecationWarning, match="hold_samples"):
+        assert ex.hold == 13
+
+
+def test_divergence_threshold_is_named():
+    from clegg.simulation import DIVERGENCE_FACTOR, MIN_SIGNAL_SCALE, divergence_threshold
+    assert divergence_threshold(np.array([0.0, -2.0]), q=0.5) == DIVERGENCE_FACTOR * 2.0
+    assert divergence_threshold(np.zeros(3)) == DIVERGENCE_FACTOR * MIN_SIGNAL_SCALE

@@ -1,0 +1,45 @@
+"""The documentation builds without a warning: method notes, study-file reference, API reference.
+
+The build imports every documented object and parses every public docstring (numpydoc), so a
+docstring that does not render, a broken cross-reference between the notes or a missing module
+fails here. About ten seconds.
+"""
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parent.parent
+DOCS = ROOT / "docs"
+
+
+def test_docs_build_without_warnings(tmp_path):
+    pytest.importorskip("sphinx", reason="the docs extra is not installed (pip install -e '.[docs]')")
+    pytest.importorskip("numpydoc")
+    pytest.importorskip("myst_parser")
+    run = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS),
+                          str(tmp_path / "html")], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stdout + run.stderr
+    api = (tmp_path / "html" / "api.html").read_text()
+    import clegg
+    missing = [n for n in clegg.__all__ if f'id="clegg.{n}"' not in api]
+    assert not missing, f"exported but not in the API reference: {missing}"
+    keys = (tmp_path / "html" / "study-files.html").read_text()
+    from clegg.studies.schema import KEYS
+    assert all(k.path in keys for k in KEYS)
+
+
+def test_every_note_is_in_the_toctree():
+    index = (DOCS / "index.md").read_text()
+    notes = sorted(p.stem for p in (DOCS / "notes").glob("*.md"))
+    assert notes and all(f"notes/{n}" in index for n in notes)
+
+
+def test_study_file_example_in_the_docs_is_valid():
+    from clegg.studies.schema import validate
+    text = (DOCS / "study-files.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    d = validate(tomllib.loads(block))
+    assert d["simulation"]["fs"] == 10e3 and d["study"]["tr_k"] == [0, 2.5]
