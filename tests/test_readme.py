@@ -1,4 +1,11 @@
-"""The README's examples run as written."""
+"""The README's examples run as written and print what the README shows.
+
+Every ```python block of the README is a doctest session: ``>>>`` prompts, and below each statement
+the output it prints. The blocks run in order in one namespace, and every output is compared with
+the README's text (``...`` stands for any text, e.g. a version number; runs of whitespace compare
+equal). A block without prompts, or a printed value the README does not show, fails.
+"""
+import doctest
 import re
 from pathlib import Path
 
@@ -6,11 +13,46 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+README = Path(__file__).parent.parent / "README.md"
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
-def test_readme_examples_run():
-    text = (Path(__file__).parent.parent / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
-    assert len(blocks) >= 5
-    ns = {}
-    for b in blocks:
-        exec(compile(b, "README.md", "exec"), ns)
+
+def _blocks(text):
+    """``(line number, code)`` of every ```python block."""
+    return [(text[:m.start()].count("\n") + 2, m.group(1)) for m in re.finditer(r"```python\n(.*?)```", text, re.S)]
+
+
+def run_sessions(text, name="README.md"):
+    """Run the blocks of ``text`` as one doctest session; returns (failures, attempted, report)."""
+    parser = doctest.DocTestParser()
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    report = []
+    globs = {"__name__": "__readme__"}
+    for line, code in _blocks(text):
+        test = parser.get_doctest(code, globs, f"{name}:{line}", name, line - 1)
+        runner.run(test, out=report.append, clear_globs=False)
+        globs = test.globs
+    res = runner.summarize(verbose=False)
+    return res.failed, res.attempted, "".join(report)
+
+
+def test_every_readme_block_is_a_doctest_session():
+    blocks = _blocks(README.read_text())
+    assert len(blocks) >= 10
+    for line, code in blocks:
+        body = [ln for ln in code.splitlines() if ln.strip()]
+        assert body and body[0].startswith(">>> "), f"README.md:{line}: a python block must be a >>> session"
+
+
+def test_readme_examples_print_what_the_readme_shows():
+    failed, attempted, report = run_sessions(README.read_text())
+    assert attempted > 50
+    assert failed == 0, report
+
+
+def test_a_wrong_printed_value_fails():
+    """The check is not vacuous: a README showing another value, or no value, fails."""
+    good = "```python\n>>> print(1 + 1)\n2\n```\n"
+    assert run_sessions(good)[0] == 0
+    assert run_sessions(good.replace("\n2\n", "\n3\n"))[0] == 1
+    assert run_sessions(good.replace("\n2\n", "\n"))[0] == 1

@@ -212,7 +212,28 @@ class ResetController:
 
 
 def pid(K, wi, wd, wt):
-    """``K (1 + wi/s) (s/wd + 1)/(s/wt + 1)`` as a ``control.TransferFunction`` (rad/s)."""
+    """``K (1 + wi/s) (s/wd + 1)/(s/wt + 1)`` as a ``control.TransferFunction`` (rad/s).
+
+    Parameters
+    ----------
+    K : float
+        Gain.
+    wi : float
+        Integrator corner, rad/s, >= 0 (0: no integral action).
+    wd, wt : float
+        Lead zero and pole, rad/s, > 0.
+
+    Returns
+    -------
+    control.TransferFunction
+
+    Examples
+    --------
+    >>> import clegg
+    >>> C = clegg.pid(2.0, 10.0, 100.0, 1000.0)
+    >>> C.num[0][0], C.den[0][0]
+    (array([ 0.02,  2.2 , 20.  ]), array([0.001, 1.   , 0.   ]))
+    """
     K = V.real_scalar("K", K)
     wi = V.real_scalar("wi", wi, nonnegative=True)
     wd = V.real_scalar("wd", wd, positive=True)
@@ -237,6 +258,11 @@ def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first", shaping
     shaping : linear block
         Reset-shaping filter ``C_s`` on the CgLp's trigger (default 1).
 
+    Returns
+    -------
+    ResetController
+        Named "CgLp-PID", its parameters in ``params``.
+
     Examples
     --------
     >>> import clegg
@@ -254,7 +280,30 @@ def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first", shaping
 
 
 def as_controller(obj, name="controller"):
-    """Accept a ResetController, or a bare ResetElement (wrapped with unit linear parts)."""
+    """Accept a ResetController, or a bare ResetElement (wrapped with unit linear parts).
+
+    Parameters
+    ----------
+    obj : ResetController or ResetElement
+    name : str
+        Argument name used in the error message.
+
+    Returns
+    -------
+    ResetController
+        ``obj`` itself, or ``ResetController(obj)``.
+
+    Raises
+    ------
+    TypeError
+        For anything else.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> clegg.as_controller(clegg.gfore(10.0)).realization().n_reset
+    1
+    """
     if isinstance(obj, ResetController):
         return obj
     if isinstance(obj, ResetElement):

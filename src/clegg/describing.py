@@ -122,6 +122,14 @@ def theta(element, omega):
     ValueError
         Where ``I + A_rho expm(pi A/omega)`` or ``(A/omega)^2 + I`` is singular
         (condition number above ``MAX_CONDITION``).
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> np.round(clegg.theta(clegg.clegg_integrator(), [1.0, 2.0]), 4)    # 4/pi for a CI
+    array([[[1.2732]],
+    <BLANKLINE>
+           [[1.2732]]])
     """
     if not isinstance(element, ResetElement):
         raise TypeError(f"element must be a ResetElement, got {type(element).__name__}")
@@ -291,6 +299,18 @@ def hosidf(obj, omega, n):
         post-filter at ``n * omega``).
     n : int
         Harmonic number, >= 1. Even harmonics are exactly zero.
+
+    Returns
+    -------
+    ndarray of complex, shape ``(len(omega),)``
+        ``H_n``: the n-th harmonic of the output per unit input amplitude.
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> ci = clegg.clegg_integrator()
+    >>> np.round(clegg.hosidf(ci, 1.0, 3), 4), clegg.hosidf(ci, 1.0, 2)
+    (array([0.4244+0.j]), array([0.+0.j]))
     """
     n = V.integer("n", n, low=1)
     w = V.frequencies("omega", omega)
@@ -300,7 +320,28 @@ def hosidf(obj, omega, n):
 
 
 def sidf_frd(obj, omega, n=1):
-    """The (HO)SIDF as a ``control.FrequencyResponseData`` for python-control users."""
+    """The (HO)SIDF as a ``control.FrequencyResponseData`` for python-control users.
+
+    Parameters
+    ----------
+    obj : ResetElement or ResetController
+    omega : array_like
+        Frequencies in rad/s.
+    n : int
+        Harmonic number (1: the SIDF).
+
+    Returns
+    -------
+    control.FrequencyResponseData
+        ``H_n`` on ``omega``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> frd = clegg.sidf_frd(clegg.clegg_integrator(), [1.0, 10.0])
+    >>> frd.omega
+    array([ 1., 10.])
+    """
     w = V.frequencies("omega", omega)
     return control.frd(hosidf(obj, w, n), w)
 
@@ -310,6 +351,17 @@ def df_validity(rho):
 
     ``w_DFmax = pi / rho`` (paper eq. 8): above it the hold time exceeds half a
     period and resets are missed. ``rho`` in s; ``rho = 0`` gives ``inf``.
+
+    Returns
+    -------
+    float
+        ``pi / rho`` in rad/s.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> round(clegg.df_validity(1e-3), 1), clegg.df_validity(0.0)
+    (3141.6, inf)
     """
     rho = V.real_scalar("rho", rho, nonnegative=True)
     return np.inf if rho == 0 else np.pi / rho
@@ -356,6 +408,13 @@ def describing_response(obj, omega=None, harmonics=(3, 5)):
     Returns
     -------
     DescribingResponse
+
+    Examples
+    --------
+    >>> import clegg
+    >>> resp = clegg.describing_response(clegg.cglp(160, 172, 9420, 0.5), [100.0, 1000.0])
+    >>> sorted(resp.hosidf), resp.sidf.shape
+    ([3, 5], (2,))
     """
     if omega is None:
         r = obj if isinstance(obj, ResetElement) else as_controller(obj, "obj").realization()

@@ -121,13 +121,50 @@ def clegg_integrator(gamma=0.0):
     """Clegg integrator: ``1/s`` whose state is reset to ``gamma * x``.
 
     Its SIDF is ``(4/pi - j)/omega`` for full reset.
+
+    Parameters
+    ----------
+    gamma : float
+        Reset coefficient, in [-1, 1] (0: full reset).
+
+    Returns
+    -------
+    ResetElement
+        One state, ``A = 0``, ``B = C = 1``, ``D = 0``, ``A_rho = gamma``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> ci = clegg.clegg_integrator()
+    >>> ci.A_rho, ci.reset_states
+    (array([[0.]]), array([0]))
     """
     g = V.gamma(gamma)
     return ResetElement([[0.0]], [[1.0]], [[1.0]], [[0.0]], [[g]], "CI", {"gamma": g})
 
 
 def gfore(wr, gamma=0.0):
-    """Generalized first-order reset element ``1/(s/wr + 1)``, corner ``wr`` in rad/s."""
+    """Generalized first-order reset element ``1/(s/wr + 1)``, corner ``wr`` in rad/s.
+
+    Parameters
+    ----------
+    wr : float
+        Corner frequency in rad/s, > 0.
+    gamma : float
+        Reset coefficient, in [-1, 1].
+
+    Returns
+    -------
+    ResetElement
+        ``A = -wr``, ``B = wr``, ``C = 1``, ``D = 0``, ``A_rho = gamma``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> el = clegg.gfore(100.0, gamma=0.5)
+    >>> el.A, el.A_rho
+    (array([[-100.]]), array([[0.5]]))
+    """
     wr = _freq("wr", wr)
     g = V.gamma(gamma)
     return ResetElement([[-wr]], [[wr]], [[1.0]], [[0.0]], [[g]], "GFORE", {"wr": wr, "gamma": g})
@@ -144,6 +181,18 @@ def gsore(wr, beta_r, gamma=0.0):
         Damping ratio, > 0.
     gamma : float
         Reset coefficient of both states, in [-1, 1].
+
+    Returns
+    -------
+    ResetElement
+        Two states in controllable form; both reset with ``gamma I``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> el = clegg.gsore(100.0, 0.7)
+    >>> el.nstates, el.reset_states.tolist()
+    (2, [0, 1])
     """
     wr = _freq("wr", wr)
     beta_r = V.real_scalar("beta_r", beta_r, positive=True)
@@ -166,6 +215,18 @@ def pi_ci(kp, tau_i, p_r, gamma=0.0):
         Reset share of the integral action, in [0, 1].
     gamma : float
         Reset coefficient of the Clegg integrator, in [-1, 1].
+
+    Returns
+    -------
+    ResetElement
+        Two integrators of the input, the second resetting; ``D = kp``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> el = clegg.pi_ci(2.0, 0.1, 0.4)
+    >>> el.C, el.reset_states
+    (array([[12.,  8.]]), array([1]))
     """
     kp = V.real_scalar("kp", kp)
     tau_i = V.real_scalar("tau_i", tau_i, positive=True)
@@ -180,6 +241,27 @@ def cglp(wr_alpha, wr, wf, gamma=0.0):
     """First-order CgLp: GFORE ``1/(s/wr_alpha + 1)`` then lead ``(s/wr + 1)/(s/wf + 1)``.
 
     Only the GFORE state resets. Frequencies in rad/s.
+
+    Parameters
+    ----------
+    wr_alpha : float
+        Corner of the resetting GFORE, rad/s, > 0.
+    wr, wf : float
+        Zero and pole of the linear lead, rad/s, > 0.
+    gamma : float
+        Reset coefficient of the GFORE state, in [-1, 1].
+
+    Returns
+    -------
+    ResetElement
+        Two states, ``[GFORE; lead]``; ``A_rho = diag(gamma, 1)``.
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> el = clegg.cglp(160, 172, 9420, gamma=0.5)
+    >>> el.reset_states, np.round(abs(clegg.sidf(el, 942.0)), 3)
+    (array([0]), array([0.992]))
     """
     wra = _freq("wr_alpha", wr_alpha)
     wr = _freq("wr", wr)
@@ -198,6 +280,18 @@ def cglp2(wr_alpha, beta_r, wr, wf, gamma=0.0):
     The lead is ``(s^2/wr^2 + 2 beta_r s/wr + 1) / (s^2/wf^2 + 2 s/wf + 1)``;
     the two GSORE states reset with ``gamma``, the lead states do not.
     Frequencies in rad/s.
+
+    Returns
+    -------
+    ResetElement
+        Four states, ``[GSORE; lead]``; ``A_rho = diag(gamma I, I)``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> el = clegg.cglp2(160, 1.0, 172, 9420, gamma=0.5)
+    >>> el.nstates, el.reset_states.tolist()
+    (4, [0, 1])
     """
     core = gsore(wr_alpha, beta_r, gamma)
     wr = _freq("wr", wr)

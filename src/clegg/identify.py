@@ -41,6 +41,33 @@ def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=
 
     ``tail`` seconds of zero input follow the sweep, so that the response can decay
     (needed by ``frf_estimate(..., method="fft")``).
+
+    Parameters
+    ----------
+    fs : float
+        Sampling rate in Hz.
+    duration : float
+        Length of the sweep in s.
+    f0_hz, f1_hz : float
+        Start and end frequencies in Hz, ``0 < f0_hz < f1_hz < fs/2``.
+    amplitude : float
+        Amplitude of the sweep, > 0.
+    method : {"logarithmic", "linear", "quadratic", "hyperbolic"}
+        Frequency law (``scipy.signal.chirp``).
+    tail : float
+        Seconds of zero input after the sweep.
+
+    Returns
+    -------
+    t, u : ndarray
+        Time grid in s and the input.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> t, u = clegg.chirp(1000.0, 2.0, 1.0, 100.0, tail=0.5)
+    >>> t.size, float(abs(u[-500:]).max())
+    (2500, 0.0)
     """
     fs = V.real_scalar("fs", fs, positive=True)
     duration = V.real_scalar("duration", duration, positive=True)
@@ -117,6 +144,16 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     Returns
     -------
     FRFEstimate
+
+    Examples
+    --------
+    >>> import control, numpy as np, clegg
+    >>> t, u = clegg.chirp(1000.0, 20.0, 0.5, 50.0, tail=10.0)
+    >>> y = control.forced_response(control.tf([100.0], [1.0, 10.0, 100.0]), t, u).outputs
+    >>> est = clegg.frf_estimate(u, y, 1000.0)
+    >>> i = np.argmin(abs(est.freqs_hz - 1.0))
+    >>> est.method, float(round(abs(est.frf[i]), 2))      # |P(j 2 pi)| = 1.147
+    ('fft', 1.15)
     """
     if fs is None:
         raise TypeError("fs (sample rate in Hz) is required")
@@ -184,6 +221,15 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
     Returns
     -------
     TFFit
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> f = np.linspace(0.5, 20.0, 40)
+    >>> s = 2j * np.pi * f
+    >>> fit = clegg.fit_tf(f, 3.0 / (s**2 + 2 * s + 100), 0, 2)
+    >>> np.round(fit.num, 6), np.round(fit.den, 6)
+    (array([3.]), array([  1.,   2., 100.]))
     """
     f = V.frequencies("freqs_hz", freqs_hz)
     H = np.asarray(frf, dtype=complex)

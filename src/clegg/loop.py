@@ -190,7 +190,25 @@ class SampledStability:
 
 
 def rho_for(fc_hz, k=2.5):
-    """Hold time ``rho = 1/(2 k f_c)`` in s for crossover ``fc_hz`` (Hz) and safety factor ``k``."""
+    """Hold time ``rho = 1/(2 k f_c)`` in s for crossover ``fc_hz`` (Hz) and safety factor ``k``.
+
+    Parameters
+    ----------
+    fc_hz : float
+        Design crossover in Hz, > 0.
+    k : float
+        Safety factor, > 0 (5/2 recommended).
+
+    Returns
+    -------
+    float
+        ``rho`` in s.
+
+    Examples
+    --------
+    >>> round(rho_for(150.0, 2.5) * 1e3, 4)       # ms
+    1.3333
+    """
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
     k = V.real_scalar("k", k, positive=True)
     return 1.0 / (2.0 * k * fc)

@@ -98,6 +98,14 @@ def open_loop(controller, plant, omega):
     Returns
     -------
     ndarray of complex, shape ``(len(omega),)``.
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> from clegg import systems
+    >>> L = clegg.open_loop(systems.stage_controller(), systems.stage_plant(), [2 * np.pi * 150])
+    >>> np.round(abs(L), 3)                          # 150 Hz is its crossover
+    array([1.])
     """
     w = V.frequencies("omega", omega)
     P = as_ss(plant, "plant")
@@ -111,6 +119,19 @@ def loop_grid(controller, plant):
     base-linear controller; when ``|L|`` is still above 1 at the top (or below 1 at
     the bottom) and falls (rises) there on its asymptote, the grid is extended two
     decades past the asymptotic crossover (at most ``MAX_EXTENSION_DECADES``).
+
+    Returns
+    -------
+    ndarray
+        Sorted frequencies in rad/s.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> w = clegg.loop_grid(systems.stage_controller(), systems.stage_plant())
+    >>> bool(w[0] < 2 * 3.1416 * 150 < w[-1]), w.size > 1000
+    (True, True)
     """
     C = as_controller(controller)
     P = as_ss(plant, "plant")

@@ -136,7 +136,19 @@ class PseudoSensitivity:
 
 
 def quantization_floor_db(q, amplitude):
-    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array."""
+    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array.
+
+    Returns
+    -------
+    float or ndarray
+        The floor in dB, shaped like ``amplitude``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> round(clegg.quantization_floor_db(10e-9, 30e-6), 2)
+    -69.54
+    """
     q = V.real_scalar("q", q, nonnegative=True)
     if np.ndim(amplitude) == 0:
         a = V.real_scalar("amplitude", amplitude, positive=True)
@@ -292,7 +304,22 @@ class CumulativePSD:
 
 
 def cumulative_psd(x, fs, nperseg=None):
-    """Welch PSD (one-sided, unit^2/Hz) of ``x`` sampled at ``fs`` (Hz) and its cumulative integral."""
+    """Welch PSD (one-sided, unit^2/Hz) of ``x`` sampled at ``fs`` (Hz) and its cumulative integral.
+
+    Returns
+    -------
+    freqs_hz, psd, cpsd : ndarray
+        Frequencies in Hz, the PSD and its trapezoidal integral from 0 Hz (``cpsd[-1]`` is the
+        variance, unit^2).
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> x = np.random.default_rng(0).normal(0.0, 2.0, 2**14)
+    >>> f, p, c = clegg.cumulative_psd(x, 1000.0)
+    >>> round(float(np.sqrt(c[-1])), 1)               # the RMS: sigma = 2
+    2.0
+    """
     x = np.asarray(x, float)
     fs = V.real_scalar("fs", fs, positive=True)
     if x.ndim != 1 or x.size < 16 or not np.all(np.isfinite(x)):
@@ -318,6 +345,28 @@ def error_cpsd(loop, duration, r=0.0, *, which="meas", settle=None, nperseg=None
         Measured error ``r - y_m`` or true error ``r - y``.
     settle : float, optional
         Transient to discard, s (default: ``loop.settling_time()``).
+    nperseg : int, optional
+        Welch segment length in samples.
+    label : str
+
+    Returns
+    -------
+    CumulativePSD
+
+    Raises
+    ------
+    RuntimeError
+        When the loop diverged.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
+    ...                   clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1)))
+    >>> c = clegg.error_cpsd(loop, 1.0)
+    >>> c.which, bool(0 < c.rms < 1e-6)
+    ('meas', True)
     """
     V.choice("which", which, {"meas", "true"})
     duration = V.real_scalar("duration", duration, positive=True)

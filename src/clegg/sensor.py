@@ -85,7 +85,20 @@ class Quantizer:
 
 def quantize(v, q, mode="round"):
     """``q * floor(v/q + 1/2)`` (``mode="round"``) or ``q * floor(v/q)`` (``"floor"``);
-    ``q = 0`` returns ``v`` unchanged."""
+    ``q = 0`` returns ``v`` unchanged.
+
+    Returns
+    -------
+    ndarray of float
+        The quantized values (a copy).
+
+    Examples
+    --------
+    >>> quantize([0.49, 0.5, -0.5, 1.5, 2.5], 1.0)      # halves round up, not to even
+    array([0., 1., 0., 2., 3.])
+    >>> quantize([0.49, 1.7], 1.0, mode="floor")
+    array([0., 1.])
+    """
     V.choice("mode", mode, set(QUANTIZER_MODES))
     v = np.asarray(v, dtype=float)
     if q == 0:
@@ -140,12 +153,34 @@ class Noise:
 
 
 def white_noise(sigma, seed=0):
-    """White Gaussian sensor noise with standard deviation ``sigma``."""
+    """White Gaussian sensor noise with standard deviation ``sigma`` (plant output unit).
+
+    Returns
+    -------
+    Noise
+        ``kind="gaussian"``, ``level = std = sigma``.
+
+    Examples
+    --------
+    >>> white_noise(2e-9, seed=7)
+    Noise(kind='gaussian', level=2e-09, seed=7)
+    """
     return Noise("gaussian", sigma, seed)
 
 
 def uniform_noise(max_amplitude, seed=0):
-    """White uniform sensor noise on ``[-max_amplitude, max_amplitude]``."""
+    """White uniform sensor noise on ``[-max_amplitude, max_amplitude]`` (plant output unit).
+
+    Returns
+    -------
+    Noise
+        ``kind="uniform"``, ``level = max_amplitude``, ``std = max_amplitude / sqrt(3)``.
+
+    Examples
+    --------
+    >>> uniform_noise(700e-9).max_amplitude
+    7e-07
+    """
     return Noise("uniform", max_amplitude, seed)
 
 

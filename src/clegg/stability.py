@@ -118,7 +118,29 @@ def _loop_parts(controller, plant):
 
 
 def closed_loop_matrix(controller, plant):
-    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``."""
+    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
+
+    Parameters
+    ----------
+    controller : ResetController or ResetElement
+    plant : linear block
+        Strictly proper SISO plant.
+
+    Returns
+    -------
+    A : ndarray
+        The continuous base-linear closed loop (eigenvalues in rad/s).
+    sizes : tuple of int
+        ``(n_p, n_nr, n_r)``: plant, non-resetting and resetting controller states.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> A, sizes = clegg.closed_loop_matrix(systems.stage_controller(), systems.stage_plant())
+    >>> A.shape, sizes
+    ((6, 6), (2, 3, 1))
+    """
     A, Cp, npl, real = _loop_parts(controller, plant)
     return A, (npl, real.nstates - real.n_reset, real.n_reset)
 
@@ -323,6 +345,14 @@ def theta_n_test(controller, plant=None, omega=None):
     Returns
     -------
     ThetaNResult
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> res = clegg.theta_n_test(systems.stage_controller(), systems.stage_plant())
+    >>> res.verdict, res.spread_deg < 180
+    ('certified', True)
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)

@@ -286,6 +286,17 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     Returns
     -------
     SweepResult
+        One row per (setting, frequency): the settings, ``freq_hz``, ``amplitude``, ``rho``,
+        ``q``, the S_sigma values in dB, their spread, ``converged``, ``diverged``, ``reason``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> res = clegg.sweep(loop, {"gamma": [0.0, 0.5]}, [100.0], 30e-6, progress=False)
+    >>> len(res), res.column("gamma").tolist()
+    (2, [0.0, 0.5])
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")

@@ -89,6 +89,16 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     Returns
     -------
     TRTuning
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+    ...                   clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
+    >>> tu = clegg.tune_time_regularization(loop, [1, 2.5], np.logspace(0, 3, 12), 1e-3)
+    >>> tu.recommended_k, tu.peak_db.round(1).tolist()
+    (2.5, [5.5, 3.9])
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")

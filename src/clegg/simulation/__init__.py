@@ -268,6 +268,19 @@ def simulate_open_loop(obj, t, e, rho=0.0):
         Input on ``t`` (linear between grid points).
     rho : float
         Time-regularization hold in s.
+
+    Returns
+    -------
+    OpenLoopResult
+        ``u`` on ``t`` and the reset instants (s).
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> t = np.linspace(0.0, 2.0, 2001)
+    >>> res = clegg.simulate_open_loop(clegg.clegg_integrator(), t, np.sin(2 * np.pi * t))
+    >>> np.round(res.reset_times, 6)                 # the zero crossings of the input
+    array([0.5, 1. , 1.5])
     """
     c = as_controller(obj, "obj")
     t = _time_grid(t)
