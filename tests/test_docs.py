@@ -4,21 +4,21 @@ The build imports every documented object and parses every public docstring (num
 docstring that does not render, a broken cross-reference between the notes or a missing module
 fails here. About ten seconds.
 """
+import importlib.util
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).parent.parent
 DOCS = ROOT / "docs"
 
 
 def test_docs_build_without_warnings(tmp_path):
-    pytest.importorskip("sphinx", reason="the docs extra is not installed (pip install -e '.[docs]')")
-    pytest.importorskip("numpydoc")
-    pytest.importorskip("myst_parser")
+    # not skipped when Sphinx is missing: the `test` extra installs the `docs` one, so CI builds them
+    for module in ("sphinx", "numpydoc", "myst_parser"):
+        assert importlib.util.find_spec(module), f"{module} is missing: pip install -e '.[test]' (docs extra)"
     run = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS),
                           str(tmp_path / "html")], capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 0, run.stdout + run.stderr

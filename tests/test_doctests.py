@@ -9,6 +9,8 @@ import doctest
 import importlib
 import inspect
 import pkgutil
+import re
+from pathlib import Path
 
 import matplotlib
 import pytest
@@ -48,3 +50,15 @@ def test_public_function_has_returns_and_examples(name):
     doc = inspect.getdoc(getattr(clegg, name)) or ""
     for section in ("Returns\n-------", "Examples\n--------"):
         assert section in doc, f"clegg.{name}: no {section.split()[0]} section"
+
+
+def test_no_docstring_cites_a_document_outside_the_repository():
+    """Docstrings point to the method notes in docs/notes, not to a specification kept elsewhere."""
+    root = Path(clegg.__file__).parent
+    cites = [f"{p.relative_to(root)}:{i}" for p in sorted(root.rglob("*.py"))
+             for i, line in enumerate(p.read_text().splitlines(), 1) if re.search(r"\bSPEC\b", line)]
+    assert not cites, cites
+    notes = Path(__file__).parent.parent / "docs" / "notes"
+    for p in sorted(root.rglob("*.py")):
+        for ref in re.findall(r"docs/notes/([\w-]+)\.md", p.read_text()):
+            assert (notes / f"{ref}.md").exists(), f"{p.name} points to a missing note docs/notes/{ref}.md"

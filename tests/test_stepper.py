@@ -16,7 +16,7 @@ def test_stepper_reproduces_simulate_bit_for_bit(system, coords, delay):
     loop = paper_loop(system, coords, delay)
     res = run(loop)
     st = clegg.ControllerStepper(loop)
-    assert st.hold == loop.hold_samples == 13 and st.delay == delay
+    assert st.hold_samples == loop.hold_samples == 13 and st.delay == delay
     np.testing.assert_array_equal(st.run(res.e_meas), res.u)
     # the last reset the stepper made is the simulation's last reset instant
     s = st.state
@@ -46,7 +46,7 @@ def test_without_time_regularization_every_crossing_may_reset():
     loop = paper_loop("mass", tr=False)
     res = run(loop)
     st = clegg.ControllerStepper(loop)
-    assert st.hold == 0
+    assert st.hold_samples == 0
     np.testing.assert_array_equal(st.run(res.e_meas), res.u)
 
 

@@ -1,5 +1,5 @@
 """The lane kernel: ``LANES`` independent loops advanced one sample at a time together, as
-structure-of-arrays lanes that LLVM vectorises (SPEC section 7, the batched fast path).
+structure-of-arrays lanes that LLVM vectorises (the batched fast path; docs/notes/sampled-data.md).
 
 It computes exactly what ``clegg.simulation.scalar.run_batch`` computes -- the same states,
 statistics, divergence records, bit for bit (fastmath off) -- from the same packed buffers, by
