@@ -29,6 +29,7 @@ import numpy as np
 
 from . import _validate as V
 from .lti import abcd, as_ss, freqresp
+from .results import TableResult
 
 #: Excess of the quantized S_sigma over ``max(ideal, floor)`` (dB) that marks a degraded
 #: frequency: twice the 1.5 dB spread of per-period maxima of a quantized loop that is not
@@ -51,7 +52,7 @@ _BASES = ("sidf", "linear")
 
 
 @dataclass(frozen=True)
-class DegradedBand:
+class DegradedBand(TableResult):
     """A degraded band, predicted (``kind="predicted"``) or measured (``"measured"``).
 
     Attributes
@@ -72,6 +73,13 @@ class DegradedBand:
     level: np.ndarray
     kind: str
     params: dict = field(default_factory=dict)
+
+    _columns = {"freq_hz": "freqs_hz", "level": "level"}
+
+    def plot(self, ax=None, title=None):
+        """``level`` over frequency (Hz) with the band's intervals shaded; returns the figure."""
+        from .plotting import plot_degraded_band
+        return plot_degraded_band(self, ax=ax, title=title)
 
     def main(self):
         """The band: intervals closer than ``BAND_MERGE_FACTOR`` merged, the widest (in log f)

@@ -54,6 +54,7 @@ from .controller import as_controller
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 from .loop import base_linear_closed_loop
 from .lti import MODAL_CONDITION, LinearBlock, freqresp_modal
+from .results import TableResult
 
 METHODS = ("hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is
@@ -72,7 +73,7 @@ TRIGGER_CLEARANCE = 1e-9
 
 
 @dataclass(frozen=True)
-class ClosedLoopHOSIDF:
+class ClosedLoopHOSIDF(TableResult):
     """Closed-loop harmonics of a reset loop and its frequency-domain pseudo-sensitivity.
 
     Attributes
@@ -110,6 +111,9 @@ class ClosedLoopHOSIDF:
     sigma_2: np.ndarray = field(repr=False)
     method: str = "hosidf"
     name: str = ""
+
+    _columns = {"freq_hz": "freqs_hz", "s_inf": "s_inf", "s_inf_db": "s_inf_db", "s_z1": "s_z1",
+                "crossings": "crossings", "reset_shift_deg": "reset_shift_deg", "valid": "valid", "sigma_2": "sigma_2"}
 
     @property
     def omega(self):

@@ -29,6 +29,7 @@ from . import _validate as V
 from .controller import ResetController, as_controller
 from .elements import ResetElement
 from .lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
+from .results import TableResult
 
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
@@ -368,7 +369,7 @@ def df_validity(rho):
 
 
 @dataclass(frozen=True)
-class DescribingResponse:
+class DescribingResponse(TableResult):
     """SIDF, base-linear response and HOSIDFs of an element or controller on a grid.
 
     ``omega`` in rad/s; ``hosidf`` maps harmonic number to its complex response.
@@ -379,6 +380,12 @@ class DescribingResponse:
     base_linear: np.ndarray
     hosidf: dict
     name: str = ""
+
+    _columns = {"omega": "omega", "sidf": "sidf", "base_linear": "base_linear"}
+
+    def columns(self):
+        """``omega`` (rad/s), ``sidf``, ``base_linear`` and ``h3``, ``h5``, ... (complex)."""
+        return {**super().columns(), **{f"h{n}": np.asarray(h) for n, h in self.hosidf.items()}}
 
     def plot(self, **kwargs):
         from .plotting import plot_describing

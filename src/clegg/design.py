@@ -32,6 +32,7 @@ from .describing import sidf
 from .elements import cglp
 from .lti import ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp
 from .margins import loop_margins
+from .results import Result
 from .stability import closed_loop_matrix
 
 #: The achieved crossover (the lowest frequency where |L| = 1) must be within this
@@ -91,7 +92,7 @@ def _a_for_phase(phi_deg):
 
 
 @dataclass(frozen=True)
-class DesignResult:
+class DesignResult(Result):
     """A designed CgLp-PID and what it achieves on the SIDF-based loop.
 
     ``requested`` holds the inputs, ``params`` the controller parameters (rad/s),

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.signal
 
 from . import _validate as V
+from .results import Result, TableResult
 
 
 class IdentificationWarning(UserWarning):
@@ -84,7 +85,7 @@ def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=
 
 
 @dataclass(frozen=True)
-class FRFEstimate:
+class FRFEstimate(TableResult):
     """Frequency-response estimate with the magnitude-squared coherence, on ``freqs_hz``.
 
     ``method`` is the estimator used (``"welch"`` or ``"fft"``; what ``"auto"`` chose).
@@ -95,6 +96,8 @@ class FRFEstimate:
     coherence: np.ndarray
     fs: float
     method: str = "welch"
+
+    _columns = {"freq_hz": "freqs_hz", "frf": "frf", "coherence": "coherence"}
 
     def to_frd(self):
         """As a ``control.FrequencyResponseData`` (omega in rad/s)."""
@@ -190,7 +193,7 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
 
 
 @dataclass(frozen=True)
-class TFFit:
+class TFFit(Result):
     """Fitted model and its relative fit error on the data used."""
 
     tf: control.TransferFunction

@@ -11,6 +11,7 @@ from .controller import ResetController, as_controller
 from .describing import df_validity
 from .discretize import COORDINATES, tustin_controller, zoh
 from .lti import abcd, as_ss
+from .results import Result
 from .sensor import Quantizer, Sensor
 
 
@@ -157,7 +158,7 @@ def sampled_closed_loop(plant, realization, T, delay=0):
 
 
 @dataclass(frozen=True)
-class SampledStability:
+class SampledStability(Result):
     """Stability of the sampled base-linear closed loop (``Loop.sampled_stability``).
 
     Attributes

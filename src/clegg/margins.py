@@ -23,6 +23,7 @@ from . import _validate as V
 from .controller import as_controller
 from .describing import df_validity, sidf
 from .lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
+from .results import TableResult
 
 #: Crossings are refined until their bracket is narrower than this in ``log w``
 #: (relative frequency error ~1e-13), or after ``ROOT_MAX_ITER`` batched evaluations.
@@ -41,7 +42,7 @@ MS_ZOOM_ROUNDS = 3
 
 
 @dataclass(frozen=True)
-class LoopMargins:
+class LoopMargins(TableResult):
     """Margins of the SIDF-based open loop ``L = C_DF P``.
 
     Attributes
@@ -81,6 +82,8 @@ class LoopMargins:
     S: np.ndarray = field(repr=False)
     ms: float = np.nan
     w_df_max: float = np.inf
+
+    _columns = {"omega": "omega", "L": "L", "S": "S"}
 
     def plot(self, **kwargs):
         from .plotting import plot_loop

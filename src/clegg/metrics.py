@@ -18,10 +18,11 @@ from .loop import Loop
 from .simulation import simulate
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .simulation.steady import SteadyState
+from .results import TableResult
 
 
 @dataclass(frozen=True)
-class PseudoSensitivity:
+class PseudoSensitivity(TableResult):
     """``S_sigma(f) = max_{t >= t_ss} |e(t)| / A`` for ``r = A sin(2 pi f t)`` (paper eq. 5).
 
     The maximum is over the whole steady state, established per frequency by extending the run
@@ -282,7 +283,7 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
 
 
 @dataclass(frozen=True)
-class CumulativePSD:
+class CumulativePSD(TableResult):
     """Welch PSD of the error and its cumulative integral over frequency.
 
     ``cpsd[-1]`` is the error variance (unit^2); ``rms = sqrt(cpsd[-1])``.
@@ -294,9 +295,16 @@ class CumulativePSD:
     which: str
     label: str = ""
 
+    _columns = {"freq_hz": "freqs_hz", "psd": "psd", "cpsd": "cpsd"}
+
     @property
     def rms(self):
         return float(np.sqrt(self.cpsd[-1]))
+
+    def plot(self, ax=None, **kwargs):
+        """The cumulative PSD over frequency (Hz); returns the figure."""
+        from .plotting import plot_cpsd
+        return plot_cpsd([self], ax=ax, **kwargs)
 
     def to_dict(self):
         return {"freqs_hz": self.freqs_hz.tolist(), "psd": self.psd.tolist(), "cpsd": self.cpsd.tolist(),

@@ -176,22 +176,74 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
     return fig
 
 
-def plot_time(res, ax=None, title=None, periods=None):
-    """Error traces (measured and true) of a SimulationResult, resets marked."""
+def _plot_traces(ax, t, traces, reset_times, ylabel, title):
+    """Traces ``{label: values}`` over ``t`` (s) with the reset instants as thin red lines."""
     import matplotlib.pyplot as plt
     if ax is None:
         fig, ax = plt.subplots(figsize=(7.0, 3.5), constrained_layout=True)
     else:
         fig = ax.figure
-    ax.plot(res.t, res.e_meas, lw=0.8, label="e measured")
-    ax.plot(res.t, res.e_true, lw=0.8, label="e true")
-    for tr in res.reset_times:
+    for label, v in traces.items():
+        ax.plot(t, v, lw=0.8, label=label)
+    for tr in reset_times:
         ax.axvline(tr, color="C3", lw=0.3, alpha=0.5)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("error")
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    ax.set_title(title or f"{res.mode} simulation, {res.n_resets} resets (red)", fontsize=10)
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+def plot_time(res, ax=None, title=None, periods=None):
+    """Error traces (measured and true) of a SimulationResult, resets marked."""
+    return _plot_traces(ax, res.t, {"e measured": res.e_meas, "e true": res.e_true}, res.reset_times, "error",
+                        title or f"{res.mode} simulation, {res.n_resets} resets (red)")
+
+
+def plot_open_loop(res, ax=None, title=None):
+    """Input ``e`` and output ``u`` of an OpenLoopResult, resets marked."""
+    return _plot_traces(ax, res.t, {"e (input)": res.e, "u (output)": res.u}, res.reset_times, "signal",
+                        title or f"open-loop response, {res.reset_times.size} resets (red)")
+
+
+def plot_sweep(res, ax=None, title=None, true_error=False):
+    """S_sigma in dB over frequency (Hz) of a SweepResult: one curve per setting of its grid."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    column = "s_true_db" if true_error else "s_meas_db"
+    curves = {}
+    for r in res.rows:
+        curves.setdefault(tuple((k, r[k]) for k in res.grid), []).append((r["freq_hz"], r[column]))
+    for key, pts in curves.items():
+        f, y = np.array(sorted(pts)).T
+        ax.semilogx(f, y, marker=".", ms=3, label=", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                                                            for k, v in key))
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel(r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""))
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "sweep: pseudo-sensitivity per setting", fontsize=10)
+    return fig
+
+
+def plot_degraded_band(band, ax=None, title=None):
+    """A DegradedBand's level over frequency (Hz), its intervals shaded."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 3.5), constrained_layout=True)
+    else:
+        fig = ax.figure
+    ax.semilogx(band.freqs_hz, band.level, marker=".", ms=3)
+    for lo, hi in band.intervals:
+        ax.axvspan(lo, hi, color="C3", alpha=0.15, lw=0)
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("|S| A / Q" if band.kind == "predicted" else "excess over max(ideal, floor) [dB]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title or f"{band.kind} degraded band (shaded): {band}", fontsize=10)
     return fig
 
 

@@ -24,6 +24,7 @@ from . import _validate as V
 from .controller import as_controller
 from .loop import Loop, SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
+from .results import Result, TableResult
 
 VERDICTS = ("certified", "not certified", "undecided")
 TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
@@ -33,7 +34,7 @@ SHAPED_REASON = ("not supported for a shaped reset (trigger C_s * R's input): th
 
 
 @dataclass(frozen=True)
-class HBetaResult:
+class HBetaResult(Result):
     """Outcome of the H_beta test.
 
     Attributes
@@ -304,7 +305,7 @@ def recheck(A, P, beta, Cp, npl, n_nr, A_rho_r):
 
 
 @dataclass(frozen=True)
-class ThetaNResult:
+class ThetaNResult(TableResult):
     """Frequency-domain H_beta test for one reset state.
 
     ``N(w) = (Re G_1, Re G_2)`` with ``G_1 = C_p (jwI - A_cl)^-1 B_0`` and
@@ -322,6 +323,8 @@ class ThetaNResult:
     spread_deg: float
     beta_range: tuple
     reason: str = ""
+
+    _columns = {"omega": "omega", "theta_n_deg": "theta_n_deg"}
 
     def plot(self, **kwargs):
         from .plotting import plot_theta_n

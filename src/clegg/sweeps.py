@@ -37,6 +37,7 @@ from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_po
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from .sensor import Noise, Quantizer, Sensor
 from .simulation import DivergenceWarning
+from .results import TableResult
 from .store import ChunkStore
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
@@ -171,7 +172,7 @@ def _run_in_worker(chunk):
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(TableResult):
     """Tidy table: one row per (setting, frequency) point."""
 
     rows: list
@@ -186,20 +187,21 @@ class SweepResult:
         return SweepResult([r for r in self.rows if all(r.get(k) == v for k, v in settings.items())],
                            self.grid, self.freqs_hz)
 
-    def to_dict(self):
-        return {"rows": self.rows, "grid": self.grid, "freqs_hz": np.asarray(self.freqs_hz).tolist()}
-
-    def save(self, path):
-        """Save the table, grid and frequencies as JSON (atomically); ``SweepResult.load`` reads it."""
-        return atomic_write(path, dumps_exact(self.to_dict()))
-
     @classmethod
-    def load(cls, path):
-        """Read a table written by ``save``: the same rows, bit for bit."""
+    def _load_legacy(cls, path):
+        """A table of clegg 0.1's ``save`` (plain JSON ``{"rows", "grid", "freqs_hz"}``)."""
         import json
         from pathlib import Path
-        d = json.loads(Path(path).read_text())
-        return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+        try:
+            d = json.loads(Path(path).read_text())
+            return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+        except (UnicodeDecodeError, ValueError, KeyError, TypeError):
+            return super()._load_legacy(path)
+
+    def plot(self, ax=None, title=None, true_error=False):
+        """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure."""
+        from .plotting import plot_sweep
+        return plot_sweep(self, ax=ax, title=title, true_error=true_error)
 
     def to_csv(self, path):
         """Write the table as CSV (atomically); returns the path."""

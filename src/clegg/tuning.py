@@ -10,13 +10,14 @@ from . import _validate as V
 from .loop import Loop, rho_for
 from .metrics import pseudo_sensitivity
 from .sensor import Sensor
+from .results import TableResult
 from .sweeps import sweep
 
 __all__ = ["rho_for", "tune_time_regularization", "TRTuning"]
 
 
 @dataclass(frozen=True)
-class TRTuning:
+class TRTuning(TableResult):
     """Outcome of ``tune_time_regularization``.
 
     Attributes

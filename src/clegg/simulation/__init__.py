@@ -14,6 +14,7 @@ from .. import _validate as V
 from ..controller import as_controller
 from ..lti import abcd
 from ..loop import Loop
+from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
 from .sinusoid import ConvergenceWarning, DivergenceWarning
@@ -22,7 +23,7 @@ MODES = ("sampled", "continuous")
 
 
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(TableResult):
     """Time traces of one closed-loop run (lengths in the plant output's unit).
 
     ``e = r - y_meas`` is the measured error (what the controller and an
@@ -62,34 +63,49 @@ class SimulationResult:
     def n_resets(self):
         return int(self.reset_times.size)
 
-    def to_dict(self):
-        """Every field as plain data (arrays as lists, the settings as recorded)."""
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in vars(self).items()}
-
-    def save(self, path):
-        """Save the traces, the divergence fields and the settings as ``.npz`` (``.npz`` is added
-        if missing), atomically; ``SimulationResult.load`` reads it back. Returns the path."""
-        from ..fileio import atomic_path, dumps_json
-        from pathlib import Path
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_name(path.name + ".npz")
-        arrays = {k: v for k, v in vars(self).items() if isinstance(v, np.ndarray)}
-        meta = {k: v for k, v in vars(self).items() if not isinstance(v, np.ndarray)}
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays, meta=np.array(dumps_json(meta)))
-        return path
+    _columns = {"t": "t", "r": "r", "y": "y", "y_meas": "y_meas", "u": "u", "e_meas": "e_meas", "e_true": "e_true"}
 
     @classmethod
-    def load(cls, path):
-        """Read a result written by ``save``: the same numbers, bit for bit, and the settings."""
+    def _load_legacy(cls, path):
+        """A file of clegg 0.1's ``save`` (its arrays and a ``meta`` JSON entry)."""
         import json
         with np.load(path, allow_pickle=False) as z:
+            if "meta" not in z.files:
+                return super()._load_legacy(path)
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in z.files if k != "meta"}
         for k in ("diverged_at", "diverged_value"):  # strict JSON stored NaN as null
             meta[k] = np.nan if meta[k] is None else meta[k]
         return cls(**arrays, **meta)
+
+    def to_timeresponse(self):
+        """The run as python-control's ``TimeResponseData``.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time = t`` (s); input ``r``; outputs ``y``, ``y_meas``, ``u``, ``e_meas`` (rows in that
+            order, labelled so); no states. After a divergence the traces are NaN, as here.
+
+        Examples
+        --------
+        >>> import numpy as np, clegg
+        >>> from clegg import systems
+        >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), fs=10e3)
+        >>> t = np.arange(1000) / loop.fs
+        >>> resp = clegg.simulate(loop, t, r=1e-6).to_timeresponse()
+        >>> resp.output_labels, resp.outputs.shape
+        (['y', 'y_meas', 'u', 'e_meas'], (4, 1000))
+        """
+        import control
+        labels = ["y", "y_meas", "u", "e_meas"]
+        return control.TimeResponseData(
+            self.t, np.vstack([getattr(self, k) for k in labels]), inputs=self.r[None, :],
+            output_labels=labels, input_labels=["r"], issiso=False, title=f"clegg {self.mode} simulation",
+            sysname=str(self.settings.get("loop", {}).get("controller", "") if isinstance(self.settings.get("loop"), dict)
+                        else "") or "clegg loop",
+            success=not self.diverged,
+            message=f"diverged at t = {self.diverged_at:g} s" if self.diverged else None)
 
     def plot(self, **kwargs):
         from ..plotting import plot_time
@@ -248,13 +264,20 @@ def _simulate_continuous(loop, t, r, d):
 
 
 @dataclass(frozen=True)
-class OpenLoopResult:
+class OpenLoopResult(TableResult):
     """Response ``u`` of a reset element or controller to an input ``e`` (continuous mode)."""
 
     t: np.ndarray
     e: np.ndarray
     u: np.ndarray
     reset_times: np.ndarray
+
+    _columns = {"t": "t", "e": "e", "u": "u"}
+
+    def plot(self, ax=None, title=None):
+        """``e`` and ``u`` over ``t`` (s), the reset instants marked; returns the figure."""
+        from ..plotting import plot_open_loop
+        return plot_open_loop(self, ax=ax, title=title)
 
 
 def simulate_open_loop(obj, t, e, rho=0.0):

@@ -1,0 +1,347 @@
+"""What every result type can do: ``to_dict()``, ``save(path)`` / ``load(path)``, and for tabular
+results ``to_pandas()``.
+
+A result type is a (frozen) dataclass that inherits ``Result`` (or ``TableResult``). ``save``
+writes every field, nested results, controllers and linear blocks included, in one of two
+formats chosen by the file's suffix:
+
+- ``.npz`` (the default; ``.npz`` is added to any other name): the arrays as NumPy arrays, the
+  rest as JSON beside them;
+- ``.json``: everything as JSON (arrays as ``{"__ndarray__": ...}`` with their dtype and shape).
+
+Both are exact: ``load`` gives back the same numbers bit for bit (floats are written with
+``repr``, NaN and infinities included), the same dtypes and shapes, tuples as tuples. The file
+names the type it holds; ``load`` only rebuilds dataclasses of the ``clegg`` package and refuses
+a file holding another type. Files are written atomically (``clegg.fileio.atomic_path``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .fileio import atomic_path, atomic_write
+
+FORMAT = "clegg-result"
+#: Version of the file layout; ``load`` reads this version and refuses newer ones.
+FORMAT_VERSION = 1
+_META = "__clegg_result__"
+
+
+class ResultFileError(ValueError):
+    """A file that ``load`` cannot read as the result type asked for: names the path and why."""
+
+
+# ----------------------------------------------------------------------------- encoding
+def _type_name(cls):
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _resolve(name, path):
+    import importlib
+    module, _, qual = str(name).partition(":")
+    if module != "clegg" and not module.startswith("clegg."):
+        raise ResultFileError(f"{path}: holds {name!r}, not a clegg type")
+    obj = importlib.import_module(module)
+    for part in qual.split("."):
+        obj = getattr(obj, part, None)
+    if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
+        raise ResultFileError(f"{path}: holds {name!r}, which is not a clegg result type")
+    return obj
+
+
+class _Encoder:
+    """Turns a result into JSON-able data; arrays go to ``arrays`` (npz) or inline (json)."""
+
+    def __init__(self, inline):
+        self.inline = inline
+        self.arrays = {}
+
+    def __call__(self, v):
+        import control
+        if v is None or isinstance(v, (bool, str)):
+            return v
+        if isinstance(v, np.generic):              # a NumPy scalar comes back as one, same dtype
+            return {"__scalar__": self._array(np.asarray(v))}
+        if isinstance(v, (int, float)):
+            return v
+        if isinstance(v, complex):
+            return {"__complex__": [v.real, v.imag]}
+        if isinstance(v, np.ndarray):
+            return self._array(v)
+        if isinstance(v, tuple):
+            return {"__tuple__": [self(x) for x in v]}
+        if isinstance(v, list):
+            return [self(x) for x in v]
+        if isinstance(v, dict):
+            if all(isinstance(k, str) for k in v):
+                return {"__dict__": {k: self(x) for k, x in v.items()}}
+            return {"__items__": [[self(k), self(x)] for k, x in v.items()]}
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return {"__dataclass__": _type_name(type(v)),
+                    "fields": {f.name: self(getattr(v, f.name)) for f in dataclasses.fields(v)}}
+        if isinstance(v, control.TransferFunction) and v.issiso():
+            return {"__tf__": [self(np.asarray(v.num[0][0], float)), self(np.asarray(v.den[0][0], float))]}
+        raise TypeError(f"cannot save a {type(v).__name__} ({v!r:.60})")
+
+    def _array(self, a):
+        if a.dtype == object:
+            raise TypeError(f"cannot save an object array (shape {a.shape})")
+        if not self.inline:
+            key = f"a{len(self.arrays)}"
+            self.arrays[key] = a
+            return {"__ndarray__": key}
+        data = a.ravel()
+        if a.dtype.kind == "c":
+            data = np.column_stack([data.real, data.imag])
+        return {"__ndarray__": {"dtype": a.dtype.str, "shape": list(a.shape), "data": data.tolist()}}
+
+
+def _decode(v, arrays, path):
+    if isinstance(v, list):
+        return [_decode(x, arrays, path) for x in v]
+    if not isinstance(v, dict):
+        return v
+    if "__dataclass__" in v:
+        cls = _resolve(v["__dataclass__"], path)
+        return _build(cls, {k: _decode(x, arrays, path) for k, x in v["fields"].items()}, path)
+    (tag, body), = v.items()
+    if tag == "__ndarray__":
+        if isinstance(body, str):
+            return arrays[body]
+        dt = np.dtype(body["dtype"])
+        if dt.kind != "c":
+            return np.asarray(body["data"], dtype=dt).reshape(body["shape"])
+        pairs = np.asarray(body["data"], dtype=float).reshape(-1, 2)
+        out = np.empty(len(pairs), dt)
+        out.real, out.imag = pairs[:, 0], pairs[:, 1]      # exact, signed zeros included
+        return out.reshape(body["shape"])
+    if tag == "__scalar__":
+        return _decode(body, arrays, path)[()]
+    if tag == "__complex__":
+        return complex(*body)
+    if tag == "__tuple__":
+        return tuple(_decode(x, arrays, path) for x in body)
+    if tag == "__dict__":
+        return {k: _decode(x, arrays, path) for k, x in body.items()}
+    if tag == "__items__":
+        return {_decode(k, arrays, path): _decode(x, arrays, path) for k, x in body}
+    if tag == "__tf__":
+        import control
+        num, den = (_decode(x, arrays, path) for x in body)
+        return control.tf(num, den)
+    raise ResultFileError(f"{path}: unknown entry {tag!r}")
+
+
+def _build(cls, fields, path):
+    """An instance of ``cls`` with exactly these field values (its ``__post_init__``, which only
+    normalises, runs again; a constructor with other arguments is bypassed). A field the file
+    does not hold takes its default (a file written before the field existed)."""
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(fields) - set(known)
+    if unknown:
+        raise ResultFileError(f"{path}: {cls.__name__} has no field(s) {sorted(unknown)}")
+    obj = object.__new__(cls)
+    for name, f in known.items():
+        if name in fields:
+            x = fields[name]
+        elif f.default is not dataclasses.MISSING:
+            x = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            x = f.default_factory()
+        else:
+            raise ResultFileError(f"{path}: {cls.__name__} field {name!r} is missing")
+        object.__setattr__(obj, name, x)
+    if hasattr(obj, "__post_init__"):
+        obj.__post_init__()
+    return obj
+
+
+def plain(v):
+    """``v`` as plain data for JSON: arrays as lists (complex values as ``{"re", "im"}``), tuples
+    as lists, results and other dataclasses as their ``to_dict()`` (or their fields)."""
+    import control
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind == "c":
+            return {"re": v.real.tolist(), "im": v.imag.tolist()}
+        return v.tolist()
+    if isinstance(v, (complex, np.complexfloating)):
+        return {"re": float(v.real), "im": float(v.imag)}
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (list, tuple)):
+        return [plain(x) for x in v]
+    if isinstance(v, dict):
+        return {(k if isinstance(k, str) else str(k)): plain(x) for k, x in v.items()}
+    if hasattr(v, "to_dict"):
+        return v.to_dict()
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, control.TransferFunction) and v.issiso():
+        return {"num": np.asarray(v.num[0][0], float).tolist(), "den": np.asarray(v.den[0][0], float).tolist()}
+    return v
+
+
+def _npz_path(path):
+    path = Path(path)
+    return path if path.suffix.lower() == ".npz" else path.with_name(path.name + ".npz")
+
+
+# ----------------------------------------------------------------------------- the mixins
+class Result:
+    """Mixin of the result types: ``to_dict()``, ``save(path)``, ``load(path)``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> m = clegg.loop_margins(systems.stage_controller(), systems.stage_plant())
+    >>> path = m.save("margins")                          # margins.npz
+    >>> back = clegg.LoopMargins.load(path)
+    >>> back.pm_deg == m.pm_deg and bool((back.L == m.L).all())
+    True
+    """
+
+    __slots__ = ()
+
+    def to_dict(self):
+        """Every field as plain data (arrays as lists, complex values as ``{"re", "im"}``).
+
+        Returns
+        -------
+        dict
+        """
+        return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    def save(self, path):
+        """Write the result to ``path``, exactly (see ``clegg.results``), atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            ``*.json`` for a JSON file; any other name is an ``.npz`` file (``.npz`` is added to a
+            name that does not end in it).
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
+        path = Path(path)
+        inline = path.suffix.lower() == ".json"
+        enc = _Encoder(inline)
+        head = {"format": FORMAT, "version": FORMAT_VERSION, "type": _type_name(type(self)),
+                "fields": enc(self)["fields"]}
+        text = json.dumps(head, allow_nan=True)
+        if inline:
+            return atomic_write(path, text + "\n")
+        path = _npz_path(path)
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **enc.arrays, **{_META: np.array(text)})
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a result written by ``save``: the same numbers, bit for bit.
+
+        Parameters
+        ----------
+        path : str or Path
+            A file written by ``save`` of this type (``.npz`` or ``.json``).
+
+        Returns
+        -------
+        Result
+            An instance of this type.
+
+        Raises
+        ------
+        ResultFileError
+            When the file is not a saved clegg result, or holds another type.
+        """
+        path = Path(path)
+        if not path.exists() and path.suffix != ".npz" and _npz_path(path).exists():
+            path = _npz_path(path)
+        head, arrays = _read(path)
+        if head is None:
+            return cls._load_legacy(path)
+        if head.get("format") != FORMAT or int(head.get("version", 0)) > FORMAT_VERSION:
+            raise ResultFileError(f"{path}: not a clegg result file of version <= {FORMAT_VERSION}")
+        held = _resolve(head["type"], path)
+        if not issubclass(held, cls):
+            raise ResultFileError(f"{path}: holds a {held.__name__}, not a {cls.__name__}")
+        return _build(held, {k: _decode(x, arrays, path) for k, x in head["fields"].items()}, path)
+
+    @classmethod
+    def _load_legacy(cls, path):
+        raise ResultFileError(f"{path}: not a clegg result file")
+
+
+def _read(path):
+    """``(header or None, arrays)`` of a saved result; ``None`` for a file of another layout."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if magic.startswith(b"PK"):
+        with np.load(path, allow_pickle=False) as z:
+            if _META not in z.files:
+                return None, {}
+            arrays = {k: z[k] for k in z.files if k != _META}
+            return json.loads(str(z[_META])), arrays
+    try:
+        head = json.loads(Path(path).read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ResultFileError(f"{path}: neither an .npz nor a JSON file") from None
+    return (head if isinstance(head, dict) and head.get("format") == FORMAT else None), {}
+
+
+def _pandas():
+    try:
+        import pandas
+    except ImportError:
+        raise ImportError("to_pandas needs pandas, which is not installed: pip install 'clegg[pandas]'") from None
+    return pandas
+
+
+class TableResult(Result):
+    """A result with a table: ``to_pandas()`` (pandas, the optional ``clegg[pandas]``).
+
+    The table is ``rows()`` (a list of dicts, one per row) where the type has one, else the
+    arrays named in ``_columns`` (``{column: attribute}``), one row per element.
+    """
+
+    __slots__ = ()
+    _columns: dict = {}
+
+    def columns(self):
+        """The table as ``{column: 1-D array}`` (from ``_columns``).
+
+        Returns
+        -------
+        dict
+        """
+        return {c: np.asarray(getattr(self, a)) for c, a in self._columns.items()}
+
+    def to_pandas(self):
+        """The table as a ``pandas.DataFrame``.
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        ImportError
+            When pandas is not installed (``pip install 'clegg[pandas]'``).
+        """
+        pd = _pandas()
+        rows = getattr(self, "rows", None)
+        if callable(rows):
+            rows = rows()
+        if isinstance(rows, list):
+            return pd.DataFrame(rows)
+        return pd.DataFrame(self.columns())

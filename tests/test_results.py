@@ -1,0 +1,259 @@
+"""Every result type: to_dict(), save/load round trip (bit for bit, .npz and .json), to_pandas() for
+the tabular ones, plot() where plottable; SimulationResult as python-control's TimeResponseData.
+
+Each result is made by the public function that returns it, on small inputs (a few frequencies,
+a few thousand samples), so the module takes a few seconds once the kernels are compiled.
+"""
+import dataclasses
+import json
+import sys
+import warnings
+
+import control
+import matplotlib
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+from clegg.results import Result, ResultFileError, TableResult
+
+matplotlib.use("Agg")
+
+
+def _stage_loop(**kw):
+    return clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3, **kw)
+
+
+def _quantized_mass_loop():
+    return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
+
+
+def _identification():
+    t, u = clegg.chirp(1000.0, 20.0, 0.5, 50.0, tail=10.0)
+    y = control.forced_response(control.tf([100.0], [1.0, 10.0, 100.0]), t, u).outputs
+    est = clegg.frf_estimate(u, y, 1000.0)
+    m = (est.freqs_hz > 0.5) & (est.freqs_hz < 40)
+    return est, clegg.fit_tf(est.freqs_hz[m], est.frf[m], 0, 2)
+
+
+def _make(kind):
+    C, P = systems.stage_controller(), systems.stage_plant()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if kind == "PseudoSensitivity":
+            return clegg.pseudo_sensitivity(_quantized_mass_loop(), [20.0, 200.0], 1e-3)
+        if kind == "SweepResult":
+            return clegg.sweep(_stage_loop(), {"gamma": [0.0, 0.5]}, [100.0, 300.0], 30e-6, progress=False)
+        if kind == "SimulationResult":
+            t = np.arange(2000) / 10e3
+            return clegg.simulate(_quantized_mass_loop(), t, r=1e-3 * np.sin(2 * np.pi * 10 * t))
+        if kind == "OpenLoopResult":
+            t = np.linspace(0.0, 2.0, 501)
+            return clegg.simulate_open_loop(clegg.clegg_integrator(), t, np.sin(2 * np.pi * t))
+        if kind == "LoopMargins":
+            return clegg.loop_margins(C, P)
+        if kind == "HBetaResult":
+            return clegg.hbeta(_stage_loop())            # with its SampledStability
+        if kind == "ThetaNResult":
+            return clegg.theta_n_test(C, P)
+        if kind == "SampledStability":
+            return _stage_loop().sampled_stability()
+        if kind == "ClosedLoopHOSIDF":
+            return clegg.closed_loop_hosidf(C, P, [150.0, 1200.0], n_harmonics=7)
+        if kind == "DescribingResponse":
+            return clegg.describing_response(clegg.cglp(160, 172, 9420, 0.5), [100.0, 1000.0, 5000.0])
+        if kind == "DesignResult":
+            return clegg.design_cglp_pid(P, 150.0, 40.0)    # holds a ResetController and LoopMargins
+        if kind == "TRTuning":
+            return clegg.tune_time_regularization(_quantized_mass_loop(), [1, 2.5], [5.0, 150.0], 1e-3)
+        if kind == "FRFEstimate":
+            return _identification()[0]
+        if kind == "TFFit":
+            return _identification()[1]                      # holds a control.TransferFunction
+        if kind == "DegradedBand":
+            return clegg.degraded_band(_quantized_mass_loop(), 1e-3)
+        if kind == "CumulativePSD":
+            return clegg.error_cpsd(clegg.Loop(systems.stage_plant(), C, 10e3,
+                                               clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))), 0.5)
+    raise AssertionError(kind)
+
+
+RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins",
+                "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
+                "DesignResult", "TRTuning", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD"]
+TABULAR = {"PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
+           "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD"}
+PLOTTABLE = TABULAR | {"DesignResult"}
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {k: _make(k) for k in RESULT_TYPES}
+
+
+def assert_same(a, b, where="result"):
+    """Deep, exact equality: same types, dtypes, shapes and bits (NaN where NaN)."""
+    if isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape, where
+        assert a.tobytes() == b.tobytes(), where          # bit for bit, NaN payloads included
+    elif dataclasses.is_dataclass(a):
+        assert type(a) is type(b), where
+        for f in dataclasses.fields(a):
+            assert_same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, control.TransferFunction):
+        assert isinstance(b, control.TransferFunction), where
+        assert_same(np.asarray(a.num[0][0]), np.asarray(b.num[0][0]), where + ".num")
+        assert_same(np.asarray(a.den[0][0]), np.asarray(b.den[0][0]), where + ".den")
+    elif isinstance(a, dict):
+        assert type(b) is dict and list(a) == list(b), where
+        for k in a:
+            assert_same(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and np.isnan(a):
+        assert isinstance(b, float) and np.isnan(b), where
+    else:
+        assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
+
+
+def test_every_exported_result_type_is_covered():
+    exported = {n for n in clegg.__all__ if isinstance(getattr(clegg, n), type)
+                and issubclass(getattr(clegg, n), Result)}
+    assert exported == set(RESULT_TYPES)
+    assert {n for n in exported if issubclass(getattr(clegg, n), TableResult)} == TABULAR
+
+
+@pytest.mark.parametrize("kind", RESULT_TYPES)
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_save_load_round_trip_is_exact(results, kind, suffix, tmp_path):
+    res = results[kind]
+    path = res.save(tmp_path / f"{kind}{suffix}")
+    assert path.name == f"{kind}{suffix}"
+    back = getattr(clegg, kind).load(path)
+    assert_same(res, back, kind)
+    assert json.loads(json.dumps(back.to_dict(), allow_nan=True)) is not None
+    assert not list(tmp_path.glob(".*.tmp"))              # written atomically: no temporary left
+
+
+@pytest.mark.parametrize("kind", RESULT_TYPES)
+def test_to_dict_is_plain_data(results, kind):
+    d = results[kind].to_dict()
+    text = json.dumps(d, allow_nan=True)                  # raises on anything but plain data
+    assert isinstance(d, dict) and len(text) > 20
+
+
+def test_load_refuses_another_type_and_other_files(results, tmp_path):
+    path = results["LoopMargins"].save(tmp_path / "m")
+    assert path.suffix == ".npz"
+    with pytest.raises(ResultFileError, match="holds a LoopMargins, not a ThetaNResult"):
+        clegg.ThetaNResult.load(path)
+    assert isinstance(Result.load(path), clegg.LoopMargins)  # the base class reads any result
+    (tmp_path / "x.json").write_text('{"a": 1}')
+    with pytest.raises(ResultFileError, match="not a clegg result"):
+        clegg.LoopMargins.load(tmp_path / "x.json")
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "clegg-result", "version": 1,
+                                                   "type": "os:system", "fields": {}}))
+    with pytest.raises(ResultFileError, match="not a clegg type"):
+        Result.load(tmp_path / "bad.json")
+
+
+@pytest.mark.parametrize("kind", sorted(TABULAR))
+def test_to_pandas(results, kind):
+    res = results[kind]
+    df = res.to_pandas()
+    rows = {"SweepResult": lambda: len(res), "TRTuning": lambda: len(res.k), "SimulationResult": lambda: res.t.size,
+            "OpenLoopResult": lambda: res.t.size, "LoopMargins": lambda: res.omega.size,
+            "ThetaNResult": lambda: res.omega.size, "DescribingResponse": lambda: res.omega.size}
+    assert len(df) == rows.get(kind, lambda: res.freqs_hz.size)() > 0
+    first = {"SweepResult": "gamma", "TRTuning": "k", "SimulationResult": "t", "OpenLoopResult": "t",
+             "LoopMargins": "omega", "ThetaNResult": "omega", "DescribingResponse": "omega"}.get(kind, "freq_hz")
+    assert df.columns[0] == first
+
+
+def test_to_pandas_values(results):
+    ps = results["PseudoSensitivity"]
+    df = ps.to_pandas()
+    np.testing.assert_array_equal(df["s_meas_db"].to_numpy(), ps.s_meas_db)
+    cl = results["ClosedLoopHOSIDF"]
+    np.testing.assert_array_equal(cl.to_pandas()["s_z1"].to_numpy(), cl.s_z1)
+    dr = results["DescribingResponse"]
+    np.testing.assert_array_equal(dr.to_pandas()["h3"].to_numpy(), dr.hosidf[3])
+
+
+def test_to_pandas_without_pandas_says_how_to_get_it(results, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError, match=r"pip install 'clegg\[pandas\]'"):
+        results["LoopMargins"].to_pandas()
+
+
+@pytest.mark.parametrize("kind", sorted(PLOTTABLE))
+def test_plot_returns_a_figure(results, kind):
+    import matplotlib.pyplot as plt
+    fig = results[kind].plot()
+    assert isinstance(fig, matplotlib.figure.Figure) and fig.axes and fig.axes[0].has_data()
+    plt.close(fig)
+
+
+def test_sweep_plot_draws_one_curve_per_setting(results):
+    import matplotlib.pyplot as plt
+    res = results["SweepResult"]
+    fig = res.plot()
+    lines = fig.axes[0].get_lines()
+    assert [ln.get_label() for ln in lines] == ["gamma = 0", "gamma = 0.5"]
+    np.testing.assert_array_equal(lines[1].get_ydata(), res.select(gamma=0.5).column("s_meas_db"))
+    plt.close(fig)
+
+
+def test_files_of_the_previous_layout_still_load(results, tmp_path):
+    """clegg 0.1 wrote SimulationResult as .npz with a "meta" entry and SweepResult as plain JSON."""
+    from clegg.fileio import dumps_exact, dumps_json
+    sim = results["SimulationResult"]
+    arrays = {k: v for k, v in vars(sim).items() if isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in vars(sim).items() if not isinstance(v, np.ndarray)}
+    np.savez(tmp_path / "old.npz", **arrays, meta=np.array(dumps_json(meta)))
+    assert_same(sim, clegg.SimulationResult.load(tmp_path / "old.npz"))
+    sw = results["SweepResult"]
+    (tmp_path / "old.json").write_text(dumps_exact({"rows": sw.rows, "grid": sw.grid,
+                                                    "freqs_hz": np.asarray(sw.freqs_hz).tolist()}))
+    assert clegg.SweepResult.load(tmp_path / "old.json").rows == sw.rows
+
+
+def test_simulation_result_as_python_control_time_response():
+    """Oracle: python-control's own forced response of the same linear loop. With gamma = 1 the
+    CgLp's reset changes no state, so the loop is its base-linear one; the continuous mode
+    (matrix exponentials, input linear between samples) and ``forced_response`` (same input
+    interpolation) agree to round-off: 1e-9 of the peak, observed ~1e-12."""
+    C = clegg.cglp_pid(K=16.41, wi=94.25, wd=529.2, wt=1679, wr_alpha=697.6, wr=812.1, wf=9420, gamma=1.0)
+    P = systems.stage_plant()
+    loop = clegg.Loop(P, C, 10e3)
+    t = np.arange(1500) / 10e3
+    r = 1e-6 * np.sin(2 * np.pi * 50 * t)
+    res = clegg.simulate(loop, t, r, mode="continuous")
+    resp = res.to_timeresponse()
+    assert isinstance(resp, control.TimeResponseData)
+    assert resp.output_labels == ["y", "y_meas", "u", "e_meas"] and resp.input_labels == ["r"]
+    L = C.base_linear() * P
+    ref_y = control.forced_response(control.feedback(L, 1), t, r)
+    ref_u = control.forced_response(control.feedback(C.base_linear(), P), t, r)
+    np.testing.assert_array_equal(resp.time, ref_y.time)
+    np.testing.assert_array_equal(resp.inputs[0], r)
+    y, u = resp.outputs[0], resp.outputs[2]
+    assert np.max(np.abs(y - ref_y.outputs)) < 1e-9 * np.max(np.abs(ref_y.outputs))
+    assert np.max(np.abs(u - ref_u.outputs)) < 1e-9 * np.max(np.abs(ref_u.outputs))
+    np.testing.assert_array_equal(resp.outputs[3], r - res.y_meas)
+    df = resp.to_pandas()                              # python-control's own API works on it
+    assert list(df.columns[:3]) == ["time", "r", "y"] and len(df) == t.size
+    assert resp.success
+
+
+def test_a_diverged_run_says_so_in_its_time_response():
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller().scaled(-1.0), 10e3)
+    t = np.arange(3000) / 10e3
+    with pytest.warns(clegg.DivergenceWarning):
+        res = clegg.simulate(loop, t, r=1e-6)
+    resp = res.to_timeresponse()
+    assert res.diverged and not resp.success and "diverged" in resp.message
