@@ -4,6 +4,25 @@ from __future__ import annotations
 import numpy as np
 
 
+def _axes(ax, figsize):
+    """``(figure, axes)``: those of ``ax``, or a new figure of ``figsize`` (inches) with one axes."""
+    if ax is not None:
+        return ax.figure, ax
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=figsize, constrained_layout=True)
+    return fig, ax
+
+
+def _frequency_axis(ax, ylabel, title, legend=True):
+    """Label a plot over frequency in Hz: axis names, grid, legend, title."""
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    if legend:
+        ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+
+
 def _figure(nrows=2, sharex=True, figsize=(7.0, 5.5)):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(nrows, 1, sharex=sharex, figsize=figsize, constrained_layout=True)
@@ -101,11 +120,7 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     loop's steady state is a distribution; the line is its maximum); points whose steady state
     was not established are marked x, diverged points as a triangle at the top of the axes.
     """
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 4.5))
     floors = set()
     for i, r in enumerate(results):
         y = r.s_true_db if true_error else r.s_meas_db
@@ -152,11 +167,7 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
     pseudo_sensitivity : PseudoSensitivity or list of them, optional
         Time-domain results to draw beside it (measured-error S_sigma).
     """
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 4.5))
     f, y = cl.freqs_hz, cl.s_inf_db
     ok = np.where(cl.valid, y, np.nan)
     line, = ax.semilogx(f, ok, lw=2, label=f"S_inf ({cl.method})")
@@ -178,11 +189,7 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
 
 def _plot_traces(ax, t, traces, reset_times, ylabel, title):
     """Traces ``{label: values}`` over ``t`` (s) with the reset instants as thin red lines."""
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 3.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 3.5))
     for label, v in traces.items():
         ax.plot(t, v, lw=0.8, label=label)
     for tr in reset_times:
@@ -209,11 +216,7 @@ def plot_open_loop(res, ax=None, title=None):
 
 def plot_sweep(res, ax=None, title=None, true_error=False):
     """S_sigma in dB over frequency (Hz) of a SweepResult: one curve per setting of its grid."""
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 4.5))
     column = "s_true_db" if true_error else "s_meas_db"
     curves = {}
     for r in res.rows:
@@ -222,45 +225,28 @@ def plot_sweep(res, ax=None, title=None, true_error=False):
         f, y = np.array(sorted(pts)).T
         ax.semilogx(f, y, marker=".", ms=3, label=", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
                                                             for k, v in key))
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel(r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""))
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "sweep: pseudo-sensitivity per setting", fontsize=10)
+    _frequency_axis(ax, r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""),
+                    title or "sweep: pseudo-sensitivity per setting")
     return fig
 
 
 def plot_degraded_band(band, ax=None, title=None):
     """A DegradedBand's level over frequency (Hz), its intervals shaded."""
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 3.5), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 3.5))
     ax.semilogx(band.freqs_hz, band.level, marker=".", ms=3)
     for lo, hi in band.intervals:
         ax.axvspan(lo, hi, color="C3", alpha=0.15, lw=0)
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel("|S| A / Q" if band.kind == "predicted" else "excess over max(ideal, floor) [dB]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.set_title(title or f"{band.kind} degraded band (shaded): {band}", fontsize=10)
+    _frequency_axis(ax, "|S| A / Q" if band.kind == "predicted" else "excess over max(ideal, floor) [dB]",
+                    title or f"{band.kind} degraded band (shaded): {band}", legend=False)
     return fig
 
 
 def plot_cpsd(results, ax=None, title=None):
     """Cumulative PSD of the error for CumulativePSD results."""
-    import matplotlib.pyplot as plt
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 4.0), constrained_layout=True)
-    else:
-        fig = ax.figure
+    fig, ax = _axes(ax, (7.0, 4.0))
     for r in results:
         ax.semilogx(r.freqs_hz[1:], r.cpsd[1:], label=f"{r.label} (rms {r.rms:.3g})")
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel("cumulative PSD [unit$^2$]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "cumulative power spectral density of the error", fontsize=10)
+    _frequency_axis(ax, "cumulative PSD [unit$^2$]", title or "cumulative power spectral density of the error")
     return fig
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _validate as V
 from .executors import run_in_process, run_in_processes
-from .fileio import atomic_write, dumps_exact, write_csv
+from .fileio import write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
