@@ -76,10 +76,10 @@ def main():
     print(f"reference workload (4000 x 512 irfft, double): {1e3 * ref:.1f} ms")
     f = np.linspace(1.0, 4000.0, 4000)
     rows = {}
-    clegg.closed_loop_hosidf(C, P, f[:8], 9)       # warm up
+    clegg.closed_loop_hosidf(P, C, f[:8], 9)       # warm up
     for n_max in (50, 99):
         for method, kw in (("hosidf", {"check_orbit": False}), ("hosidf", {}), ("orbit", {})):
-            t, cl = median_time(lambda: clegg.closed_loop_hosidf(C, P, f, n_max, method=method, **kw))
+            t, cl = median_time(lambda: clegg.closed_loop_hosidf(P, C, f, n_max, method=method, **kw))
             key = method + ("_no_orbit_check" if kw else "")
             rows[f"{key}_n{n_max}_s"] = t
             print(f"closed_loop_hosidf(method={method!r}, n_harmonics={n_max}{', check_orbit=False' if kw else ''}): "
@@ -88,7 +88,7 @@ def main():
     t0 = time.perf_counter()
     s_inf_b, s_z_b = baseline(C, P, f[:n_base], 50)
     t_base = (time.perf_counter() - t0) * f.size / n_base
-    cl = clegg.closed_loop_hosidf(C, P, f[:n_base], 50, check_orbit=False)
+    cl = clegg.closed_loop_hosidf(P, C, f[:n_base], 50, check_orbit=False)
     dev_h = float(np.max(np.abs(cl.s_z - s_z_b) / np.maximum(np.abs(s_z_b), 1e-300 + np.abs(s_z_b[:, :1]) * 1e-12)))
     dev_s = float(np.max(np.abs(cl.s_inf - s_inf_b) / s_inf_b))
     if dev_h > 1e-9 or dev_s > 1e-3 or np.any(cl.s_inf < s_inf_b * (1 - 1e-12)):

@@ -46,8 +46,8 @@ def main(quick=False):
     rows = {}
     for name, (make, P) in loops.items():
         C = make()
-        clegg.loop_margins(C, P)  # warm up imports and caches
-        t_new, m = best_of(lambda: clegg.loop_margins(C, P), 20)
+        clegg.loop_margins(P, C)  # warm up imports and caches
+        t_new, m = best_of(lambda: clegg.loop_margins(P, C), 20)
         t_old, ref = best_of(lambda: reference_loop_margins(C, P, grid), 1)
         new = np.array([m.wc, m.pm_deg, m.gm, m.w_gm])
         old = np.array(ref[:4], float)
@@ -55,7 +55,7 @@ def main(quick=False):
         if dev > 1e-9:
             raise SystemExit(f"{name}: loop_margins and the scalar method differ by {dev:.2e} relative")
         lin = make(gamma=1.0)
-        t_lin, ml = best_of(lambda: clegg.loop_margins(lin, P), 20)
+        t_lin, ml = best_of(lambda: clegg.loop_margins(P, lin), 20)
         L = lin.base_linear() * P
         t_pc, pc = best_of(lambda: control.stability_margins(L), 20)
         rows[name] = {"loop_margins_s": t_new, "scalar_method_s": t_old, "speedup": t_old / t_new,

@@ -14,5 +14,5 @@ print(f"paper's choices: K = {paper.params['K']:.2f} (table 16.41), "
 d = clegg.design_cglp_pid(plant, fc_hz=150.0, pm_deg=40.0, gamma=0.0, cglp_share=0.5)
 print(f"50/50 split: fc = {d.fc_hz:.2f} Hz, PM = {d.pm_deg:.2f} deg, lead D/CgLp = "
       f"{d.phase_split_deg['D']:.1f}/{d.phase_split_deg['CgLp']:.1f} deg")
-print(clegg.hbeta(d.controller, plant))
+print(clegg.hbeta(plant, d.controller))
 d.plot().savefig("design_stage.png")

@@ -57,14 +57,14 @@ def test_prediction_where_valid_agrees_with_continuous_simulation(loop, f):
     C, P = loop
     sim = steady_state(C, P, f)
     assert sim[2] == 2                                   # two resets per period in the simulation
-    orbit = clegg.closed_loop_hosidf(C, P, [f], 51, method="orbit")
+    orbit = clegg.closed_loop_hosidf(P, C, [f], 51, method="orbit")
     assert orbit.valid[0] and orbit.crossings[0] == 2
     # the exact orbit: observed 3e-4 .. 2e-3 dB on S_inf and 1e-6 .. 6e-3 relative on S_z1,
     # S_z3, S_z5 (largest for the tiny S_z5 at 1200 Hz: the simulation's 128 points per period
     # and the truncation at 51 harmonics); the HOSIDF where valid: 2e-4 .. 5e-4 dB, up to 7e-3.
     # The 0.3 dB / 2 % are asserted; tighter ones would test the simulation's grid.
     _check(orbit, sim)
-    hos = clegg.closed_loop_hosidf(C, P, [f], 51)
+    hos = clegg.closed_loop_hosidf(P, C, [f], 51)
     if hos.valid[0]:                                   # stage-1200 and shaped-800
         _check(hos, sim)
 
@@ -75,7 +75,7 @@ def test_hosidf_where_not_valid_documents_the_gap():
     # written. Measured: S_inf +0.29 dB, S_z1 10 %, S_z3 16 %, S_z5 27 % off the simulation.
     C, P = STAGE
     smax, harm, rpp = steady_state(C, P, 150.0)
-    hos = clegg.closed_loop_hosidf(C, P, [150.0], 51)
+    hos = clegg.closed_loop_hosidf(P, C, [150.0], 51)
     assert rpp == 2 and hos.crossings[0] == 2 and not hos.valid[0]
     assert hos.reset_shift_deg[0] == pytest.approx(5.2, abs=0.2)
     errs = [abs(hos.harmonic(n)[0] - harm[n]) / abs(harm[n]) for n in (1, 3, 5)]
@@ -91,20 +91,20 @@ def test_more_than_two_resets_per_period_is_not_valid():
     # harmonics of e are 20 % off, S_inf only 0.1 dB.
     C, P = STAGE
     smax, harm, rpp = steady_state(C, P, 10.0, periods=2, per_period=2000)
-    orbit = clegg.closed_loop_hosidf(C, P, [10.0], 51, method="orbit")
-    hos = clegg.closed_loop_hosidf(C, P, [10.0], 51)
+    orbit = clegg.closed_loop_hosidf(P, C, [10.0], 51, method="orbit")
+    hos = clegg.closed_loop_hosidf(P, C, [10.0], 51)
     assert rpp == 6 and orbit.crossings[0] == 6
     assert not orbit.valid[0] and not hos.valid[0] and hos.crossings[0] == 2
     assert abs(hos.harmonic(3)[0] - harm[3]) > 0.1 * abs(harm[3])
     # at 1 Hz the HOSIDF's reconstructed trigger crosses twice with a 0.08 deg shift, yet the
     # loop resets six times (fast post-reset crossings): only the orbit check sees it
-    fast = clegg.closed_loop_hosidf(C, P, [1.0], 51, check_orbit=False)
+    fast = clegg.closed_loop_hosidf(P, C, [1.0], 51, check_orbit=False)
     assert fast.valid[0] and fast.crossings[0] == 2
-    assert not clegg.closed_loop_hosidf(C, P, [1.0], 51).valid[0]
-    assert clegg.closed_loop_hosidf(C, P, [1.0], 51, method="orbit").crossings[0] == 6
+    assert not clegg.closed_loop_hosidf(P, C, [1.0], 51).valid[0]
+    assert clegg.closed_loop_hosidf(P, C, [1.0], 51, method="orbit").crossings[0] == 6
     # the shaped loop at 50 Hz: 6 resets per period in the orbit's own trigger, same verdict
     Cs, Ps = SHAPED
-    o = clegg.closed_loop_hosidf(Cs, Ps, [50.0], 51, method="orbit")
+    o = clegg.closed_loop_hosidf(Ps, Cs, [50.0], 51, method="orbit")
     assert o.crossings[0] == 6 and not o.valid[0]
 
 
@@ -112,7 +112,7 @@ def test_sampled_mode_converges_to_the_same_harmonics():
     # stage at 300 Hz: the sampled loop's harmonics approach the orbit's as fs grows; the
     # worst of S_z1, S_z3 observed 0.16, 0.033, 0.0089 at 20, 80, 320 kHz (about 1/fs)
     C, P = STAGE
-    orbit = clegg.closed_loop_hosidf(C, P, [300.0], 51, method="orbit")
+    orbit = clegg.closed_loop_hosidf(P, C, [300.0], 51, method="orbit")
     errs = []
     for fs in (20e3, 80e3, 320e3):
         _, harm, rpp = steady_state(C, P, 300.0, mode="sampled", fs=fs, periods=6)
@@ -129,7 +129,7 @@ def test_orbit_equals_the_hosidf_where_harmonics_vanish_and_the_linear_limit():
     f = np.geomspace(1.0, 3000.0, 50)
     S = 1 / (1 + (C.base_linear() * P)(2j * np.pi * f))
     for m in ("hosidf", "orbit"):
-        cl = clegg.closed_loop_hosidf(C, P, f, 9, method=m)
+        cl = clegg.closed_loop_hosidf(P, C, f, 9, method=m)
         np.testing.assert_allclose(cl.s_z1, S, rtol=1e-9)
         np.testing.assert_allclose(cl.s_inf, np.abs(S), rtol=1e-9)
         assert np.all(np.abs(cl.s_z[:, 1:]) < 1e-12)
@@ -139,8 +139,8 @@ def test_top_frequencies_keep_their_harmonics():
     # every harmonic is evaluated at n f: the top of the grid is not cut to fewer harmonics
     C, P = STAGE
     f = np.linspace(100.0, 2000.0, 20)
-    cl = clegg.closed_loop_hosidf(C, P, f, 21)
-    single = clegg.closed_loop_hosidf(C, P, f[-1:], 21)
+    cl = clegg.closed_loop_hosidf(P, C, f, 21)
+    single = clegg.closed_loop_hosidf(P, C, f[-1:], 21)
     np.testing.assert_allclose(cl.s_z[-1], single.s_z[0], rtol=1e-12)
     assert np.all(np.abs(cl.s_z[-1, 1:]) > 0)
 
@@ -148,7 +148,7 @@ def test_top_frequencies_keep_their_harmonics():
 def test_result_and_plot():
     import matplotlib.pyplot as plt
     C, P = STAGE
-    cl = clegg.closed_loop_hosidf(C, P, np.geomspace(50, 2000, 30), 15, method="orbit")
+    cl = clegg.closed_loop_hosidf(P, C, np.geomspace(50, 2000, 30), 15, method="orbit")
     d = cl.to_dict()
     assert d["method"] == "orbit" and len(d["s_inf_db"]) == 30 and len(d["s_z_re"][0]) == 8
     np.testing.assert_allclose(cl.sigma_2, (np.sqrt(np.sum(np.abs(cl.s_z) ** 2, axis=1)) - np.abs(cl.s_z1))

@@ -17,7 +17,7 @@ def ideal():
 
 
 def test_mass_sidf_crossover_is_not_the_tables():
-    m = clegg.loop_margins(systems.mass_controller(), systems.mass_plant())
+    m = clegg.loop_margins(systems.mass_plant(), systems.mass_controller())
     assert m.wc == pytest.approx(1075.5, abs=0.5) and systems.MASS["wc"] == 942.0
 
 
@@ -56,7 +56,7 @@ def test_loop_phase_is_drawn_around_minus_180_at_crossover():
     """The mass loop's wrapped phase at crossover is +220 deg; drawn unwrapped it must read
     -180 + PM there (oracle: the margin computed by loop_margins; tolerance: the plot grid's
     linear interpolation, 0.5 deg) and stay continuous."""
-    m = clegg.loop_margins(systems.mass_controller(), systems.mass_plant())
+    m = clegg.loop_margins(systems.mass_plant(), systems.mass_controller())
     ph = unwrapped_phase_deg(m.omega, m.L, m.wc)
     at = np.interp(np.log(m.wc), np.log(m.omega), ph)
     assert at == pytest.approx(m.pm_deg - 180.0, abs=0.5)

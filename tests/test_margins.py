@@ -30,7 +30,7 @@ def test_margins_equal_the_scalar_method(name):
     # brentq per crossing) on its own grid. Observed agreement 2e-16 .. 6e-13 relative
     # (brentq's xtol=1e-12 rad/s and the expm round-off); 1e-9 is the requirement.
     C, P = LOOPS[name]
-    m = clegg.loop_margins(C, P)
+    m = clegg.loop_margins(P, C)
     wc, pm, gm, w_gm, cross, pms = reference_loop_margins(C, P, np.logspace(1.5, 4.7, 200))
     assert m.wc == pytest.approx(wc, rel=1e-9)
     assert m.pm_deg == pytest.approx(pm, rel=1e-9)
@@ -43,7 +43,7 @@ def test_margins_equal_the_scalar_method(name):
 @pytest.mark.parametrize("name", ["stage", "resonant"])
 def test_sensitivity_peak_is_refined_between_grid_points(name):
     C, P = LOOPS[name]
-    m = clegg.loop_margins(C, P)
+    m = clegg.loop_margins(P, C)
     i = int(np.argmax(np.abs(m.S)))
     # scalar bounded maximisation of |1/(1+L)| by the scalar method, around the grid peak
     res = scipy.optimize.minimize_scalar(lambda x: -abs(1 / (1 + open_loop_scalar(C, P, np.exp(x)))),
@@ -81,7 +81,7 @@ def test_singular_theta_is_refused_by_condition_number():
 def test_default_grid_reaches_a_crossover_beyond_the_break_frequencies(K):
     # A Clegg integrator times a static gain has no nonzero pole or zero; |L| =
     # K |4/pi - j| / w crosses 1 at w = 1.6195 K, six decades outside the fallback band.
-    m = clegg.loop_margins(clegg.clegg_integrator(), K)
+    m = clegg.loop_margins(K, clegg.clegg_integrator())
     assert m.wc == pytest.approx(K * abs(4 / np.pi - 1j), rel=1e-12)
     assert m.pm_deg == pytest.approx(180 + np.degrees(np.angle(4 / np.pi - 1j)), abs=1e-9)
     assert m.omega[0] < m.wc < m.omega[-1]
@@ -89,7 +89,7 @@ def test_default_grid_reaches_a_crossover_beyond_the_break_frequencies(K):
 
 def test_default_grid_follows_the_loop():
     C, P = LOOPS["stage"]
-    w = clegg.loop_grid(C, P)
+    w = clegg.loop_grid(P, C)
     # two decades beyond the lowest (stage resonance sqrt(243.3) = 15.6 rad/s) and highest
     # (wf = 9420 rad/s) break frequency
     assert w[0] == pytest.approx(np.sqrt(243.3) / 100, rel=1e-9)
@@ -103,13 +103,13 @@ def test_default_grid_follows_the_loop():
 
 def test_no_crossover_is_a_clear_error():
     with pytest.raises(ValueError, match="no gain crossover"):
-        clegg.loop_margins(clegg.gfore(10.0, 0.0), 0.5)
+        clegg.loop_margins(0.5, clegg.gfore(10.0, 0.0))
     with pytest.raises(ValueError, match="widen omega"):
-        clegg.loop_margins(systems.stage_controller(), systems.stage_plant(), omega=[1.0, 2.0, 3.0])
+        clegg.loop_margins(systems.stage_plant(), systems.stage_controller(), omega=[1.0, 2.0, 3.0])
 
 
 def test_precision_stage_crossover_150hz_pm_40(stage_controller, stage_plant):
-    m = clegg.loop_margins(stage_controller, stage_plant)
+    m = clegg.loop_margins(stage_plant, stage_controller)
     # the paper's table is rounded to 4 digits: 0.1 Hz and 0.2 deg cover that rounding
     assert abs(m.fc_hz - 150.0) < 0.1
     assert abs(m.pm_deg - 40.0) < 0.2
@@ -118,7 +118,7 @@ def test_precision_stage_crossover_150hz_pm_40(stage_controller, stage_plant):
 
 def test_loop_margins_equal_python_control_for_linear_controller(stage_plant):
     C = clegg.cglp_pid(16.41, 94.25, 529.2, 1679.0, 697.6, 812.1, 9420.0, 1.0)
-    m = clegg.loop_margins(C, stage_plant)
+    m = clegg.loop_margins(stage_plant, C)
     gm, pm, sm, w_pc, w_gc, w_sm = control.stability_margins(C.base_linear() * stage_plant)
     assert m.wc == pytest.approx(w_gc, rel=1e-6)
     assert m.pm_deg == pytest.approx(pm, abs=1e-4)
@@ -129,7 +129,7 @@ def test_loop_margins_gain_margin_on_known_loop():
     el = clegg.gfore(1e6, 1.0)  # linear, flat up to 1e6 rad/s
     K = 2.0
     P = control.tf([K], [1, 3, 2, 0])
-    m = clegg.loop_margins(el, P, omega=np.logspace(-2, 3, 3000))
+    m = clegg.loop_margins(P, el, omega=np.logspace(-2, 3, 3000))
     assert m.w_gm == pytest.approx(np.sqrt(2), rel=1e-4)
     assert m.gm == pytest.approx(6 / K, rel=1e-4)
 

@@ -137,7 +137,7 @@ def test_hbeta_on_a_sampled_loop_reports_the_sampled_stability():
     slow, fast = make("stage", 400.0), make("stage", 10e3)
     r_slow, r_fast = clegg.hbeta(slow), clegg.hbeta(fast)
     # the continuous-time certificate exists for both (same plant and controller) ...
-    assert clegg.hbeta(slow.controller, slow.plant).certified
+    assert clegg.hbeta(slow.plant, slow.controller).certified
     # ... but at 400 Hz the implemented loop is not certified, and the result says why
     assert r_slow.verdict == "not certified"
     assert "UNSTABLE" in r_slow.reason and "continuous-time H_beta: certified" in r_slow.reason
@@ -148,7 +148,7 @@ def test_hbeta_on_a_sampled_loop_reports_the_sampled_stability():
         assert r.to_dict()["sampled"]["fs"] == r.sampled.fs
     assert "continuous-time certificate" in str(r_fast) and "stable" in str(r_fast)
     # the (controller, plant) form has no sampling rate and reports none
-    assert clegg.hbeta(fast.controller, fast.plant).sampled is None
+    assert clegg.hbeta(fast.plant, fast.controller).sampled is None
 
 
 def test_sampled_closed_loop_bad_input():
@@ -157,5 +157,5 @@ def test_sampled_closed_loop_bad_input():
         clegg.loop.sampled_closed_loop(systems.stage_plant(), real, 0.0)
     with pytest.raises(ValueError, match="delay"):
         clegg.loop.sampled_closed_loop(systems.stage_plant(), real, 1e-4, delay=2)
-    with pytest.raises(TypeError, match="plant must not be given"):
+    with pytest.raises(TypeError, match="plant and controller must not be given with a clegg.Loop"):
         clegg.hbeta(make("stage", 1e4), systems.stage_plant())

@@ -155,10 +155,10 @@ def test_sampled_mode_converges_to_continuous_with_shaping():
 
 def test_hbeta_says_not_supported_for_a_shaped_reset():
     C = systems.stage_controller().with_shaping(LEAD)
-    res = clegg.hbeta(C, systems.stage_plant())
+    res = clegg.hbeta(systems.stage_plant(), C)
     assert res.verdict == "undecided" and "not supported for a shaped reset" in res.reason
     assert not res.certified and res.base_linear_poles is not None
-    tn = clegg.theta_n_test(C, systems.stage_plant())
+    tn = clegg.theta_n_test(systems.stage_plant(), C)
     assert tn.verdict == "undecided" and "shaped" in tn.reason
 
 

@@ -41,8 +41,8 @@ def test_lmi_and_theta_n_agree_with_an_independent_frequency_test(name):
     sys, n_r, _ = closed_loop_ss(C, P)
     A = sys.A
     w = _grid(A)
-    r = clegg.hbeta(C, P)
-    th = clegg.theta_n_test(C, P, omega=w)
+    r = clegg.hbeta(P, C)
+    th = clegg.theta_n_test(P, C, omega=w)
     if np.max(np.linalg.eigvals(A).real) >= 0:
         oracle = "not certified"  # H_beta needs a Hurwitz A_cl
     else:
@@ -80,7 +80,7 @@ def _check_certificate(r, C, P):
 
 def test_stage_certificate_holds_in_the_loops_coordinates():
     C = systems.stage_controller()
-    r = clegg.hbeta(C, STAGE)
+    r = clegg.hbeta(STAGE, C)
     assert r.certified and r.solver == "CLARABEL"
     _check_certificate(r, C, STAGE)
     # time normalisation: the LMI was solved on S^-1 A S / time_scale
@@ -93,7 +93,7 @@ def test_several_reset_states_certified(gamma, gain):
     """GSORE (two reset states) on a first-order plant: the certificate is verified from scratch,
     and the LP necessary condition is satisfiable on both reset states (consistent)."""
     C = clegg.ResetController(clegg.gsore(10.0, 0.7, gamma), post=gain)
-    r = clegg.hbeta(C, FIRST_ORDER)
+    r = clegg.hbeta(FIRST_ORDER, C)
     assert r.certified, str(r)
     assert r.beta.shape == (2, 1) and r.P_rho.shape == (2, 2)
     _check_certificate(r, C, FIRST_ORDER)
@@ -108,7 +108,7 @@ def test_several_reset_states_not_certified_by_an_independent_argument():
     sys, n_r, _ = closed_loop_ss(C, MASS)
     assert n_r == 2 and np.max(np.linalg.eigvals(sys.A).real) < 0
     assert np.min(diagonal_spr_margins(sys.A, sys.C, n_r, _grid(sys.A))) < -0.05
-    r = clegg.hbeta(C, MASS)
+    r = clegg.hbeta(MASS, C)
     assert r.verdict == "not certified", str(r)
 
 
@@ -116,8 +116,8 @@ def test_partial_reset_at_the_boundary_gamma_minus_one():
     """One reset state: A_rho^T P_rho A_rho - P_rho = (gamma^2 - 1) p_rho <= 0 holds for every
     |gamma| <= 1, so gamma = -1 must give the gamma = 0 answer, which theta_N (gamma-free) decides."""
     w = _grid(closed_loop_ss(_fore(), FIRST_ORDER)[0].A)
-    assert clegg.theta_n_test(_fore(), FIRST_ORDER, omega=w).verdict == "certified"
-    r = clegg.hbeta(_fore(gamma=-1.0), FIRST_ORDER)
+    assert clegg.theta_n_test(FIRST_ORDER, _fore(), omega=w).verdict == "certified"
+    r = clegg.hbeta(FIRST_ORDER, _fore(gamma=-1.0))
     assert r.certified, str(r)
     m = _check_certificate(r, _fore(gamma=-1.0), FIRST_ORDER)
     assert abs(m["partial_reset"]) < 1e-9  # the boundary: (gamma^2 - 1) p_rho = 0 exactly
@@ -128,7 +128,7 @@ def test_partial_reset_condition_is_enforced():
     infeasible however good the flow is (the same loop with gamma = 0 is certified)."""
     el = clegg.gfore(10.0, 0.0)
     amp = clegg.ResetElement(el.A, el.B, el.C, el.D, [[1.5]], "amplifying FORE")
-    r = clegg.hbeta(clegg.ResetController(amp, post=5.0), FIRST_ORDER)
+    r = clegg.hbeta(FIRST_ORDER, clegg.ResetController(amp, post=5.0))
     assert r.verdict == "not certified" and r.reason == "LMI infeasible", str(r)
 
 
@@ -155,7 +155,7 @@ def _fake_solve(status, raises=()):
 def test_solver_answer_that_fails_the_recheck_is_undecided(monkeypatch, status):
     solve, calls = _fake_solve(status)
     monkeypatch.setattr(cp.Problem, "solve", solve)
-    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    r = clegg.hbeta(STAGE, systems.stage_controller())
     assert r.verdict == "undecided" and "fails the re-check" in r.reason and status in r.reason
     assert calls == ["CLARABEL", "SCS"]  # the fallback was tried before giving up
     assert r.solver == "SCS" and not r.certified
@@ -165,7 +165,7 @@ def test_solver_answer_that_fails_the_recheck_is_undecided(monkeypatch, status):
 def test_no_solver_answers_is_undecided(monkeypatch):
     solve, calls = _fake_solve("optimal", raises=("CLARABEL", "SCS"))
     monkeypatch.setattr(cp.Problem, "solve", solve)
-    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    r = clegg.hbeta(STAGE, systems.stage_controller())
     assert r.verdict == "undecided" and "no solver returned a usable answer" in r.reason
     assert "CLARABEL: SolverError" in r.reason and "SCS: SolverError" in r.reason and r.solver == ""
 
@@ -173,7 +173,7 @@ def test_no_solver_answers_is_undecided(monkeypatch):
 def test_inaccurate_infeasibility_is_not_a_verdict(monkeypatch):
     solve, _ = _fake_solve("infeasible_inaccurate")
     monkeypatch.setattr(cp.Problem, "solve", solve)
-    r = clegg.hbeta(systems.stage_controller(), STAGE)
+    r = clegg.hbeta(STAGE, systems.stage_controller())
     assert r.verdict == "undecided"
 
 
@@ -189,7 +189,7 @@ def test_scs_fallback_when_clarabel_fails(monkeypatch):
 
     monkeypatch.setattr(cp.Problem, "solve", solve)
     C = systems.stage_controller()
-    r = clegg.hbeta(C, STAGE)
+    r = clegg.hbeta(STAGE, C)
     assert calls == ["CLARABEL", "SCS"]
     assert r.certified and r.solver == "SCS", str(r)
     assert any("CLARABEL: SolverError" in n and "SCS: optimal" in n for n in r.notes)
@@ -201,10 +201,10 @@ def test_certificate_invariant_to_plant_realisation():
     C = systems.stage_controller()
     T = np.array([[3.0, 1.0], [0.0, 1e-3]])  # a badly scaled similarity transform
     P_scaled = control.ss(np.linalg.solve(T, STAGE.A @ T), np.linalg.solve(T, STAGE.B), STAGE.C @ T, 0)
-    results = {k: clegg.hbeta(C, P) for k, P in (("tf", systems.stage_plant()), ("ss", STAGE), ("scaled", P_scaled))}
+    results = {k: clegg.hbeta(P, C) for k, P in (("tf", systems.stage_plant()), ("ss", STAGE), ("scaled", P_scaled))}
     assert {r.verdict for r in results.values()} == {"certified"}
     _check_certificate(results["scaled"], C, P_scaled)
-    spreads = [clegg.theta_n_test(C, P).spread_deg for P in (systems.stage_plant(), P_scaled)]
+    spreads = [clegg.theta_n_test(P, C).spread_deg for P in (systems.stage_plant(), P_scaled)]
     assert spreads[0] == pytest.approx(spreads[1], abs=1e-6)
 
 
@@ -217,23 +217,23 @@ def test_time_regularization_note():
 def test_bad_input():
     C = systems.stage_controller()
     with pytest.raises(ValueError, match="no resetting state"):
-        clegg.hbeta(systems.stage_controller(1.0), STAGE)
+        clegg.hbeta(STAGE, systems.stage_controller(1.0))
     with pytest.raises(ValueError, match="SISO"):
-        clegg.hbeta(C, control.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0))
+        clegg.hbeta(control.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0), C)
     with pytest.raises(ValueError, match="strictly proper"):
-        clegg.hbeta(C, control.tf([1.0, 1.0], [1.0, 2.0]))
+        clegg.hbeta(control.tf([1.0, 1.0], [1.0, 2.0]), C)
     with pytest.raises(ValueError, match="one reset state"):
-        clegg.theta_n_test(clegg.gsore(10.0, 0.5, 0.0), FIRST_ORDER)
+        clegg.theta_n_test(FIRST_ORDER, clegg.gsore(10.0, 0.5, 0.0))
     with pytest.raises(TypeError, match="plant is required"):
         clegg.hbeta(C)
     with pytest.raises(ValueError, match="tol"):
-        clegg.hbeta(C, STAGE, tol=-1.0)
+        clegg.hbeta(STAGE, C, tol=-1.0)
     with pytest.raises(TypeError, match="solver"):
-        clegg.hbeta(C, STAGE, solver=3)
+        clegg.hbeta(STAGE, C, solver=3)
     for bad in ([], [-1.0, 10.0], [np.nan], [[1.0, 2.0]]):
         with pytest.raises(ValueError, match="omega"):
-            clegg.theta_n_test(C, STAGE, omega=bad)
+            clegg.theta_n_test(STAGE, C, omega=bad)
     with pytest.raises(TypeError, match="omega"):
-        clegg.theta_n_test(C, STAGE, omega="fast")
+        clegg.theta_n_test(STAGE, C, omega="fast")
     with pytest.raises(TypeError, match="plant is required"):
         clegg.theta_n_test(C)

@@ -160,7 +160,7 @@ def _sensitivity(sensitivity, f, basis):
         w = 2 * np.pi * f
         if basis == "sidf":
             from .margins import open_loop
-            L = open_loop(sensitivity.controller, sensitivity.plant, w)
+            L = open_loop(sensitivity.plant, sensitivity.controller, w)
         else:
             L = freqresp(*abcd(sensitivity.controller.base_linear()), w) * freqresp(*abcd(as_ss(sensitivity.plant)), w)
         return np.abs(1.0 / (1.0 + L))

@@ -59,8 +59,8 @@ def _cmd_check(args):
         margins(loop, study)
         ctrl, plant = loop.controller, loop.plant
     name = args.loop
-    m = loop_margins(ctrl, plant)
-    hb = hbeta(ctrl, plant)
+    m = loop_margins(plant, ctrl)
+    hb = hbeta(plant, ctrl)
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
           f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * math.log10(m.ms):.2f} dB")
     print(hb)

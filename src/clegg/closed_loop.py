@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 from .loop import base_linear_closed_loop
@@ -342,15 +343,19 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
     return np.sum(change, axis=1)
 
 
-def closed_loop_hosidf(controller, plant, freqs_hz, n_harmonics=21, method="hosidf", check_orbit=True):
+@loop_analysis
+def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="hosidf", check_orbit=True):
     """Closed-loop harmonics and the predicted pseudo-sensitivity ``S_inf`` of a reset loop.
 
     Parameters
     ----------
+    plant : linear block or Loop
+        Strictly proper for ``method="orbit"``; or a ``Loop`` (then
+        ``closed_loop_hosidf(loop, freqs_hz, ...)``: its continuous-time plant and controller).
     controller : ResetController or ResetElement
-        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included.
-    plant : linear block
-        Strictly proper for ``method="orbit"``.
+        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included. Not with a
+        ``Loop``. ``closed_loop_hosidf(controller, plant, freqs_hz)`` (the order of earlier
+        releases) still works, with a ``DeprecationWarning``.
     freqs_hz : array_like
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
@@ -373,10 +378,12 @@ def closed_loop_hosidf(controller, plant, freqs_hz, n_harmonics=21, method="hosi
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> cl = clegg.closed_loop_hosidf(systems.stage_controller(), systems.stage_plant(), [150.0, 1200.0])
+    >>> cl = clegg.closed_loop_hosidf(systems.stage_plant(), systems.stage_controller(), [150.0, 1200.0])
     >>> cl.crossings.tolist(), cl.valid.tolist()
     ([2, 2], [False, True])
     """
+    if freqs_hz is None:
+        raise TypeError("closed_loop_hosidf: freqs_hz (Hz) is required")
     c = as_controller(controller)
     P = LinearBlock.of(plant, "plant")
     f = V.frequencies("freqs_hz", freqs_hz)

@@ -231,13 +231,13 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     unit = cglp_pid(1.0, wi, wd, wt, wra, wr, wf, g, order=order)
     K = float(1.0 / abs(sidf(unit, wc)[0] * freqresp(*abcd(P), [wc])[0]))
     C = cglp_pid(K, wi, wd, wt, wra, wr, wf, g, order=order)
-    m = loop_margins(C, P)
+    m = loop_margins(P, C)
     params = {"K": K, "wc": wc, "wi": wi, "wd": wd, "wt": wt, "wr_alpha": wra, "wr": wr, "wf": wf, "gamma": g,
               "a": a, "order": order}
     split = {"D": float(2 * np.degrees(np.arctan(a)) - 90.0), "CgLp": cglp_phase_deg(wc, wr, wf, g)}
     req = {"fc_hz": fc, "pm_deg": pm_deg, "gamma": g, "cglp_share": share, "wi_factor": wi_factor,
            "wf_factor": wf_factor}
-    poles = np.linalg.eigvals(closed_loop_matrix(C, P)[0])
+    poles = np.linalg.eigvals(closed_loop_matrix(P, C)[0])
     result = DesignResult(C, params, req, m, split, poles, tuple(_misses(m, poles, fc, pm_deg)))
     if not result.met:
         msg = (f"design_cglp_pid: the design for fc_hz = {fc:g} Hz" + (f", pm_deg = {pm_deg:g}" if pm_deg else "")

@@ -344,7 +344,7 @@ class Loop:
     def margins(self, **kwargs):
         """SIDF-based loop margins (``clegg.loop_margins``), with the TR validity limit."""
         from .describing import loop_margins
-        return loop_margins(self.controller, self.plant, rho=self.rho if self.rho > 0 else None, **kwargs)
+        return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):
         """Everything that determines a simulation of this loop, as named parts of plain data.

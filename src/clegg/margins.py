@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
 from .describing import df_validity, sidf
 from .lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
@@ -92,20 +93,36 @@ class LoopMargins:
                 "pms_deg": self.pms_deg.tolist(), "ms": self.ms, "w_df_max": self.w_df_max}
 
 
-def open_loop(controller, plant, omega):
+@loop_analysis
+def open_loop(plant, controller=None, omega=None):
     """SIDF-based open loop ``L(j w) = C_DF(j w) P(j w)`` at ``omega`` (rad/s).
+
+    Parameters
+    ----------
+    plant : linear block or Loop
+        The plant, or a ``Loop`` (then ``open_loop(loop, omega)``).
+    controller : ResetController or ResetElement
+        Not with a ``Loop``. ``open_loop(controller, plant, omega)`` (the order of earlier
+        releases) still works, with a ``DeprecationWarning``.
+    omega : array_like
+        Frequencies in rad/s, finite and > 0.
 
     Returns
     -------
     ndarray of complex, shape ``(len(omega),)``.
     """
+    if omega is None:
+        raise TypeError("open_loop: omega (rad/s) is required")
     w = V.frequencies("omega", omega)
     P = as_ss(plant, "plant")
     return sidf(controller, w) * freqresp(*abcd(P), w)
 
 
-def loop_grid(controller, plant):
+@loop_analysis
+def loop_grid(plant, controller=None):
     """Default analysis grid (rad/s) of a loop: from its poles, zeros and crossover.
+
+    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
 
     ``frequency_grid`` over the nonzero poles and zeros of the plant and the
     base-linear controller; when ``|L|`` is still above 1 at the top (or below 1 at
@@ -119,7 +136,7 @@ def loop_grid(controller, plant):
     w = frequency_grid(roots)
     lo, hi = w[0], w[-1]
     ends = np.array([lo, lo * 1.01, hi / 1.01, hi])
-    lm = np.log(np.abs(open_loop(C, P, ends)))
+    lm = np.log(np.abs(open_loop(P, C, ends)))
     slope_lo = (lm[1] - lm[0]) / np.log(1.01)
     slope_hi = (lm[3] - lm[2]) / np.log(1.01)
     cap = MAX_EXTENSION_DECADES * np.log(10.0)
@@ -173,15 +190,19 @@ def _peak(fun, w, i):
     return best
 
 
-def loop_margins(controller, plant, omega=None, rho=None):
+@loop_analysis
+def loop_margins(plant, controller=None, omega=None, rho=None, *, loop=None):
     """Crossover, phase and gain margin of the SIDF-based open loop.
 
     Parameters
     ----------
+    plant : linear block or Loop
+        The plant, or a ``Loop`` (then ``loop_margins(loop)``, with the loop's hold as ``rho``).
     controller : ResetController or ResetElement
-    plant : linear block
+        Not with a ``Loop``. ``loop_margins(controller, plant)`` (the order of earlier releases)
+        still works, with a ``DeprecationWarning``.
     omega : array_like, optional
-        Search grid in rad/s (default: ``loop_grid(controller, plant)``, derived from
+        Search grid in rad/s (default: ``loop_grid(plant, controller)``, derived from
         the loop's poles, zeros and crossover); each crossing found on it is refined
         to ~1e-13 relative.
     rho : float, optional
@@ -195,17 +216,19 @@ def loop_margins(controller, plant, omega=None, rho=None):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> m = clegg.loop_margins(systems.stage_controller(), systems.stage_plant())
+    >>> m = clegg.loop_margins(systems.stage_plant(), systems.stage_controller())
     >>> round(m.fc_hz, 2), round(m.pm_deg, 2)
     (149.99, 40.05)
     """
+    if loop is not None and rho is None and loop.rho > 0:
+        rho = loop.rho
     C = as_controller(controller)
     P = as_ss(plant, "plant")
-    w = loop_grid(C, P) if omega is None else np.sort(V.frequencies("omega", omega))
-    L = open_loop(C, P, w)
+    w = loop_grid(P, C) if omega is None else np.sort(V.frequencies("omega", omega))
+    L = open_loop(P, C, w)
 
     def ol(x):
-        return open_loop(C, P, np.exp(x))
+        return open_loop(P, C, np.exp(x))
 
     lw = np.log(w)
     lm = np.log(np.abs(L))
@@ -216,7 +239,7 @@ def loop_margins(controller, plant, omega=None, rho=None):
                          f"({how}); " + ("widen omega" if omega is not None else
                                         "the loop has no gain crossover"))
     cross = np.exp(_refine(lambda x: np.log(np.abs(ol(x))), lw[idx], lw[idx + 1], lm[idx], lm[idx + 1]))
-    Lc = open_loop(C, P, cross)
+    Lc = open_loop(P, C, cross)
     pms = np.mod(np.degrees(np.angle(Lc)), 360.0) - 180.0
     wc = float(cross[0])
     # phase crossover above wc: where the unwrapped phase crosses a -180 + 360 k line
@@ -232,9 +255,9 @@ def loop_margins(controller, plant, omega=None, rho=None):
         x = _refine(lambda x: np.angle(ol(x) * rot), lw[i], lw[i + 1],
                     np.angle(L[i] * rot), np.angle(L[i + 1] * rot))
         w_gm = float(np.exp(x[0]))
-        gm = 1.0 / abs(open_loop(C, P, [w_gm])[0])
+        gm = 1.0 / abs(open_loop(P, C, [w_gm])[0])
     S = 1.0 / (1.0 + L)
-    ms = _peak(lambda x: np.abs(1.0 / (1.0 + open_loop(C, P, x))), w, int(np.argmax(np.abs(S))))
+    ms = _peak(lambda x: np.abs(1.0 / (1.0 + open_loop(P, C, x))), w, int(np.argmax(np.abs(S))))
     w_df = np.inf if rho is None else df_validity(rho)
     return LoopMargins(wc, wc / (2 * np.pi), float(pms[0]), float(gm),
                        float(20 * np.log10(gm)) if np.isfinite(gm) else np.inf, float(w_gm),

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
 from .loop import Loop, SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
@@ -117,8 +118,12 @@ def _loop_parts(controller, plant):
     return A, Cp, Ap.shape[0], real
 
 
-def closed_loop_matrix(controller, plant):
-    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``."""
+@loop_analysis
+def closed_loop_matrix(plant, controller=None):
+    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
+
+    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
+    """
     A, Cp, npl, real = _loop_parts(controller, plant)
     return A, (npl, real.nstates - real.n_reset, real.n_reset)
 
@@ -140,18 +145,21 @@ CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing abo
                    "implementation, whose base-linear stability is reported beside it")
 
 
-def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
+@loop_analysis
+def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
     """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
 
     Parameters
     ----------
-    controller : ResetController, ResetElement or Loop
-        A ``Loop`` supplies its own plant, adds the time-regularization note and the stability of
-        its *sampled* base-linear loop (``Loop.sampled_stability``: ZOH plant, Tustin controller,
-        delay): H_beta is a continuous-time certificate, so a loop whose sampled base-linear loop
-        is unstable is "not certified" whatever the LMI says.
-    plant : linear block
-        Strictly proper SISO plant (not with a ``Loop``).
+    plant : linear block or Loop
+        Strictly proper SISO plant, or a ``Loop``: it supplies its own plant and controller, adds
+        the time-regularization note and the stability of its *sampled* base-linear loop
+        (``Loop.sampled_stability``: ZOH plant, Tustin controller, delay): H_beta is a
+        continuous-time certificate, so a loop whose sampled base-linear loop is unstable is
+        "not certified" whatever the LMI says.
+    controller : ResetController or ResetElement
+        Not with a ``Loop``. ``hbeta(controller, plant)`` (the order of earlier releases) still
+        works, with a ``DeprecationWarning``.
     solver : str
         cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
     tol : float
@@ -167,7 +175,7 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> clegg.hbeta(systems.stage_controller(), systems.stage_plant()).verdict
+    >>> clegg.hbeta(systems.stage_plant(), systems.stage_controller()).verdict
     'certified'
     >>> clegg.hbeta(clegg.Loop(systems.stage_plant(), systems.stage_controller(), 400.0)).verdict
     'not certified'
@@ -175,13 +183,8 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     if not isinstance(solver, str):
         raise TypeError(f"solver must be a cvxpy solver name (str), got {solver!r}")
     tol = V.real_scalar("tol", tol, positive=True)
-    if not isinstance(controller, Loop):
-        if plant is None:
-            raise TypeError("plant is required (or pass a clegg.Loop)")
+    if loop is None:
         return _hbeta(controller, plant, solver, tol, ())
-    loop = controller
-    if plant is not None:
-        raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
     notes = (TR_NOTE,) if loop.rho > 0 else ()
     res = _hbeta(loop.controller, loop.plant, solver, tol, notes + (CONTINUOUS_NOTE,))
     st = loop.sampled_stability()
@@ -304,12 +307,14 @@ class ThetaNResult:
                 "reason": self.reason}
 
 
-def theta_n_test(controller, plant=None, omega=None):
+@loop_analysis
+def theta_n_test(plant, controller=None, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
 
     Parameters
     ----------
-    controller, plant : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller).
+    plant, controller : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller;
+        then ``theta_n_test(loop, omega)``).
     omega : array_like, optional
         Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
         closed-loop pole magnitude).
@@ -320,12 +325,6 @@ def theta_n_test(controller, plant=None, omega=None):
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)
-    if isinstance(controller, Loop):
-        if plant is not None:
-            raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
-        plant, controller = controller.plant, controller.controller
-    if plant is None:
-        raise TypeError("plant is required (or pass a clegg.Loop)")
     A, Cp, npl, real = _loop_parts(controller, plant)
     n = A.shape[0]
     if real.n_reset != 1:

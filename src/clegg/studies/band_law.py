@@ -11,7 +11,7 @@ from .figures import plot_band_law
 
 
 def _s_df(loop, f):
-    return np.abs(1.0 / (1.0 + open_loop(loop.controller, loop.plant, 2 * np.pi * np.asarray(f, float))))
+    return np.abs(1.0 / (1.0 + open_loop(loop.plant, loop.controller, 2 * np.pi * np.asarray(f, float))))
 
 
 def _log_slope(loop, f):

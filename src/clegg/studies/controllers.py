@@ -21,8 +21,8 @@ def study_controllers(out, quick):
     for key, plant, ctrl in (("mass", systems.mass_plant(), systems.mass_controller()),
                              ("stage", systems.stage_plant(), systems.stage_controller())):
         resp = describing_response(ctrl, w, harmonics=(3, 5))
-        m = loop_margins(ctrl, plant)
-        hb = hbeta(ctrl, plant)
+        m = loop_margins(plant, ctrl)
+        hb = hbeta(plant, ctrl)
         rows[key] = {"controller": ctrl.params, "margins": m.to_dict(), "hbeta": hb.to_dict()}
         settings = {"controller": ctrl.params, "plant": {"num": list(map(float, plant.num[0][0])),
                                                          "den": list(map(float, plant.den[0][0]))}}

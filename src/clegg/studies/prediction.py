@@ -21,8 +21,8 @@ def _case(loop, q, A, f, quick, jobs, label):
     ideal = pseudo_sensitivity(loop, f, A, jobs=jobs, label=f"{label}: simulated, ideal sensor")
     quant = pseudo_sensitivity(loop.with_(sensor=Sensor(Quantizer(q=q))), f, A, jobs=jobs,
                                label=f"{label}: simulated, Q = {q * 1e9:.3g} nm")
-    orbit = closed_loop_hosidf(loop.controller, loop.plant, f, n_harmonics=31 if quick else 51, method="orbit")
-    hos = closed_loop_hosidf(loop.controller, loop.plant, f, n_harmonics=31 if quick else 51)
+    orbit = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51, method="orbit")
+    hos = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51)
     return ideal, quant, orbit, hos
 
 
