@@ -23,7 +23,7 @@ import scipy.linalg
 from . import _validate as V
 from ._loopargs import loop_analysis
 from .controller import as_controller
-from .loop import Loop, SampledStability, base_linear_closed_loop
+from .loop import SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
 
 VERDICTS = ("certified", "not certified", "undecided")
