@@ -31,8 +31,19 @@ def _cmd_paper(args):
 def _cmd_run(args):
     # a StudyFileError is a ValueError: main() reports it as one line, exit code 2
     from .studies.study_file import run_study
-    out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
-                             jobs=args.jobs, quiet=args.quiet, out_flag="--out")
+    out = args.out or f"results/{Path(args.study).stem}"
+    if args.scheduler is None:
+        out, summary = run_study(args.study, out, resume=args.resume, jobs=args.jobs, quiet=args.quiet,
+                                 out_flag="--out")
+    else:
+        if args.jobs is not None:
+            raise UsageError("--jobs and --scheduler: give one (the cluster's workers run the chunks)")
+        from .cluster import dask_executor
+        from .studies.study_file import build, load
+        loop, _ = build(load(args.study))  # a bad study file is reported before connecting
+        with dask_executor(args.scheduler, loop) as ex:
+            out, summary = run_study(args.study, out, resume=args.resume, quiet=args.quiet, out_flag="--out",
+                                     executor=ex)
     m = summary["margins"]
     if not args.quiet:
         print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
@@ -41,6 +52,10 @@ def _cmd_run(args):
     if summary["n_diverged"]:
         print(f"clegg: failed: {summary['n_diverged']} of {summary['n_points']} points diverged (S_sigma NaN, "
               f"diverged=True in s_sigma.csv; peaks exclude them)", file=sys.stderr)
+        return 1
+    if summary.get("monte_carlo_diverged_samples"):
+        print(f"clegg: failed: {summary['monte_carlo_diverged_samples']} Monte Carlo samples diverged (counted as "
+              "+inf in monte_carlo.csv; diverged=True in monte_carlo_samples.csv)", file=sys.stderr)
         return 1
     return 0
 
@@ -111,12 +126,17 @@ def build_parser():
     pp.add_argument("--quiet", action="store_true", help="no progress output")
 
     pr = _command(sub, "run", _cmd_run, "run a study file (TOML) on your own system",
-                  "Run S_sigma, margins and H_beta for the loop described in STUDY.toml.",
-                  ["clegg run examples/stage.toml --out results/stage"])
+                  "Run S_sigma, margins and H_beta for the loop described in STUDY.toml and, with an "
+                  "[uncertainty] section, a Monte Carlo run over the spread it describes.",
+                  ["clegg run examples/stage.toml --out results/stage",
+                   "clegg run examples/stage_robust.toml --scheduler tcp://scheduler:8786 --resume"])
     pr.add_argument("study", help="study file (.toml, or a run's settings.json)")
     pr.add_argument("--out", default=None, help="output folder (default: results/STUDY)")
     pr.add_argument("--resume", action="store_true", help="keep finished points of an interrupted run")
     pr.add_argument("--jobs", type=int, default=None, help="worker processes (default: threads in-process)")
+    pr.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the chunks on the Dask cluster of this scheduler (e.g. tcp://host:8786; needs "
+                         "clegg[dask] here and on the workers); results are written here as locally")
     pr.add_argument("--quiet", action="store_true", help="no progress output")
 
     pc = _command(sub, "check", _cmd_check, "SIDF margins and H_beta verdict of a loop",

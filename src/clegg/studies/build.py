@@ -60,7 +60,7 @@ def build(d):
     """Return ``(loop, study options)`` for a validated study dict.
 
     The options are ``amplitude``, ``freqs_hz`` (log-spaced, Hz), ``tr_k`` and, if given,
-    ``max_steps``.
+    ``max_steps``, ``tr_fc_hz`` and ``uncertainty`` (the Monte Carlo options, ``_uncertainty``).
     """
     plant = _plant(d["plant"])
     ctrl = _controller(d["controller"], plant)
@@ -84,7 +84,28 @@ def build(d):
         opts["max_steps"] = st["max_steps"]
     if "tr_fc_hz" in st:
         opts["tr_fc_hz"] = float(st["tr_fc_hz"])
+    if "uncertainty" in d:
+        opts["uncertainty"] = _uncertainty(d["uncertainty"], loop)
     return loop, opts
+
+
+#: ``[uncertainty]`` keys that are distributions or noise options of ``clegg.Uncertainty``.
+_UNCERTAIN = ("gain", "mass", "resonance_hz", "damping", "q", "noise_level", "noise_seed", "noise_kind")
+
+
+def _uncertainty(u, loop):
+    """The Monte Carlo options of an ``[uncertainty]`` section: ``uncertainty`` (checked against the
+    loop's plant form and sensor), ``n``, ``seed``, ``chunk`` and ``spec`` (a SpecMask or None)."""
+    from ..robustness import SpecMask
+    from ..uncertainty import Nominal, Uncertainty
+    try:
+        unc = Uncertainty.from_dict({k: u[k] for k in _UNCERTAIN if k in u})
+        Nominal.of(loop, unc)
+    except (ValueError, TypeError) as exc:
+        msg = _first_line(exc)
+        raise StudyFileError(msg if msg.startswith("uncertainty.") else f"uncertainty: {msg}") from None
+    spec = SpecMask(tuple(u["spec_freqs_hz"]), tuple(u["spec_max_db"])) if "spec_freqs_hz" in u else None
+    return {"uncertainty": unc, "n": u["n"], "seed": u["seed"], "chunk": u["chunk"], "spec": spec}
 
 
 def margins(loop, study=None):

@@ -1,6 +1,7 @@
 """``clegg run``: margins, H_beta and the S_sigma sweep of a study file, into a folder."""
 from __future__ import annotations
 
+import contextlib
 import warnings
 from pathlib import Path
 
@@ -19,14 +20,18 @@ from .schema import StudyFileError, load
 STUDY_KEYS = {"plant": "[plant]", "controller": "[controller]", "sensor": "[sensor]", "fs": "simulation.fs",
               "reset_coordinates": "simulation.reset_coordinates", "delay": "simulation.delay",
               "time_regularization": "study.tr_k", "grid": "study.tr_k", "fc_hz": "[controller]",
-              "freqs_hz": "study.freqs_hz", "amplitude": "study.amplitude", "options": "the analysis options"}
+              "freqs_hz": "study.freqs_hz", "amplitude": "study.amplitude", "options": "the analysis options",
+              "uncertainty": "[uncertainty]", "n": "uncertainty.n", "seed": "uncertainty.seed",
+              "chunk": "uncertainty.chunk"}
 
 
-def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out"):
+def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out", executor=None):
     """Run a study file into the folder ``out``; returns ``(out, summary dict)``.
 
     The study file is checked before the folder is made; ``out_flag`` is how messages name the
-    folder (the command line says ``--out``).
+    folder (the command line says ``--out``). With an ``[uncertainty]`` section a Monte Carlo run
+    of each ``tr_k`` follows the sweep (``clegg.studies.robust``). ``executor`` (e.g. a Dask
+    cluster's) runs the chunks of both instead of this process or ``jobs`` worker processes.
     """
     from ..stability import hbeta
     from ..sweeps import sweep
@@ -43,20 +48,12 @@ def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out"):
         except ValueError as exc:
             hb = {"verdict": "undecided", "reason": str(exc)}
     n_pts = len(opt["tr_k"]) * len(opt["freqs_hz"])
-    try:
-        with stage(f"S_sigma sweep, {n_pts} points"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
-            extra = {k: opt[k] for k in ("max_steps",) if k in opt}
-            res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep",
-                        resume=resume, jobs=jobs, progress=not quiet, fc_hz=opt.get("tr_fc_hz"), **extra)
-    except StoreMismatch as exc:
-        keys = ", ".join(dict.fromkeys(STUDY_KEYS.get(k, k) for k in exc.differ))
-        raise StudyFileError(f"{out_flag} {str(out)!r} holds a run of a different study ({keys} changed): "
-                             f"choose another {out_flag}, or run without --resume to replace it") from None
-    except ValueError as exc:
-        if not str(exc).startswith("max_steps:"):
-            raise
-        raise StudyFileError(f"study.{exc}") from None  # the budget is a study-file key
+    with _study_errors(out, out_flag), stage(f"S_sigma sweep, {n_pts} points"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
+        extra = {k: opt[k] for k in ("max_steps",) if k in opt}
+        res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep",
+                    resume=resume, jobs=jobs, executor=executor, progress=not quiet, fc_hz=opt.get("tr_fc_hz"),
+                    **extra)
     name = d.get("name", Path(path).stem)
     curves = curves_from_sweep(res, opt["tr_k"], opt["freqs_hz"], opt["amplitude"])
     with stage("figure"):
@@ -65,7 +62,31 @@ def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out"):
         stage.note(f"s_sigma.png: {drawn}")
     summary = {"name": name, "margins": m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
     save_run(out, d, res, summary)
+    if "uncertainty" in opt:  # after the nominal results are written: the long part, resumable
+        from .robust import run_monte_carlo
+        with _study_errors(out, out_flag), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary
+            mc = run_monte_carlo(loop, opt, out, stage, resume=resume, jobs=jobs, executor=executor,
+                                 progress=not quiet, nominal_curves=curves)[1]
+        summary["monte_carlo"] = mc
+        summary["monte_carlo_diverged_samples"] = sum(round(v["diverged_fraction"] * v["n"]) for v in mc.values())
+        save_run(out, d, res, summary)
     return out, summary
+
+
+@contextlib.contextmanager
+def _study_errors(out, out_flag):
+    """A result folder of another study, or a refused work budget, as a study-file mistake."""
+    try:
+        yield
+    except StoreMismatch as exc:
+        keys = ", ".join(dict.fromkeys(STUDY_KEYS.get(k, k) for k in exc.differ))
+        raise StudyFileError(f"{out_flag} {str(out)!r} holds a run of a different study ({keys} changed): "
+                             f"choose another {out_flag}, or run without --resume to replace it") from None
+    except ValueError as exc:
+        if not str(exc).startswith("max_steps:"):
+            raise
+        raise StudyFileError(f"study.{exc}") from None  # the budget is a study-file key
 
 
 def peaks(curves):

@@ -1,0 +1,39 @@
+"""The ``[uncertainty]`` part of ``clegg run``: a Monte Carlo run for each ``tr_k`` of the study,
+into ``OUT/monte_carlo/k_<k>/`` (resumable), with the percentile-band figure and two tables."""
+from __future__ import annotations
+
+from ..fileio import write_csv
+from ..robustness import estimate_mc_steps, monte_carlo
+from ..simulation.sinusoid import NOMINAL_STEPS_PER_SECOND
+from ..sweeps import apply_setting
+from .plot import k_label
+
+
+def run_monte_carlo(loop, opt, out, stage, *, resume, jobs, executor, progress, nominal_curves=()):
+    """Run the study's Monte Carlo (``opt["uncertainty"]``) for each ``tr_k``; returns
+    ``(results, summary dict)`` and writes ``monte_carlo.csv`` (percentiles per frequency),
+    ``monte_carlo_samples.csv`` (every sample, tidy), ``monte_carlo.png``/``.svg``."""
+    mo = opt["uncertainty"]
+    f, A = opt["freqs_hz"], opt["amplitude"]
+    fc = opt.get("tr_fc_hz") or (loop.margins().fc_hz if any(opt["tr_k"]) else None)
+    extra = {k: opt[k] for k in ("max_steps",) if k in opt}
+    first = estimate_mc_steps(loop, mo["uncertainty"], f, A, mo["n"], mo["seed"])[0] * len(opt["tr_k"])
+    stage.note(f"Monte Carlo: {mo['n']} samples x {len(f)} frequencies x {len(opt['tr_k'])} settings, about "
+               f"{first:.3g} loop-steps ({first / NOMINAL_STEPS_PER_SECOND / 60:.2g} min at "
+               f"{NOMINAL_STEPS_PER_SECOND:.0e} loop-steps/s)")
+    results = []
+    for k in opt["tr_k"]:
+        with stage(f"Monte Carlo, {k_label(k)}"):
+            results.append(monte_carlo(apply_setting(loop, "k", k, fc), mo["uncertainty"], f, A, n=mo["n"],
+                                       seed=mo["seed"], spec=mo["spec"], chunk=mo["chunk"],
+                                       out=out / "monte_carlo" / f"k_{k:g}", resume=resume, jobs=jobs,
+                                       executor=executor, progress=progress, label=k_label(k), **extra))
+    table = [{"k": k, **r} for k, res in zip(opt["tr_k"], results) for r in res.rows()]
+    write_csv(out / "monte_carlo.csv", table)
+    write_csv(out / "monte_carlo_samples.csv", [{"k": k, **r} for k, res in zip(opt["tr_k"], results)
+                                                for r in res.samples.rows()])
+    from ..plotting import plot_monte_carlo, save
+    with stage("Monte Carlo figure"):
+        save(plot_monte_carlo(results, nominal=[c for c in nominal_curves if c.label in {r.label for r in results}]),
+             out / "monte_carlo")
+    return results, {r.label: r.summary() for r in results}

@@ -1,0 +1,142 @@
+"""Study files with an [uncertainty] section: checked by the schema, run by `clegg run` into a
+percentile table, a sample table and the band figure, resumable, the same table with --jobs and on
+a Dask scheduler as in this process, and equal to clegg.monte_carlo called directly."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import clegg
+from clegg.cli import main
+from study_texts import study
+
+UNC = """[uncertainty]
+n = 5
+seed = 3
+chunk = 2
+gain = {dist = "uniform", low = 0.8, high = 1.2}
+resonance_hz = {dist = "normal", mean = 1.0, std = 0.05, relative = true}
+spec_freqs_hz = [5.0, 50.0]
+spec_max_db = [-40.0, -10.0]
+"""
+
+
+def _write(tmp_path, text, name="mc.toml"):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mc_run")
+    f = _write(tmp, study("stage", freqs="[5.0, 50.0, 3]", tr_k="[0, 2.5]") + UNC)
+    assert main(["run", str(f), "--out", str(tmp / "out"), "--quiet"]) == 0
+    return f, tmp / "out"
+
+
+def test_clegg_run_writes_the_monte_carlo_tables_and_figure(run):
+    f, out = run
+    for name in ("monte_carlo.csv", "monte_carlo_samples.csv", "monte_carlo.png", "monte_carlo.svg", "s_sigma.csv"):
+        assert (out / name).exists(), name
+    pct = _csv(out / "monte_carlo.csv")
+    assert len(pct) == 2 * 3 and {r["k"] for r in pct} == {"0.0", "2.5"}
+    samples = _csv(out / "monte_carlo_samples.csv")
+    assert len(samples) == 2 * 5 * 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["monte_carlo"]) == {"standard reset", "TR - 2.5 fc"}
+    assert summary["monte_carlo"]["standard reset"]["n"] == 5
+    # the same as the library called directly on the study's loop
+    from clegg.studies.study_file import build, load
+    from clegg.sweeps import apply_setting
+    loop, opt = build(load(f))
+    mo = opt["uncertainty"]
+    direct = clegg.monte_carlo(apply_setting(loop, "k", 2.5), mo["uncertainty"], opt["freqs_hz"], opt["amplitude"],
+                               n=5, seed=3, spec=mo["spec"], progress=False)
+    got = [r for r in samples if r["k"] == "2.5"]
+    np.testing.assert_array_equal([float(r["s_meas_db"]) for r in got], direct.samples.column("s_meas_db"))
+    assert summary["monte_carlo"]["TR - 2.5 fc"]["violation_fraction"] == direct.violation_fraction
+    np.testing.assert_array_equal([float(r["s_meas_p95_db"]) for r in pct if r["k"] == "2.5"], direct.percentile_db(95))
+
+
+def test_resume_and_jobs_give_the_same_tables(run, tmp_path):
+    f, out = run
+    before = (out / "monte_carlo_samples.csv").read_text()
+    (out / "monte_carlo" / "k_2.5" / "chunk_00001.json").unlink()
+    assert main(["run", str(f), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert (out / "monte_carlo_samples.csv").read_text() == before
+    assert main(["run", str(f), "--out", str(tmp_path / "j"), "--quiet", "--jobs", "2"]) == 0
+    assert (tmp_path / "j" / "monte_carlo_samples.csv").read_text() == before
+
+
+def test_resume_into_a_run_of_another_uncertainty_is_refused(run, capsys):
+    f, out = run
+    other = _write(f.parent, f.read_text().replace("seed = 3", "seed = 4"), "other.toml")
+    assert main(["run", str(other), "--out", str(out), "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "uncertainty.seed changed" in err, err
+
+
+def test_scheduler_runs_the_study_on_a_dask_cluster(run, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    f, out = run
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
+                                  silence_logs=50) as lc:
+        assert main(["run", str(f), "--out", str(tmp_path / "d"), "--quiet", "--scheduler", lc.scheduler_address]) == 0
+    assert (tmp_path / "d" / "monte_carlo_samples.csv").read_text() == (out / "monte_carlo_samples.csv").read_text()
+    assert (tmp_path / "d" / "s_sigma.csv").read_text() == (out / "s_sigma.csv").read_text()
+    # a run begun on the cluster resumes on this machine
+    (tmp_path / "d" / "monte_carlo" / "k_0" / "chunk_00002.json").unlink()
+    assert main(["run", str(f), "--out", str(tmp_path / "d"), "--quiet", "--resume"]) == 0
+    assert (tmp_path / "d" / "monte_carlo_samples.csv").read_text() == (out / "monte_carlo_samples.csv").read_text()
+
+
+def test_scheduler_mistakes_are_one_line_exit_2(run, tmp_path, capsys, monkeypatch):
+    f, _ = run
+    import clegg.cluster
+    monkeypatch.setattr(clegg.cluster, "CONNECT_TIMEOUT_S", 1)
+    assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot connect" in err, err
+    assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://x:1", "--jobs", "2"]) == 2
+    assert "--jobs and --scheduler" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("section, key", [
+    ('[uncertainty]\nseed = 1\n', "uncertainty.n: missing"),
+    ('[uncertainty]\nn = 0\n', "uncertainty.n"),
+    ('[uncertainty]\nn = 4\nmas = {dist = "uniform", low = 0.9, high = 1.1}\n', "did you mean 'mass'"),
+    ('[uncertainty]\nn = 4\ngain = {dist = "gamma", k = 2.0}\n', "uncertainty.gain: must be a table"),
+    ('[uncertainty]\nn = 4\ngain = {dist = "normal", mean = 1.0}\n', "uncertainty.gain.std: missing"),
+    ('[uncertainty]\nn = 4\ngain = {dist = "normal", mean = 1.0, std = -1.0}\n', "uncertainty.gain: std must be >= 0"),
+    ('[uncertainty]\nn = 4\ngain = {dist = "normal", mean = 1.0, std = 0.1, relative = 1}\n',
+     "uncertainty.gain.relative: must be true or false"),
+    ('[uncertainty]\nn = 4\ngain = {dist = "uniform", low = -1.0, high = 1.0}\n', "uncertainty.gain: uniform"),
+    ('[uncertainty]\nn = 4\nq = {dist = "uniform", low = 0.5, high = 2.0, relative = true}\n',
+     None),  # the stage study has q = 80 nm: fine
+    ('[uncertainty]\nn = 4\nspec_freqs_hz = [1.0, 10.0]\n', "uncertainty.spec_max_db: missing"),
+    ('[uncertainty]\nn = 4\nspec_freqs_hz = [1.0, 10.0]\nspec_max_db = [0.0]\n', "one bound per frequency"),
+    ('[uncertainty]\nn = 4\nspec_freqs_hz = [10.0, 1.0]\nspec_max_db = [0.0, 0.0]\n', "must be increasing"),
+    ('[uncertainty]\nn = 4\nnoise_seed = "random"\n', "uncertainty.noise_seed"),
+])
+def test_uncertainty_section_checks(tmp_path, capsys, section, key):
+    from clegg.studies.study_file import StudyFileError, build, load
+    f = _write(tmp_path, study("stage") + section)
+    if key is None:
+        build(load(f))
+        return
+    with pytest.raises(StudyFileError, match=key.replace("(", r"\(").replace(")", r"\)")):
+        build(load(f))
+
+
+def test_mass_plant_has_no_resonance_to_vary(tmp_path):
+    from clegg.studies.study_file import StudyFileError, build, load
+    f = _write(tmp_path, study("mass") + '[uncertainty]\nn = 4\nresonance_hz = {dist = "uniform", low = 1, high = 2}\n')
+    with pytest.raises(StudyFileError, match="uncertainty.resonance_hz: the plant 1/\\(m s\\^2\\) has no resonance"):
+        build(load(f))
