@@ -25,8 +25,10 @@ def test_sweep_on_an_executor_equals_in_process(loop, tmp_path):
         b = clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, out=tmp_path)
     assert a.rows == b.rows
     assert len(list(tmp_path.glob("chunk_*.json"))) == 4
-    with pytest.raises(ValueError, match="jobs or executor, not both"):
-        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, jobs=2)
+    with pytest.raises(ValueError, match="give executor or workers, not both"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, workers=2)
+    with pytest.raises(ValueError, match="give executor or threads, not both"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, threads=2)
     with pytest.raises(TypeError, match="executor must be"):
         clegg.sweep(loop, grid, f, 1e-3, progress=False, executor="dask")
 

@@ -151,8 +151,8 @@ def assert_same(a, b):
 
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), case=st.sampled_from(CASES), n=st.integers(1, 45),
-       jobs=st.sampled_from([1, 2]))
-def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, jobs):
+       threads=st.sampled_from([1, 2]))
+def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, threads):
     """Random batches, run in three rounds as the S_sigma driver does (a first round of mixed
     lengths, then extensions of a random subset from wherever each loop stopped, unaligned with
     the sine's re-synchronisation), with a small time budget so that the lane kernel also stops
@@ -168,9 +168,9 @@ def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, jobs):
             sub = idx[rng.random(n) < 0.8] if n > 1 else idx
             k0 = scalar_pk.k[sub]
             target = np.minimum(N, k0 + rng.integers(0, 2500, size=sub.size))
-            batch.advance(scalar_pk, sub, target, lanes=False, jobs=jobs)
-            batch.advance(lanes_pk, sub, target, lanes=True, jobs=jobs)
-            batch.advance(auto_pk, sub, target, jobs=jobs)
+            batch.advance(scalar_pk, sub, target, lanes=False, threads=threads)
+            batch.advance(lanes_pk, sub, target, lanes=True, threads=threads)
+            batch.advance(auto_pk, sub, target, threads=threads)
             assert_same(scalar_pk, lanes_pk)
             assert_same(scalar_pk, auto_pk)
     assert (scalar_pk.k > 0).any()

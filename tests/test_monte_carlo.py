@@ -182,7 +182,7 @@ def test_table_is_the_same_whatever_chunks_blocks_processes_or_n(stage):
     unc = clegg.Uncertainty(gain=D.uniform(0.8, 1.2), noise_level=D.uniform(0, 2e-8))
     a = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=1, progress=False)
     b = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=2, block=1, progress=False)
-    c = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=2, jobs=2, progress=False)
+    c = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, seed=3, chunk=2, workers=2, progress=False)
     more = clegg.monte_carlo(stage, unc, f, 30e-6, n=7, seed=3, chunk=3, progress=False)
     assert a.samples.rows() == b.samples.rows() == c.samples.rows() == more.samples.rows()[:10]
     np.testing.assert_array_equal(a.s_meas_pct_db, c.s_meas_pct_db)
@@ -200,7 +200,7 @@ def test_resume_reruns_only_missing_chunks_and_refuses_another_run(stage, tmp_pa
     import clegg.robustness as rb
     calls = []
     real = rb.run_mc_chunks
-    monkeypatch.setattr(rb, "run_mc_chunks", lambda ch, jobs=None: calls.append([c.index for c in ch]) or real(ch, jobs))
+    monkeypatch.setattr(rb, "run_mc_chunks", lambda ch, threads=None: calls.append([c.index for c in ch]) or real(ch, threads))
     again = clegg.monte_carlo(stage, unc, f, 30e-6, n=5, chunk=2, out=tmp_path, progress=False)
     assert calls == [[1]]
     assert again.samples.rows() == first.samples.rows()

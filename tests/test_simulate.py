@@ -118,8 +118,8 @@ def test_same_seed_same_numbers_whatever_the_batch_or_jobs():
     s = clegg.Sensor(clegg.Quantizer(q=1e-6), clegg.white_noise(2e-7, seed=7))
     loop = mass_loop(sensor=s)
     f = np.array([3.0, 20.0, 80.0, 300.0])
-    a = clegg.pseudo_sensitivity(loop, f, 1e-3, jobs=1)
-    b = clegg.pseudo_sensitivity(loop, f, 1e-3, jobs=2)
+    a = clegg.pseudo_sensitivity(loop, f, 1e-3, threads=1)
+    b = clegg.pseudo_sensitivity(loop, f, 1e-3, threads=2)
     c = [clegg.pseudo_sensitivity(loop, [x], 1e-3).s_meas[0] for x in f]
     np.testing.assert_array_equal(a.s_meas, b.s_meas)
     np.testing.assert_array_equal(a.s_meas, c)

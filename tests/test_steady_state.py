@@ -165,10 +165,10 @@ def test_work_is_bounded_before_it_starts():
         clegg.pseudo_sensitivity(loop, [10.0], 1e-3, max_steps=1000)
 
 
-@pytest.mark.parametrize("jobs", [-1, 0, 0.5, -2, True, "2"])
-def test_jobs_that_would_turn_work_off_are_refused(jobs):
-    with pytest.raises((TypeError, ValueError), match="jobs"):
-        clegg.pseudo_sensitivity(mass(), [10.0], 1e-3, jobs=jobs)
+@pytest.mark.parametrize("threads", [-1, 0, 0.5, -2, True, "2"])
+def test_threads_that_would_turn_work_off_are_refused(threads):
+    with pytest.raises((TypeError, ValueError), match="threads"):
+        clegg.pseudo_sensitivity(mass(), [10.0], 1e-3, threads=threads)
 
 
 def test_amplitude_per_frequency():

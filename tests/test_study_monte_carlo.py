@@ -1,5 +1,5 @@
 """Study files with an [uncertainty] section: checked by the schema, run by `clegg run` into a
-percentile table, a sample table and the band figure, resumable, the same table with --jobs and on
+percentile table, a sample table and the band figure, resumable, the same table with --workers and on
 a Dask scheduler as in this process, and equal to clegg.monte_carlo called directly."""
 import csv
 import json
@@ -71,7 +71,7 @@ def test_resume_and_jobs_give_the_same_tables(run, tmp_path):
     (out / "monte_carlo" / "k_2.5" / "chunk_00001.json").unlink()
     assert main(["run", str(f), "--out", str(out), "--quiet", "--resume"]) == 0
     assert (out / "monte_carlo_samples.csv").read_text() == before
-    assert main(["run", str(f), "--out", str(tmp_path / "j"), "--quiet", "--jobs", "2"]) == 0
+    assert main(["run", str(f), "--out", str(tmp_path / "j"), "--quiet", "--workers", "2"]) == 0
     assert (tmp_path / "j" / "monte_carlo_samples.csv").read_text() == before
 
 
@@ -104,8 +104,8 @@ def test_scheduler_mistakes_are_one_line_exit_2(run, tmp_path, capsys, monkeypat
     assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cannot connect" in err, err
-    assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://x:1", "--jobs", "2"]) == 2
-    assert "--jobs and --scheduler" in capsys.readouterr().err
+    assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://x:1", "--workers", "2"]) == 2
+    assert "--workers and --scheduler" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("section, key", [

@@ -38,7 +38,7 @@ def test_sweep_resumes_without_recomputing(loop, tmp_path, monkeypatch):
     calls = []
     import clegg.sweeps as sw
     real = sw.run_chunks
-    monkeypatch.setattr(sw, "run_chunks", lambda chunks, jobs=None: calls.append(len(chunks)) or real(chunks, jobs))
+    monkeypatch.setattr(sw, "run_chunks", lambda chunks, threads=None: calls.append(len(chunks)) or real(chunks, threads))
     again = sweep(loop, grid, f, 1e-3, out=tmp_path, progress=False, block=1)
     assert calls == [1]
     assert again.rows == first.rows
@@ -50,7 +50,7 @@ def test_sweep_processes_equal_in_process(loop):
     f = np.array([3.0, 30.0])
     grid = {"noise_seed": [1, 2], "noise_level": [1e-6]}
     a = sweep(loop, grid, f, 1e-3, progress=False)
-    b = sweep(loop, grid, f, 1e-3, progress=False, jobs=2)
+    b = sweep(loop, grid, f, 1e-3, progress=False, workers=2)
     assert a.rows == b.rows
 
 

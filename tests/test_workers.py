@@ -1,4 +1,4 @@
-"""Worker processes of ``clegg run --jobs 2`` are tied to their parent: a parent killed with
+"""Worker processes of ``clegg run --workers 2`` are tied to their parent: a parent killed with
 SIGKILL leaves no worker (nor multiprocessing's resource tracker) holding the caller's pipes, and
 SIGINT/SIGTERM stop the whole run at once, leaving the folder resumable. Real processes, real
 signals."""
@@ -27,7 +27,7 @@ def _start(tmp_path):
     study = tmp_path / "many_k.toml"
     study.write_text(STUDY)
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "clegg.cli", "run", str(study), "--out", str(out), "--jobs", "2",
+    p = subprocess.Popen([sys.executable, "-m", "clegg.cli", "run", str(study), "--out", str(out), "--workers", "2",
                           "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
                          preexec_fn=_default_sigint)
     deadline = time.monotonic() + 300
@@ -87,7 +87,7 @@ def test_sigterm_and_sigint_stop_the_run_and_leave_it_resumable(tmp_path, sig, m
     class Stop(Exception):
         pass
 
-    def first_call(chunks, jobs=None):
+    def first_call(chunks, threads=None):
         raise Stop(len(chunks))
     monkeypatch.setattr(sw, "run_chunks", first_call)
     from clegg.studies.study_file import run_study

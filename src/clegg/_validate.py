@@ -45,11 +45,32 @@ def integer(name, value, *, low=None, high=None):
     return v
 
 
-def jobs(value, name="jobs"):
-    """Worker count: ``None`` (all cores) or an integer >= 1 (never a bool, float or string)."""
+def count(name, value):
+    """A thread or worker count: ``None`` (the default) or an integer >= 1 (never a bool, float or
+    string)."""
     if value is None:
         return None
     return integer(name, value, low=1)
+
+
+def threads(value):
+    """Kernel threads in this process: ``None`` (all cores) or an integer >= 1."""
+    return count("threads", value)
+
+
+def workers(value):
+    """Worker processes: ``None`` (none: run in this process) or an integer >= 1."""
+    return count("workers", value)
+
+
+def deprecated_jobs(func, jobs, instead):
+    """The value of the deprecated ``jobs=`` of ``func`` (validated), with a DeprecationWarning
+    that says what to use ``instead``; None when it was not given."""
+    if jobs is None:
+        return None
+    import warnings
+    warnings.warn(f"{func}: jobs= is deprecated: use {instead}", DeprecationWarning, stacklevel=3)
+    return count("jobs", jobs)
 
 
 def boolean(name, value):

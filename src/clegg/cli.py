@@ -23,7 +23,7 @@ class UsageError(Exception):
 def _cmd_paper(args):
     from .fileio import ensure_folder
     from .studies.paper import run_paper
-    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, jobs=args.jobs, quiet=args.quiet)
+    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, threads=args.threads, quiet=args.quiet)
     print(out)
     return 0
 
@@ -33,11 +33,13 @@ def _cmd_run(args):
     from .studies.study_file import run_study
     out = args.out or f"results/{Path(args.study).stem}"
     if args.scheduler is None:
-        out, summary = run_study(args.study, out, resume=args.resume, jobs=args.jobs, quiet=args.quiet,
-                                 out_flag="--out")
+        out, summary = run_study(args.study, out, resume=args.resume, threads=args.threads, workers=args.workers,
+                                 quiet=args.quiet, out_flag="--out")
     else:
-        if args.jobs is not None:
-            raise UsageError("--jobs and --scheduler: give one (the cluster's workers run the chunks)")
+        for flag in ("threads", "workers"):
+            if getattr(args, flag) is not None:
+                raise UsageError(f"--{flag} and --scheduler: give one (the cluster's workers run the chunks, "
+                                 "one kernel thread each)")
         from .cluster import dask_executor
         from .studies.study_file import build, load
         loop, _ = build(load(args.study))  # a bad study file is reported before connecting
@@ -122,7 +124,8 @@ def build_parser():
                   ["clegg paper --out results/paper --quick"])
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
     pp.add_argument("--quick", action="store_true", help="coarser grids, for a fast check")
-    pp.add_argument("--jobs", type=int, default=None, help="worker threads (default: all cores)")
+    pp.add_argument("--threads", type=int, default=None, metavar="N", help="kernel threads (default: all cores)")
+    pp.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads
     pp.add_argument("--quiet", action="store_true", help="no progress output")
 
     pr = _command(sub, "run", _cmd_run, "run a study file (TOML) on your own system",
@@ -133,7 +136,11 @@ def build_parser():
     pr.add_argument("study", help="study file (.toml, or a run's settings.json)")
     pr.add_argument("--out", default=None, help="output folder (default: results/STUDY)")
     pr.add_argument("--resume", action="store_true", help="keep finished points of an interrupted run")
-    pr.add_argument("--jobs", type=int, default=None, help="worker processes (default: threads in-process)")
+    pr.add_argument("--threads", type=int, default=None, metavar="N",
+                    help="kernel threads of a run in this process (default: all cores)")
+    pr.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="run the chunks in N worker processes, one kernel thread each (default: this process)")
+    pr.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads/--workers
     pr.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the chunks on the Dask cluster of this scheduler (e.g. tcp://host:8786; needs "
                          "clegg[dask] here and on the workers); results are written here as locally")
@@ -160,6 +167,28 @@ def build_parser():
     return p
 
 
+def _counts(args):
+    """Check ``--threads``/``--workers`` and turn the deprecated ``--jobs`` into them (``clegg paper``:
+    threads; ``clegg run``: ``--jobs 1`` one thread, ``--jobs N`` N worker processes, as before)."""
+    for flag in ("threads", "workers", "jobs"):
+        v = getattr(args, flag, None)
+        if v is not None and v < 1:
+            raise UsageError(f"--{flag} must be >= 1, got {v}")
+    if getattr(args, "jobs", None) is None:
+        if getattr(args, "workers", None) and args.workers > 1 and args.threads is not None:
+            raise UsageError(f"--threads {args.threads} is for a run in this process; with --workers {args.workers} "
+                             "each worker runs one kernel thread: give one of the two")
+        return
+    new = "--threads" if not hasattr(args, "workers") else "--threads N (kernel threads) or --workers N (processes)"
+    if args.threads is not None or getattr(args, "workers", None) is not None:
+        raise UsageError(f"--jobs is deprecated and replaced by {new}: give only the new flags")
+    print(f"clegg: warning: --jobs is deprecated: use {new}", file=sys.stderr)
+    if not hasattr(args, "workers") or args.jobs == 1:
+        args.threads = args.jobs
+    else:
+        args.workers = args.jobs
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"clegg: warning: {str(message).splitlines()[0]}", file=file or sys.stderr)
 
@@ -174,8 +203,10 @@ def main(argv=None):
     if args.cmd is None:
         parser.print_help()
         return 2
-    if getattr(args, "jobs", None) is not None and args.jobs < 1:
-        print(f"clegg: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
+    try:
+        _counts(args)
+    except UsageError as exc:
+        print(f"clegg: error: {exc}", file=sys.stderr)
         return 2
     old_show, old_term = warnings.showwarning, None
     warnings.showwarning = _one_line_warning

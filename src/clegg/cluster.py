@@ -42,7 +42,7 @@ def warm_kernel(loop):
     numba.set_num_threads(1)
     quick = SteadyState(n_tau=0.0, min_transient_periods=0, min_periods=2, window=1, min_periods_stochastic=2,
                         max_periods=4)
-    s_sigma_points([SigmaPoint(loop, loop.fs / 8, 1.0)], steady=quick, jobs=1)
+    s_sigma_points([SigmaPoint(loop, loop.fs / 8, 1.0)], steady=quick, threads=1)
     return True
 
 

@@ -22,18 +22,20 @@ import sys
 import threading
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed, wait
 
+from . import _validate as V
+
 #: How often a worker checks that its parent is alive where the OS cannot tell it (s).
 PARENT_POLL_S = 0.25
 
 
-def run_in_process(run, chunks, finish, *, block=8, jobs=None):
-    """Run ``run(part, jobs=jobs)`` on consecutive parts of ``block`` chunks.
+def run_in_process(run, chunks, finish, *, block=8, threads=None):
+    """Run ``run(part, threads=threads)`` on consecutive parts of ``block`` chunks.
 
     ``run`` returns one result per chunk of its part (one kernel call for the whole part).
     """
     for s in range(0, len(chunks), block):
         part = chunks[s:s + block]
-        for c, res in zip(part, run(part, jobs=jobs)):
+        for c, res in zip(part, run(part, threads=threads)):
             finish(c, res)
 
 
@@ -119,16 +121,33 @@ def run_in_processes(work, chunks, finish, *, workers):
 IN_FLIGHT = 64
 
 
-def check_executor(executor, jobs=None):
-    """``executor`` as given (``None`` or a ``concurrent.futures.Executor``); ``jobs`` must then be None."""
-    if executor is None:
-        return None
-    if not isinstance(executor, Executor):
-        raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
-                        f".get_executor()), got {type(executor).__name__}")
-    if jobs is not None:
-        raise ValueError(f"give jobs or executor, not both (got jobs={jobs!r} and an executor)")
-    return executor
+def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
+    """Validated ``(threads, workers, executor)`` of a run of independent chunks.
+
+    ``threads``: kernel threads of a run in this process (default: all cores); ``workers``: that
+    many worker processes (one kernel thread each; ``None`` or 1: this process); ``executor``: any
+    ``concurrent.futures.Executor`` runs the chunks (one kernel thread each). One of the three
+    ways only. ``jobs`` is the deprecated count of earlier releases: ``jobs=1`` one thread in this
+    process, ``jobs=N > 1`` N worker processes.
+    """
+    threads, workers = V.threads(threads), V.workers(workers)
+    old = V.deprecated_jobs(func, jobs, "threads= (kernel threads in this process) or workers= (processes)")
+    if old is not None:
+        if threads is not None or workers is not None:
+            raise ValueError(f"{func}: give threads/workers or the deprecated jobs, not both (got jobs={jobs!r})")
+        threads, workers = (1, None) if old == 1 else (None, old)
+    if executor is not None:
+        if not isinstance(executor, Executor):
+            raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
+                            f".get_executor()), got {type(executor).__name__}")
+        if workers is not None or threads is not None:
+            given = f"workers={workers!r}" if workers is not None else f"threads={threads!r}"
+            raise ValueError(f"{func}: give executor or {given.split('=')[0]}, not both (got {given} and an "
+                             "executor, whose tasks run one kernel thread each)")
+    if threads is not None and workers is not None and workers > 1:
+        raise ValueError(f"{func}: threads={threads} is for a run in this process; with workers={workers} each "
+                         "worker process runs one kernel thread: give one of the two")
+    return threads, workers, executor
 
 
 def run_in_executor(work, chunks, finish, executor, *, in_flight=IN_FLIGHT):
@@ -164,11 +183,12 @@ def run_in_executor(work, chunks, finish, executor, *, in_flight=IN_FLIGHT):
         raise
 
 
-def run_stored(todo, done, *, local, remote, store=None, bar=None, jobs=None, executor=None, block=8):
+def run_stored(todo, done, *, local, remote, store=None, bar=None, threads=None, workers=None, executor=None,
+               block=8):
     """Run the chunks ``todo`` and collect their results in ``done`` (``{chunk.index: result}``).
 
-    ``executor`` given: ``remote(chunk)`` on it; ``jobs > 1``: ``remote`` in worker processes;
-    otherwise ``local(part, jobs=jobs)`` in this process on parts of ``block`` chunks. Each result
+    ``executor`` given: ``remote(chunk)`` on it; ``workers > 1``: ``remote`` in worker processes;
+    otherwise ``local(part, threads=threads)`` in this process on parts of ``block`` chunks. Each result
     is stored at once (``store.save(index, result)``, by this process only) and counted on the
     progress ``bar`` (``len(result)``), which is closed at the end.
     """
@@ -182,10 +202,10 @@ def run_stored(todo, done, *, local, remote, store=None, bar=None, jobs=None, ex
     try:
         if executor is not None:
             run_in_executor(remote, todo, finish, executor)
-        elif jobs is not None and jobs > 1 and len(todo) > 1:
-            run_in_processes(remote, todo, finish, workers=jobs)
+        elif workers is not None and workers > 1 and len(todo) > 1:
+            run_in_processes(remote, todo, finish, workers=workers)
         else:
-            run_in_process(local, todo, finish, block=block, jobs=jobs)
+            run_in_process(local, todo, finish, block=block, threads=threads)
     finally:
         if bar is not None:
             bar.close()

@@ -197,8 +197,8 @@ def steady_options(steady=None, **legacy):
     return opts
 
 
-def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, label="",
-                       max_steps=DEFAULT_MAX_STEPS, progress=False, n_periods=None, n_tau=None,
+def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, label="",
+                       max_steps=DEFAULT_MAX_STEPS, progress=False, jobs=None, n_periods=None, n_tau=None,
                        min_transient_periods=None, rtol=None):
     """Pseudo-sensitivity S_sigma of a loop on a frequency grid (sampled mode).
 
@@ -212,13 +212,15 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
         frequency, or a function of the frequency in Hz (e.g. a stroke-limited profile).
     steady : SteadyState, optional
         Transient and steady-state detection (defaults: ``clegg.SteadyState()``).
-    jobs : int, optional
-        Worker threads (default: all cores).
+    threads : int, optional
+        Kernel threads (default: all cores). The numbers do not depend on it.
     label : str
     max_steps : int
         Refuse with an estimate when the worst case needs more loop-steps than this.
     progress : bool
         Show a progress bar (loop-steps; the total is the worst case).
+    jobs : int, optional
+        Deprecated: use ``threads``.
     n_periods, n_tau, min_transient_periods, rtol
         Deprecated: use ``steady``.
 
@@ -245,14 +247,20 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
     opts = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                           rtol=rtol)
     V.boolean("progress", progress)
+    threads = V.threads(threads)
+    old = V.deprecated_jobs("pseudo_sensitivity", jobs, "threads= (kernel threads)")
+    if old is not None:
+        if threads is not None:
+            raise ValueError(f"pseudo_sensitivity: give threads or the deprecated jobs, not both (got jobs={jobs!r})")
+        threads = old
     pts = [SigmaPoint(loop, float(x), float(a)) for x, a in zip(f, A)]
     bar = None
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=estimate_steps(pts, opts)[1], unit="step", unit_scale=True, desc="S_sigma", leave=False)
     try:
-        res = s_sigma_points(pts, steady=opts, jobs=jobs, max_steps=max_steps,
-                             progress=None if bar is None else bar.update, )
+        res = s_sigma_points(pts, steady=opts, threads=threads, max_steps=max_steps,
+                             progress=None if bar is None else bar.update)
     finally:
         if bar is not None:
             bar.close()

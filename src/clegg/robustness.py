@@ -7,10 +7,10 @@ period, the fraction of samples that violate a spec mask, the diverged and non-c
 fractions, and every sample as a tidy table.
 
 Samples run in chunks of ``chunk`` consecutive samples, in this process (the kernel's threads),
-in worker processes (``jobs``) or on any ``concurrent.futures.Executor`` (``executor``, e.g. a
+in worker processes (``workers``) or on any ``concurrent.futures.Executor`` (``executor``, e.g. a
 Dask cluster); results are gathered here, and with ``out`` every finished chunk is stored (a
 ``clegg.store.ChunkStore``), so an interrupted run resumes. A sample's numbers depend only on
-the loop, the uncertainty, ``seed`` and its index: the table is identical whatever ``jobs``,
+the loop, the uncertainty, ``seed`` and its index: the table is identical whatever ``workers``,
 ``executor``, ``block`` or resumption.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as V
-from .executors import check_executor, run_stored
+from .executors import parallelism, run_stored
 from .fileio import atomic_path
 from .loop import Loop
 from .metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
@@ -362,7 +362,7 @@ def _records(ch, res, off, values, floors):
     return recs
 
 
-def run_mc_chunks(chunks, jobs=None):
+def run_mc_chunks(chunks, threads=None):
     """Run the samples of ``chunks`` in one S_sigma driver call; returns one record list per chunk."""
     points, built = [], []
     for ch in chunks:
@@ -375,14 +375,14 @@ def run_mc_chunks(chunks, jobs=None):
             floors.append(quantization_floor_db(lp.sensor.q, np.array(ch.amplitude)).tolist())
             points += [SigmaPoint(lp, f, a) for f, a in zip(ch.freqs_hz, ch.amplitude)]
         built.append((off, vals, floors))
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    res = s_sigma_points(points, threads=threads, **chunks[0].options)
     return [_records(ch, res, *b) for ch, b in zip(chunks, built)]
 
 
 def _run_in_worker(chunk):
     import numba
     numba.set_num_threads(1)
-    return run_mc_chunks([chunk], jobs=1)[0]
+    return run_mc_chunks([chunk], threads=1)[0]
 
 
 def _manifest(loop, unc, n, seed, chunk, freqs, amps, steady):
@@ -413,7 +413,8 @@ def estimate_mc_steps(loop, uncertainty, freqs_hz, amplitude, n, seed=0, steady=
 
 
 def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None, which="meas",
-                percentiles=DEFAULT_PERCENTILES, out=None, resume=True, jobs=None, executor=None, chunk=CHUNK,
+                percentiles=DEFAULT_PERCENTILES, out=None, resume=True, threads=None, workers=None, executor=None,
+                jobs=None, chunk=CHUNK,
                 block=None, progress=True, steady=None, max_steps=DEFAULT_MAX_STEPS, label=""):
     """S_sigma of ``n`` random samples of an uncertain loop.
 
@@ -443,11 +444,17 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         realization and every argument that changes results); an interrupted run resumes there.
     resume : bool
         Keep the finished chunks found in ``out`` (``False``: start over).
-    jobs : int, optional
-        ``None``: this process, all cores through the kernel's threads; ``N > 1``: N worker processes.
+    threads : int, optional
+        Kernel threads of a run in this process (default: all cores).
+    workers : int, optional
+        Run the chunks in that many worker processes (one kernel thread each; default: in this
+        process).
     executor : concurrent.futures.Executor, optional
-        Run the chunks there (e.g. ``dask.distributed.Client(address).get_executor()``); results
-        are gathered and written by this process only. Not together with ``jobs``.
+        Run the chunks there (e.g. ``dask.distributed.Client(address).get_executor()``; one kernel
+        thread per task); results are gathered and written by this process only. One of
+        ``threads``, ``workers`` and ``executor``.
+    jobs : int, optional
+        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
     chunk : int
         Samples per chunk (the unit shipped to a worker and stored), >= 1. Part of the folder's
         key, not of the results.
@@ -491,8 +498,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     if not pcts:
         raise ValueError("percentiles must not be empty")
     spec = SpecMask.of(spec)
-    jobs = V.jobs(jobs)
-    executor = check_executor(executor, jobs)
+    threads, workers, executor = parallelism("monte_carlo", threads, workers, executor, jobs)
     chunk = V.integer("chunk", chunk, low=1)
     block = max(1, BLOCK_SAMPLES // chunk) if block is None else V.integer("block", block, low=1)
     V.boolean("resume", resume)
@@ -523,8 +529,8 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         bar = tqdm(total=n, initial=sum(chunks[i].n for i in done), unit="sample", desc="Monte Carlo",
                    disable=None, leave=False)
 
-    run_stored(todo, done, local=run_mc_chunks, remote=_run_in_worker, store=store, bar=bar, jobs=jobs,
-               executor=executor, block=block)
+    run_stored(todo, done, local=run_mc_chunks, remote=_run_in_worker, store=store, bar=bar, threads=threads,
+               workers=workers, executor=executor, block=block)
     records = [r for i in sorted(done) for r in done[i]]
     table = SampleTable.from_records(f, records)
     settings = {"loop": loop.describe(), "uncertainty": uncertainty.to_dict(), "n": n, "seed": seed,

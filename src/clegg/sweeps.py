@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as V
-from .executors import check_executor, run_stored
+from .executors import parallelism, run_stored
 from .fileio import atomic_write, dumps_exact, write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
@@ -154,7 +154,7 @@ def _rows(ch, loop, A, res, off):
             for j, f in enumerate(ch.freqs_hz)]
 
 
-def run_chunks(chunks, jobs=None):
+def run_chunks(chunks, threads=None):
     """Run chunks in one kernel call; returns a list of row lists.
 
     A setting whose loop is unstable is simulated like the others: the S_sigma driver detects the
@@ -165,14 +165,14 @@ def run_chunks(chunks, jobs=None):
         loop, A = _chunk_loop(ch)
         built.append((loop, A, len(points)))
         points += [SigmaPoint(loop, float(f), A) for f in ch.freqs_hz]
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    res = s_sigma_points(points, threads=threads, **chunks[0].options)
     return [_rows(ch, loop, A, res, off) for ch, (loop, A, off) in zip(chunks, built)]
 
 
 def _run_in_worker(chunk):
     import numba
     numba.set_num_threads(1)
-    return run_chunks([chunk], jobs=1)[0]
+    return run_chunks([chunk], threads=1)[0]
 
 
 @dataclass(frozen=True)
@@ -248,7 +248,8 @@ def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
             "fc_hz": fc_hz, "options": _options_record(options)}
 
 
-def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, executor=None, progress=True,
+def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=None, workers=None, executor=None,
+          progress=True, jobs=None,
           block=8, fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
@@ -267,13 +268,17 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     out : path, optional
         Folder for incremental results: one JSON file per finished setting and a
         manifest; with ``resume=True`` finished settings of the same sweep are not rerun.
-    jobs : int, optional
-        ``None``: in this process, all cores through the kernel's threads;
-        ``N > 1``: N worker processes, one chunk each.
+    threads : int, optional
+        Kernel threads of a run in this process (default: all cores).
+    workers : int, optional
+        Run the settings in that many worker processes (one kernel thread each; default: in
+        this process).
     executor : concurrent.futures.Executor, optional
-        Run the settings there instead (one chunk per task), e.g. a Dask cluster's
-        ``dask.distributed.Client(address).get_executor()``; results come back to this process,
-        which alone writes ``out``. Not together with ``jobs``.
+        Run the settings there instead (one chunk per task, one kernel thread each), e.g. a Dask
+        cluster's ``dask.distributed.Client(address).get_executor()``; results come back to this
+        process, which alone writes ``out``. One of ``threads``, ``workers`` and ``executor``.
+    jobs : int, optional
+        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
     progress : bool
         Show a progress bar (points done, time left).
     block : int
@@ -301,8 +306,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    jobs = V.jobs(jobs)
-    executor = check_executor(executor, jobs)
+    threads, workers, executor = parallelism("sweep", threads, workers, executor, jobs)
     block = V.integer("block", block, low=1)
     V.boolean("resume", resume)
     V.boolean("progress", progress)
@@ -331,8 +335,8 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         bar = tqdm(total=len(chunks) * len(f), initial=len(done) * len(f), unit="pt", desc="sweep",
                    disable=None, leave=False)
 
-    run_stored(todo, done, local=run_chunks, remote=_run_in_worker, store=store, bar=bar, jobs=jobs,
-               executor=executor, block=block)
+    run_stored(todo, done, local=run_chunks, remote=_run_in_worker, store=store, bar=bar, threads=threads,
+               workers=workers, executor=executor, block=block)
     rows = [r for i in sorted(done) for r in done[i]]
     n_div = sum(bool(r["diverged"]) for r in rows)
     if n_div:

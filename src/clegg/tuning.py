@@ -9,6 +9,7 @@ import numpy as np
 from . import _validate as V
 from .loop import Loop, rho_for
 from .metrics import pseudo_sensitivity
+from .executors import parallelism
 from .sensor import Sensor
 from .sweeps import apply_setting, sweep
 
@@ -112,8 +113,8 @@ class TRTuning:
 
 
 def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0.5, band_excess_db=3.0,
-                             gains=None, fc_hz=None, jobs=None, progress=False, out=None, uncertainty=None, n=64,
-                             seed=0, percentile=95.0, executor=None):
+                             gains=None, fc_hz=None, threads=None, workers=None, executor=None, progress=False, out=None,
+                             uncertainty=None, n=64, seed=0, percentile=95.0, jobs=None):
     """Run the paper's k study on ``loop`` and recommend a safety factor.
 
     Parameters
@@ -143,8 +144,12 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         Also choose k over this spread (``RobustTRChoice``): ``n`` samples drawn from ``seed``, the
         same samples for every k (rho kept at its nominal value), judged on their ``percentile``-th
         percentile S_sigma curve.
-    executor : concurrent.futures.Executor, optional
-        Runs the sweep and the Monte Carlo chunks there (not together with ``jobs``).
+    threads, workers, executor
+        Where the sweep and the Monte Carlo chunks run, as for ``sweep``: kernel threads in this
+        process (default: all cores), that many worker processes, or any
+        ``concurrent.futures.Executor``; one of the three.
+    jobs : int, optional
+        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
 
     Returns
     -------
@@ -162,13 +167,14 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
+    threads, workers, executor = parallelism("tune_time_regularization", threads, workers, executor, jobs)
     if uncertainty is not None:
         n = V.integer("n", n, low=1)
         percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
-    res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, jobs=jobs, executor=executor,
-                progress=progress, out=out, fc_hz=fc_hz)
+    res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, threads=threads, workers=workers,
+                executor=executor, progress=progress, out=out, fc_hz=fc_hz)
     f = res.freqs_hz
-    ideal = pseudo_sensitivity(nominal.with_(sensor=Sensor()), f, A, jobs=jobs)
+    ideal = pseudo_sensitivity(nominal.with_(sensor=Sensor()), f, A, threads=threads)
 
     def curve(g, k):
         return res.select(plant_gain=g, k=k).column("s_meas_db")
@@ -191,13 +197,14 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     robust = None
     if uncertainty is not None:
         robust = _robust_choice(nominal, uncertainty, ks, f, A, fc, band, tol, k_rec, n=n, seed=seed,
-                                percentile=percentile, jobs=jobs, executor=executor, progress=progress, out=out)
+                                percentile=percentile, threads=threads, workers=workers, executor=executor,
+                                progress=progress, out=out)
     return TRTuning(ks, np.array([rho_for(fc, k) for k in ks]), peaks, impr, peak0, band_hz, k_rec, tol, fc, rob, res,
                     robust)
 
 
-def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed, percentile, jobs, executor, progress,
-                   out):
+def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed, percentile, threads, workers, executor,
+                   progress, out):
     """Monte Carlo runs for no TR and each k over the same samples, and the choice they give."""
     from pathlib import Path
 
@@ -206,7 +213,8 @@ def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed,
     for k in [0.0, *ks]:
         sub = None if out is None else Path(out) / f"mc_k_{k:g}"
         runs.append(monte_carlo(apply_setting(nominal, "k", k, fc), unc, f, A, n=n, seed=seed,
-                                percentiles=(percentile,), jobs=jobs, executor=executor, progress=progress, out=sub,
+                                percentiles=(percentile,), threads=threads, workers=workers, executor=executor,
+                                progress=progress, out=sub,
                                 label="no TR" if k == 0 else f"TR - {k:g} fc"))
     curves = [r.percentile_db(percentile) for r in runs]
     peaks = np.array([float(np.max(c)) for c in curves])

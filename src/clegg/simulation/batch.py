@@ -22,7 +22,7 @@ _DISPATCHERS = (scalar.run_batch, scalar.run_one, products._affine_arrays, produ
 _NO_TABLE = np.zeros((1, 1))
 
 
-def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, lanes=None):
+def advance(packed, idx, k_target, *, threads=None, generic=False, progress=None, lanes=None):
     """Advance loops ``idx`` of ``packed`` to sample ``k_target`` (one value or one per index).
 
     Loops that diverge stop there. ``progress(n)`` is called after each kernel call with the
@@ -33,7 +33,7 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, l
     kernel for the rest; ``True`` / ``False`` force one or the other throughout. Both give the
     same numbers bit for bit, so the choice may change from one kernel call to the next.
     """
-    jobs = V.jobs(jobs)
+    threads = V.threads(threads)
     if lanes is not None:
         lanes = V.boolean("lanes", lanes)
         if lanes and (generic or packed.trace.shape[2] > 0):
@@ -44,7 +44,7 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, l
         return
     target = np.broadcast_to(np.asarray(k_target, np.int64), idx.shape).copy()
     zp, zc = packed.likes(generic)
-    threads = int(jobs or numba.get_num_threads())
+    threads = int(threads or numba.get_num_threads())
     while True:
         k = packed.k[idx]
         live = (k < target) & ~packed.diverged[idx]
@@ -116,7 +116,7 @@ def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False, decimate=
     pk.r_tab = np.ascontiguousarray(r[None], dtype=float)
     if d is not None:
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
-    advance(pk, [0], N, jobs=1, generic=generic)
+    advance(pk, [0], N, threads=1, generic=generic)
     div_k = int(pk.div_k[0])
     y, ym, u = pk.trace[0, 0], pk.trace[1, 0], pk.trace[2, 0]
     if div_k >= 0:

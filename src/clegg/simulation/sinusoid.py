@@ -120,7 +120,7 @@ def refuse_budget(freqs_hz, worst, max_steps, opts):
         f"drop the lowest frequencies (lowest: {lowest:.3g} Hz, {len(f)} points)")
 
 
-def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False,
+def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False,
                    lanes=None):
     """S_sigma of many independent points, batched, with steady-state detection.
 
@@ -128,7 +128,7 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
     ----------
     points : sequence of SigmaPoint
     steady : SteadyState, optional
-    jobs : int, optional
+    threads : int, optional
         Kernel threads (default: all cores).
     max_steps : int
         Refuse (``ValueError``, with the estimate) when the worst case needs more loop-steps.
@@ -152,7 +152,7 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
     opts = steady if steady is not None else SteadyState()
     if not isinstance(opts, SteadyState):
         raise TypeError(f"steady must be a clegg.SteadyState, got {type(opts).__name__}")
-    jobs = V.jobs(jobs)
+    threads = V.threads(threads)
     max_steps = V.real_scalar("max_steps", max_steps, positive=True)
     if lanes is not None:
         V.boolean("lanes", lanes)
@@ -195,7 +195,7 @@ def s_sigma_points(points, *, steady=None, jobs=None, max_steps=DEFAULT_MAX_STEP
             live = np.flatnonzero(~done[idx])
             if live.size:
                 batch.advance(pk, live, first_sample_of_period(rec_from[idx][live] + target[idx][live], fT[idx][live]),
-                              jobs=jobs, generic=generic, progress=progress, lanes=lanes)
+                              threads=threads, generic=generic, progress=progress, lanes=lanes)
         for idx, pk, arrs in runs:
             for j, i in enumerate(idx):
                 if done[i]:

@@ -116,22 +116,22 @@ def choose_amplitude(amplitudes, holds, ids=CHOICE_CLAIMS):
     return float(amplitudes[k]), int(count.max()), [i for i in ids if holds[i][k]]
 
 
-def run_map(quant, ideal, fc_hz, quick, jobs):
-    """Simulate the map (all (loop, A, f) points in one batch, ``jobs`` threads) and the ideal
+def run_map(quant, ideal, fc_hz, quick, threads):
+    """Simulate the map (all (loop, A, f) points in one batch, ``threads`` threads) and the ideal
     loop with and without TR - 5/2 f_c (``fc_hz`` the design crossover)."""
     q = quant.sensor.q
     f, amps = grid(quick, q)
     tr = TimeRegularization.from_crossover(fc_hz, 2.5)
     loops = (quant, quant.with_(time_regularization=tr))
     pts = [SigmaPoint(lp, float(x), float(a)) for lp in loops for a in amps for x in f]
-    res = s_sigma_points(pts, jobs=jobs)
+    res = s_sigma_points(pts, threads=threads)
     warn_about(res, [p.freq_hz for p in pts], "amplitude map", stacklevel=2)
     shape = (2, amps.size, f.size)
     s = db(res["s_meas"]).reshape(shape)
     rpp = res["resets_per_period"].reshape(shape)
     conv = res["converged"].reshape(shape)
-    r_i = pseudo_sensitivity(ideal, f, 1e-3, jobs=jobs)
-    r_it = pseudo_sensitivity(ideal.with_(time_regularization=tr), f, 1e-3, jobs=jobs)
+    r_i = pseudo_sensitivity(ideal, f, 1e-3, threads=threads)
+    r_it = pseudo_sensitivity(ideal.with_(time_regularization=tr), f, 1e-3, threads=threads)
     m = AmplitudeMap(f, amps, q, fc_hz, s[0], s[1], rpp[0], rpp[1], conv[0] & conv[1],
                      r_i.s_meas_db, r_it.s_meas_db, r_i.resets_per_period, {}, {})
     m.numbers, m.holds = judge(f, m.s_q, m.s_tr, m.ideal, m.rpp_q, m.rpp_ideal, m.floor, fc_hz)

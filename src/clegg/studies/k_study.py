@@ -58,13 +58,13 @@ def jump(tu, fc_hz):
     return {"freqs_hz": f, "no_tr_db": s0, "k1_db": s1, "start_hz": start}
 
 
-def study_k(out, quick, jobs, quant, A, fc_design_hz, fc_sidf_hz):
+def study_k(out, quick, threads, quant, A, fc_design_hz, fc_sidf_hz):
     """Claims 4-5 with the design crossover and, beside it, the SIDF crossover."""
     ks = K_GRID_QUICK if quick else K_GRID
     f = _freqs(quick, ks, (fc_design_hz, fc_sidf_hz), quant.fs)
     runs = {}
     for key, fc in (("design", fc_design_hz), ("sidf", fc_sidf_hz)):
-        tu = tune_time_regularization(quant, ks, f, A, peak_tol_db=PEAK_TOL_DB, fc_hz=fc, jobs=jobs)
+        tu = tune_time_regularization(quant, ks, f, A, peak_tol_db=PEAK_TOL_DB, fc_hz=fc, threads=threads)
         runs[key] = (tu, jump(tu, fc), fc)
     labels = [f"f_c = {runs['design'][2]:.1f} Hz (Table I's wc)", f"f_c = {runs['sidf'][2]:.1f} Hz (SIDF crossover)"]
     fig = plot_k_studies([runs[k][0] for k in ("design", "sidf")], labels, [runs[k][1] for k in ("design", "sidf")])

@@ -89,7 +89,7 @@ def _one_period(ideal, quant, A):
     return fig, rows, counts
 
 
-def study_mass(out, quick, jobs, A, amap, criterion):
+def study_mass(out, quick, threads, A, amap, criterion):
     """Claims 1-3 at amplitude ``A`` (``amap``: the amplitude map, for the ranges)."""
     ideal, quant = mass_loops()
     fc = design_fc_hz()
@@ -97,15 +97,15 @@ def study_mass(out, quick, jobs, A, amap, criterion):
     base = systems.mass_controller(gamma=1.0)  # A_rho = I: the base-linear CgLp-PID
     f = _freqs(quick)
     lab_tr = f"TR - 5/2 f_c (f_c = {fc:.1f} Hz)"
-    c = {"ideal": pseudo_sensitivity(ideal, f, A, jobs=jobs, label="no quantization"),
-         "ideal_tr": pseudo_sensitivity(ideal.with_(time_regularization=tr), f, A, jobs=jobs,
+    c = {"ideal": pseudo_sensitivity(ideal, f, A, threads=threads, label="no quantization"),
+         "ideal_tr": pseudo_sensitivity(ideal.with_(time_regularization=tr), f, A, threads=threads,
                                         label=f"{lab_tr}, no quantization"),
-         "quantized": pseudo_sensitivity(quant, f, A, jobs=jobs, label="9 bits over 5000 um"),
-         "quantized_tr": pseudo_sensitivity(quant.with_(time_regularization=tr), f, A, jobs=jobs,
+         "quantized": pseudo_sensitivity(quant, f, A, threads=threads, label="9 bits over 5000 um"),
+         "quantized_tr": pseudo_sensitivity(quant.with_(time_regularization=tr), f, A, threads=threads,
                                             label=f"{lab_tr}, 9 bits"),
-         "base_linear": pseudo_sensitivity(quant.with_(controller=base), f, A, jobs=jobs,
+         "base_linear": pseudo_sensitivity(quant.with_(controller=base), f, A, threads=threads,
                                            label="base linear (A_rho = I), 9 bits")}
-    bl_ideal = pseudo_sensitivity(ideal.with_(controller=base), f, A, jobs=jobs, label="base linear, no quantization")
+    bl_ideal = pseudo_sensitivity(ideal.with_(controller=base), f, A, threads=threads, label="base linear, no quantization")
     settings = {"loop": quant.describe(), "amplitude": A, "freqs_hz": f.tolist(), "fc_hz": fc, "rho": tr.rho}
     studies = [save_study(out, "mass_s_sigma", plot_pseudo_sensitivity(
         [c["ideal"], c["quantized"], c["base_linear"]],

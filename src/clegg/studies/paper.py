@@ -24,7 +24,7 @@ CRITERION = ("chosen where the most of claims 1a, 1b, 1c and 3 hold, in the midd
              "run of such amplitudes of the map")
 
 
-def run_paper(out: Path, quick=False, jobs=None, quiet=False):
+def run_paper(out: Path, quick=False, threads=None, quiet=False):
     """Run every study of the paper into ``out``; returns the folder path.
 
     Warnings of the simulations (points whose steady state was not established, divergence)
@@ -54,7 +54,7 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
         return res
 
     def mass_map():
-        amap = amplitude.run_map(quant, ideal, mass.design_fc_hz(), quick, jobs)
+        amap = amplitude.run_map(quant, ideal, mass.design_fc_hz(), quick, threads)
         st_law, law, law_rows = band_law.study_band_law(out, amap, quant)
         st, cl = amplitude.study_amplitude_map(out, amap, quant, law_rows)
         return st + st_law, cl, amap, law
@@ -72,13 +72,13 @@ def run_paper(out: Path, quick=False, jobs=None, quiet=False):
         studies += st
         claims += cl
         A = amap.chosen
-        for i, fn, args in ((2, mass.study_mass, (out, quick, jobs, A, amap, CRITERION)),
-                            (3, k_study.study_k, (out, quick, jobs, quant, A, mass.design_fc_hz(), fc_sidf)),
-                            (4, stage.study_stage, (out, quick, jobs)), (5, stage.study_noise, (out, quick, jobs))):
+        for i, fn, args in ((2, mass.study_mass, (out, quick, threads, A, amap, CRITERION)),
+                            (3, k_study.study_k, (out, quick, threads, quant, A, mass.design_fc_hz(), fc_sidf)),
+                            (4, stage.study_stage, (out, quick, threads)), (5, stage.study_noise, (out, quick, threads))):
             st, cl = timed(i, fn, *args)
             studies += st
             claims += cl
-        st, predicted = timed(6, prediction.study_prediction, out, quick, jobs, quant, A)
+        st, predicted = timed(6, prediction.study_prediction, out, quick, threads, quant, A)
         studies += st
     bar.close()
     summary = {"amplitude_m": A, "q_m": quant.sensor.q, "criterion": CRITERION, "ranges": amplitude.range_rows(amap),

@@ -17,9 +17,9 @@ from ..sensor import Quantizer, Sensor
 from .common import save_study
 
 
-def _case(loop, q, A, f, quick, jobs, label):
-    ideal = pseudo_sensitivity(loop, f, A, jobs=jobs, label=f"{label}: simulated, ideal sensor")
-    quant = pseudo_sensitivity(loop.with_(sensor=Sensor(Quantizer(q=q))), f, A, jobs=jobs,
+def _case(loop, q, A, f, quick, threads, label):
+    ideal = pseudo_sensitivity(loop, f, A, threads=threads, label=f"{label}: simulated, ideal sensor")
+    quant = pseudo_sensitivity(loop.with_(sensor=Sensor(Quantizer(q=q))), f, A, threads=threads,
                                label=f"{label}: simulated, Q = {q * 1e9:.3g} nm")
     orbit = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51, method="orbit")
     hos = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51)
@@ -33,7 +33,7 @@ def _agreement(pred, sim):
     return float(np.max(np.abs(pred.s_inf_db[m] - sim.s_meas_db[m]))), int(m.sum())
 
 
-def study_prediction(out, quick, jobs, mass_loop, mass_amplitude):
+def study_prediction(out, quick, threads, mass_loop, mass_amplitude):
     """Figures ``prediction_stage`` and ``prediction_mass``; returns ``(studies, values)`` with
     the agreement where the prediction is valid and the gap under quantization (not a claim of
     the paper: what the frequency domain predicts, and where it cannot)."""
@@ -44,7 +44,7 @@ def study_prediction(out, quick, jobs, mass_loop, mass_amplitude):
     studies, measured, values = [], [], {}
     for key, (loop, q, A, f) in cases.items():
         base = loop.with_(sensor=Sensor(), time_regularization=None)
-        ideal, quant, orbit, hos = _case(base, q, A, f, quick, jobs, key)
+        ideal, quant, orbit, hos = _case(base, q, A, f, quick, threads, key)
         fig = orbit.plot(pseudo_sensitivity=[ideal, quant],
                          title=f"{key}: frequency-domain S_inf (exact orbit) vs simulated S_sigma")
         rows = [{"case": key, "freq_hz": float(x), "s_inf_orbit_db": float(so), "valid_orbit": bool(vo),

@@ -9,7 +9,7 @@ from ..sweeps import apply_setting
 from .plot import k_label
 
 
-def run_monte_carlo(loop, opt, out, stage, *, resume, jobs, executor, progress, nominal_curves=()):
+def run_monte_carlo(loop, opt, out, stage, *, resume, threads, workers, executor, progress, nominal_curves=()):
     """Run the study's Monte Carlo (``opt["uncertainty"]``) for each ``tr_k``; returns
     ``(results, summary dict)`` and writes ``monte_carlo.csv`` (percentiles per frequency),
     ``monte_carlo_samples.csv`` (every sample, tidy), ``monte_carlo.png``/``.svg``."""
@@ -26,8 +26,8 @@ def run_monte_carlo(loop, opt, out, stage, *, resume, jobs, executor, progress, 
         with stage(f"Monte Carlo, {k_label(k)}"):
             results.append(monte_carlo(apply_setting(loop, "k", k, fc), mo["uncertainty"], f, A, n=mo["n"],
                                        seed=mo["seed"], spec=mo["spec"], chunk=mo["chunk"],
-                                       out=out / "monte_carlo" / f"k_{k:g}", resume=resume, jobs=jobs,
-                                       executor=executor, progress=progress, label=k_label(k), **extra))
+                                       out=out / "monte_carlo" / f"k_{k:g}", resume=resume, threads=threads,
+                                       workers=workers, executor=executor, progress=progress, label=k_label(k), **extra))
     table = [{"k": k, **r} for k, res in zip(opt["tr_k"], results) for r in res.rows()]
     write_csv(out / "monte_carlo.csv", table)
     write_csv(out / "monte_carlo_samples.csv", [{"k": k, **r} for k, res in zip(opt["tr_k"], results)

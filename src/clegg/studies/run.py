@@ -25,13 +25,14 @@ STUDY_KEYS = {"plant": "[plant]", "controller": "[controller]", "sensor": "[sens
               "chunk": "uncertainty.chunk"}
 
 
-def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out", executor=None):
+def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, out_flag="out", executor=None):
     """Run a study file into the folder ``out``; returns ``(out, summary dict)``.
 
     The study file is checked before the folder is made; ``out_flag`` is how messages name the
     folder (the command line says ``--out``). With an ``[uncertainty]`` section a Monte Carlo run
     of each ``tr_k`` follows the sweep (``clegg.studies.robust``). ``executor`` (e.g. a Dask
-    cluster's) runs the chunks of both instead of this process or ``jobs`` worker processes.
+    cluster's) runs the chunks of both instead of this process (``threads`` kernel threads) or
+    ``workers`` worker processes.
     """
     from ..stability import hbeta
     from ..sweeps import sweep
@@ -52,7 +53,7 @@ def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out", e
         warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
         extra = {k: opt[k] for k in ("max_steps",) if k in opt}
         res = sweep(loop, {"k": opt["tr_k"]}, opt["freqs_hz"], opt["amplitude"], out=out / "sweep",
-                    resume=resume, jobs=jobs, executor=executor, progress=not quiet, fc_hz=opt.get("tr_fc_hz"),
+                    resume=resume, threads=threads, workers=workers, executor=executor, progress=not quiet, fc_hz=opt.get("tr_fc_hz"),
                     **extra)
     name = d.get("name", Path(path).stem)
     curves = curves_from_sweep(res, opt["tr_k"], opt["freqs_hz"], opt["amplitude"])
@@ -66,8 +67,8 @@ def run_study(path, out, resume=False, jobs=None, quiet=False, out_flag="out", e
         from .robust import run_monte_carlo
         with _study_errors(out, out_flag), warnings.catch_warnings():
             warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary
-            mc = run_monte_carlo(loop, opt, out, stage, resume=resume, jobs=jobs, executor=executor,
-                                 progress=not quiet, nominal_curves=curves)[1]
+            mc = run_monte_carlo(loop, opt, out, stage, resume=resume, threads=threads, workers=workers,
+                                 executor=executor, progress=not quiet, nominal_curves=curves)[1]
         summary["monte_carlo"] = mc
         summary["monte_carlo_diverged_samples"] = sum(round(v["diverged_fraction"] * v["n"]) for v in mc.values())
         save_run(out, d, res, summary)

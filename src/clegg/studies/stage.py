@@ -76,13 +76,13 @@ def _band_text(b):
     return "none" if b is None else f"{b[0]:.1f}-{b[1]:.1f} Hz"
 
 
-def study_stage(out, quick, jobs):
+def study_stage(out, quick, threads):
     """Claims 6a-6e; returns (studies, claims)."""
     base = stage_loop()
     fc = design_fc_hz()
     A0 = PROFILE["a0"]
     f = np.logspace(0, np.log10(1000.0), 14 if quick else 40)
-    ideal = pseudo_sensitivity(base, f, A0, jobs=jobs, label="no quantization")
+    ideal = pseudo_sensitivity(base, f, A0, threads=threads, label="no quantization")
     amps = {"constant 30 um": A0, "30 um, 1/f^2 above 5 Hz": profile}
     studies, claims, vals = [], [], {}
     for q in systems.STAGE["q_m"]:
@@ -92,7 +92,7 @@ def study_stage(out, quick, jobs):
             lq = base.with_(sensor=Sensor(Quantizer(q=q), noise))
             for name, amp in amps.items():
                 lab = name + ("" if noise is None else f", {NOISE_SIGMA * 1e9:g} nm noise")
-                r = pseudo_sensitivity(lq, f, amp, jobs=jobs, label=lab)
+                r = pseudo_sensitivity(lq, f, amp, threads=threads, label=lab)
                 b = measured_degraded_band(f, r.s_meas_db, ideal.s_meas_db, sensor_floor_db(r, noise is not None),
                                            below_hz=fc)
                 p = degraded_band(base.with_(sensor=Sensor(Quantizer(q=q))), amp,
@@ -107,7 +107,7 @@ def study_stage(out, quick, jobs):
             lq = base.with_(sensor=Sensor(Quantizer(q=q), None if key == 0 else white_noise(NOISE_SIGMA, seed=1)))
             amp = A0 if key == 0 else profile
             rs = [pseudo_sensitivity(lq.with_(time_regularization=TimeRegularization.from_crossover(fc, k)), f, amp,
-                                     jobs=jobs, label=f"{lab}, TR - {name} f_c") for k, name in ((2.5, "5/2"), (1.0, "1"))]
+                                     threads=threads, label=f"{lab}, TR - {name} f_c") for k, name in ((2.5, "5/2"), (1.0, "1"))]
             low = f < fc
             tr_cases[lab] = {"tr25_gain_db": float(np.max((r0.s_meas_db - rs[0].s_meas_db)[low])),
                              "tr1_gain_db": float(np.max((r0.s_meas_db - rs[1].s_meas_db)[low])),
@@ -172,7 +172,7 @@ def study_stage(out, quick, jobs):
     return studies, claims
 
 
-def study_noise(out, quick, jobs):
+def study_noise(out, quick, threads):
     """Claim 7: cumulative PSD of the true error with 700 nm (max) uniform sensor noise."""
     base = stage_loop()
     fc = design_fc_hz()

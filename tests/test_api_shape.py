@@ -1,6 +1,8 @@
-"""One argument shape for the analyses of a loop: ``(plant, controller, ...)`` or ``(loop, ...)``;
-the order of earlier releases, ``(controller, plant, ...)``, still gives the same numbers, with a
-DeprecationWarning."""
+"""One API shape. The analyses of a loop take ``(plant, controller, ...)`` or ``(loop, ...)``; the
+order of earlier releases, ``(controller, plant, ...)``, still gives the same numbers, with a
+DeprecationWarning. Parallelism has one meaning everywhere: ``threads`` (kernel threads in this
+process), ``workers`` (processes), ``executor``; the old ``jobs`` (threads in one place, processes
+in another) is deprecated, with its old meaning kept."""
 import warnings
 
 import numpy as np
@@ -70,3 +72,39 @@ def test_hbeta_of_a_loop_adds_the_sampled_check():
 def test_wrong_shapes_say_what_is_expected(call, match):
     with pytest.raises(TypeError, match=match):
         call()
+
+
+def test_deprecated_jobs_keeps_its_old_meaning(monkeypatch):
+    from clegg import executors
+    from clegg.metrics import pseudo_sensitivity
+    f = [20.0, 200.0]
+    with pytest.warns(DeprecationWarning, match=r"pseudo_sensitivity: jobs= is deprecated: use threads="):
+        old = pseudo_sensitivity(LOOP, f, 30e-6, jobs=2)
+    assert old.s_meas.tolist() == pseudo_sensitivity(LOOP, f, 30e-6, threads=2).s_meas.tolist()
+    # sweep, monte_carlo, tune_time_regularization: jobs=1 was one thread here, jobs=N > 1 N processes
+    for jobs, want in ((1, (1, None, None)), (3, (None, 3, None))):
+        with pytest.warns(DeprecationWarning, match=r"sweep: jobs= is deprecated: use threads= .* or workers="):
+            assert executors.parallelism("sweep", jobs=jobs) == want
+    seen = {}
+    real = executors.run_stored
+    monkeypatch.setattr("clegg.sweeps.run_stored", lambda *a, **k: seen.update(k) or real(*a, **k))
+    with pytest.warns(DeprecationWarning):
+        clegg.sweep(LOOP, {"k": [0.0]}, f, 30e-6, progress=False, jobs=1)
+    assert (seen["threads"], seen["workers"]) == (1, None)
+
+
+def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
+    from clegg.cli import build_parser, _counts
+    paper = build_parser().parse_args(["paper", "--jobs", "2"])
+    _counts(paper)
+    assert (paper.threads, paper.jobs) == (2, 2)
+    run = build_parser().parse_args(["run", "s.toml", "--jobs", "2"])
+    _counts(run)
+    assert (run.threads, run.workers) == (None, 2)
+    one = build_parser().parse_args(["run", "s.toml", "--jobs", "1"])
+    _counts(one)
+    assert (one.threads, one.workers) == (1, None)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "clegg: warning: --jobs is deprecated: use --threads"
+    assert err[1] == "clegg: warning: --jobs is deprecated: use --threads N (kernel threads) or --workers N (processes)"
+    assert "--jobs" not in build_parser().format_help()
