@@ -13,7 +13,7 @@ OUT    ?= results/paper
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,docs]'
+	$(BIN)/python -m pip install -q -e '.[test,docs,dask]'
 	touch $(STAMP)
 
 test: $(STAMP)

@@ -1,7 +1,8 @@
-"""Names with units: ``Quantizer.full_scale`` (``range`` deprecated), ``Noise.std`` /
-``Noise.max_amplitude``, hold lengths in samples (``hold_samples``; ``hold`` deprecated), and the
-divergence constants named where they are used."""
-import math
+"""One API shape. The analyses of a loop take ``(plant, controller, ...)`` or ``(loop, ...)``; the
+order of earlier releases, ``(controller, plant, ...)``, still gives the same numbers, with a
+DeprecationWarning. Parallelism has one meaning everywhere: ``threads`` (kernel threads in this
+process), ``workers`` (processes), ``executor``; the old ``jobs`` (threads in one place, processes
+in another) is deprecated, with its old meaning kept."""
 import warnings
 
 import numpy as np
@@ -10,68 +11,100 @@ import pytest
 import clegg
 from clegg import systems
 
+P, C = systems.stage_plant(), systems.stage_controller()
+LOOP = clegg.Loop(P, C, 10e3)
+W = np.geomspace(10.0, 1e5, 50)
+F = [150.0, 1200.0]
 
-def test_quantizer_full_scale_and_the_deprecated_range():
-    q = clegg.Quantizer(full_scale=5000e-6, bits=9)
-    assert q.q == 5000e-6 / 2**9 and q.full_scale == 5000e-6 and q.bits == 9
-    with pytest.warns(DeprecationWarning, match="full_scale"):
-        old = clegg.Quantizer(range=5000e-6, bits=9)
-    assert old == q                               # the same quantizer, field for field
-    with pytest.warns(DeprecationWarning, match="full_scale"):
-        assert old.range == 5000e-6
-    with pytest.raises(ValueError, match="full_scale or the deprecated range"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        clegg.Quantizer(full_scale=1.0, range=1.0, bits=3)
-    with pytest.raises(ValueError, match="full_scale"):
-        clegg.Quantizer(full_scale=-1.0, bits=3)
-    with pytest.raises(ValueError, match="either q, or full_scale and bits"):
-        clegg.Quantizer(q=1e-6, full_scale=1.0, bits=3)
-    # the positional order is unchanged: q, full scale, bits, mode
-    assert clegg.Quantizer(None, 1.0, 2, "floor") == clegg.Quantizer(full_scale=1.0, bits=2, mode="floor")
-
-
-def test_loop_fingerprint_is_unchanged_by_the_new_name():
-    # the fingerprint keeps its key "range": folders of earlier sweeps stay valid
-    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
-    assert loop.fingerprint_parts()["sensor"]["range"] == 5000e-6
+# name -> (call with (plant, controller), call with a Loop, the same with the old order, the result's numbers)
+CASES = {
+    "open_loop": (lambda: clegg.open_loop(P, C, W), lambda: clegg.open_loop(LOOP, W),
+                  lambda: clegg.open_loop(C, P, W), lambda r: r),
+    "loop_grid": (lambda: clegg.loop_grid(P, C), lambda: clegg.loop_grid(LOOP), lambda: clegg.loop_grid(C, P),
+                  lambda r: r),
+    "loop_margins": (lambda: clegg.loop_margins(P, C), lambda: clegg.loop_margins(LOOP),
+                     lambda: clegg.loop_margins(C, P), lambda r: [r.wc, r.pm_deg, r.gm, r.ms]),
+    "closed_loop_matrix": (lambda: clegg.closed_loop_matrix(P, C), lambda: clegg.closed_loop_matrix(LOOP),
+                           lambda: clegg.closed_loop_matrix(C, P), lambda r: r[0]),
+    "theta_n_test": (lambda: clegg.theta_n_test(P, C, W), lambda: clegg.theta_n_test(LOOP, W),
+                     lambda: clegg.theta_n_test(C, P, W), lambda r: [r.spread_deg]),
+    "closed_loop_hosidf": (lambda: clegg.closed_loop_hosidf(P, C, F, 9), lambda: clegg.closed_loop_hosidf(LOOP, F, 9),
+                           lambda: clegg.closed_loop_hosidf(C, P, F, 9), lambda r: r.s_inf),
+    "hbeta": (lambda: clegg.hbeta(P, C), None, lambda: clegg.hbeta(C, P), lambda r: [r.verdict == "certified"]),
+}
 
 
-def test_noise_std_and_max_amplitude():
-    g, u = clegg.white_noise(3e-9, seed=1), clegg.uniform_noise(700e-9, seed=1)
-    assert (g.std, g.max_amplitude) == (3e-9, math.inf)
-    # oracle: a uniform density on [-a, a] has variance a^2 / 3
-    assert u.max_amplitude == 700e-9 and u.std == pytest.approx(700e-9 / math.sqrt(3), rel=1e-15)
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_plant_first_loop_and_deprecated_order_agree(name):
+    new, with_loop, old, numbers = CASES[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)  # the new shapes never warn
+        ref = np.asarray(numbers(new()), complex)
+        if with_loop is not None:
+            np.testing.assert_array_equal(np.asarray(numbers(with_loop()), complex), ref)
+    with pytest.warns(DeprecationWarning, match=rf"{name}\(controller, plant\) is deprecated: the plant goes first"):
+        got = old()
+    np.testing.assert_array_equal(np.asarray(numbers(got), complex), ref)  # same arithmetic: bit for bit
 
 
-def test_noise_std_matches_the_kernel_noise():
-    """The simulated sensor noise has the standard deviation the accessor names (sample statistics of
-    20000 samples: the relative standard error of a sample std is about 1/sqrt(2 N) = 0.5 %, so 3 %
-    is six of them)."""
-    P = systems.stage_plant()
-    for noise in (clegg.white_noise(1e-6, seed=3), clegg.uniform_noise(1e-6, seed=3)):
-        loop = clegg.Loop(P, systems.stage_controller(), 10e3, clegg.Sensor(noise=noise))
-        t = np.arange(20000) / loop.fs
-        res = clegg.simulate(loop, t, 0.0)
-        n = res.y_meas - res.y
-        assert np.std(n) == pytest.approx(noise.std, rel=0.03)
-        assert np.max(np.abs(n)) <= noise.max_amplitude
+def test_loop_margins_of_a_loop_records_its_hold():
+    tr = clegg.Loop(P, C, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
+    assert clegg.loop_margins(tr).w_df_max == pytest.approx(np.pi / 1e-3)
+    assert clegg.loop_margins(tr).wc == clegg.loop_margins(P, C).wc
+    assert clegg.loop_margins(LOOP).w_df_max == np.inf
 
 
-def test_hold_in_samples_and_the_deprecated_hold(tmp_path):
-    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
-                      time_regularization=clegg.TimeRegularization.from_crossover(150.0, k=2.5))
-    st = clegg.ControllerStepper(loop)
-    assert st.hold_samples == loop.hold_samples == 13
-    with pytest.warns(DeprecationWarning, match="hold_samples"):
-        assert st.hold == 13
-    ex = clegg.export_c(loop, tmp_path)
-    assert ex.hold_samples == 13
-    with pytest.warns(DeprecationWarning, match="hold_samples"):
-        assert ex.hold == 13
+def test_hbeta_of_a_loop_adds_the_sampled_check():
+    assert clegg.hbeta(LOOP).sampled is not None
+    assert clegg.hbeta(P, C).sampled is None
 
 
-def test_divergence_threshold_is_named():
-    from clegg.simulation import DIVERGENCE_FACTOR, MIN_SIGNAL_SCALE, divergence_threshold
-    assert divergence_threshold(np.array([0.0, -2.0]), q=0.5) == DIVERGENCE_FACTOR * 2.0
-    assert divergence_threshold(np.zeros(3)) == DIVERGENCE_FACTOR * MIN_SIGNAL_SCALE
+@pytest.mark.parametrize("call, match", [
+    (lambda: clegg.loop_margins(C), r"loop_margins: plant is required: .* got only a ResetController"),
+    (lambda: clegg.loop_margins(P), r"loop_margins: controller is required: .* got only TransferFunction"),
+    (lambda: clegg.hbeta(LOOP, P), r"hbeta: plant and controller must not be given with a clegg.Loop"),
+    (lambda: clegg.loop_margins(LOOP, C), r"plant and controller must not be given .* ResetController beside it"),
+    (lambda: clegg.loop_margins(P, LOOP), r"a clegg.Loop goes first, alone"),
+    (lambda: clegg.theta_n_test(LOOP, W, W), r"plant and controller must not be given"),
+    (lambda: clegg.open_loop(LOOP), r"open_loop: omega \(rad/s\) is required"),
+    (lambda: clegg.closed_loop_hosidf(P, C), r"closed_loop_hosidf: freqs_hz \(Hz\) is required"),
+])
+def test_wrong_shapes_say_what_is_expected(call, match):
+    with pytest.raises(TypeError, match=match):
+        call()
+
+
+def test_deprecated_jobs_keeps_its_old_meaning(monkeypatch):
+    from clegg import executors
+    from clegg.metrics import pseudo_sensitivity
+    f = [20.0, 200.0]
+    with pytest.warns(DeprecationWarning, match=r"pseudo_sensitivity: jobs= is deprecated: use threads="):
+        old = pseudo_sensitivity(LOOP, f, 30e-6, jobs=2)
+    assert old.s_meas.tolist() == pseudo_sensitivity(LOOP, f, 30e-6, threads=2).s_meas.tolist()
+    # sweep, monte_carlo, tune_time_regularization: jobs=1 was one thread here, jobs=N > 1 N processes
+    for jobs, want in ((1, (1, None, None)), (3, (None, 3, None))):
+        with pytest.warns(DeprecationWarning, match=r"sweep: jobs= is deprecated: use threads= .* or workers="):
+            assert executors.parallelism("sweep", jobs=jobs) == want
+    seen = {}
+    real = executors.run_stored
+    monkeypatch.setattr("clegg.sweeps.run_stored", lambda *a, **k: seen.update(k) or real(*a, **k))
+    with pytest.warns(DeprecationWarning):
+        clegg.sweep(LOOP, {"k": [0.0]}, f, 30e-6, progress=False, jobs=1)
+    assert (seen["threads"], seen["workers"]) == (1, None)
+
+
+def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
+    from clegg.cli import build_parser, _counts
+    paper = build_parser().parse_args(["paper", "--jobs", "2"])
+    _counts(paper)
+    assert (paper.threads, paper.jobs) == (2, 2)
+    run = build_parser().parse_args(["run", "s.toml", "--jobs", "2"])
+    _counts(run)
+    assert (run.threads, run.workers) == (None, 2)
+    one = build_parser().parse_args(["run", "s.toml", "--jobs", "1"])
+    _counts(one)
+    assert (one.threads, one.workers) == (1, None)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "clegg: warning: --jobs is deprecated: use --threads"
+    assert err[1] == "clegg: warning: --jobs is deprecated: use --threads N (kernel threads) or --workers N (processes)"
+    assert "--jobs" not in build_parser().format_help()

@@ -9,6 +9,7 @@ import doctest
 import importlib
 import inspect
 import pkgutil
+import warnings
 import re
 from pathlib import Path
 
@@ -30,8 +31,10 @@ def test_docstring_examples(name, tmp_path, monkeypatch):
     finder = doctest.DocTestFinder(exclude_empty=True)
     runner = doctest.DocTestRunner(optionflags=FLAGS)
     report = []
-    for test in finder.find(module, name, globs=vars(module).copy()):
-        runner.run(test, out=report.append)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)     # the examples show the current API
+        for test in finder.find(module, name, globs=vars(module).copy()):
+            runner.run(test, out=report.append)
     res = runner.summarize(verbose=False)
     assert res.failed == 0, "".join(report)
 

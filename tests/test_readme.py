@@ -7,6 +7,7 @@ equal). A block without prompts, or a printed value the README does not show, fa
 """
 import doctest
 import re
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -28,10 +29,12 @@ def run_sessions(text, name="README.md"):
     runner = doctest.DocTestRunner(optionflags=FLAGS)
     report = []
     globs = {"__name__": "__readme__"}
-    for line, code in _blocks(text):
-        test = parser.get_doctest(code, globs, f"{name}:{line}", name, line - 1)
-        runner.run(test, out=report.append, clear_globs=False)
-        globs = test.globs
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)     # the README shows the current API
+        for line, code in _blocks(text):
+            test = parser.get_doctest(code, globs, f"{name}:{line}", name, line - 1)
+            runner.run(test, out=report.append, clear_globs=False)
+            globs = test.globs
     res = runner.summarize(verbose=False)
     return res.failed, res.attempted, "".join(report)
 

@@ -53,15 +53,15 @@ def _make(kind):
             t = np.linspace(0.0, 2.0, 501)
             return clegg.simulate_open_loop(clegg.clegg_integrator(), t, np.sin(2 * np.pi * t))
         if kind == "LoopMargins":
-            return clegg.loop_margins(C, P)
+            return clegg.loop_margins(P, C)
         if kind == "HBetaResult":
             return clegg.hbeta(_stage_loop())            # with its SampledStability
         if kind == "ThetaNResult":
-            return clegg.theta_n_test(C, P)
+            return clegg.theta_n_test(P, C)
         if kind == "SampledStability":
             return _stage_loop().sampled_stability()
         if kind == "ClosedLoopHOSIDF":
-            return clegg.closed_loop_hosidf(C, P, [150.0, 1200.0], n_harmonics=7)
+            return clegg.closed_loop_hosidf(P, C, [150.0, 1200.0], n_harmonics=7)
         if kind == "DescribingResponse":
             return clegg.describing_response(clegg.cglp(160, 172, 9420, 0.5), [100.0, 1000.0, 5000.0])
         if kind == "DesignResult":

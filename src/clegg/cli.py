@@ -23,7 +23,7 @@ class UsageError(Exception):
 def _cmd_paper(args):
     from .fileio import ensure_folder
     from .studies.paper import run_paper
-    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, jobs=args.jobs, quiet=args.quiet)
+    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, threads=args.threads, quiet=args.quiet)
     print(out)
     return 0
 
@@ -31,8 +31,21 @@ def _cmd_paper(args):
 def _cmd_run(args):
     # a StudyFileError is a ValueError: main() reports it as one line, exit code 2
     from .studies.study_file import run_study
-    out, summary = run_study(args.study, args.out or f"results/{Path(args.study).stem}", resume=args.resume,
-                             jobs=args.jobs, quiet=args.quiet, out_flag="--out")
+    out = args.out or f"results/{Path(args.study).stem}"
+    if args.scheduler is None:
+        out, summary = run_study(args.study, out, resume=args.resume, threads=args.threads, workers=args.workers,
+                                 quiet=args.quiet, out_flag="--out")
+    else:
+        for flag in ("threads", "workers"):
+            if getattr(args, flag) is not None:
+                raise UsageError(f"--{flag} and --scheduler: give one (the cluster's workers run the chunks, "
+                                 "one kernel thread each)")
+        from .cluster import dask_executor
+        from .studies.study_file import build, load
+        loop, _ = build(load(args.study))  # a bad study file is reported before connecting
+        with dask_executor(args.scheduler, loop) as ex:
+            out, summary = run_study(args.study, out, resume=args.resume, quiet=args.quiet, out_flag="--out",
+                                     executor=ex)
     m = summary["margins"]
     if not args.quiet:
         print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
@@ -41,6 +54,10 @@ def _cmd_run(args):
     if summary["n_diverged"]:
         print(f"clegg: failed: {summary['n_diverged']} of {summary['n_points']} points diverged (S_sigma NaN, "
               f"diverged=True in s_sigma.csv; peaks exclude them)", file=sys.stderr)
+        return 1
+    if summary.get("monte_carlo_diverged_samples"):
+        print(f"clegg: failed: {summary['monte_carlo_diverged_samples']} Monte Carlo samples diverged (counted as "
+              "+inf in monte_carlo.csv; diverged=True in monte_carlo_samples.csv)", file=sys.stderr)
         return 1
     return 0
 
@@ -59,8 +76,8 @@ def _cmd_check(args):
         margins(loop, study)
         ctrl, plant = loop.controller, loop.plant
     name = args.loop
-    m = loop_margins(ctrl, plant)
-    hb = hbeta(ctrl, plant)
+    m = loop_margins(plant, ctrl)
+    hb = hbeta(plant, ctrl)
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
           f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * math.log10(m.ms):.2f} dB")
     print(hb)
@@ -107,16 +124,26 @@ def build_parser():
                   ["clegg paper --out results/paper --quick"])
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
     pp.add_argument("--quick", action="store_true", help="coarser grids, for a fast check")
-    pp.add_argument("--jobs", type=int, default=None, help="worker threads (default: all cores)")
+    pp.add_argument("--threads", type=int, default=None, metavar="N", help="kernel threads (default: all cores)")
+    pp.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads
     pp.add_argument("--quiet", action="store_true", help="no progress output")
 
     pr = _command(sub, "run", _cmd_run, "run a study file (TOML) on your own system",
-                  "Run S_sigma, margins and H_beta for the loop described in STUDY.toml.",
-                  ["clegg run examples/stage.toml --out results/stage"])
+                  "Run S_sigma, margins and H_beta for the loop described in STUDY.toml and, with an "
+                  "[uncertainty] section, a Monte Carlo run over the spread it describes.",
+                  ["clegg run examples/stage.toml --out results/stage",
+                   "clegg run examples/stage_robust.toml --scheduler tcp://scheduler:8786 --resume"])
     pr.add_argument("study", help="study file (.toml, or a run's settings.json)")
     pr.add_argument("--out", default=None, help="output folder (default: results/STUDY)")
     pr.add_argument("--resume", action="store_true", help="keep finished points of an interrupted run")
-    pr.add_argument("--jobs", type=int, default=None, help="worker processes (default: threads in-process)")
+    pr.add_argument("--threads", type=int, default=None, metavar="N",
+                    help="kernel threads of a run in this process (default: all cores)")
+    pr.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="run the chunks in N worker processes, one kernel thread each (default: this process)")
+    pr.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads/--workers
+    pr.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the chunks on the Dask cluster of this scheduler (e.g. tcp://host:8786; needs "
+                         "clegg[dask] here and on the workers); results are written here as locally")
     pr.add_argument("--quiet", action="store_true", help="no progress output")
 
     pc = _command(sub, "check", _cmd_check, "SIDF margins and H_beta verdict of a loop",
@@ -140,6 +167,28 @@ def build_parser():
     return p
 
 
+def _counts(args):
+    """Check ``--threads``/``--workers`` and turn the deprecated ``--jobs`` into them (``clegg paper``:
+    threads; ``clegg run``: ``--jobs 1`` one thread, ``--jobs N`` N worker processes, as before)."""
+    for flag in ("threads", "workers", "jobs"):
+        v = getattr(args, flag, None)
+        if v is not None and v < 1:
+            raise UsageError(f"--{flag} must be >= 1, got {v}")
+    if getattr(args, "jobs", None) is None:
+        if getattr(args, "workers", None) and args.workers > 1 and args.threads is not None:
+            raise UsageError(f"--threads {args.threads} is for a run in this process; with --workers {args.workers} "
+                             "each worker runs one kernel thread: give one of the two")
+        return
+    new = "--threads" if not hasattr(args, "workers") else "--threads N (kernel threads) or --workers N (processes)"
+    if args.threads is not None or getattr(args, "workers", None) is not None:
+        raise UsageError(f"--jobs is deprecated and replaced by {new}: give only the new flags")
+    print(f"clegg: warning: --jobs is deprecated: use {new}", file=sys.stderr)
+    if not hasattr(args, "workers") or args.jobs == 1:
+        args.threads = args.jobs
+    else:
+        args.workers = args.jobs
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"clegg: warning: {str(message).splitlines()[0]}", file=file or sys.stderr)
 
@@ -154,8 +203,10 @@ def main(argv=None):
     if args.cmd is None:
         parser.print_help()
         return 2
-    if getattr(args, "jobs", None) is not None and args.jobs < 1:
-        print(f"clegg: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
+    try:
+        _counts(args)
+    except UsageError as exc:
+        print(f"clegg: error: {exc}", file=sys.stderr)
         return 2
     old_show, old_term = warnings.showwarning, None
     warnings.showwarning = _one_line_warning

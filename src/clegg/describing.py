@@ -383,9 +383,9 @@ class DescribingResponse(TableResult):
 
     _columns = {"omega": "omega", "sidf": "sidf", "base_linear": "base_linear"}
 
-    def columns(self):
+    def _column_arrays(self):
         """``omega`` (rad/s), ``sidf``, ``base_linear`` and ``h3``, ``h5``, ... (complex)."""
-        return {**super().columns(), **{f"h{n}": np.asarray(h) for n, h in self.hosidf.items()}}
+        return {**super()._column_arrays(), **{f"h{n}": np.asarray(h) for n, h in self.hosidf.items()}}
 
     def plot(self, **kwargs):
         from .plotting import plot_describing

@@ -1,5 +1,6 @@
-"""Executors for independent chunks of work: in this process (the kernel's threads) or in
-worker processes.
+"""Executors for independent chunks of work: in this process (the kernel's threads), in
+worker processes, or on any ``concurrent.futures.Executor`` (e.g. a Dask cluster's
+``Client(...).get_executor()``).
 
 An executor takes the chunks still to do and calls ``finish(chunk, result)`` in the caller's
 process as each one completes, so that the caller can store it at once (an interrupted run
@@ -19,20 +20,22 @@ import os
 import signal
 import sys
 import threading
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed, wait
+
+from . import _validate as V
 
 #: How often a worker checks that its parent is alive where the OS cannot tell it (s).
 PARENT_POLL_S = 0.25
 
 
-def run_in_process(run, chunks, finish, *, block=8, jobs=None):
-    """Run ``run(part, jobs=jobs)`` on consecutive parts of ``block`` chunks.
+def run_in_process(run, chunks, finish, *, block=8, threads=None):
+    """Run ``run(part, threads=threads)`` on consecutive parts of ``block`` chunks.
 
     ``run`` returns one result per chunk of its part (one kernel call for the whole part).
     """
     for s in range(0, len(chunks), block):
         part = chunks[s:s + block]
-        for c, res in zip(part, run(part, jobs=jobs)):
+        for c, res in zip(part, run(part, threads=threads)):
             finish(c, res)
 
 
@@ -110,3 +113,100 @@ def run_in_processes(work, chunks, finish, *, workers):
         ex.shutdown(wait=True, cancel_futures=True)
         raise
     ex.shutdown(wait=True)
+
+
+#: Chunks in flight per ``run_in_executor`` call when the executor does not say how many workers it
+#: has: enough to keep a cluster of a few dozen workers busy, few enough that an interrupted run
+#: wastes little and the scheduler's queue stays short.
+IN_FLIGHT = 64
+
+
+def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
+    """Validated ``(threads, workers, executor)`` of a run of independent chunks.
+
+    ``threads``: kernel threads of a run in this process (default: all cores); ``workers``: that
+    many worker processes (one kernel thread each; ``None`` or 1: this process); ``executor``: any
+    ``concurrent.futures.Executor`` runs the chunks (one kernel thread each). One of the three
+    ways only. ``jobs`` is the deprecated count of earlier releases: ``jobs=1`` one thread in this
+    process, ``jobs=N > 1`` N worker processes.
+    """
+    threads, workers = V.threads(threads), V.workers(workers)
+    old = V.deprecated_jobs(func, jobs, "threads= (kernel threads in this process) or workers= (processes)")
+    if old is not None:
+        if threads is not None or workers is not None:
+            raise ValueError(f"{func}: give threads/workers or the deprecated jobs, not both (got jobs={jobs!r})")
+        threads, workers = (1, None) if old == 1 else (None, old)
+    if executor is not None:
+        if not isinstance(executor, Executor):
+            raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
+                            f".get_executor()), got {type(executor).__name__}")
+        if workers is not None or threads is not None:
+            given = f"workers={workers!r}" if workers is not None else f"threads={threads!r}"
+            raise ValueError(f"{func}: give executor or {given.split('=')[0]}, not both (got {given} and an "
+                             "executor, whose tasks run one kernel thread each)")
+    if threads is not None and workers is not None and workers > 1:
+        raise ValueError(f"{func}: threads={threads} is for a run in this process; with workers={workers} each "
+                         "worker process runs one kernel thread: give one of the two")
+    return threads, workers, executor
+
+
+def run_in_executor(work, chunks, finish, executor, *, in_flight=IN_FLIGHT):
+    """Run ``work(chunk)`` on ``executor``, at most ``in_flight`` chunks at a time.
+
+    Results come back to this process and ``finish(chunk, result)`` is called here, once per chunk,
+    as each completes (the executor's workers never write). A failed chunk raises here after the
+    chunks still queued are cancelled; the executor is the caller's and is not shut down. A
+    distributed executor that loses a worker reruns its chunks itself (Dask does), and each chunk's
+    result is still taken once: from the future that completed.
+    """
+    it = iter(chunks)
+    pending = {}
+
+    def submit_more():
+        while len(pending) < in_flight:
+            c = next(it, None)
+            if c is None:
+                return
+            pending[executor.submit(work, c)] = c
+
+    try:
+        submit_more()
+        while pending:
+            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            for fu in done:
+                c = pending.pop(fu)
+                finish(c, fu.result())
+            submit_more()
+    except BaseException:
+        for fu in pending:
+            fu.cancel()
+        raise
+
+
+def run_stored(todo, done, *, local, remote, store=None, bar=None, threads=None, workers=None, executor=None,
+               block=8):
+    """Run the chunks ``todo`` and collect their results in ``done`` (``{chunk.index: result}``).
+
+    ``executor`` given: ``remote(chunk)`` on it; ``workers > 1``: ``remote`` in worker processes;
+    otherwise ``local(part, threads=threads)`` in this process on parts of ``block`` chunks. Each result
+    is stored at once (``store.save(index, result)``, by this process only) and counted on the
+    progress ``bar`` (``len(result)``), which is closed at the end.
+    """
+    def finish(chunk, result):
+        done[chunk.index] = result
+        if store is not None:
+            store.save(chunk.index, result)
+        if bar is not None:
+            bar.update(len(result))
+
+    try:
+        if executor is not None:
+            run_in_executor(remote, todo, finish, executor)
+        elif workers is not None and workers > 1 and len(todo) > 1:
+            run_in_processes(remote, todo, finish, workers=workers)
+        else:
+            run_in_process(local, todo, finish, block=block, threads=threads)
+    finally:
+        if bar is not None:
+            bar.close()
+    return done

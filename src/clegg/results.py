@@ -197,7 +197,7 @@ class Result:
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> m = clegg.loop_margins(systems.stage_controller(), systems.stage_plant())
+    >>> m = clegg.loop_margins(systems.stage_plant(), systems.stage_controller())
     >>> path = m.save("margins")                          # margins.npz
     >>> back = clegg.LoopMargins.load(path)
     >>> back.pm_deg == m.pm_deg and bool((back.L == m.L).all())
@@ -317,13 +317,8 @@ class TableResult(Result):
     __slots__ = ()
     _columns: dict = {}
 
-    def columns(self):
-        """The table as ``{column: 1-D array}`` (from ``_columns``).
-
-        Returns
-        -------
-        dict
-        """
+    def _column_arrays(self):
+        """The table as ``{column: 1-D array}`` (from ``_columns``)."""
         return {c: np.asarray(getattr(self, a)) for c, a in self._columns.items()}
 
     def to_pandas(self):
@@ -344,4 +339,4 @@ class TableResult(Result):
             rows = rows()
         if isinstance(rows, list):
             return pd.DataFrame(rows)
-        return pd.DataFrame(self.columns())
+        return pd.DataFrame(self._column_arrays())

@@ -21,8 +21,9 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
-from .loop import Loop, SampledStability, base_linear_closed_loop
+from .loop import SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
 from .results import Result, TableResult
 
@@ -118,14 +119,11 @@ def _loop_parts(controller, plant):
     return A, Cp, Ap.shape[0], real
 
 
-def closed_loop_matrix(controller, plant):
+@loop_analysis
+def closed_loop_matrix(plant, controller=None):
     """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
 
-    Parameters
-    ----------
-    controller : ResetController or ResetElement
-    plant : linear block
-        Strictly proper SISO plant.
+    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
 
     Returns
     -------
@@ -138,7 +136,7 @@ def closed_loop_matrix(controller, plant):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> A, sizes = clegg.closed_loop_matrix(systems.stage_controller(), systems.stage_plant())
+    >>> A, sizes = clegg.closed_loop_matrix(systems.stage_plant(), systems.stage_controller())
     >>> A.shape, sizes
     ((6, 6), (2, 3, 1))
     """
@@ -169,18 +167,21 @@ CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing abo
                    "implementation, whose base-linear stability is reported beside it")
 
 
-def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
+@loop_analysis
+def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
     """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
 
     Parameters
     ----------
-    controller : ResetController, ResetElement or Loop
-        A ``Loop`` supplies its own plant, adds the time-regularization note and the stability of
-        its *sampled* base-linear loop (``Loop.sampled_stability``: ZOH plant, Tustin controller,
-        delay): H_beta is a continuous-time certificate, so a loop whose sampled base-linear loop
-        is unstable is "not certified" whatever the LMI says.
-    plant : linear block
-        Strictly proper SISO plant (not with a ``Loop``).
+    plant : linear block or Loop
+        Strictly proper SISO plant, or a ``Loop``: it supplies its own plant and controller, adds
+        the time-regularization note and the stability of its *sampled* base-linear loop
+        (``Loop.sampled_stability``: ZOH plant, Tustin controller, delay): H_beta is a
+        continuous-time certificate, so a loop whose sampled base-linear loop is unstable is
+        "not certified" whatever the LMI says.
+    controller : ResetController or ResetElement
+        Not with a ``Loop``. ``hbeta(controller, plant)`` (the order of earlier releases) still
+        works, with a ``DeprecationWarning``.
     solver : str
         cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
     tol : float
@@ -196,7 +197,7 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> clegg.hbeta(systems.stage_controller(), systems.stage_plant()).verdict
+    >>> clegg.hbeta(systems.stage_plant(), systems.stage_controller()).verdict
     'certified'
     >>> clegg.hbeta(clegg.Loop(systems.stage_plant(), systems.stage_controller(), 400.0)).verdict
     'not certified'
@@ -204,13 +205,8 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     if not isinstance(solver, str):
         raise TypeError(f"solver must be a cvxpy solver name (str), got {solver!r}")
     tol = V.real_scalar("tol", tol, positive=True)
-    if not isinstance(controller, Loop):
-        if plant is None:
-            raise TypeError("plant is required (or pass a clegg.Loop)")
+    if loop is None:
         return _hbeta(controller, plant, solver, tol, ())
-    loop = controller
-    if plant is not None:
-        raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
     notes = (TR_NOTE,) if loop.rho > 0 else ()
     res = _hbeta(loop.controller, loop.plant, solver, tol, notes + (CONTINUOUS_NOTE,))
     st = loop.sampled_stability()
@@ -335,12 +331,14 @@ class ThetaNResult(TableResult):
                 "reason": self.reason}
 
 
-def theta_n_test(controller, plant=None, omega=None):
+@loop_analysis
+def theta_n_test(plant, controller=None, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
 
     Parameters
     ----------
-    controller, plant : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller).
+    plant, controller : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller;
+        then ``theta_n_test(loop, omega)``).
     omega : array_like, optional
         Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
         closed-loop pole magnitude).
@@ -353,18 +351,12 @@ def theta_n_test(controller, plant=None, omega=None):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> res = clegg.theta_n_test(systems.stage_controller(), systems.stage_plant())
+    >>> res = clegg.theta_n_test(systems.stage_plant(), systems.stage_controller())
     >>> res.verdict, res.spread_deg < 180
     ('certified', True)
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)
-    if isinstance(controller, Loop):
-        if plant is not None:
-            raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
-        plant, controller = controller.plant, controller.controller
-    if plant is None:
-        raise TypeError("plant is required (or pass a clegg.Loop)")
     A, Cp, npl, real = _loop_parts(controller, plant)
     n = A.shape[0]
     if real.n_reset != 1:

@@ -21,6 +21,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..uncertainty import KINDS as DISTRIBUTIONS
+
 
 class StudyFileError(ValueError):
     """A study file problem: ``section.key: what is wrong``."""
@@ -35,7 +37,8 @@ class Key:
     """One key of a study file.
 
     ``kind`` is one of ``number``, ``integer``, ``string``, ``numbers`` (a list of numbers),
-    ``matrix`` (a list of rows), ``grid`` (``[start, stop, n]``). ``low``/``high`` bound numbers
+    ``matrix`` (a list of rows), ``grid`` (``[start, stop, n]``), ``distribution`` (an inline table
+    ``{dist = "normal", mean = 1.0, std = 0.05, relative = true}``, ``clegg.Distribution``). ``low``/``high`` bound numbers
     (``open_low``: strictly above ``low``); ``types`` lists the controller types a controller key
     belongs to.
     """
@@ -63,6 +66,9 @@ class Key:
             return "one of " + ", ".join(json.dumps(c) for c in self.choices)
         if self.kind == "grid":
             return "[start, stop, n]: 0 < start < stop < fs/2, n an integer >= 1 (log-spaced)"
+        if self.kind == "distribution":
+            return ("a table {dist = ..., relative = false}, dist one of " +
+                    ", ".join(f'"{k}" ({", ".join(v)})' for k, v in DISTRIBUTIONS.items()))
         what = {"number": "a number", "integer": "an integer", "string": "a string",
                 "numbers": "a non-empty list of numbers", "matrix": "a matrix (list of rows of numbers)"}[self.kind]
         if self.kind == "integer" and self.low is not None and self.high is not None and self.high - self.low < 4:
@@ -152,9 +158,33 @@ KEYS = (
         "the loop)", low=0, open_low=True),
     Key("study", "max_steps", "number", "loop-steps", "work budget of each S_sigma batch (default: about four "
         "minutes of the kernel); above it the run is refused with the estimate", low=0, open_low=True),
+    # uncertainty (optional section: a Monte Carlo run of each tr_k, clegg.monte_carlo)
+    Key("uncertainty", "n", "integer", "samples", "number of Monte Carlo samples", "yes", low=1),
+    Key("uncertainty", "seed", "integer", "", "seed of the samples (sample i is drawn from (seed, i) alone)",
+        default=0, low=0, high=2**63 - 1),
+    Key("uncertainty", "gain", "distribution", "", "factor on the plant (nominal 1)"),
+    Key("uncertainty", "mass", "distribution", "", "mass m of a plant 1/(m s^2) or 1/(m s^2 + c s + k) in the "
+        "plant's own units (1/b of b/(s^2 + a1 s + a0)); the spring and the damper are kept"),
+    Key("uncertainty", "resonance_hz", "distribution", "Hz", "resonance at the nominal mass, sqrt(k/m)/(2 pi): "
+        "the spring of 1/(m s^2 + c s + k)"),
+    Key("uncertainty", "damping", "distribution", "", "damping ratio at the nominal mass: the damper of "
+        "1/(m s^2 + c s + k)"),
+    Key("uncertainty", "q", "distribution", "plant output unit", "quantizer step (0: none)"),
+    Key("uncertainty", "noise_level", "distribution", "plant output unit", "sensor noise std (gaussian) or max "
+        "amplitude (uniform)"),
+    Key("uncertainty", "noise_seed", "string", "", "noise seed of each sample: its own, or the sensor's",
+        default="per-sample", choices=("per-sample", "fixed")),
+    Key("uncertainty", "noise_kind", "string", "", "noise of a sensor without one when noise_level varies "
+        "(default gaussian)", choices=("gaussian", "uniform")),
+    Key("uncertainty", "spec_freqs_hz", "numbers", "Hz", "spec mask: frequencies (increasing), an upper bound on "
+        "S_sigma linear in dB over log f between them", "with spec_max_db", low=0, open_low=True),
+    Key("uncertainty", "spec_max_db", "numbers", "dB", "spec mask: the bound at each of spec_freqs_hz",
+        "with spec_freqs_hz"),
+    Key("uncertainty", "chunk", "integer", "samples", "samples per chunk of work (shipped to a worker, stored "
+        "for --resume)", default=8, low=1),
 )
 
-SECTIONS = ("plant", "controller", "sensor", "simulation", "study")
+SECTIONS = ("plant", "controller", "sensor", "simulation", "study", "uncertainty")
 REQUIRED_SECTIONS = ("plant", "controller", "simulation", "study")
 _TOP = ("name",) + SECTIONS
 
@@ -225,6 +255,8 @@ def check_value(key, v):
         if len({len(r) for r in rows}) != 1:
             raise _bad(key, v, " with rows of equal length")
         return rows
+    if key.kind == "distribution":
+        return _check_distribution(key, v)
     if key.kind == "grid":
         ok = (isinstance(v, list) and len(v) == 3 and all(_is_num(x) and math.isfinite(x) for x in v)
               and 0 < v[0] < v[1] and isinstance(v[2], int) and v[2] >= 1)
@@ -232,6 +264,29 @@ def check_value(key, v):
             raise _bad(key, v)
         return v
     raise AssertionError(key.kind)  # pragma: no cover - the table uses only the kinds above
+
+
+def _check_distribution(key, v):
+    if not isinstance(v, dict) or v.get("dist") not in DISTRIBUTIONS:
+        raise _bad(key, v)
+    want = DISTRIBUTIONS[v["dist"]]
+    for name in v:
+        if name not in (*want, "dist", "relative"):
+            raise StudyFileError(f"{key.path}: a {v['dist']} distribution takes {', '.join(want)} (and relative), "
+                                 f"got {name!r}")
+    for name in want:
+        if name not in v:
+            raise StudyFileError(f"{key.path}.{name}: missing (a {v['dist']} distribution takes {', '.join(want)})")
+        if not _is_num(v[name]) or not math.isfinite(v[name]):
+            raise StudyFileError(f"{key.path}.{name}: must be a number, got {_show(v[name])}")
+    if not isinstance(v.get("relative", False), bool):
+        raise StudyFileError(f"{key.path}.relative: must be true or false, got {_show(v['relative'])}")
+    from ..uncertainty import Distribution
+    try:
+        Distribution.from_dict(v, key.path)
+    except ValueError as exc:
+        raise StudyFileError(f"{key.path}: {str(exc).splitlines()[0]}") from None
+    return v
 
 
 def _keys_of(section, ctype=None):
@@ -348,6 +403,16 @@ def validate(d):
     if fr[1] >= fs / 2:
         raise StudyFileError(f"study.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
                              f"(simulation.fs = {fs:g}), got {_show(fr)}")
+    if "uncertainty" in d:
+        u = out["uncertainty"] = _section(d["uncertainty"], "uncertainty")
+        _require_together("uncertainty", u, ("spec_freqs_hz", "spec_max_db"))
+        if "spec_freqs_hz" in u:
+            sf, sm = u["spec_freqs_hz"], u["spec_max_db"]
+            if len(sf) != len(sm):
+                raise StudyFileError(f"uncertainty.spec_max_db: one bound per frequency of spec_freqs_hz "
+                                     f"({len(sf)}), got {len(sm)}")
+            if any(b <= a for a, b in zip(sf, sf[1:])):
+                raise StudyFileError(f"uncertainty.spec_freqs_hz: must be increasing, got {_show(sf)}")
     return out
 
 
