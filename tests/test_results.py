@@ -74,6 +74,11 @@ def _make(kind):
             return _identification()[1]                      # holds a control.TransferFunction
         if kind == "DegradedBand":
             return clegg.degraded_band(_quantized_mass_loop(), 1e-3)
+        if kind in ("MonteCarloResult", "SampleTable"):
+            unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2))
+            mc = clegg.monte_carlo(_stage_loop(sensor=clegg.Sensor(clegg.Quantizer(q=80e-9))), unc, [20.0, 150.0],
+                                   30e-6, n=3, seed=1, spec=clegg.SpecMask((10, 500), (0, 6)), progress=False)
+            return mc if kind == "MonteCarloResult" else mc.samples
         if kind == "CumulativePSD":
             return clegg.error_cpsd(clegg.Loop(systems.stage_plant(), C, 10e3,
                                                clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))), 0.5)
@@ -82,10 +87,12 @@ def _make(kind):
 
 RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins",
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
-                "DesignResult", "TRTuning", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD"]
+                "DesignResult", "TRTuning", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
+                "MonteCarloResult", "SampleTable"]
 TABULAR = {"PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
-           "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD"}
-PLOTTABLE = TABULAR | {"DesignResult"}
+           "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",
+           "MonteCarloResult", "SampleTable"}
+PLOTTABLE = (TABULAR - {"SampleTable"}) | {"DesignResult"}
 
 
 @pytest.fixture(scope="module")
@@ -167,10 +174,12 @@ def test_to_pandas(results, kind):
     df = res.to_pandas()
     rows = {"SweepResult": lambda: len(res), "TRTuning": lambda: len(res.k), "SimulationResult": lambda: res.t.size,
             "OpenLoopResult": lambda: res.t.size, "LoopMargins": lambda: res.omega.size,
-            "ThetaNResult": lambda: res.omega.size, "DescribingResponse": lambda: res.omega.size}
+            "ThetaNResult": lambda: res.omega.size, "DescribingResponse": lambda: res.omega.size,
+            "SampleTable": lambda: len(res), "MonteCarloResult": lambda: len(res.samples)}
     assert len(df) == rows.get(kind, lambda: res.freqs_hz.size)() > 0
     first = {"SweepResult": "gamma", "TRTuning": "k", "SimulationResult": "t", "OpenLoopResult": "t",
-             "LoopMargins": "omega", "ThetaNResult": "omega", "DescribingResponse": "omega"}.get(kind, "freq_hz")
+             "LoopMargins": "omega", "ThetaNResult": "omega", "DescribingResponse": "omega",
+             "SampleTable": "sample", "MonteCarloResult": "sample"}.get(kind, "freq_hz")
     assert df.columns[0] == first
 
 
@@ -220,6 +229,18 @@ def test_files_of_the_previous_layout_still_load(results, tmp_path):
     (tmp_path / "old.json").write_text(dumps_exact({"rows": sw.rows, "grid": sw.grid,
                                                     "freqs_hz": np.asarray(sw.freqs_hz).tolist()}))
     assert clegg.SweepResult.load(tmp_path / "old.json").rows == sw.rows
+    mc = results["MonteCarloResult"]                       # its first layout: samples and "meta"
+    meta = {"amplitude": mc.amplitude.tolist(), "seed": mc.seed, "percentiles": list(mc.percentiles),
+            "spec": mc.spec.to_dict(), "which": mc.which, "floor_db": [float(x) for x in mc.floor_db],
+            "settings": mc.settings, "label": mc.label, "per_sample": list(mc.samples.per_sample),
+            "per_point": list(mc.samples.per_point)}
+    arrays = {f"s_{k}": v for k, v in mc.samples.per_sample.items()}
+    arrays.update({f"p_{k}": v for k, v in mc.samples.per_point.items()})
+    np.savez(tmp_path / "old_mc.npz", freqs_hz=mc.samples.freqs_hz, meta=np.array(json.dumps(meta, allow_nan=True)),
+             **arrays)
+    back = clegg.MonteCarloResult.load(tmp_path / "old_mc.npz")
+    np.testing.assert_array_equal(back.s_meas_pct_db, mc.s_meas_pct_db)
+    assert back.samples.rows() == mc.samples.rows()
 
 
 def test_simulation_result_as_python_control_time_response():

@@ -23,9 +23,9 @@ import numpy as np
 
 from . import _validate as V
 from .executors import parallelism, run_stored
-from .fileio import atomic_path
 from .loop import Loop
 from .metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
+from .results import TableResult, _pandas
 from .simulation import ConvergenceWarning, DivergenceWarning
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
 from .store import ChunkStore
@@ -100,7 +100,7 @@ _SAMPLE_COLUMNS = ("sample",)
 
 
 @dataclass(frozen=True, eq=False)
-class SampleTable:
+class SampleTable(TableResult):
     """Every sample of a Monte Carlo run: per-sample columns (``sample`` and the drawn values,
     shape ``(n,)``) and per-point columns (S_sigma in dB, bands, resets per period, ``converged``,
     ``diverged``, ``reason``, ..., shape ``(n, n_freqs)``).
@@ -150,12 +150,7 @@ class SampleTable:
 
     def to_pandas(self):
         """The tidy table as a ``pandas.DataFrame`` (needs pandas)."""
-        try:
-            import pandas as pd
-        except ImportError:
-            raise ImportError("to_pandas needs pandas (pip install pandas); rows() gives the same table as dicts") \
-                from None
-        return pd.DataFrame({k: self.column(k) for k in self.columns()})
+        return _pandas().DataFrame({k: self.column(k) for k in self.columns()})
 
     def to_dict(self):
         return {"freqs_hz": self.freqs_hz.tolist(), "per_sample": {k: v.tolist() for k, v in self.per_sample.items()},
@@ -176,7 +171,7 @@ def _pct(x, pcts):
 
 
 @dataclass(frozen=True, eq=False)
-class MonteCarloResult:
+class MonteCarloResult(TableResult):
     """Outcome of ``monte_carlo``.
 
     Attributes
@@ -299,28 +294,12 @@ class MonteCarloResult:
         from .plotting import plot_monte_carlo
         return plot_monte_carlo([self], ax=ax, **kwargs)
 
-    def save(self, path):
-        """Write the samples and settings as ``.npz`` (atomically); ``MonteCarloResult.load`` reads
-        back the same numbers. Returns the path."""
-        from pathlib import Path
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(".npz")
-        meta = {"amplitude": self.amplitude.tolist(), "seed": self.seed, "percentiles": list(self.percentiles),
-                "spec": None if self.spec is None else self.spec.to_dict(), "which": self.which,
-                "floor_db": [float(x) for x in self.floor_db], "settings": self.settings, "label": self.label,
-                "per_sample": list(self.samples.per_sample), "per_point": list(self.samples.per_point)}
-        arrays = {f"s_{k}": v for k, v in self.samples.per_sample.items()}
-        arrays.update({f"p_{k}": v for k, v in self.samples.per_point.items()})
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, freqs_hz=self.samples.freqs_hz, meta=np.array(json.dumps(meta, allow_nan=True)), **arrays)
-        return path
-
     @classmethod
-    def load(cls, path):
-        """Read a result written by ``save``."""
+    def _load_legacy(cls, path):
+        """A file of the first ``MonteCarloResult.save`` layout (samples and a ``meta`` entry)."""
         with np.load(path, allow_pickle=False) as z:
+            if "meta" not in z.files:
+                return super()._load_legacy(path)
             meta = json.loads(str(z["meta"]))
             per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
             per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}

@@ -11,14 +11,14 @@ from .loop import Loop, rho_for
 from .metrics import pseudo_sensitivity
 from .executors import parallelism
 from .sensor import Sensor
-from .results import TableResult
+from .results import Result, TableResult
 from .sweeps import apply_setting, sweep
 
 __all__ = ["rho_for", "tune_time_regularization", "TRTuning", "RobustTRChoice"]
 
 
 @dataclass(frozen=True)
-class RobustTRChoice:
+class RobustTRChoice(Result):
     """The k chosen over a spread of plants and sensors (``tune_time_regularization(uncertainty=...)``).
 
     The statistic: for each k (and without TR) a Monte Carlo run over the same samples gives the
