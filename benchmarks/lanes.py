@@ -39,7 +39,7 @@ from clegg.simulation.pack import Packed, loop_arrays
 
 def mass_loop(**kw):
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      kw.pop("sensor", clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9))), **kw)
+                      kw.pop("sensor", clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9))), **kw)
 
 
 class KernelClock:
@@ -104,9 +104,9 @@ def sweep(points, repeat):
 
 def monte_carlo(repeat):
     """64 noise seeds of one quantized, noisy loop with TR, 30 000 samples each."""
-    base = mass_loop(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)),
+    base = mass_loop(sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)),
                      time_regularization=clegg.TimeRegularization(5e-4))
-    arrs = [loop_arrays(base.with_(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9),
+    arrs = [loop_arrays(base.with_(sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9),
                                                        clegg.white_noise(2e-6, seed=s)))) for s in range(64)]
     N = 30_000
 

@@ -14,7 +14,7 @@ from clegg.executors import run_in_executor
 @pytest.fixture(scope="module")
 def loop():
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
 
 
 def test_sweep_on_an_executor_equals_in_process(loop, tmp_path):

@@ -162,7 +162,7 @@ def test_header_names_the_loop(tmp_path):
         assert s in h, s
     assert "clegg/simulation/step.py" in ex.source.read_text()
     assert "3.038e4" not in h and "243.3" not in h          # nothing of the plant
-    assert ex.hold == 13 and ex.delay == 1 and ex.nstates == 4
+    assert ex.hold_samples == 13 and ex.delay == 1 and ex.nstates == 4
     assert any(str(ex.ops) in line for line in ex.summary())
 
 

@@ -181,7 +181,7 @@ def test_lanes_handle_diverging_loops_and_refill():
     they stop where the scalar kernel stops them (index, value), the others go on in their lanes,
     and the lanes are refilled from the rest of the batch."""
     base = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)), clegg.TimeRegularization(5e-4))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)), clegg.TimeRegularization(5e-4))
     loops = [base if i % 3 else base.with_(plant=30 * systems.mass_plant()) for i in range(70)]
     arrs = [loop_arrays(lp) for lp in loops]
     f = np.geomspace(5, 500, 70)
@@ -217,7 +217,7 @@ def test_pseudo_sensitivity_is_the_same_with_and_without_lanes(sensor, monkeypat
     """The S_sigma driver end to end (first round, extensions resumed from the saved states,
     steady-state detection, a diverging point): every field identical whether the batches go
     through the lane kernel or only through the scalar kernel; and the lanes did run."""
-    s = (clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)) if sensor == "quantizer"
+    s = (clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)) if sensor == "quantizer"
          else clegg.Sensor(clegg.Quantizer(q=2e-7), clegg.white_noise(3e-7, seed=11)))
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3, s, clegg.TimeRegularization(7e-4))
     f = np.geomspace(20, 800, 24)

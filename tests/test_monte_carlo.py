@@ -98,7 +98,7 @@ def test_sampled_second_order_plant_is_the_physical_one(stage):
 
 def test_mass_plant_and_sensor_samples():
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9), clegg.uniform_noise(1e-7, seed=4)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9), clegg.uniform_noise(1e-7, seed=4)))
     unc = clegg.Uncertainty(mass=D.uniform(0.9, 1.1), q=D.uniform(0.5, 2.0, relative=True),
                             noise_level=D.fixed(3e-7))
     nom = Nominal.of(loop, unc)

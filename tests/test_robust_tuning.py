@@ -12,7 +12,7 @@ from clegg import systems
 @pytest.fixture(scope="module")
 def tuned():
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", clegg.ConvergenceWarning)
         return clegg.tune_time_regularization(loop, [1.0, 2.5, 5.0], np.logspace(np.log10(2), 3, 12), 1e-3,
