@@ -123,7 +123,8 @@ def test_readme_dask_example_runs_as_a_script(tmp_path, stage):
     from pathlib import Path
     text = (Path(__file__).parent.parent / "README.md").read_text()
     block = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "LocalCluster" in b)
-    (tmp_path / "example.py").write_text(block)
+    import doctest
+    (tmp_path / "example.py").write_text(doctest.script_from_examples(block))   # the >>> session as a script
     p = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert len(list((tmp_path / "results" / "mc_stage").glob("chunk_*.json"))) == 1

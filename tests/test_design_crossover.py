@@ -17,7 +17,7 @@ def ideal():
 
 
 def test_mass_sidf_crossover_is_not_the_tables():
-    m = clegg.loop_margins(systems.mass_controller(), systems.mass_plant())
+    m = clegg.loop_margins(systems.mass_plant(), systems.mass_controller())
     assert m.wc == pytest.approx(1075.5, abs=0.5) and systems.MASS["wc"] == 942.0
 
 
@@ -44,7 +44,7 @@ def test_sweep_resume_refuses_another_crossover(ideal, tmp_path):
 
 
 def test_tune_time_regularization_takes_the_design_crossover(ideal):
-    quant = ideal.with_(sensor=clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    quant = ideal.with_(sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     tu = clegg.tune_time_regularization(quant, [2.5], [20.0, 150.0], 1e-3, fc_hz=FC_TABLE)
     assert tu.fc_hz == FC_TABLE
     assert tu.rho[0] == clegg.rho_for(FC_TABLE, 2.5)
@@ -56,7 +56,7 @@ def test_loop_phase_is_drawn_around_minus_180_at_crossover():
     """The mass loop's wrapped phase at crossover is +220 deg; drawn unwrapped it must read
     -180 + PM there (oracle: the margin computed by loop_margins; tolerance: the plot grid's
     linear interpolation, 0.5 deg) and stay continuous."""
-    m = clegg.loop_margins(systems.mass_controller(), systems.mass_plant())
+    m = clegg.loop_margins(systems.mass_plant(), systems.mass_controller())
     ph = unwrapped_phase_deg(m.omega, m.L, m.wc)
     at = np.interp(np.log(m.wc), np.log(m.omega), ph)
     assert at == pytest.approx(m.pm_deg - 180.0, abs=0.5)

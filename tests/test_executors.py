@@ -14,7 +14,7 @@ from clegg.executors import run_in_executor
 @pytest.fixture(scope="module")
 def loop():
     return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
 
 
 def test_sweep_on_an_executor_equals_in_process(loop, tmp_path):
@@ -25,8 +25,10 @@ def test_sweep_on_an_executor_equals_in_process(loop, tmp_path):
         b = clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, out=tmp_path)
     assert a.rows == b.rows
     assert len(list(tmp_path.glob("chunk_*.json"))) == 4
-    with pytest.raises(ValueError, match="jobs or executor, not both"):
-        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, jobs=2)
+    with pytest.raises(ValueError, match="give executor or workers, not both"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, workers=2)
+    with pytest.raises(ValueError, match="give executor or threads, not both"):
+        clegg.sweep(loop, grid, f, 1e-3, progress=False, executor=ex, threads=2)
     with pytest.raises(TypeError, match="executor must be"):
         clegg.sweep(loop, grid, f, 1e-3, progress=False, executor="dask")
 

@@ -151,8 +151,8 @@ def assert_same(a, b):
 
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), case=st.sampled_from(CASES), n=st.integers(1, 45),
-       jobs=st.sampled_from([1, 2]))
-def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, jobs):
+       threads=st.sampled_from([1, 2]))
+def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, threads):
     """Random batches, run in three rounds as the S_sigma driver does (a first round of mixed
     lengths, then extensions of a random subset from wherever each loop stopped, unaligned with
     the sine's re-synchronisation), with a small time budget so that the lane kernel also stops
@@ -168,9 +168,9 @@ def test_lanes_equal_the_scalar_kernel_bit_for_bit(seed, case, n, jobs):
             sub = idx[rng.random(n) < 0.8] if n > 1 else idx
             k0 = scalar_pk.k[sub]
             target = np.minimum(N, k0 + rng.integers(0, 2500, size=sub.size))
-            batch.advance(scalar_pk, sub, target, lanes=False, jobs=jobs)
-            batch.advance(lanes_pk, sub, target, lanes=True, jobs=jobs)
-            batch.advance(auto_pk, sub, target, jobs=jobs)
+            batch.advance(scalar_pk, sub, target, lanes=False, threads=threads)
+            batch.advance(lanes_pk, sub, target, lanes=True, threads=threads)
+            batch.advance(auto_pk, sub, target, threads=threads)
             assert_same(scalar_pk, lanes_pk)
             assert_same(scalar_pk, auto_pk)
     assert (scalar_pk.k > 0).any()
@@ -181,7 +181,7 @@ def test_lanes_handle_diverging_loops_and_refill():
     they stop where the scalar kernel stops them (index, value), the others go on in their lanes,
     and the lanes are refilled from the rest of the batch."""
     base = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)), clegg.TimeRegularization(5e-4))
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)), clegg.TimeRegularization(5e-4))
     loops = [base if i % 3 else base.with_(plant=30 * systems.mass_plant()) for i in range(70)]
     arrs = [loop_arrays(lp) for lp in loops]
     f = np.geomspace(5, 500, 70)
@@ -217,7 +217,7 @@ def test_pseudo_sensitivity_is_the_same_with_and_without_lanes(sensor, monkeypat
     """The S_sigma driver end to end (first round, extensions resumed from the saved states,
     steady-state detection, a diverging point): every field identical whether the batches go
     through the lane kernel or only through the scalar kernel; and the lanes did run."""
-    s = (clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)) if sensor == "quantizer"
+    s = (clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)) if sensor == "quantizer"
          else clegg.Sensor(clegg.Quantizer(q=2e-7), clegg.white_noise(3e-7, seed=11)))
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3, s, clegg.TimeRegularization(7e-4))
     f = np.geomspace(20, 800, 24)

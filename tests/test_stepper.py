@@ -16,7 +16,7 @@ def test_stepper_reproduces_simulate_bit_for_bit(system, coords, delay):
     loop = paper_loop(system, coords, delay)
     res = run(loop)
     st = clegg.ControllerStepper(loop)
-    assert st.hold == loop.hold_samples == 13 and st.delay == delay
+    assert st.hold_samples == loop.hold_samples == 13 and st.delay == delay
     np.testing.assert_array_equal(st.run(res.e_meas), res.u)
     # the last reset the stepper made is the simulation's last reset instant
     s = st.state
@@ -46,12 +46,12 @@ def test_without_time_regularization_every_crossing_may_reset():
     loop = paper_loop("mass", tr=False)
     res = run(loop)
     st = clegg.ControllerStepper(loop)
-    assert st.hold == 0
+    assert st.hold_samples == 0
     np.testing.assert_array_equal(st.run(res.e_meas), res.u)
 
 
 def test_reset_rule_on_a_hand_made_error():
-    """Oracle: SPEC section 7 worked by hand. A Clegg integrator at T = 1 s with Tustin:
+    """Oracle: the per-sample order of docs/notes/sampled-data.md worked by hand. A Clegg integrator at T = 1 s with Tustin:
     u = xi + e/2, xi+ = xi + e, reset xi = 0, trigger e. For e = +1, 0, -1, -1, +1 and no hold
     the zero sample neither triggers nor replaces the last sign, so the resets are at samples 2
     (+ to - across the zero) and 4, and u = 0.5, 1, -0.5, -1.5, 0.5 (exact in binary)."""

@@ -29,6 +29,7 @@ import numpy as np
 
 from . import _validate as V
 from .lti import abcd, as_ss, freqresp
+from .results import TableResult
 
 #: Excess of the quantized S_sigma over ``max(ideal, floor)`` (dB) that marks a degraded
 #: frequency: twice the 1.5 dB spread of per-period maxima of a quantized loop that is not
@@ -51,7 +52,7 @@ _BASES = ("sidf", "linear")
 
 
 @dataclass(frozen=True)
-class DegradedBand:
+class DegradedBand(TableResult):
     """A degraded band, predicted (``kind="predicted"``) or measured (``"measured"``).
 
     Attributes
@@ -72,6 +73,13 @@ class DegradedBand:
     level: np.ndarray
     kind: str
     params: dict = field(default_factory=dict)
+
+    _columns = {"freq_hz": "freqs_hz", "level": "level"}
+
+    def plot(self, ax=None, title=None):
+        """``level`` over frequency (Hz) with the band's intervals shaded; returns the figure."""
+        from .plotting import plot_degraded_band
+        return plot_degraded_band(self, ax=ax, title=title)
 
     def main(self):
         """The band: intervals closer than ``BAND_MERGE_FACTOR`` merged, the widest (in log f)
@@ -160,7 +168,7 @@ def _sensitivity(sensitivity, f, basis):
         w = 2 * np.pi * f
         if basis == "sidf":
             from .margins import open_loop
-            L = open_loop(sensitivity.controller, sensitivity.plant, w)
+            L = open_loop(sensitivity.plant, sensitivity.controller, w)
         else:
             L = freqresp(*abcd(sensitivity.controller.base_linear()), w) * freqresp(*abcd(as_ss(sensitivity.plant)), w)
         return np.abs(1.0 / (1.0 + L))
@@ -218,7 +226,7 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     >>> import clegg
     >>> from clegg import systems
     >>> loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-    ...                   clegg.Sensor(clegg.Quantizer(range=5000e-6, bits=9)))
+    ...                   clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
     >>> band = clegg.degraded_band(loop, 1e-3)
     >>> round(band.lower_hz, 1), round(band.upper_hz, 1)
     (6.2, 30.8)

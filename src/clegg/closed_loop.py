@@ -50,10 +50,12 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 from .loop import base_linear_closed_loop
-from .lti import LinearBlock, freqresp_modal
+from .lti import MODAL_CONDITION, LinearBlock, freqresp_modal
+from .results import TableResult
 
 METHODS = ("hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is
@@ -66,10 +68,13 @@ REFINE_STEPS = 3
 #: assumption). Calibrated on the paper's loops against simulation: at 0.19-0.32 deg the
 #: first three odd harmonics of e are within 1-3 %, at 1.3-1.8 deg within 1-17 %.
 MAX_RESET_SHIFT_DEG = 0.15
+#: A sample of the orbit's trigger counts towards a sign change only if its magnitude exceeds this
+#: fraction of the largest one: at both resets the trigger is zero up to round-off.
+TRIGGER_CLEARANCE = 1e-9
 
 
 @dataclass(frozen=True)
-class ClosedLoopHOSIDF:
+class ClosedLoopHOSIDF(TableResult):
     """Closed-loop harmonics of a reset loop and its frequency-domain pseudo-sensitivity.
 
     Attributes
@@ -108,6 +113,9 @@ class ClosedLoopHOSIDF:
     method: str = "hosidf"
     name: str = ""
 
+    _columns = {"freq_hz": "freqs_hz", "s_inf": "s_inf", "s_inf_db": "s_inf_db", "s_z1": "s_z1",
+                "crossings": "crossings", "reset_shift_deg": "reset_shift_deg", "valid": "valid", "sigma_2": "sigma_2"}
+
     @property
     def omega(self):
         """Input frequencies in rad/s."""
@@ -142,7 +150,7 @@ class ClosedLoopHOSIDF:
         return d
 
     def plot(self, pseudo_sensitivity=None, **kwargs):
-        """S_inf and |S_z1| over frequency (Hz) with the points that are not valid marked;
+        """S_inf and ``|S_z1|`` over frequency (Hz) with the points that are not valid marked;
         optionally beside one or more time-domain ``PseudoSensitivity`` results."""
         from .plotting import plot_closed_loop_hosidf
         return plot_closed_loop_hosidf(self, pseudo_sensitivity, **kwargs)
@@ -276,7 +284,7 @@ def _orbit(c, P, w, ns):
     q = ((eye + E) @ (-(Mm @ xbl1[..., None])))[..., 0]     # (I + E) x_d(t_1+)
     lam, Vec = np.linalg.eig(A)
     Vq = np.linalg.solve(Vec, q.T.astype(complex)).T        # modal coordinates of q, (K, n)
-    modal = np.linalg.cond(Vec) <= 1e8
+    modal = np.linalg.cond(Vec) <= MODAL_CONDITION
     coef = (-2j * w / np.pi)[:, None] * np.exp(-1j * ns[None] * th1[:, None])   # (K, H)
     nw = w[:, None] * ns[None]
     out = {}
@@ -333,7 +341,7 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
         dev = np.stack([(expm_scaled(A, tk) @ zk) @ Ct[0] for tk, zk in zip(tau, z)])
     s = first + dev
     # sign changes between samples clear of round-off (the trigger is ~0 at both resets)
-    big = np.abs(s) > 1e-9 * np.max(np.abs(s), axis=1, keepdims=True)
+    big = np.abs(s) > TRIGGER_CLEARANCE * np.max(np.abs(s), axis=1, keepdims=True)
     cols = np.arange(s.shape[1])
     last = np.maximum.accumulate(np.where(big, cols[None], -1), axis=1)   # last clear sample so far
     neg = np.signbit(s)
@@ -342,15 +350,19 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
     return np.sum(change, axis=1)
 
 
-def closed_loop_hosidf(controller, plant, freqs_hz, n_harmonics=21, method="hosidf", check_orbit=True):
+@loop_analysis
+def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="hosidf", check_orbit=True):
     """Closed-loop harmonics and the predicted pseudo-sensitivity ``S_inf`` of a reset loop.
 
     Parameters
     ----------
+    plant : linear block or Loop
+        Strictly proper for ``method="orbit"``; or a ``Loop`` (then
+        ``closed_loop_hosidf(loop, freqs_hz, ...)``: its continuous-time plant and controller).
     controller : ResetController or ResetElement
-        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included.
-    plant : linear block
-        Strictly proper for ``method="orbit"``.
+        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included. Not with a
+        ``Loop``. ``closed_loop_hosidf(controller, plant, freqs_hz)`` (the order of earlier
+        releases) still works, with a ``DeprecationWarning``.
     freqs_hz : array_like
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
@@ -373,10 +385,12 @@ def closed_loop_hosidf(controller, plant, freqs_hz, n_harmonics=21, method="hosi
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> cl = clegg.closed_loop_hosidf(systems.stage_controller(), systems.stage_plant(), [150.0, 1200.0])
+    >>> cl = clegg.closed_loop_hosidf(systems.stage_plant(), systems.stage_controller(), [150.0, 1200.0])
     >>> cl.crossings.tolist(), cl.valid.tolist()
     ([2, 2], [False, True])
     """
+    if freqs_hz is None:
+        raise TypeError("closed_loop_hosidf: freqs_hz (Hz) is required")
     c = as_controller(controller)
     P = LinearBlock.of(plant, "plant")
     f = V.frequencies("freqs_hz", freqs_hz)

@@ -42,7 +42,7 @@ def warm_kernel(loop):
     numba.set_num_threads(1)
     quick = SteadyState(n_tau=0.0, min_transient_periods=0, min_periods=2, window=1, min_periods_stochastic=2,
                         max_periods=4)
-    s_sigma_points([SigmaPoint(loop, loop.fs / 8, 1.0)], steady=quick, jobs=1)
+    s_sigma_points([SigmaPoint(loop, loop.fs / 8, 1.0)], steady=quick, threads=1)
     return True
 
 
@@ -53,8 +53,29 @@ def _check_loop(loop):
 
 
 def warm_workers(client, loop):
-    """Run ``warm_kernel(loop)`` once on every worker of ``client`` (a ``dask.distributed.Client``);
-    returns the number of workers."""
+    """Run ``warm_kernel(loop)`` once on every worker of ``client``.
+
+    Parameters
+    ----------
+    client : dask.distributed.Client
+    loop : Loop
+        The loop whose kernel (its plant and controller orders) the workers compile or load.
+
+    Returns
+    -------
+    int
+        The number of workers warmed.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> from dask.distributed import Client, LocalCluster
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as lc, Client(lc) as client:
+    ...     print(clegg.warm_workers(client, loop))
+    1
+    """
     _check_loop(loop)
     if not callable(getattr(client, "run", None)):
         raise TypeError(f"client must be a dask.distributed.Client, got {type(client).__name__}")
@@ -69,11 +90,36 @@ def dask_executor(address, loop=None, timeout=None):
     warmed for its orders (``warm_workers``). The client is closed on exit; the cluster keeps running.
     ``timeout`` defaults to ``CONNECT_TIMEOUT_S``.
 
+    Parameters
+    ----------
+    address : str
+        The scheduler's address, e.g. ``"tcp://scheduler:8786"``.
+    loop : Loop, optional
+        Warm the workers for this loop.
+    timeout : float, optional
+        Seconds to wait for the scheduler.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        Entered, it gives a ``concurrent.futures.Executor`` for ``sweep``, ``monte_carlo`` and
+        ``tune_time_regularization``.
+
     Raises
     ------
     ClusterError
         Dask is not installed, the scheduler does not answer within ``timeout`` s, it has no
         workers, or its workers run another clegg.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> try:
+    ...     with clegg.dask_executor("tcp://127.0.0.1:9", timeout=1) as ex:
+    ...         pass
+    ... except clegg.ClusterError as exc:
+    ...     print(exc)
+    --scheduler 'tcp://127.0.0.1:9': cannot connect (...)
     """
     from . import __version__
     if not isinstance(address, str) or not address.strip():

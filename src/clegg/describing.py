@@ -1,4 +1,4 @@
-"""Describing functions of reset elements and controllers (SPEC section 3).
+"""Describing functions of reset elements and controllers (method notes: ``docs/notes/describing-functions.md``).
 
 All frequencies ``omega`` are angular frequencies in rad/s.
 
@@ -28,7 +28,8 @@ import scipy.linalg
 from . import _validate as V
 from .controller import ResetController, as_controller
 from .elements import ResetElement
-from .lti import abcd, break_frequencies, freqresp, frequency_grid
+from .lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
+from .results import TableResult
 
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
@@ -122,6 +123,14 @@ def theta(element, omega):
     ValueError
         Where ``I + A_rho expm(pi A/omega)`` or ``(A/omega)^2 + I`` is singular
         (condition number above ``MAX_CONDITION``).
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> np.round(clegg.theta(clegg.clegg_integrator(), [1.0, 2.0]), 4)    # 4/pi for a CI
+    array([[[1.2732]],
+    <BLANKLINE>
+           [[1.2732]]])
     """
     if not isinstance(element, ResetElement):
         raise TypeError(f"element must be a ResetElement, got {type(element).__name__}")
@@ -168,7 +177,7 @@ def element_harmonics(element, omega, harmonics, trigger_phase=None, modal=False
     modal : bool
         Evaluate ``(A - j n w I)^-1`` for all ``n`` at once through one eigendecomposition
         of ``A`` (fast for many harmonics; relative error ~``cond(V) eps``). A nearly
-        defective ``A`` (``cond(V) > 1e8``) is solved harmonic by harmonic anyway.
+        defective ``A`` (``cond(V) > clegg.lti.MODAL_CONDITION``) is solved harmonic by harmonic anyway.
 
     Returns
     -------
@@ -199,7 +208,7 @@ def element_harmonics(element, omega, harmonics, trigger_phase=None, modal=False
     Bv = np.broadcast_to(B, (w.size, k, 1))
     if modal:
         lam, Vec = np.linalg.eig(A)
-        modal = np.linalg.cond(Vec) <= 1e8
+        modal = np.linalg.cond(Vec) <= MODAL_CONDITION
     if modal:
         CV, Vinv = (C @ Vec)[0], np.linalg.inv(Vec)
 
@@ -291,6 +300,18 @@ def hosidf(obj, omega, n):
         post-filter at ``n * omega``).
     n : int
         Harmonic number, >= 1. Even harmonics are exactly zero.
+
+    Returns
+    -------
+    ndarray of complex, shape ``(len(omega),)``
+        ``H_n``: the n-th harmonic of the output per unit input amplitude.
+
+    Examples
+    --------
+    >>> import clegg, numpy as np
+    >>> ci = clegg.clegg_integrator()
+    >>> np.round(clegg.hosidf(ci, 1.0, 3), 4), clegg.hosidf(ci, 1.0, 2)
+    (array([0.4244+0.j]), array([0.+0.j]))
     """
     n = V.integer("n", n, low=1)
     w = V.frequencies("omega", omega)
@@ -300,7 +321,28 @@ def hosidf(obj, omega, n):
 
 
 def sidf_frd(obj, omega, n=1):
-    """The (HO)SIDF as a ``control.FrequencyResponseData`` for python-control users."""
+    """The (HO)SIDF as a ``control.FrequencyResponseData`` for python-control users.
+
+    Parameters
+    ----------
+    obj : ResetElement or ResetController
+    omega : array_like
+        Frequencies in rad/s.
+    n : int
+        Harmonic number (1: the SIDF).
+
+    Returns
+    -------
+    control.FrequencyResponseData
+        ``H_n`` on ``omega``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> frd = clegg.sidf_frd(clegg.clegg_integrator(), [1.0, 10.0])
+    >>> frd.omega
+    array([ 1., 10.])
+    """
     w = V.frequencies("omega", omega)
     return control.frd(hosidf(obj, w, n), w)
 
@@ -310,13 +352,24 @@ def df_validity(rho):
 
     ``w_DFmax = pi / rho`` (paper eq. 8): above it the hold time exceeds half a
     period and resets are missed. ``rho`` in s; ``rho = 0`` gives ``inf``.
+
+    Returns
+    -------
+    float
+        ``pi / rho`` in rad/s.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> round(clegg.df_validity(1e-3), 1), clegg.df_validity(0.0)
+    (3141.6, inf)
     """
     rho = V.real_scalar("rho", rho, nonnegative=True)
     return np.inf if rho == 0 else np.pi / rho
 
 
 @dataclass(frozen=True)
-class DescribingResponse:
+class DescribingResponse(TableResult):
     """SIDF, base-linear response and HOSIDFs of an element or controller on a grid.
 
     ``omega`` in rad/s; ``hosidf`` maps harmonic number to its complex response.
@@ -327,6 +380,12 @@ class DescribingResponse:
     base_linear: np.ndarray
     hosidf: dict
     name: str = ""
+
+    _columns = {"omega": "omega", "sidf": "sidf", "base_linear": "base_linear"}
+
+    def _column_arrays(self):
+        """``omega`` (rad/s), ``sidf``, ``base_linear`` and ``h3``, ``h5``, ... (complex)."""
+        return {**super()._column_arrays(), **{f"h{n}": np.asarray(h) for n, h in self.hosidf.items()}}
 
     def plot(self, **kwargs):
         from .plotting import plot_describing
@@ -356,6 +415,13 @@ def describing_response(obj, omega=None, harmonics=(3, 5)):
     Returns
     -------
     DescribingResponse
+
+    Examples
+    --------
+    >>> import clegg
+    >>> resp = clegg.describing_response(clegg.cglp(160, 172, 9420, 0.5), [100.0, 1000.0])
+    >>> sorted(resp.hosidf), resp.sidf.shape
+    ([3, 5], (2,))
     """
     if omega is None:
         r = obj if isinstance(obj, ResetElement) else as_controller(obj, "obj").realization()

@@ -11,6 +11,7 @@ from .controller import ResetController, as_controller
 from .describing import df_validity
 from .discretize import COORDINATES, tustin_controller, zoh
 from .lti import abcd, as_ss
+from .results import Result
 from .sensor import Quantizer, Sensor
 
 
@@ -44,7 +45,7 @@ def hold_samples(rho, fs):
     """The time-regularization hold as an integer number of samples.
 
     A reset is allowed when ``n * T > rho`` for the ``n`` samples since the last reset, i.e.
-    when ``n > hold_samples(rho, fs)`` (SPEC section 5). The conversion is done once, here:
+    when ``n > hold_samples(rho, fs)`` (``docs/notes/sampled-data.md``, "The hold in samples"). The conversion is done once, here:
     ``floor(rho * fs)``, except that a product within ``HOLD_ROUNDOFF`` (relative) of an integer
     ``m`` gives ``m`` -- so ``rho = m T`` allows a reset after ``m + 1`` samples, never after ``m``,
     whatever the round-off of ``rho`` and ``fs``.
@@ -77,7 +78,7 @@ def hold_samples(rho, fs):
 def base_linear_closed_loop(plant, realization):
     """The continuous base-linear closed loop (``A_rho = I``) of a plant and a controller.
 
-    The one builder of the closed-loop matrix (SPEC section 4): ``Loop``, the H_beta and theta_N
+    The one builder of the closed-loop matrix (``docs/notes/stability.md``): ``Loop``, the H_beta and theta_N
     tests and the continuous simulation mode all use it. Unity negative feedback ``e = r - y``,
     input disturbance ``d`` added to the plant input::
 
@@ -106,7 +107,8 @@ def base_linear_closed_loop(plant, realization):
 
 
 def sampled_closed_loop(plant, realization, T, delay=0):
-    """The sampled base-linear closed loop, as the sampled-data simulation runs it (SPEC section 7).
+    """The sampled base-linear closed loop, as the sampled-data simulation runs it
+    (``docs/notes/sampled-data.md``).
 
     ZOH plant ``(Pa, Pb, C_p)``, the controller's Tustin realisation
     (``clegg.discretize.tustin_controller``: ``xi+ = Ad xi + Bd e``, ``u = Cd xi + Dd e``), ``A_rho = I``.
@@ -156,7 +158,7 @@ def sampled_closed_loop(plant, realization, T, delay=0):
 
 
 @dataclass(frozen=True)
-class SampledStability:
+class SampledStability(Result):
     """Stability of the sampled base-linear closed loop (``Loop.sampled_stability``).
 
     Attributes
@@ -164,7 +166,7 @@ class SampledStability:
     stable : bool
         All discrete poles strictly inside the unit circle.
     max_abs_z : float
-        Largest pole magnitude |z| (dimensionless).
+        Largest pole magnitude ``|z|`` (dimensionless).
     poles : ndarray
         Discrete poles (z-plane).
     fs : float
@@ -189,7 +191,25 @@ class SampledStability:
 
 
 def rho_for(fc_hz, k=2.5):
-    """Hold time ``rho = 1/(2 k f_c)`` in s for crossover ``fc_hz`` (Hz) and safety factor ``k``."""
+    """Hold time ``rho = 1/(2 k f_c)`` in s for crossover ``fc_hz`` (Hz) and safety factor ``k``.
+
+    Parameters
+    ----------
+    fc_hz : float
+        Design crossover in Hz, > 0.
+    k : float
+        Safety factor, > 0 (5/2 recommended).
+
+    Returns
+    -------
+    float
+        ``rho`` in s.
+
+    Examples
+    --------
+    >>> round(rho_for(150.0, 2.5) * 1e3, 4)       # ms
+    1.3333
+    """
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
     k = V.real_scalar("k", k, positive=True)
     return 1.0 / (2.0 * k * fc)
@@ -344,7 +364,7 @@ class Loop:
     def margins(self, **kwargs):
         """SIDF-based loop margins (``clegg.loop_margins``), with the TR validity limit."""
         from .describing import loop_margins
-        return loop_margins(self.controller, self.plant, rho=self.rho if self.rho > 0 else None, **kwargs)
+        return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):
         """Everything that determines a simulation of this loop, as named parts of plain data.
@@ -362,7 +382,7 @@ class Loop:
         return {
             "plant": {"A": Ap.tolist(), "B": Bp.tolist(), "C": Cp.tolist(), "D": np.asarray(Dp).tolist()},
             "controller": {**mats, "n_reset": real.n_reset},
-            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.range,
+            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.full_scale,
                        "bits": None if qz is None else qz.bits,
                        "noise": None if nz is None else {"kind": nz.kind, "level": nz.level, "seed": nz.seed}},
             "time_regularization": {"rho": self.rho, "hold_samples": self.hold_samples},

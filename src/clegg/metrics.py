@@ -1,5 +1,9 @@
-"""Performance metrics (SPEC section 8): pseudo-sensitivity S_sigma, reset counts,
-quantization floor, cumulative PSD of the error."""
+"""Performance metrics: pseudo-sensitivity S_sigma, reset counts,
+quantization floor, cumulative PSD of the error.
+
+Method notes: ``docs/notes/s-sigma.md`` (S_sigma and its steady state) and
+``docs/notes/quantization.md`` (the floor).
+"""
 from __future__ import annotations
 
 import math
@@ -14,11 +18,12 @@ from .loop import Loop
 from .simulation import simulate
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .simulation.steady import SteadyState
+from .results import TableResult
 
 
 @dataclass(frozen=True)
-class PseudoSensitivity:
-    """S_sigma(f) = max_{t >= t_ss} |e(t)| / A for ``r = A sin(2 pi f t)`` (paper eq. 5).
+class PseudoSensitivity(TableResult):
+    """``S_sigma(f) = max_{t >= t_ss} |e(t)| / A`` for ``r = A sin(2 pi f t)`` (paper eq. 5).
 
     The maximum is over the whole steady state, established per frequency by extending the run
     until the running maximum has stopped growing (and, for an ideal sensor, a periodic steady
@@ -90,7 +95,7 @@ class PseudoSensitivity:
 
     @property
     def s_meas_band_db(self):
-        """(n, 3): 5 %, median and 95 % of the per-period maxima of |e_meas| / A, in dB."""
+        """(n, 3): 5 %, median and 95 % of the per-period maxima of ``|e_meas| / A``, in dB."""
         with np.errstate(divide="ignore"):
             return 20 * np.log10(self.s_meas_band)
 
@@ -132,7 +137,19 @@ class PseudoSensitivity:
 
 
 def quantization_floor_db(q, amplitude):
-    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array."""
+    """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array.
+
+    Returns
+    -------
+    float or ndarray
+        The floor in dB, shaped like ``amplitude``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> round(clegg.quantization_floor_db(10e-9, 30e-6), 2)
+    -69.54
+    """
     q = V.real_scalar("q", q, nonnegative=True)
     if np.ndim(amplitude) == 0:
         a = V.real_scalar("amplitude", amplitude, positive=True)
@@ -197,8 +214,8 @@ def steady_options(steady=None, **legacy):
     return opts
 
 
-def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, label="",
-                       max_steps=DEFAULT_MAX_STEPS, progress=False, n_periods=None, n_tau=None,
+def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, label="",
+                       max_steps=DEFAULT_MAX_STEPS, progress=False, jobs=None, n_periods=None, n_tau=None,
                        min_transient_periods=None, rtol=None):
     """Pseudo-sensitivity S_sigma of a loop on a frequency grid (sampled mode).
 
@@ -212,13 +229,15 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
         frequency, or a function of the frequency in Hz (e.g. a stroke-limited profile).
     steady : SteadyState, optional
         Transient and steady-state detection (defaults: ``clegg.SteadyState()``).
-    jobs : int, optional
-        Worker threads (default: all cores).
+    threads : int, optional
+        Kernel threads (default: all cores). The numbers do not depend on it.
     label : str
     max_steps : int
         Refuse with an estimate when the worst case needs more loop-steps than this.
     progress : bool
         Show a progress bar (loop-steps; the total is the worst case).
+    jobs : int, optional
+        Deprecated: use ``threads``.
     n_periods, n_tau, min_transient_periods, rtol
         Deprecated: use ``steady``.
 
@@ -245,14 +264,20 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
     opts = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                           rtol=rtol)
     V.boolean("progress", progress)
+    threads = V.threads(threads)
+    old = V.deprecated_jobs("pseudo_sensitivity", jobs, "threads= (kernel threads)")
+    if old is not None:
+        if threads is not None:
+            raise ValueError(f"pseudo_sensitivity: give threads or the deprecated jobs, not both (got jobs={jobs!r})")
+        threads = old
     pts = [SigmaPoint(loop, float(x), float(a)) for x, a in zip(f, A)]
     bar = None
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=estimate_steps(pts, opts)[1], unit="step", unit_scale=True, desc="S_sigma", leave=False)
     try:
-        res = s_sigma_points(pts, steady=opts, jobs=jobs, max_steps=max_steps,
-                             progress=None if bar is None else bar.update, )
+        res = s_sigma_points(pts, steady=opts, threads=threads, max_steps=max_steps,
+                             progress=None if bar is None else bar.update)
     finally:
         if bar is not None:
             bar.close()
@@ -266,7 +291,7 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, jobs=None, lab
 
 
 @dataclass(frozen=True)
-class CumulativePSD:
+class CumulativePSD(TableResult):
     """Welch PSD of the error and its cumulative integral over frequency.
 
     ``cpsd[-1]`` is the error variance (unit^2); ``rms = sqrt(cpsd[-1])``.
@@ -278,9 +303,16 @@ class CumulativePSD:
     which: str
     label: str = ""
 
+    _columns = {"freq_hz": "freqs_hz", "psd": "psd", "cpsd": "cpsd"}
+
     @property
     def rms(self):
         return float(np.sqrt(self.cpsd[-1]))
+
+    def plot(self, ax=None, **kwargs):
+        """The cumulative PSD over frequency (Hz); returns the figure."""
+        from .plotting import plot_cpsd
+        return plot_cpsd([self], ax=ax, **kwargs)
 
     def to_dict(self):
         return {"freqs_hz": self.freqs_hz.tolist(), "psd": self.psd.tolist(), "cpsd": self.cpsd.tolist(),
@@ -288,7 +320,22 @@ class CumulativePSD:
 
 
 def cumulative_psd(x, fs, nperseg=None):
-    """Welch PSD (one-sided, unit^2/Hz) of ``x`` sampled at ``fs`` (Hz) and its cumulative integral."""
+    """Welch PSD (one-sided, unit^2/Hz) of ``x`` sampled at ``fs`` (Hz) and its cumulative integral.
+
+    Returns
+    -------
+    freqs_hz, psd, cpsd : ndarray
+        Frequencies in Hz, the PSD and its trapezoidal integral from 0 Hz (``cpsd[-1]`` is the
+        variance, unit^2).
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> x = np.random.default_rng(0).normal(0.0, 2.0, 2**14)
+    >>> f, p, c = clegg.cumulative_psd(x, 1000.0)
+    >>> round(float(np.sqrt(c[-1])), 1)               # the RMS: sigma = 2
+    2.0
+    """
     x = np.asarray(x, float)
     fs = V.real_scalar("fs", fs, positive=True)
     if x.ndim != 1 or x.size < 16 or not np.all(np.isfinite(x)):
@@ -314,6 +361,28 @@ def error_cpsd(loop, duration, r=0.0, *, which="meas", settle=None, nperseg=None
         Measured error ``r - y_m`` or true error ``r - y``.
     settle : float, optional
         Transient to discard, s (default: ``loop.settling_time()``).
+    nperseg : int, optional
+        Welch segment length in samples.
+    label : str
+
+    Returns
+    -------
+    CumulativePSD
+
+    Raises
+    ------
+    RuntimeError
+        When the loop diverged.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
+    ...                   clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1)))
+    >>> c = clegg.error_cpsd(loop, 1.0)
+    >>> c.which, bool(0 < c.rms < 1e-6)
+    ('meas', True)
     """
     V.choice("which", which, {"meas", "true"})
     duration = V.real_scalar("duration", duration, positive=True)

@@ -1,4 +1,4 @@
-"""Quadratic stability of reset control loops: the H_beta condition (SPEC section 4).
+"""Quadratic stability of reset control loops: the H_beta condition (method notes: ``docs/notes/stability.md``).
 
 Closed loop with plant ``(A_p, B_p, C_p, 0)`` and controller ``(A_c, B_c, C_c, D_c)``,
 states ``[x_p; x_nonreset; x_reset]``::
@@ -21,9 +21,11 @@ import numpy as np
 import scipy.linalg
 
 from . import _validate as V
+from ._loopargs import loop_analysis
 from .controller import as_controller
-from .loop import Loop, SampledStability, base_linear_closed_loop
+from .loop import SampledStability, base_linear_closed_loop
 from .lti import abcd, as_ss, freqresp
+from .results import Result, TableResult
 
 VERDICTS = ("certified", "not certified", "undecided")
 TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
@@ -33,7 +35,7 @@ SHAPED_REASON = ("not supported for a shaped reset (trigger C_s * R's input): th
 
 
 @dataclass(frozen=True)
-class HBetaResult:
+class HBetaResult(Result):
     """Outcome of the H_beta test.
 
     Attributes
@@ -117,8 +119,27 @@ def _loop_parts(controller, plant):
     return A, Cp, Ap.shape[0], real
 
 
-def closed_loop_matrix(controller, plant):
-    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``."""
+@loop_analysis
+def closed_loop_matrix(plant, controller=None):
+    """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
+
+    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
+
+    Returns
+    -------
+    A : ndarray
+        The continuous base-linear closed loop (eigenvalues in rad/s).
+    sizes : tuple of int
+        ``(n_p, n_nr, n_r)``: plant, non-resetting and resetting controller states.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> A, sizes = clegg.closed_loop_matrix(systems.stage_plant(), systems.stage_controller())
+    >>> A.shape, sizes
+    ((6, 6), (2, 3, 1))
+    """
     A, Cp, npl, real = _loop_parts(controller, plant)
     return A, (npl, real.nstates - real.n_reset, real.n_reset)
 
@@ -135,23 +156,32 @@ def _scaling(A, n_r):
 #: Absolute bound (relative to ``||P||``) on the equality residual ``P B_0 - C_0^T`` and on the
 #: partial-reset condition accepted by the re-check: the solver's feasibility tolerance is ~1e-8.
 EQUALITY_TOL = 1e-7
+#: theta_N's default grid: from ``10^-THETA_N_DECADES[0]`` to ``10^THETA_N_DECADES[1]`` times the
+#: largest closed-loop pole magnitude, ``THETA_N_POINTS`` points.
+THETA_N_DECADES = (6, 4)
+THETA_N_POINTS = 4000
+#: A frequency where ``|Re G_1|`` is below this fraction of ``|N(w)|`` constrains only ``Re G_2 > 0``.
+THETA_N_ZERO = 1e-12
 
 CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing about the sampled "
                    "implementation, whose base-linear stability is reported beside it")
 
 
-def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
+@loop_analysis
+def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
     """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
 
     Parameters
     ----------
-    controller : ResetController, ResetElement or Loop
-        A ``Loop`` supplies its own plant, adds the time-regularization note and the stability of
-        its *sampled* base-linear loop (``Loop.sampled_stability``: ZOH plant, Tustin controller,
-        delay): H_beta is a continuous-time certificate, so a loop whose sampled base-linear loop
-        is unstable is "not certified" whatever the LMI says.
-    plant : linear block
-        Strictly proper SISO plant (not with a ``Loop``).
+    plant : linear block or Loop
+        Strictly proper SISO plant, or a ``Loop``: it supplies its own plant and controller, adds
+        the time-regularization note and the stability of its *sampled* base-linear loop
+        (``Loop.sampled_stability``: ZOH plant, Tustin controller, delay): H_beta is a
+        continuous-time certificate, so a loop whose sampled base-linear loop is unstable is
+        "not certified" whatever the LMI says.
+    controller : ResetController or ResetElement
+        Not with a ``Loop``. ``hbeta(controller, plant)`` (the order of earlier releases) still
+        works, with a ``DeprecationWarning``.
     solver : str
         cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
     tol : float
@@ -167,7 +197,7 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> clegg.hbeta(systems.stage_controller(), systems.stage_plant()).verdict
+    >>> clegg.hbeta(systems.stage_plant(), systems.stage_controller()).verdict
     'certified'
     >>> clegg.hbeta(clegg.Loop(systems.stage_plant(), systems.stage_controller(), 400.0)).verdict
     'not certified'
@@ -175,13 +205,8 @@ def hbeta(controller, plant=None, *, solver="CLARABEL", tol=1e-9):
     if not isinstance(solver, str):
         raise TypeError(f"solver must be a cvxpy solver name (str), got {solver!r}")
     tol = V.real_scalar("tol", tol, positive=True)
-    if not isinstance(controller, Loop):
-        if plant is None:
-            raise TypeError("plant is required (or pass a clegg.Loop)")
+    if loop is None:
         return _hbeta(controller, plant, solver, tol, ())
-    loop = controller
-    if plant is not None:
-        raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
     notes = (TR_NOTE,) if loop.rho > 0 else ()
     res = _hbeta(loop.controller, loop.plant, solver, tol, notes + (CONTINUOUS_NOTE,))
     st = loop.sampled_stability()
@@ -276,7 +301,7 @@ def recheck(A, P, beta, Cp, npl, n_nr, A_rho_r):
 
 
 @dataclass(frozen=True)
-class ThetaNResult:
+class ThetaNResult(TableResult):
     """Frequency-domain H_beta test for one reset state.
 
     ``N(w) = (Re G_1, Re G_2)`` with ``G_1 = C_p (jwI - A_cl)^-1 B_0`` and
@@ -295,6 +320,8 @@ class ThetaNResult:
     beta_range: tuple
     reason: str = ""
 
+    _columns = {"omega": "omega", "theta_n_deg": "theta_n_deg"}
+
     def plot(self, **kwargs):
         from .plotting import plot_theta_n
         return plot_theta_n(self, **kwargs)
@@ -304,12 +331,14 @@ class ThetaNResult:
                 "reason": self.reason}
 
 
-def theta_n_test(controller, plant=None, omega=None):
+@loop_analysis
+def theta_n_test(plant, controller=None, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
 
     Parameters
     ----------
-    controller, plant : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller).
+    plant, controller : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller;
+        then ``theta_n_test(loop, omega)``).
     omega : array_like, optional
         Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
         closed-loop pole magnitude).
@@ -317,22 +346,25 @@ def theta_n_test(controller, plant=None, omega=None):
     Returns
     -------
     ThetaNResult
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> res = clegg.theta_n_test(systems.stage_plant(), systems.stage_controller())
+    >>> res.verdict, res.spread_deg < 180
+    ('certified', True)
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)
-    if isinstance(controller, Loop):
-        if plant is not None:
-            raise TypeError("plant must not be given with a clegg.Loop (the loop has its own plant)")
-        plant, controller = controller.plant, controller.controller
-    if plant is None:
-        raise TypeError("plant is required (or pass a clegg.Loop)")
     A, Cp, npl, real = _loop_parts(controller, plant)
     n = A.shape[0]
     if real.n_reset != 1:
         raise ValueError(f"theta_n_test needs exactly one reset state, the controller has {real.n_reset}")
     poles = np.linalg.eigvals(A)
     wn = np.max(np.abs(poles))
-    w = np.logspace(np.log10(wn) - 6, np.log10(wn) + 4, 4000) if omega is None else omega
+    lo, hi = THETA_N_DECADES
+    w = np.logspace(np.log10(wn) - lo, np.log10(wn) + hi, THETA_N_POINTS) if omega is None else omega
     if as_controller(controller).is_shaped:
         return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON)
     if np.max(poles.real) >= 0:
@@ -349,7 +381,7 @@ def theta_n_test(controller, plant=None, omega=None):
     ok = True
     for a, c in zip(g1, g2):
         scale = np.hypot(a, c)
-        if abs(a) <= 1e-12 * scale:
+        if abs(a) <= THETA_N_ZERO * scale:
             ok &= c > 0
         elif a > 0:
             lo = max(lo, -c / a)

@@ -31,13 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as V
-from .executors import check_executor, run_stored
-from .fileio import atomic_write, dumps_exact, write_csv
+from .executors import parallelism, run_stored
+from .fileio import write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from .sensor import Noise, Quantizer, Sensor
 from .simulation import DivergenceWarning
+from .results import TableResult
 from .store import ChunkStore
 
 SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
@@ -60,9 +61,9 @@ def apply_setting(loop, name, value, fc_hz=None):
         return loop.with_(sensor=Sensor(Quantizer(q=q) if q > 0 else None, loop.sensor.noise))
     if name == "bits":
         qz = loop.sensor.quantizer
-        if qz is None or qz.range is None:
-            raise ValueError("bits: the loop's quantizer needs a range (Quantizer(range=..., bits=...))")
-        return loop.with_(sensor=Sensor(Quantizer(range=qz.range, bits=value), loop.sensor.noise))
+        if qz is None or qz.full_scale is None:
+            raise ValueError("bits: the loop's quantizer needs a full scale (Quantizer(full_scale=..., bits=...))")
+        return loop.with_(sensor=Sensor(Quantizer(full_scale=qz.full_scale, bits=value), loop.sensor.noise))
     if name in ("noise_level", "noise_seed"):
         nz = loop.sensor.noise or Noise("gaussian", 0.0, 0)
         nz = Noise(nz.kind, value, nz.seed) if name == "noise_level" else Noise(nz.kind, nz.level, value)
@@ -154,7 +155,7 @@ def _rows(ch, loop, A, res, off):
             for j, f in enumerate(ch.freqs_hz)]
 
 
-def run_chunks(chunks, jobs=None):
+def run_chunks(chunks, threads=None):
     """Run chunks in one kernel call; returns a list of row lists.
 
     A setting whose loop is unstable is simulated like the others: the S_sigma driver detects the
@@ -165,18 +166,18 @@ def run_chunks(chunks, jobs=None):
         loop, A = _chunk_loop(ch)
         built.append((loop, A, len(points)))
         points += [SigmaPoint(loop, float(f), A) for f in ch.freqs_hz]
-    res = s_sigma_points(points, jobs=jobs, **chunks[0].options)
+    res = s_sigma_points(points, threads=threads, **chunks[0].options)
     return [_rows(ch, loop, A, res, off) for ch, (loop, A, off) in zip(chunks, built)]
 
 
 def _run_in_worker(chunk):
     import numba
     numba.set_num_threads(1)
-    return run_chunks([chunk], jobs=1)[0]
+    return run_chunks([chunk], threads=1)[0]
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(TableResult):
     """Tidy table: one row per (setting, frequency) point."""
 
     rows: list
@@ -191,20 +192,21 @@ class SweepResult:
         return SweepResult([r for r in self.rows if all(r.get(k) == v for k, v in settings.items())],
                            self.grid, self.freqs_hz)
 
-    def to_dict(self):
-        return {"rows": self.rows, "grid": self.grid, "freqs_hz": np.asarray(self.freqs_hz).tolist()}
-
-    def save(self, path):
-        """Save the table, grid and frequencies as JSON (atomically); ``SweepResult.load`` reads it."""
-        return atomic_write(path, dumps_exact(self.to_dict()))
-
     @classmethod
-    def load(cls, path):
-        """Read a table written by ``save``: the same rows, bit for bit."""
+    def _load_legacy(cls, path):
+        """A table of clegg 0.1's ``save`` (plain JSON ``{"rows", "grid", "freqs_hz"}``)."""
         import json
         from pathlib import Path
-        d = json.loads(Path(path).read_text())
-        return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+        try:
+            d = json.loads(Path(path).read_text())
+            return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
+        except (UnicodeDecodeError, ValueError, KeyError, TypeError):
+            return super()._load_legacy(path)
+
+    def plot(self, ax=None, title=None, true_error=False):
+        """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure."""
+        from .plotting import plot_sweep
+        return plot_sweep(self, ax=ax, title=title, true_error=true_error)
 
     def to_csv(self, path):
         """Write the table as CSV (atomically); returns the path."""
@@ -248,7 +250,8 @@ def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
             "fc_hz": fc_hz, "options": _options_record(options)}
 
 
-def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, executor=None, progress=True,
+def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=None, workers=None, executor=None,
+          progress=True, jobs=None,
           block=8, fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
           rtol=None):
     """S_sigma over a grid of loop settings times frequency.
@@ -267,13 +270,17 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     out : path, optional
         Folder for incremental results: one JSON file per finished setting and a
         manifest; with ``resume=True`` finished settings of the same sweep are not rerun.
-    jobs : int, optional
-        ``None``: in this process, all cores through the kernel's threads;
-        ``N > 1``: N worker processes, one chunk each.
+    threads : int, optional
+        Kernel threads of a run in this process (default: all cores).
+    workers : int, optional
+        Run the settings in that many worker processes (one kernel thread each; default: in
+        this process).
     executor : concurrent.futures.Executor, optional
-        Run the settings there instead (one chunk per task), e.g. a Dask cluster's
-        ``dask.distributed.Client(address).get_executor()``; results come back to this process,
-        which alone writes ``out``. Not together with ``jobs``.
+        Run the settings there instead (one chunk per task, one kernel thread each), e.g. a Dask
+        cluster's ``dask.distributed.Client(address).get_executor()``; results come back to this
+        process, which alone writes ``out``. One of ``threads``, ``workers`` and ``executor``.
+    jobs : int, optional
+        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
     progress : bool
         Show a progress bar (points done, time left).
     block : int
@@ -295,14 +302,24 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
     Returns
     -------
     SweepResult
+        One row per (setting, frequency): the settings, ``freq_hz``, ``amplitude``, ``rho``,
+        ``q``, the S_sigma values in dB, their spread, ``converged``, ``diverged``, ``reason``.
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3)
+    >>> res = clegg.sweep(loop, {"gamma": [0.0, 0.5]}, [100.0], 30e-6, progress=False)
+    >>> len(res), res.column("gamma").tolist()
+    (2, [0.0, 0.5])
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    jobs = V.jobs(jobs)
-    executor = check_executor(executor, jobs)
+    threads, workers, executor = parallelism("sweep", threads, workers, executor, jobs)
     block = V.integer("block", block, low=1)
     V.boolean("resume", resume)
     V.boolean("progress", progress)
@@ -331,8 +348,8 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, jobs=None, 
         bar = tqdm(total=len(chunks) * len(f), initial=len(done) * len(f), unit="pt", desc="sweep",
                    disable=None, leave=False)
 
-    run_stored(todo, done, local=run_chunks, remote=_run_in_worker, store=store, bar=bar, jobs=jobs,
-               executor=executor, block=block)
+    run_stored(todo, done, local=run_chunks, remote=_run_in_worker, store=store, bar=bar, threads=threads,
+               workers=workers, executor=executor, block=block)
     rows = [r for i in sorted(done) for r in done[i]]
     n_div = sum(bool(r["diverged"]) for r in rows)
     if n_div:

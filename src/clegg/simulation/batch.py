@@ -9,7 +9,7 @@ from .. import _validate as V
 from . import lanes as lanes_kernel
 from . import pack, products, scalar
 from .cache import call_rebuilding
-from .pack import LoopArrays, Packed, loop_arrays, sampled_closed_loop  # noqa: F401 (re-exported)
+from .pack import OVERFLOW_BOUND, LoopArrays, Packed, loop_arrays, sampled_closed_loop  # noqa: F401 (re-exported)
 
 #: Loop-steps per kernel call (all loops of the call together): about 0.2-0.5 s of work on one
 #: core of this project's machines, the latency of Ctrl-C and of progress updates.
@@ -22,7 +22,7 @@ _DISPATCHERS = (scalar.run_batch, scalar.run_one, products._affine_arrays, produ
 _NO_TABLE = np.zeros((1, 1))
 
 
-def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, lanes=None):
+def advance(packed, idx, k_target, *, threads=None, generic=False, progress=None, lanes=None):
     """Advance loops ``idx`` of ``packed`` to sample ``k_target`` (one value or one per index).
 
     Loops that diverge stop there. ``progress(n)`` is called after each kernel call with the
@@ -33,7 +33,7 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, l
     kernel for the rest; ``True`` / ``False`` force one or the other throughout. Both give the
     same numbers bit for bit, so the choice may change from one kernel call to the next.
     """
-    jobs = V.jobs(jobs)
+    threads = V.threads(threads)
     if lanes is not None:
         lanes = V.boolean("lanes", lanes)
         if lanes and (generic or packed.trace.shape[2] > 0):
@@ -44,7 +44,7 @@ def advance(packed, idx, k_target, *, jobs=None, generic=False, progress=None, l
         return
     target = np.broadcast_to(np.asarray(k_target, np.int64), idx.shape).copy()
     zp, zc = packed.likes(generic)
-    threads = int(jobs or numba.get_num_threads())
+    threads = int(threads or numba.get_num_threads())
     while True:
         k = packed.k[idx]
         live = (k < target) & ~packed.diverged[idx]
@@ -103,7 +103,7 @@ def trace_bytes(n_samples, decimate=1, disturbance=False):
     return int(n_samples * (8 + (8 if disturbance else 0) + 1) + 24 * -(-n_samples // decimate))
 
 
-def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False, decimate=1):
+def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=False, decimate=1):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
     Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``: the
@@ -116,7 +116,7 @@ def simulate_traces(arrays, r, d=None, thresh=1e300, *, generic=False, decimate=
     pk.r_tab = np.ascontiguousarray(r[None], dtype=float)
     if d is not None:
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
-    advance(pk, [0], N, jobs=1, generic=generic)
+    advance(pk, [0], N, threads=1, generic=generic)
     div_k = int(pk.div_k[0])
     y, ym, u = pk.trace[0, 0], pk.trace[1, 0], pk.trace[2, 0]
     if div_k >= 0:

@@ -1,0 +1,110 @@
+"""One API shape. The analyses of a loop take ``(plant, controller, ...)`` or ``(loop, ...)``; the
+order of earlier releases, ``(controller, plant, ...)``, still gives the same numbers, with a
+DeprecationWarning. Parallelism has one meaning everywhere: ``threads`` (kernel threads in this
+process), ``workers`` (processes), ``executor``; the old ``jobs`` (threads in one place, processes
+in another) is deprecated, with its old meaning kept."""
+import warnings
+
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+
+P, C = systems.stage_plant(), systems.stage_controller()
+LOOP = clegg.Loop(P, C, 10e3)
+W = np.geomspace(10.0, 1e5, 50)
+F = [150.0, 1200.0]
+
+# name -> (call with (plant, controller), call with a Loop, the same with the old order, the result's numbers)
+CASES = {
+    "open_loop": (lambda: clegg.open_loop(P, C, W), lambda: clegg.open_loop(LOOP, W),
+                  lambda: clegg.open_loop(C, P, W), lambda r: r),
+    "loop_grid": (lambda: clegg.loop_grid(P, C), lambda: clegg.loop_grid(LOOP), lambda: clegg.loop_grid(C, P),
+                  lambda r: r),
+    "loop_margins": (lambda: clegg.loop_margins(P, C), lambda: clegg.loop_margins(LOOP),
+                     lambda: clegg.loop_margins(C, P), lambda r: [r.wc, r.pm_deg, r.gm, r.ms]),
+    "closed_loop_matrix": (lambda: clegg.closed_loop_matrix(P, C), lambda: clegg.closed_loop_matrix(LOOP),
+                           lambda: clegg.closed_loop_matrix(C, P), lambda r: r[0]),
+    "theta_n_test": (lambda: clegg.theta_n_test(P, C, W), lambda: clegg.theta_n_test(LOOP, W),
+                     lambda: clegg.theta_n_test(C, P, W), lambda r: [r.spread_deg]),
+    "closed_loop_hosidf": (lambda: clegg.closed_loop_hosidf(P, C, F, 9), lambda: clegg.closed_loop_hosidf(LOOP, F, 9),
+                           lambda: clegg.closed_loop_hosidf(C, P, F, 9), lambda r: r.s_inf),
+    "hbeta": (lambda: clegg.hbeta(P, C), None, lambda: clegg.hbeta(C, P), lambda r: [r.verdict == "certified"]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_plant_first_loop_and_deprecated_order_agree(name):
+    new, with_loop, old, numbers = CASES[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)  # the new shapes never warn
+        ref = np.asarray(numbers(new()), complex)
+        if with_loop is not None:
+            np.testing.assert_array_equal(np.asarray(numbers(with_loop()), complex), ref)
+    with pytest.warns(DeprecationWarning, match=rf"{name}\(controller, plant\) is deprecated: the plant goes first"):
+        got = old()
+    np.testing.assert_array_equal(np.asarray(numbers(got), complex), ref)  # same arithmetic: bit for bit
+
+
+def test_loop_margins_of_a_loop_records_its_hold():
+    tr = clegg.Loop(P, C, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
+    assert clegg.loop_margins(tr).w_df_max == pytest.approx(np.pi / 1e-3)
+    assert clegg.loop_margins(tr).wc == clegg.loop_margins(P, C).wc
+    assert clegg.loop_margins(LOOP).w_df_max == np.inf
+
+
+def test_hbeta_of_a_loop_adds_the_sampled_check():
+    assert clegg.hbeta(LOOP).sampled is not None
+    assert clegg.hbeta(P, C).sampled is None
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: clegg.loop_margins(C), r"loop_margins: plant is required: .* got only a ResetController"),
+    (lambda: clegg.loop_margins(P), r"loop_margins: controller is required: .* got only TransferFunction"),
+    (lambda: clegg.hbeta(LOOP, P), r"hbeta: plant and controller must not be given with a clegg.Loop"),
+    (lambda: clegg.loop_margins(LOOP, C), r"plant and controller must not be given .* ResetController beside it"),
+    (lambda: clegg.loop_margins(P, LOOP), r"a clegg.Loop goes first, alone"),
+    (lambda: clegg.theta_n_test(LOOP, W, W), r"plant and controller must not be given"),
+    (lambda: clegg.open_loop(LOOP), r"open_loop: omega \(rad/s\) is required"),
+    (lambda: clegg.closed_loop_hosidf(P, C), r"closed_loop_hosidf: freqs_hz \(Hz\) is required"),
+])
+def test_wrong_shapes_say_what_is_expected(call, match):
+    with pytest.raises(TypeError, match=match):
+        call()
+
+
+def test_deprecated_jobs_keeps_its_old_meaning(monkeypatch):
+    from clegg import executors
+    from clegg.metrics import pseudo_sensitivity
+    f = [20.0, 200.0]
+    with pytest.warns(DeprecationWarning, match=r"pseudo_sensitivity: jobs= is deprecated: use threads="):
+        old = pseudo_sensitivity(LOOP, f, 30e-6, jobs=2)
+    assert old.s_meas.tolist() == pseudo_sensitivity(LOOP, f, 30e-6, threads=2).s_meas.tolist()
+    # sweep, monte_carlo, tune_time_regularization: jobs=1 was one thread here, jobs=N > 1 N processes
+    for jobs, want in ((1, (1, None, None)), (3, (None, 3, None))):
+        with pytest.warns(DeprecationWarning, match=r"sweep: jobs= is deprecated: use threads= .* or workers="):
+            assert executors.parallelism("sweep", jobs=jobs) == want
+    seen = {}
+    real = executors.run_stored
+    monkeypatch.setattr("clegg.sweeps.run_stored", lambda *a, **k: seen.update(k) or real(*a, **k))
+    with pytest.warns(DeprecationWarning):
+        clegg.sweep(LOOP, {"k": [0.0]}, f, 30e-6, progress=False, jobs=1)
+    assert (seen["threads"], seen["workers"]) == (1, None)
+
+
+def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
+    from clegg.cli import build_parser, _counts
+    paper = build_parser().parse_args(["paper", "--jobs", "2"])
+    _counts(paper)
+    assert (paper.threads, paper.jobs) == (2, 2)
+    run = build_parser().parse_args(["run", "s.toml", "--jobs", "2"])
+    _counts(run)
+    assert (run.threads, run.workers) == (None, 2)
+    one = build_parser().parse_args(["run", "s.toml", "--jobs", "1"])
+    _counts(one)
+    assert (one.threads, one.workers) == (1, None)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "clegg: warning: --jobs is deprecated: use --threads"
+    assert err[1] == "clegg: warning: --jobs is deprecated: use --threads N (kernel threads) or --workers N (processes)"
+    assert "--jobs" not in build_parser().format_help()
