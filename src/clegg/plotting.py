@@ -201,7 +201,7 @@ def plot_monte_carlo(results, ax=None, title=None, nominal=None):
     ax.set_ylabel(r"$S_\sigma$ [dB]")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(title or "Monte Carlo S_sigma: median and percentile band (triangles: upper percentile "
+    ax.set_title(title or "Monte Carlo S_sigma: median and percentile band\n(triangles: upper percentile "
                  "infinite, diverged samples)", fontsize=9)
     return fig
 

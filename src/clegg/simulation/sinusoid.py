@@ -29,8 +29,10 @@ DEFAULT_MAX_STEPS = 10_000_000_000
 #: the reference amplitude, the quantization step and the noise level has diverged (+80 dB:
 #: no stable loop's transient or steady-state error comes near it).
 SIGMA_DIVERGENCE_FACTOR = 1e4
-#: Throughput assumed when a refusal message estimates the time a run would take.
-NOMINAL_STEPS_PER_SECOND = 4e7
+#: Throughput assumed when a refusal message or a study estimates the time a run would take: the
+#: batched lane kernel end to end on 2 cores (the 10^4-sample stage Monte Carlo study: 1.1e11
+#: loop-steps in 855 s, 1.3e8/s; benchmarks/README.md), rounded down.
+NOMINAL_STEPS_PER_SECOND = 1.2e8
 #: The transient ``t_ss f`` (in input periods) is rounded up to whole periods after subtracting
 #: this, so that a product that is an integer up to round-off is not rounded up one more.
 PERIOD_ROUNDOFF = 1e-9
