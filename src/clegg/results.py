@@ -276,6 +276,13 @@ class Result:
 
     @classmethod
     def _load_legacy(cls, path):
+        """A file of a first-release ``save``: an .npz of arrays beside a ``meta`` JSON entry, read by
+        the class's ``_from_legacy(meta, arrays)`` where it has one."""
+        if hasattr(cls, "_from_legacy") and str(path).endswith(".npz"):
+            with np.load(path, allow_pickle=False) as z:
+                if "meta" in z.files:
+                    meta, arrays = json.loads(str(z["meta"])), {k: z[k] for k in z.files if k != "meta"}
+                    return cls._from_legacy(meta, arrays)
         raise ResultFileError(f"{path}: not a clegg result file")
 
 

@@ -15,7 +15,6 @@ the loop, the uncertainty, ``seed`` and its index: the table is identical whatev
 """
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass, field
 
@@ -298,15 +297,11 @@ class MonteCarloResult(TableResult):
         return plot_monte_carlo([self], ax=ax, **kwargs)
 
     @classmethod
-    def _load_legacy(cls, path):
+    def _from_legacy(cls, meta, z):
         """A file of the first ``MonteCarloResult.save`` layout (samples and a ``meta`` entry)."""
-        with np.load(path, allow_pickle=False) as z:
-            if "meta" not in z.files:
-                return super()._load_legacy(path)
-            meta = json.loads(str(z["meta"]))
-            per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
-            per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
-            f = z["freqs_hz"]
+        per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
+        per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
+        f = z["freqs_hz"]
         spec = SpecMask(**meta["spec"]) if meta["spec"] else None
         return cls.from_samples(SampleTable(f, per_sample, per_point), meta["amplitude"], meta["seed"],
                                 percentiles=meta["percentiles"], spec=spec, which=meta["which"],

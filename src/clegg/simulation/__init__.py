@@ -66,14 +66,8 @@ class SimulationResult(TableResult):
     _columns = {"t": "t", "r": "r", "y": "y", "y_meas": "y_meas", "u": "u", "e_meas": "e_meas", "e_true": "e_true"}
 
     @classmethod
-    def _load_legacy(cls, path):
+    def _from_legacy(cls, meta, arrays):
         """A file of clegg 0.1's ``save`` (its arrays and a ``meta`` JSON entry)."""
-        import json
-        with np.load(path, allow_pickle=False) as z:
-            if "meta" not in z.files:
-                return super()._load_legacy(path)
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in z.files if k != "meta"}
         for k in ("diverged_at", "diverged_value"):  # strict JSON stored NaN as null
             meta[k] = np.nan if meta[k] is None else meta[k]
         return cls(**arrays, **meta)
