@@ -68,6 +68,11 @@ def _make(kind):
             return clegg.design_cglp_pid(P, 150.0, 40.0)    # holds a ResetController and LoopMargins
         if kind == "TRTuning":
             return clegg.tune_time_regularization(_quantized_mass_loop(), [1, 2.5], [5.0, 150.0], 1e-3)
+        if kind == "RobustTRChoice":                        # the robust part of a tuning over a spread
+            unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.9, 1.1))
+            tu = clegg.tune_time_regularization(_quantized_mass_loop(), [2.5], [5.0, 150.0], 1e-3, uncertainty=unc,
+                                                n=2, seed=3)
+            return tu.robust
         if kind == "FRFEstimate":
             return _identification()[0]
         if kind == "TFFit":
@@ -87,7 +92,7 @@ def _make(kind):
 
 RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins",
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
-                "DesignResult", "TRTuning", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
+                "DesignResult", "TRTuning", "RobustTRChoice", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
                 "MonteCarloResult", "SampleTable"]
 TABULAR = {"PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
            "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",

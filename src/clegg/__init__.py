@@ -16,7 +16,7 @@ from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cp
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
-from .tuning import TRTuning, tune_time_regularization
+from .tuning import RobustTRChoice, TRTuning, tune_time_regularization
 from .uncertainty import Distribution, Uncertainty
 from .robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
 from .simulation.steady import SteadyState
@@ -42,7 +42,7 @@ __all__ = [
     "monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "Distribution", "Uncertainty",
     "dask_executor", "warm_workers", "ClusterError",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
-    "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
+    "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning", "RobustTRChoice",
     "degraded_band", "measured_degraded_band", "DegradedBand",
     "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
