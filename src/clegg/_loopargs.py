@@ -22,6 +22,15 @@ def _is_controller(obj):
     return isinstance(obj, (ResetController, ResetElement))
 
 
+def _is_block(obj):
+    """A controller or a linear system object (python-control LTI, clegg LinearBlock): never an
+    argument that follows the loop."""
+    import control
+
+    from .lti import LinearBlock
+    return _is_controller(obj) or isinstance(obj, (control.LTI, LinearBlock))
+
+
 def loop_analysis(func):
     """Decorate ``func(plant, controller=None, ..., *, loop=None)`` to take a ``Loop`` first.
 
@@ -43,7 +52,7 @@ def loop_analysis(func):
         loop = None
         if args and isinstance(args[0], Loop):
             loop, rest = args[0], args[1:]
-            if rest and _is_controller(rest[0]) or "plant" in kwargs or "controller" in kwargs:
+            if rest and _is_block(rest[0]) or "plant" in kwargs or "controller" in kwargs:
                 raise TypeError(f"{name}: plant and controller must not be given with a clegg.Loop (the loop has "
                                 f"its own), got {type(rest[0]).__name__ if rest else 'a keyword'} beside it")
             try:

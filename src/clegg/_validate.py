@@ -117,6 +117,22 @@ def frequencies(name, value, *, allow_zero=False):
     return a
 
 
+def reals(name, value, *, what="numbers", **checks):
+    """A list of floats from a sequence (list, tuple, 1-D array, generator) of real numbers, each
+    checked as ``real_scalar(name, x, **checks)``; a single number or a string is refused."""
+    if (isinstance(value, (str, bytes, dict)) or not hasattr(value, "__iter__")
+            or isinstance(value, np.ndarray) and value.ndim != 1):
+        raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
+    return [real_scalar(name, x, **checks) for x in value]
+
+
+def string(name, value):
+    """A ``str``."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a string, got {value!r} ({type(value).__name__})")
+    return value
+
+
 def choice(name, value, allowed):
     if value not in allowed:
         raise ValueError(f"{name} must be one of {sorted(allowed)}, got {value!r}")

@@ -20,6 +20,13 @@ class UsageError(Exception):
     """A mistake of the user's: reported as one line, exit code 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (the usage is in ``--help``)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _cmd_paper(args):
     from .fileio import ensure_folder
     from .studies.paper import run_paper
@@ -36,10 +43,6 @@ def _cmd_run(args):
         out, summary = run_study(args.study, out, resume=args.resume, threads=args.threads, workers=args.workers,
                                  quiet=args.quiet, out_flag="--out")
     else:
-        for flag in ("threads", "workers"):
-            if getattr(args, flag) is not None:
-                raise UsageError(f"--{flag} and --scheduler: give one (the cluster's workers run the chunks, "
-                                 "one kernel thread each)")
         from .cluster import dask_executor
         from .studies.study_file import build, load
         loop, _ = build(load(args.study))  # a bad study file is reported before connecting
@@ -93,6 +96,8 @@ def _cmd_export(args):
     if args.k is None and len(ks) > 1:
         raise UsageError(f"{args.study} studies tr_k = {[float(k) for k in ks]}: choose the one to export with "
                          "--k (0: no time regularization)")
+    if args.k is not None and not (math.isfinite(args.k) and args.k >= 0):
+        raise UsageError(f"--k must be a finite number >= 0 (0: no time regularization), got {args.k:g}")
     k = ks[0] if args.k is None else args.k
     loop = apply_setting(loop, "k", k)
     ex = export_c(loop, args.out, name=args.name, precision=args.precision)
@@ -112,7 +117,7 @@ def _command(sub, name, func, help, description, examples):
 
 
 def build_parser():
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="clegg", description="Reset control systems: describing functions, stability, simulation.",
         epilog="examples:\n  clegg paper --out results/paper\n  clegg paper --quick",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -174,6 +179,13 @@ def _counts(args):
         v = getattr(args, flag, None)
         if v is not None and v < 1:
             raise UsageError(f"--{flag} must be >= 1, got {v}")
+    if getattr(args, "scheduler", None) is not None:
+        if not args.scheduler.strip():
+            raise UsageError(f"--scheduler needs a scheduler address such as tcp://host:8786, got {args.scheduler!r}")
+        for flag in ("threads", "workers", "jobs"):
+            if getattr(args, flag) is not None:
+                raise UsageError(f"--{flag} and --scheduler: give one (the cluster's workers run the chunks, "
+                                 "one kernel thread each)")
     if getattr(args, "jobs", None) is None:
         if getattr(args, "workers", None) and args.workers > 1 and args.threads is not None:
             raise UsageError(f"--threads {args.threads} is for a run in this process; with --workers {args.workers} "

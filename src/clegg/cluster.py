@@ -82,6 +82,21 @@ def warm_workers(client, loop):
     return len(client.run(warm_kernel, loop))
 
 
+def _check_address(address):
+    """Refuse a malformed address before a ``Client`` is made: a ``Client`` that fails on one leaves
+    Dask's shared event loop in a state where later connections hang and fail."""
+    from distributed.comm import parse_address
+    from distributed.comm.registry import get_backend
+    try:
+        scheme, loc = parse_address(address)
+        backend = get_backend(scheme)
+        if scheme != "inproc":
+            backend.get_address_host(loc)
+    except ValueError as exc:
+        raise ClusterError(f"--scheduler {address!r}: not a scheduler address such as 'tcp://host:8786' "
+                           f"({str(exc).splitlines()[0]})") from None
+
+
 @contextlib.contextmanager
 def dask_executor(address, loop=None, timeout=None):
     """Connect to the Dask scheduler at ``address`` and yield an executor for ``executor=``.
@@ -128,9 +143,10 @@ def dask_executor(address, loop=None, timeout=None):
         _check_loop(loop)
     timeout = CONNECT_TIMEOUT_S if timeout is None else V.real_scalar("timeout", timeout, positive=True)
     Client = _require_dask()
+    _check_address(address)
     try:
         client = Client(address, timeout=timeout)
-    except (OSError, TimeoutError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever the connection raises, one ClusterError naming the address
         raise ClusterError(f"--scheduler {address!r}: cannot connect ({str(exc).splitlines()[0] or type(exc).__name__})") \
             from None
     try:

@@ -138,6 +138,8 @@ def ensure_folder(path, name="out"):
     OutputFolderError
         One line naming ``name``, the path and the reason (a file in the way, permissions, ...).
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a path (str or pathlib.Path), got {path!r} ({type(path).__name__})")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise OutputFolderError(f"{name} {str(p)!r}: is a file, not a folder")

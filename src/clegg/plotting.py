@@ -7,6 +7,8 @@ import numpy as np
 def _axes(ax, figsize):
     """``(figure, axes)``: those of ``ax``, or a new figure of ``figsize`` (inches) with one axes."""
     if ax is not None:
+        if not callable(getattr(ax, "semilogx", None)) or getattr(ax, "figure", None) is None:
+            raise TypeError(f"ax must be a matplotlib Axes, got {ax!r} ({type(ax).__name__})")
         return ax.figure, ax
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=figsize, constrained_layout=True)

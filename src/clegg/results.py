@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +46,10 @@ def _resolve(name, path):
     module, _, qual = str(name).partition(":")
     if module != "clegg" and not module.startswith("clegg."):
         raise ResultFileError(f"{path}: holds {name!r}, not a clegg type")
-    obj = importlib.import_module(module)
+    try:
+        obj = importlib.import_module(module)
+    except ImportError:
+        obj = None
     for part in qual.split("."):
         obj = getattr(obj, part, None)
     if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
@@ -184,6 +189,21 @@ def plain(v):
     return v
 
 
+def _path(path):
+    """``path`` as a ``Path`` (a str or ``os.PathLike``; anything else is refused)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a path (str or pathlib.Path), got {path!r} ({type(path).__name__})")
+    return Path(path)
+
+
+def _check_writable(path):
+    """Refuse, naming ``path``, a target that is a folder or whose folder does not exist."""
+    if path.is_dir():
+        raise ResultFileError(f"{path}: cannot write (it is a folder)")
+    if not path.parent.is_dir():
+        raise ResultFileError(f"{path}: cannot write (no folder {str(path.parent)!r})")
+
+
 def _npz_path(path):
     path = Path(path)
     return path if path.suffix.lower() == ".npz" else path.with_name(path.name + ".npz")
@@ -229,17 +249,22 @@ class Result:
         Path
             The file written.
         """
-        path = Path(path)
+        path = _path(path)
         inline = path.suffix.lower() == ".json"
         enc = _Encoder(inline)
         head = {"format": FORMAT, "version": FORMAT_VERSION, "type": _type_name(type(self)),
                 "fields": enc(self)["fields"]}
         text = json.dumps(head, allow_nan=True)
-        if inline:
-            return atomic_write(path, text + "\n")
-        path = _npz_path(path)
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **enc.arrays, **{_META: np.array(text)})
+        if not inline:
+            path = _npz_path(path)
+        _check_writable(path)
+        try:
+            if inline:
+                return atomic_write(path, text + "\n")
+            with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, **enc.arrays, **{_META: np.array(text)})
+        except OSError as exc:
+            raise ResultFileError(f"{path}: cannot write ({exc.strerror or exc})") from None
         return path
 
     @classmethod
@@ -261,18 +286,27 @@ class Result:
         ResultFileError
             When the file is not a saved clegg result, or holds another type.
         """
-        path = Path(path)
+        path = _path(path)
         if not path.exists() and path.suffix != ".npz" and _npz_path(path).exists():
             path = _npz_path(path)
         head, arrays = _read(path)
         if head is None:
             return cls._load_legacy(path)
-        if head.get("format") != FORMAT or int(head.get("version", 0)) > FORMAT_VERSION:
+        version = head.get("version", 0)
+        if head.get("format") != FORMAT or not isinstance(version, int) or version > FORMAT_VERSION:
             raise ResultFileError(f"{path}: not a clegg result file of version <= {FORMAT_VERSION}")
+        if not isinstance(head.get("type"), str) or not isinstance(head.get("fields"), dict):
+            raise ResultFileError(f"{path}: damaged clegg result file (no 'type' or 'fields' entry)")
         held = _resolve(head["type"], path)
         if not issubclass(held, cls):
             raise ResultFileError(f"{path}: holds a {held.__name__}, not a {cls.__name__}")
-        return _build(held, {k: _decode(x, arrays, path) for k, x in head["fields"].items()}, path)
+        try:
+            return _build(held, {k: _decode(x, arrays, path) for k, x in head["fields"].items()}, path)
+        except ResultFileError:
+            raise
+        except (KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            raise ResultFileError(f"{path}: damaged {held.__name__} file ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0] if str(exc) else 'unreadable entry'})") from None
 
     @classmethod
     def _load_legacy(cls, path):
@@ -287,11 +321,15 @@ def _read(path):
     except OSError as exc:
         raise ResultFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if magic.startswith(b"PK"):
-        with np.load(path, allow_pickle=False) as z:
-            if _META not in z.files:
-                return None, {}
-            arrays = {k: z[k] for k in z.files if k != _META}
-            return json.loads(str(z[_META])), arrays
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if _META not in z.files:
+                    return None, {}
+                arrays = {k: z[k] for k in z.files if k != _META}
+                return json.loads(str(z[_META])), arrays
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:  # truncated or damaged
+            raise ResultFileError(f"{path}: damaged .npz file ({str(exc).splitlines()[0] or type(exc).__name__})") \
+                from None
     try:
         head = json.loads(Path(path).read_text())
     except (UnicodeDecodeError, json.JSONDecodeError):

@@ -16,6 +16,7 @@ the loop, the uncertainty, ``seed`` and its index: the table is identical whatev
 from __future__ import annotations
 
 import json
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
@@ -57,6 +58,8 @@ class SpecMask:
             m = np.atleast_1d(np.asarray(self.max_db, dtype=float))
         except (TypeError, ValueError):
             raise TypeError(f"spec max_db must be numbers (dB), got {self.max_db!r}") from None
+        if m.ndim != 1:
+            raise ValueError(f"spec max_db must be a 1-D list of bounds (dB), got shape {m.shape}")
         if m.shape != f.shape:
             raise ValueError(f"spec: one max_db per frequency ({f.size}), got {m.size}")
         if not np.all(np.isfinite(m)):
@@ -71,14 +74,16 @@ class SpecMask:
         """A ``SpecMask`` from itself, a number (flat bound, dB) or a pair ``(freqs_hz, max_db)``."""
         if spec is None or isinstance(spec, SpecMask):
             return spec
-        if np.ndim(spec) == 0:
+        if isinstance(spec, (numbers.Number, np.generic)):
             return cls((1.0,), (V.real_scalar("spec", spec),))
         try:
+            if isinstance(spec, (str, bytes, dict)):
+                raise TypeError
             f, m = spec
         except (TypeError, ValueError):
             raise TypeError(f"spec must be a SpecMask, a number (dB) or a pair (freqs_hz, max_db), got {spec!r}") \
                 from None
-        return cls(tuple(np.atleast_1d(f)), tuple(np.atleast_1d(m)))
+        return cls(_entries(f), _entries(m))
 
     def at(self, freqs_hz):
         """The bound (dB) at each frequency; NaN where the mask says nothing."""
@@ -92,6 +97,14 @@ class SpecMask:
 
     def to_dict(self):
         return {"freqs_hz": list(self.freqs_hz), "max_db": list(self.max_db)}
+
+
+def _entries(x):
+    """The entries of one part of a ``(freqs_hz, max_db)`` pair, unconverted (a number: one entry), so
+    that ``SpecMask`` checks them and names what is wrong."""
+    if isinstance(x, (str, bytes)) or np.ndim(x) == 0 and not isinstance(x, (list, tuple)):
+        return (x,)
+    return tuple(x)
 
 
 # ------------------------------------------------------------------ the table of samples
@@ -247,6 +260,8 @@ class MonteCarloResult(TableResult):
     def percentile_db(self, p, which=None):
         """The S_sigma curve (dB) of percentile ``p`` (one of ``percentiles``)."""
         p = V.real_scalar("p", p)
+        if which is not None:
+            V.choice("which", which, {"meas", "true"})
         if p not in self.percentiles:
             raise ValueError(f"p must be one of the percentiles of this result {list(self.percentiles)}, got {p:g}")
         i = self.percentiles.index(p)
@@ -476,7 +491,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     n = V.integer("n", n, low=1)
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     V.choice("which", which, {"meas", "true"})
-    pcts = tuple(sorted({V.real_scalar("percentiles", p, low=0.0, high=100.0) for p in percentiles}))
+    pcts = tuple(sorted(set(V.reals("percentiles", percentiles, what="numbers in [0, 100]", low=0.0, high=100.0))))
     if not pcts:
         raise ValueError("percentiles must not be empty")
     spec = SpecMask.of(spec)
@@ -487,6 +502,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     V.boolean("progress", progress)
     steady = steady_options(steady)
     max_steps = V.real_scalar("max_steps", max_steps, positive=True)
+    V.string("label", label)
     draw(uncertainty, nominal, seed, 0)  # a bad distribution or plant callable fails here, before any work
     if uncertainty.plant is not None:
         sample_loop(uncertainty, nominal, *draw(uncertainty, nominal, seed, 0))

@@ -183,7 +183,8 @@ def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
         Not with a ``Loop``. ``hbeta(controller, plant)`` (the order of earlier releases) still
         works, with a ``DeprecationWarning``.
     solver : str
-        cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback.
+        cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback (also for a solver cvxpy knows but
+        that is not installed). A name cvxpy does not know raises ``ValueError``.
     tol : float
         Relative margin the re-check demands of each condition, > 0.
 
@@ -204,6 +205,10 @@ def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
     """
     if not isinstance(solver, str):
         raise TypeError(f"solver must be a cvxpy solver name (str), got {solver!r}")
+    import cvxpy as cp
+    if solver.upper() not in cp.settings.SOLVERS:  # a known but missing solver falls back to SCS, noted
+        raise ValueError(f"solver must be a cvxpy solver name (e.g. CLARABEL, SCS; installed: "
+                         f"{', '.join(cp.installed_solvers())}), got {solver!r}")
     tol = V.real_scalar("tol", tol, positive=True)
     if loop is None:
         return _hbeta(controller, plant, solver, tol, ())

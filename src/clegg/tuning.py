@@ -168,23 +168,26 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
-    ks = np.array([V.real_scalar("k_grid", k, positive=True) for k in k_grid], float)
+    ks = np.array(V.reals("k_grid", k_grid, what="numbers > 0", positive=True), float)
     if ks.size == 0:
         raise ValueError("k_grid must not be empty")
     tol = V.real_scalar("peak_tol_db", peak_tol_db, nonnegative=True)
-    gl = [1.0] + [V.real_scalar("gains", g, positive=True) for g in (gains or []) if g != 1.0]
+    band_excess_db = V.real_scalar("band_excess_db", band_excess_db, nonnegative=True)
+    gl = [1.0] + [g for g in V.reals("gains", [] if gains is None else gains, what="numbers > 0", positive=True)
+                  if g != 1.0]
+    V.boolean("progress", progress)
     nominal = loop.with_(time_regularization=None)
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
     threads, workers, executor = parallelism("tune_time_regularization", threads, workers, executor, jobs)
+    n = V.integer("n", n, low=1)  # checked with or without an uncertainty: a typo is never ignored
+    seed = V.integer("seed", seed, low=0, high=2**63 - 1)
+    percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
     if uncertainty is not None:  # checked before the nominal sweep runs
         from .uncertainty import Nominal
         Nominal.of(nominal, uncertainty)
-        n = V.integer("n", n, low=1)
-        seed = V.integer("seed", seed, low=0, high=2**63 - 1)
-        percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
     res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, threads=threads, workers=workers,
                 executor=executor, progress=progress, out=out, fc_hz=fc_hz)
     f = res.freqs_hz

@@ -171,9 +171,10 @@ def _dist(name, d):
     if d is None:
         return None
     try:
-        return Distribution.from_dict(d, name)
+        return Distribution.from_dict(d, f"uncertainty.{name}")
     except (TypeError, ValueError) as exc:
-        raise type(exc)(f"uncertainty.{name}: {exc}") from None
+        msg = str(exc)
+        raise type(exc)(msg if msg.startswith(f"uncertainty.{name}") else f"uncertainty.{name}: {msg}") from None
 
 
 def _callable_key(fn):
@@ -260,6 +261,8 @@ class Uncertainty:
     def from_dict(cls, d):
         """From the study-file form: ``{name: {"dist": ...}, "noise_seed": ..., "noise_kind": ...}``."""
         keys = set(BUILTIN) | {"noise_seed", "noise_kind"}
+        if not isinstance(d, dict):
+            raise TypeError(f"uncertainty must be a dict name -> distribution, got {d!r}")
         bad = set(d) - keys
         if bad:
             raise ValueError(f"uncertainty: unknown parameter(s) {sorted(bad)} (allowed: {', '.join(sorted(keys))})")
@@ -360,6 +363,11 @@ class Nominal:
                 raise ValueError(f"uncertainty.{other}: the plant 1/(m s^2) has no resonance or damping; only gain "
                                  "and mass can vary")
         nz = loop.sensor.noise
+        if not unc.distributions() and (nz is None or unc.noise_seed == "fixed"):
+            raise ValueError("uncertainty: nothing varies (no distribution is given"
+                             + ("" if nz is None else " and the noise seed is fixed")
+                             + "): every sample would be the nominal loop; give at least one of "
+                             f"{', '.join(BUILTIN)} (or params= with plant=)")
         values = {"gain": 1.0, "q": loop.sensor.q, "noise_level": 0.0 if nz is None else nz.level}
         if form is not None:
             values["mass"] = form.mass

@@ -374,7 +374,8 @@ def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir must be a folder, got the file {str(out)!r}")
-    out.mkdir(parents=True, exist_ok=True)
+    from ..fileio import ensure_folder
+    ensure_folder(out, "out_dir")  # a file on the way or an unwritable folder: one line naming it
     h, c = out / f"{name}.h", out / f"{name}.c"
     h.write_text(header, encoding="utf-8")
     c.write_text(source, encoding="utf-8")

@@ -393,6 +393,8 @@ def validate(d):
     if ctype == "design" and "pm_deg" not in out["controller"] and not {"a", "wr"} <= set(out["controller"]):
         raise StudyFileError("controller.pm_deg: missing (required unless both a and wr are given)")
     _require_together("controller", out["controller"], ("shaping_num", "shaping_den"))
+    if "shaping_den" in out["controller"] and all(x == 0 for x in out["controller"]["shaping_den"]):
+        raise _bad(_keys_of("controller")["shaping_den"], out["controller"]["shaping_den"], " with a nonzero entry")
     out["sensor"] = _section(d.get("sensor", {}), "sensor")
     _check_sensor(d.get("sensor", {}))  # on the keys the user wrote, not the defaults
     if "noise" not in out["sensor"]:
@@ -403,6 +405,9 @@ def validate(d):
     if fr[1] >= fs / 2:
         raise StudyFileError(f"study.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
                              f"(simulation.fs = {fs:g}), got {_show(fr)}")
+    if out["study"].get("tr_fc_hz", 0) >= fs / 2:
+        raise StudyFileError(f"study.tr_fc_hz: the design crossover must be below fs/2 = {fs / 2:g} Hz "
+                             f"(simulation.fs = {fs:g}), got {_show(out['study']['tr_fc_hz'])}")
     if "uncertainty" in d:
         u = out["uncertainty"] = _section(d["uncertainty"], "uncertainty")
         _require_together("uncertainty", u, ("spec_freqs_hz", "spec_max_db"))
