@@ -131,6 +131,7 @@ API = [
     ("mc spec nan", mc(spec=np.nan), ValueError, "spec must be a finite number"),
     ("mc spec unsorted", mc(spec=([100.0, 10.0], [0.0, -20.0])), ValueError, "spec freqs_hz must be increasing"),
     ("mc spec mismatched", mc(spec=([10.0, 100.0], [0.0])), ValueError, r"one max_db per frequency \(2\), got 1"),
+    ("mc spec strings", mc(spec=("10", "0")), TypeError, r"spec freqs_hz must be numbers, got \('10',\)"),
     ("mc spec three parts", mc(spec=([10.0], [0.0], [1.0])), TypeError, "pair"),
     ("mc spec zero frequency", mc(spec=([0.0, 100.0], [0.0, 0.0])), ValueError, "spec freqs_hz must be finite and > 0"),
     ("mc spec a 2-D bound", mc(spec=([10.0, 100.0], [[0.0, 1.0]])), ValueError, "max_db"),
@@ -173,6 +174,13 @@ API = [
     ("Uncertainty plant callable raises", mc(uncertainty=Uncertainty(plant=abs, params={"k": Distribution.fixed(1.0)})),
      ValueError,
      r"uncertainty.plant\(.*\) failed"),
+    ("Uncertainty plant returns no plant", mc(uncertainty=Uncertainty(plant=str, params={"k": Distribution.fixed(1.0)})),
+     TypeError, r"uncertainty.plant\(\{'k': 1.0\}\) must return a plant: .*got str"),
+    ("Uncertainty plant a lambda with workers", mc(uncertainty=Uncertainty(gain=Distribution.fixed(1.0),
+                                                                          plant=lambda v: systems.stage_plant()),
+                                                  workers=2, n=2, chunk=1),
+     TypeError, "uncertainty.plant must be picklable .* workers=2, got <lambda>"),
+    ("Uncertainty nothing varies", mc(uncertainty=Uncertainty()), ValueError, "uncertainty: nothing varies"),
     ("Uncertainty.from_dict unknown key", lambda: Uncertainty.from_dict({"gian": {}}), ValueError,
      r"unknown parameter\(s\) \['gian'\]"),
     ("Uncertainty.from_dict not a dict", lambda: Uncertainty.from_dict([1]), TypeError,
@@ -413,6 +421,8 @@ RESULT_FILES = [
     ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
      "r.json: not a clegg result file"),
     ("load a path a number", lambda t: (lambda: clegg.LoopMargins.load(3)), TypeError, "path must be a path"),
+    ("load a damaged first-layout MonteCarloResult", load("MonteCarloResult", lambda t: _legacy(t)), ResultFileError,
+     "legacy.npz: damaged MonteCarloResult file of the first layout"),
     ("load a zip of no arrays", load("LoopMargins", lambda t: _zip(t)), ResultFileError, "not a clegg result"),
     ("save into a missing folder", save(lambda t: t / "no" / "m.npz"), ResultFileError,
      r"m.npz: cannot write \(no folder"),
@@ -424,6 +434,14 @@ RESULT_FILES = [
     ("to_timeresponse", lambda t: (lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, r=1e-6).to_timeresponse()),
      None, None),
 ]
+
+
+def _legacy(tmp):
+    """An .npz of the first MonteCarloResult layout whose meta entry lacks its keys."""
+    import json
+    p = tmp / "legacy.npz"
+    np.savez(p, meta=np.array(json.dumps({"n": 1})), freqs_hz=np.array([1.0]))
+    return p
 
 
 def _zip(tmp):

@@ -53,6 +53,9 @@ class SpecMask:
     max_db: tuple
 
     def __post_init__(self):
+        for part in ("freqs_hz", "max_db"):
+            if any(isinstance(x, (str, bytes)) for x in np.atleast_1d(np.asarray(getattr(self, part), dtype=object))):
+                raise TypeError(f"spec {part} must be numbers, got {getattr(self, part)!r}")
         f = V.frequencies("spec freqs_hz", self.freqs_hz)
         try:
             m = np.atleast_1d(np.asarray(self.max_db, dtype=float))
@@ -315,17 +318,22 @@ class MonteCarloResult(TableResult):
     @classmethod
     def _load_legacy(cls, path):
         """A file of the first ``MonteCarloResult.save`` layout (samples and a ``meta`` entry)."""
+        from .results import ResultFileError
         with np.load(path, allow_pickle=False) as z:
             if "meta" not in z.files:
                 return super()._load_legacy(path)
-            meta = json.loads(str(z["meta"]))
-            per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
-            per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
-            f = z["freqs_hz"]
-        spec = SpecMask(**meta["spec"]) if meta["spec"] else None
-        return cls.from_samples(SampleTable(f, per_sample, per_point), meta["amplitude"], meta["seed"],
-                                percentiles=meta["percentiles"], spec=spec, which=meta["which"],
-                                floor_db=meta["floor_db"], settings=meta["settings"], label=meta["label"])
+            try:
+                meta = json.loads(str(z["meta"]))
+                per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
+                per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
+                f = z["freqs_hz"]
+                spec = SpecMask(**meta["spec"]) if meta["spec"] else None
+                return cls.from_samples(SampleTable(f, per_sample, per_point), meta["amplitude"], meta["seed"],
+                                        percentiles=meta["percentiles"], spec=spec, which=meta["which"],
+                                        floor_db=meta["floor_db"], settings=meta["settings"], label=meta["label"])
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise ResultFileError(f"{path}: damaged MonteCarloResult file of the first layout ({type(exc).__name__}: "
+                                      f"{str(exc).splitlines()[0]})") from None
 
 
 # ------------------------------------------------------------------ chunks of samples
@@ -496,6 +504,9 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         raise ValueError("percentiles must not be empty")
     spec = SpecMask.of(spec)
     threads, workers, executor = parallelism("monte_carlo", threads, workers, executor, jobs)
+    from concurrent.futures import ThreadPoolExecutor
+    if executor is not None and not isinstance(executor, ThreadPoolExecutor) or workers is not None and workers > 1:
+        _check_picklable(uncertainty, "an executor" if executor is not None else f"workers={workers}")
     chunk = V.integer("chunk", chunk, low=1)
     block = max(1, BLOCK_SAMPLES // chunk) if block is None else V.integer("block", block, low=1)
     V.boolean("resume", resume)
@@ -538,6 +549,17 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
                                         label=label)
     _warn(res)
     return res
+
+
+def _check_picklable(uncertainty, where):
+    """Chunks shipped to other processes carry the uncertainty: its plant callable must pickle."""
+    import pickle
+    try:
+        pickle.dumps(uncertainty)
+    except (pickle.PicklingError, AttributeError, TypeError) as exc:
+        name = getattr(uncertainty.plant, "__qualname__", type(uncertainty.plant).__name__)
+        raise TypeError(f"uncertainty.plant must be picklable (a module-level function) to run with {where}, "
+                        f"got {name} ({str(exc).splitlines()[0]})") from None
 
 
 def _warn(res):

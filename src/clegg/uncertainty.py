@@ -439,6 +439,11 @@ def sample_loop(unc, nominal, values, factors):
             plant = unc.plant(dict(values))
         except Exception as exc:  # the user's function: say whose it is
             raise ValueError(f"uncertainty.plant({values}) failed: {exc}") from exc
+        from .lti import LinearBlock
+        try:
+            LinearBlock.of(plant, "plant")
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"uncertainty.plant({values}) must return a plant: {str(exc).splitlines()[0]}") from None
         changes["plant"] = plant
     elif any(p in factors for p in PLANT_PARAMS):
         changes["plant"] = _plant_of(nominal.form, values, factors)
