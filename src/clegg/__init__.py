@@ -23,6 +23,7 @@ from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
 from .cluster import ClusterError, dask_executor, warm_workers
+from .results import ResultFileError
 
 try:
     __version__ = _version("clegg")
@@ -40,7 +41,7 @@ __all__ = [
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
     "CumulativePSD", "sweep", "SweepResult",
     "monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "Distribution", "Uncertainty",
-    "dask_executor", "warm_workers", "ClusterError",
+    "dask_executor", "warm_workers", "ClusterError", "ResultFileError",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning", "RobustTRChoice",
     "degraded_band", "measured_degraded_band", "DegradedBand",
