@@ -120,7 +120,7 @@ def refuse_budget(freqs_hz, worst, max_steps, opts):
     lowest = float(f.min())
     raise ValueError(
         f"max_steps: this S_sigma computation may need up to {worst:.3g} loop-steps (every point running to "
-        f"max_periods = {opts.max_periods} periods; about {secs / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.0e} "
+        f"max_periods = {opts.max_periods} periods; about {secs / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} "
         f"loop-steps/s), more than max_steps = {max_steps:.3g}; raise max_steps, lower SteadyState.max_periods, or "
         f"drop the lowest frequencies (lowest: {lowest:.3g} Hz, {len(f)} points)")
 

@@ -17,10 +17,12 @@ def run_monte_carlo(loop, opt, out, stage, *, resume, threads, workers, executor
     f, A = opt["freqs_hz"], opt["amplitude"]
     fc = opt.get("tr_fc_hz") or (loop.margins().fc_hz if any(opt["tr_k"]) else None)
     extra = {k: opt[k] for k in ("max_steps",) if k in opt}
-    first = estimate_mc_steps(loop, mo["uncertainty"], f, A, mo["n"], mo["seed"])[0] * len(opt["tr_k"])
-    stage.note(f"Monte Carlo: {mo['n']} samples x {len(f)} frequencies x {len(opt['tr_k'])} settings, about "
-               f"{first:.3g} loop-steps ({first / NOMINAL_STEPS_PER_SECOND / 60:.2g} min at "
-               f"{NOMINAL_STEPS_PER_SECOND:.0e} loop-steps/s)")
+    first, worst = (x * len(opt["tr_k"]) for x in estimate_mc_steps(loop, mo["uncertainty"], f, A, mo["n"], mo["seed"]))
+    rate = NOMINAL_STEPS_PER_SECOND * 60
+    stage.note(f"Monte Carlo: {mo['n']} samples x {len(f)} frequencies x {len(opt['tr_k'])} settings: "
+               f"{first:.3g} loop-steps in the first round ({first / rate:.2g} min at {NOMINAL_STEPS_PER_SECOND:.2g} "
+               f"loop-steps/s), at most {worst:.3g} ({worst / rate:.2g} min) if every point needs the longest "
+               "steady-state extension")
     results = []
     for k in opt["tr_k"]:
         with stage(f"Monte Carlo, {k_label(k)}"):
