@@ -47,6 +47,18 @@ def test_plant_first_loop_and_deprecated_order_agree(name):
     np.testing.assert_array_equal(np.asarray(numbers(got), complex), ref)  # same arithmetic: bit for bit
 
 
+@pytest.mark.parametrize("name", ["loop_margins", "hbeta", "theta_n_test", "open_loop"])
+def test_deprecated_order_with_the_plant_by_keyword(name):
+    # f(controller, plant=...) was a valid call of the earlier signatures (controller, plant, ...):
+    # the same numbers bit for bit, one DeprecationWarning at the caller's line
+    new, _, _, numbers = CASES[name]
+    omega = {"omega": W} if name in ("theta_n_test", "open_loop") else {}
+    with pytest.warns(DeprecationWarning, match=rf"{name}\(controller, plant\) is deprecated") as ws:
+        got = getattr(clegg, name)(C, plant=P, **omega)
+    assert [w.filename for w in ws] == [__file__]
+    np.testing.assert_array_equal(np.asarray(numbers(got), complex), np.asarray(numbers(new()), complex))
+
+
 def test_loop_margins_of_a_loop_records_its_hold():
     tr = clegg.Loop(P, C, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
     assert clegg.loop_margins(tr).w_df_max == pytest.approx(np.pi / 1e-3)
@@ -65,7 +77,14 @@ def test_hbeta_of_a_loop_adds_the_sampled_check():
     (lambda: clegg.hbeta(LOOP, P), r"hbeta: plant and controller must not be given with a clegg.Loop"),
     (lambda: clegg.loop_margins(LOOP, C), r"plant and controller must not be given .* ResetController beside it"),
     (lambda: clegg.loop_margins(P, LOOP), r"a clegg.Loop goes first, alone"),
-    (lambda: clegg.theta_n_test(LOOP, W, W), r"plant and controller must not be given"),
+    (lambda: clegg.theta_n_test(LOOP, W, W),
+     r"theta_n_test\(loop, \.\.\.\) takes the arguments after the controller, theta_n_test\(loop, omega=None\): "
+     r"too many positional"),
+    # an argument after the loop given twice, or a keyword-only one by position: no word of plant or controller
+    (lambda: clegg.loop_margins(LOOP, W, omega=W),
+     r"^loop_margins: loop_margins\(loop, \.\.\.\) .*loop_margins\(loop, omega=None, rho=None\): multiple values for argument 'omega'$"),
+    (lambda: clegg.hbeta(LOOP, "SCS"), r"^hbeta: hbeta\(loop, \.\.\.\) .*hbeta\(loop, \*, solver=.*too many positional"),
+    (lambda: clegg.loop_margins(LOOP, W, plant=P), r"must not be given with a clegg.Loop .*, got a keyword beside it"),
     (lambda: clegg.open_loop(LOOP), r"open_loop: omega \(rad/s\) is required"),
     (lambda: clegg.closed_loop_hosidf(P, C), r"closed_loop_hosidf: freqs_hz \(Hz\) is required"),
 ])

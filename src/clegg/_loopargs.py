@@ -42,6 +42,8 @@ def loop_analysis(func):
     sig = inspect.signature(func)
     takes_loop = "loop" in sig.parameters
     public = sig.replace(parameters=[p for p in sig.parameters.values() if p.name != "loop"])
+    after = public.replace(parameters=[p for p in public.parameters.values()
+                                       if p.name not in ("plant", "controller")])
     name = func.__name__
 
     @functools.wraps(func)
@@ -52,15 +54,21 @@ def loop_analysis(func):
         loop = None
         if args and isinstance(args[0], Loop):
             loop, rest = args[0], args[1:]
-            if rest and _is_block(rest[0]) or "plant" in kwargs or "controller" in kwargs:
+            block = bool(rest) and _is_block(rest[0])
+            if block or "plant" in kwargs or "controller" in kwargs:
                 raise TypeError(f"{name}: plant and controller must not be given with a clegg.Loop (the loop has "
-                                f"its own), got {type(rest[0]).__name__ if rest else 'a keyword'} beside it")
+                                f"its own), got {type(rest[0]).__name__ if block else 'a keyword'} beside it")
             try:
-                bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
+                after.bind(*rest, **kwargs)
             except TypeError as e:
-                raise TypeError(f"{name}: plant and controller must not be given with a clegg.Loop (the loop "
-                                f"has its own): {name}(loop, ...) takes the arguments after the controller ({e})") from None
+                shape = str(after)[1:-1]
+                raise TypeError(f"{name}: {name}(loop, ...) takes the arguments after the controller, "
+                                f"{name}(loop{', ' + shape if shape else ''}): {e}") from None
+            bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
         else:
+            old_order = bool(args) and _is_controller(args[0]) and "plant" in kwargs and "controller" not in kwargs
+            if old_order:  # f(controller, plant=..., ...) of earlier releases
+                args, kwargs = args[1:], {**kwargs, "controller": args[0]}
             try:
                 bound = public.bind(*args, **kwargs)
             except TypeError as e:
@@ -73,11 +81,12 @@ def loop_analysis(func):
                 what = "plant" if _is_controller(plant) else "controller"
                 raise TypeError(f"{name}: {what} is required: {name}(plant, controller, ...) or {name}(loop, ...), "
                                 f"got only {'a ' if _is_controller(plant) else ''}{type(plant).__name__}")
-            if _is_controller(plant) and not _is_controller(controller):
+            if old_order or _is_controller(plant) and not _is_controller(controller):
                 warnings.warn(f"{name}(controller, plant) is deprecated: the plant goes first, as in "
                               f"clegg.Loop(plant, controller, fs): {name}(plant, controller, ...) or {name}(loop, ...)",
                               DeprecationWarning, stacklevel=2)
-                bound.arguments["plant"], bound.arguments["controller"] = controller, plant
+                if not old_order:
+                    bound.arguments["plant"], bound.arguments["controller"] = controller, plant
         return func(*bound.args, **bound.kwargs, **({"loop": loop} if takes_loop else {}))
 
     analysis.__signature__ = public
