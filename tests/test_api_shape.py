@@ -112,6 +112,22 @@ def test_deprecated_jobs_keeps_its_old_meaning(monkeypatch):
     assert (seen["threads"], seen["workers"]) == (1, None)
 
 
+@pytest.mark.parametrize("call", [
+    lambda: clegg.sweep(LOOP, {"k": [0.0]}, [150.0], 30e-6, jobs=1, threads=1),
+    lambda: clegg.monte_carlo(LOOP, clegg.Uncertainty(gain=clegg.Distribution.uniform(0.9, 1.1)), [150.0], 30e-6,
+                              n=2, jobs=1, threads=1),
+    lambda: clegg.tune_time_regularization(LOOP, [1.0], [150.0], 30e-6, jobs=1, threads=1),
+    lambda: clegg.pseudo_sensitivity(LOOP, [150.0], 30e-6, jobs=1, threads=1),
+], ids=["sweep", "monte_carlo", "tune_time_regularization", "pseudo_sensitivity"])
+def test_deprecated_jobs_warns_at_the_callers_line(call):
+    # the warning names the user's line, not clegg's (Python shows a DeprecationWarning by default
+    # only when it is attributed to __main__); jobs with threads is refused right after it, before any work
+    with pytest.warns(DeprecationWarning, match="jobs= is deprecated") as ws, \
+            pytest.raises(ValueError, match="not both"):
+        call()
+    assert [w.filename for w in ws] == [__file__]
+
+
 def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
     from clegg.cli import build_parser, _counts
     paper = build_parser().parse_args(["paper", "--jobs", "2"])

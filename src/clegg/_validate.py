@@ -63,13 +63,14 @@ def workers(value):
     return count("workers", value)
 
 
-def deprecated_jobs(func, jobs, instead):
+def deprecated_jobs(func, jobs, instead, *, stacklevel=3):
     """The value of the deprecated ``jobs=`` of ``func`` (validated), with a DeprecationWarning
-    that says what to use ``instead``; None when it was not given."""
+    that says what to use ``instead``; None when it was not given. ``stacklevel`` is that of
+    ``func``'s caller seen from here (3: ``func`` calls this directly)."""
     if jobs is None:
         return None
     import warnings
-    warnings.warn(f"{func}: jobs= is deprecated: use {instead}", DeprecationWarning, stacklevel=3)
+    warnings.warn(f"{func}: jobs= is deprecated: use {instead}", DeprecationWarning, stacklevel=stacklevel)
     return count("jobs", jobs)
 
 

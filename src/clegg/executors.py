@@ -131,7 +131,8 @@ def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
     process, ``jobs=N > 1`` N worker processes.
     """
     threads, workers = V.threads(threads), V.workers(workers)
-    old = V.deprecated_jobs(func, jobs, "threads= (kernel threads in this process) or workers= (processes)")
+    old = V.deprecated_jobs(func, jobs, "threads= (kernel threads in this process) or workers= (processes)",
+                            stacklevel=4)  # the warning names the line that called func
     if old is not None:
         if threads is not None or workers is not None:
             raise ValueError(f"{func}: give threads/workers or the deprecated jobs, not both (got jobs={jobs!r})")
