@@ -308,20 +308,45 @@ class Result:
             raise ResultFileError(f"{path}: damaged {held.__name__} file ({type(exc).__name__}: "
                                   f"{str(exc).splitlines()[0] if str(exc) else 'unreadable entry'})") from None
 
+    #: With ``_from_legacy``: a key of the ``meta`` entry that only this type's first-layout files have.
+    _legacy_key = None
+
     @classmethod
     def _load_legacy(cls, path):
         """A file of a first-release ``save``: an .npz of arrays beside a ``meta`` JSON entry, read by
-        the class's ``_from_legacy(meta, arrays)`` where it has one."""
-        if hasattr(cls, "_from_legacy") and str(path).endswith(".npz"):
+        the ``_from_legacy(meta, arrays)`` of the type that wrote it (recognised by its
+        ``_legacy_key``; a file of another type is refused as such), else of this class."""
+        if str(path).endswith(".npz"):
             with np.load(path, allow_pickle=False) as z:
                 if "meta" in z.files:
+                    reader = cls
                     try:
                         meta, arrays = json.loads(str(z["meta"])), {k: z[k] for k in z.files if k != "meta"}
-                        return cls._from_legacy(meta, arrays)
+                        held = _legacy_type(meta)
+                        if held is not None and not issubclass(held, cls):
+                            raise ResultFileError(f"{path}: holds a {held.__name__} (first layout), not a "
+                                                  f"{cls.__name__}")
+                        reader = held or cls
+                        if hasattr(reader, "_from_legacy"):
+                            return reader._from_legacy(meta, arrays)
                     except (KeyError, TypeError, ValueError, IndexError) as exc:
-                        raise ResultFileError(f"{path}: damaged {cls.__name__} file of the first layout "
+                        if isinstance(exc, ResultFileError):
+                            raise
+                        raise ResultFileError(f"{path}: damaged {reader.__name__} file of the first layout "
                                               f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
         raise ResultFileError(f"{path}: not a clegg result file")
+
+
+def _legacy_type(meta):
+    """The result type whose first-layout ``save`` wrote this ``meta`` entry (None: not known)."""
+    todo = list(Result.__subclasses__())
+    while todo:
+        c = todo.pop()
+        todo += c.__subclasses__()
+        key = c.__dict__.get("_legacy_key")
+        if key is not None and isinstance(meta, dict) and key in meta and "_from_legacy" in c.__dict__:
+            return c
+    return None
 
 
 def _read(path):

@@ -314,6 +314,8 @@ class MonteCarloResult(TableResult):
         from .plotting import plot_monte_carlo
         return plot_monte_carlo([self], ax=ax, **kwargs)
 
+    _legacy_key = "per_sample"
+
     @classmethod
     def _from_legacy(cls, meta, z):
         """A file of the first ``MonteCarloResult.save`` layout (samples and a ``meta`` entry)."""
