@@ -128,6 +128,24 @@ def test_deprecated_jobs_warns_at_the_callers_line(call):
     assert [w.filename for w in ws] == [__file__]
 
 
+@pytest.mark.parametrize("module, call", [
+    ("sweeps", lambda **kw: clegg.sweep(LOOP, {"k": [0.0]}, [150.0], 30e-6, progress=False, **kw)),
+    ("robustness", lambda **kw: clegg.monte_carlo(LOOP, clegg.Uncertainty(gain=clegg.Distribution.fixed(1.0)),
+                                                  [150.0], 30e-6, n=2, progress=False, **kw)),
+], ids=["sweep", "monte_carlo"])
+def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkeypatch):
+    # one chunk to do (one setting, two samples of one chunk) or workers=1 runs in this process,
+    # and then with one kernel thread, as a worker would (it was all cores)
+    import importlib
+    mod = importlib.import_module(f"clegg.{module}")
+    seen, real = [], mod.s_sigma_points
+    monkeypatch.setattr(mod, "s_sigma_points", lambda *a, **k: seen.append(k["threads"]) or real(*a, **k))
+    for kw, want in (({"workers": 2}, 1), ({"workers": 1}, 1), ({"workers": 1, "threads": 2}, 2), ({}, None)):
+        seen.clear()
+        call(**kw)
+        assert seen == [want], kw
+
+
 def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
     from clegg.cli import build_parser, _counts
     paper = build_parser().parse_args(["paper", "--jobs", "2"])

@@ -125,7 +125,8 @@ def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
     """Validated ``(threads, workers, executor)`` of a run of independent chunks.
 
     ``threads``: kernel threads of a run in this process (default: all cores); ``workers``: that
-    many worker processes (one kernel thread each; ``None`` or 1: this process); ``executor``: any
+    many worker processes (one kernel thread each; ``None``: this process, 1: this process with one
+    kernel thread unless ``threads`` says otherwise); ``executor``: any
     ``concurrent.futures.Executor`` runs the chunks (one kernel thread each). One of the three
     ways only. ``jobs`` is the deprecated count of earlier releases: ``jobs=1`` one thread in this
     process, ``jobs=N > 1`` N worker processes.
@@ -189,7 +190,8 @@ def run_stored(todo, done, *, local, remote, store=None, bar=None, threads=None,
     """Run the chunks ``todo`` and collect their results in ``done`` (``{chunk.index: result}``).
 
     ``executor`` given: ``remote(chunk)`` on it; ``workers > 1``: ``remote`` in worker processes;
-    otherwise ``local(part, threads=threads)`` in this process on parts of ``block`` chunks. Each result
+    otherwise ``local(part, threads=threads)`` in this process on parts of ``block`` chunks, with one
+    kernel thread when ``workers`` was given (``workers=1``, or one chunk to do), as in a worker. Each result
     is stored at once (``store.save(index, result)``, by this process only) and counted on the
     progress ``bar`` (``len(result)``), which is closed at the end.
     """
@@ -206,6 +208,8 @@ def run_stored(todo, done, *, local, remote, store=None, bar=None, threads=None,
         elif workers is not None and workers > 1 and len(todo) > 1:
             run_in_processes(remote, todo, finish, workers=workers)
         else:
+            if workers is not None and threads is None:  # workers=N means N processes of one thread each
+                threads = 1
             run_in_process(local, todo, finish, block=block, threads=threads)
     finally:
         if bar is not None:
