@@ -146,6 +146,19 @@ def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkey
         assert seen == [want], kw
 
 
+def test_executor_with_the_deprecated_jobs_names_jobs():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from clegg import executors
+    with ThreadPoolExecutor(1) as ex:
+        for jobs in (1, 3):  # it named the threads=1 / workers=3 that jobs stands for, which were not given
+            with pytest.warns(DeprecationWarning), \
+                    pytest.raises(ValueError, match=rf"^sweep: give executor or jobs, not both \(got jobs={jobs} and"):
+                executors.parallelism("sweep", executor=ex, jobs=jobs)
+        with pytest.raises(ValueError, match=r"^sweep: give executor or threads, not both \(got threads=2 and"):
+            executors.parallelism("sweep", executor=ex, threads=2)
+
+
 def test_cli_jobs_is_deprecated_but_still_runs(tmp_path, capsys):
     from clegg.cli import build_parser, _counts
     paper = build_parser().parse_args(["paper", "--jobs", "2"])

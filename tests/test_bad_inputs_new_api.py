@@ -225,7 +225,7 @@ API = [
      "give executor or threads, not both"),
     ("sweep jobs with threads", sweep(jobs=1, threads=1), ValueError, "give threads/workers or the deprecated jobs"),
     ("sweep jobs with executor", sweep(jobs=2, executor=clegg.executors.Executor()), ValueError,
-     "give executor or workers, not both"),
+     "give executor or jobs, not both"),
     ("mc threads = 0", mc(threads=0), ValueError, "threads must be >= 1"),
     ("mc workers = '2'", mc(workers="2"), TypeError, "workers must be an integer"),
     ("mc threads and workers", mc(threads=2, workers=2), ValueError, "threads=2 is for a run in this process"),

@@ -143,7 +143,8 @@ def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
             raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
                             f".get_executor()), got {type(executor).__name__}")
         if workers is not None or threads is not None:
-            given = f"workers={workers!r}" if workers is not None else f"threads={threads!r}"
+            given = (f"jobs={jobs!r}" if old is not None else f"workers={workers!r}" if workers is not None
+                     else f"threads={threads!r}")
             raise ValueError(f"{func}: give executor or {given.split('=')[0]}, not both (got {given} and an "
                              "executor, whose tasks run one kernel thread each)")
     if threads is not None and workers is not None and workers > 1:
