@@ -30,3 +30,17 @@ def test_bad_jobs_one_line(capsys):
     assert main(["paper", "--jobs", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--jobs" in err
+
+
+def test_check_of_a_study_checks_the_loop_as_it_runs(tmp_path, capsys):
+    """``clegg check STUDY.toml`` checks the study's sampled loop: at fs = 400 Hz the stage's sampled
+    base-linear loop is unstable (max |z| = 1.753), so the continuous-time certificate alone is not enough."""
+    slow = tmp_path / "slow.toml"
+    slow.write_text(open("examples/stage.toml").read().replace("fs = 10000.0", "fs = 400.0")
+                    .replace("freqs_hz = [1.0, 1000.0, 40]", "freqs_hz = [1.0, 150.0, 10]"))
+    assert main(["check", str(slow)]) == 0
+    out = capsys.readouterr().out
+    assert "H_beta: not certified" in out and "fs = 400 Hz (delay 0): UNSTABLE" in out
+    assert main(["check", "examples/stage.toml"]) == 0
+    out = capsys.readouterr().out
+    assert "H_beta: certified" in out and "fs = 10000 Hz (delay 0): stable" in out

@@ -69,18 +69,17 @@ def _cmd_check(args):
     from . import systems
     from .describing import loop_margins
     from .stability import hbeta
-    if args.loop in ("mass", "stage"):
-        ctrl = getattr(systems, f"{args.loop}_controller")()
-        plant = getattr(systems, f"{args.loop}_plant")()
-    else:
+    if args.loop in ("mass", "stage"):  # the continuous-time loops of the paper
+        target = (getattr(systems, f"{args.loop}_plant")(), getattr(systems, f"{args.loop}_controller")())
+    else:  # a study's loop as it runs: its hold and its sampled base-linear loop are checked too
         from .studies.study_file import build, load, margins
         study = load(args.loop)
         loop, _ = build(study)
         margins(loop, study)
-        ctrl, plant = loop.controller, loop.plant
+        target = (loop,)
     name = args.loop
-    m = loop_margins(plant, ctrl)
-    hb = hbeta(plant, ctrl)
+    m = loop_margins(*target)
+    hb = hbeta(*target)
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
           f"gain margin {m.gm_db:.2f} dB, peak |S_DF| {20 * math.log10(m.ms):.2f} dB")
     print(hb)
