@@ -15,14 +15,14 @@ def _axes(ax, figsize):
     return fig, ax
 
 
-def _frequency_axis(ax, ylabel, title, legend=True):
+def _frequency_axis(ax, ylabel, title, legend=True, title_size=10):
     """Label a plot over frequency in Hz: axis names, grid, legend, title."""
     ax.set_xlabel("f [Hz]")
     ax.set_ylabel(ylabel)
     ax.grid(True, which="both", alpha=0.3)
     if legend:
         ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=title_size)
 
 
 def _figure(nrows=2, sharex=True, figsize=(7.0, 5.5)):
@@ -149,12 +149,9 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
             ax.text(r.freqs_hz[0], fl[0] + 1, f"Q/A = {fl[0]:.1f} dB", fontsize=7, color="gray")
         if np.isfinite(r.w_df_max):
             ax.axvline(r.w_df_max / (2 * np.pi), color=line.get_color(), ls=":", lw=0.8)
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel(r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""))
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "pseudo-sensitivity (shaded: 5-95 % of per-period maxima; x: steady state not "
-                 "established; dotted: pi/rho)", fontsize=9)
+    _frequency_axis(ax, r"$S_\sigma$ [dB]" + (" (true error)" if true_error else ""),
+                    title or "pseudo-sensitivity (shaded: 5-95 % of per-period maxima; x: steady state not "
+                    "established; dotted: pi/rho)", title_size=9)
     return fig
 
 
@@ -199,12 +196,8 @@ def plot_monte_carlo(results, ax=None, title=None, nominal=None):
             ax.semilogx(r.freqs_hz, r.floor_db, color="gray", ls=":", lw=0.8, label="Q/A (nominal)")
     for c in nominal or ():
         ax.semilogx(c.freqs_hz, c.s_meas_db, ":", lw=1.0, label=c.label or "nominal")
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel(r"$S_\sigma$ [dB]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "Monte Carlo S_sigma: median and percentile band\n(triangles: upper percentile "
-                 "infinite, diverged samples)", fontsize=9)
+    _frequency_axis(ax, r"$S_\sigma$ [dB]", title or "Monte Carlo S_sigma: median and percentile band\n(triangles: "
+                    "upper percentile infinite, diverged samples)", title_size=9)
     return fig
 
 
@@ -231,11 +224,8 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
         ps_list = pseudo_sensitivity if isinstance(pseudo_sensitivity, (list, tuple)) else [pseudo_sensitivity]
         for i, r in enumerate(ps_list):
             ax.semilogx(r.freqs_hz, r.s_meas_db, "o", ms=3, label=r.label or f"time-domain S_sigma {i}")
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel("[dB]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)", fontsize=9)
+    _frequency_axis(ax, "[dB]", title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)",
+                    title_size=9)
     return fig
 
 
