@@ -1,6 +1,7 @@
 import control
 import numpy as np
 import pytest
+import scipy.signal
 
 import clegg
 from clegg import systems
@@ -60,11 +61,175 @@ def test_auto_method_keeps_welch_for_stationary_noise():
     t = np.arange(int(60 * fs)) / fs
     u = rng.standard_normal(t.size)
     y = control.forced_response(systems.stage_plant(), t, u).outputs
-    assert clegg.frf_estimate(u, y, fs).method == "welch"
-    # a sweep whose response has not decayed at the end is not a transient record either
-    t, u = clegg.chirp(fs, 20.0, 0.5, 50.0, tail=0.0)
-    y = control.forced_response(systems.stage_plant(), t, u).outputs
-    assert clegg.frf_estimate(u, y, fs).method == "welch"
+    est = clegg.frf_estimate(u, y, fs)
+    assert (est.method, est.excitation) == ("welch", "random")
+    assert "stationary noise" in est.method_reason
+
+
+# ----------------------------------------------------------------------------- record kinds
+def _two_mass():
+    """Force on m1 (to ground by k1, c1), position of m2 (coupled by k2; c3 to ground): modes at
+    5.78 Hz (zeta 4.7 %) and 39.2 Hz (zeta 0.93 %), no zeros."""
+    m1, m2, k1, k2, c1, c3 = 1.0, 0.5, 2.0e3, 2.0e4, 2.0, 3.0
+    den = np.polyadd(np.polymul([m1, c1, k1 + k2], [m2, c3, k2]), [-k2**2])
+    return control.tf([k2], den)
+
+
+def _stepped_sine(fs, f0, f1, steps):
+    """Log-spaced dwells, each a whole number of cycles and at least 3 cycles and 0.2 s."""
+    parts = []
+    for f in np.geomspace(f0, f1, steps):
+        n = int(round(np.ceil(max(3 / f, 0.2) * f) / f * fs))
+        parts.append(np.sin(2 * np.pi * f * np.arange(n) / fs))
+    return np.concatenate(parts)
+
+
+def _multisine(fs, period_s, f0, f1, periods, lines=150):
+    """Schroeder-phased multisine on log-spaced DFT lines of one period, repeated."""
+    n = int(round(period_s * fs))
+    k = np.unique(np.round(np.geomspace(f0 * period_s, f1 * period_s, lines)).astype(int))
+    ph = -np.pi * np.arange(k.size) * (np.arange(k.size) + 1) / k.size
+    one = np.sum(np.cos(2 * np.pi * np.outer(k, np.arange(n)) / n + ph[:, None]), axis=0)
+    return np.tile(one / np.std(one), periods)
+
+
+def _record(kind, fs, T, f0, f1, T_random):
+    if kind == "chirp":                                  # ends mid-sweep, not at rest
+        return clegg.chirp(fs, T, f0, f1)[1]
+    if kind == "chirp+tail":
+        return clegg.chirp(fs, 0.7 * T, f0, f1, tail=0.3 * T)[1]
+    if kind == "stepped":
+        return _stepped_sine(fs, max(f0, 1.5), 0.8 * f1, 24)
+    if kind == "multisine":
+        return _multisine(fs, T / 4, f0, f1, 4)
+    return np.random.default_rng(1).standard_normal(int(T_random * fs))
+
+
+def _identify(P, u, fs, band, n_poles, seed=0):
+    t = np.arange(u.size) / fs
+    y = control.forced_response(P, t, u).outputs
+    y = y + 0.003 * np.std(y) * np.random.default_rng(seed).standard_normal(y.size)   # 0.3 % output noise
+    est = clegg.frf_estimate(u, y, fs)
+    m = (est.freqs_hz >= band[0]) & (est.freqs_hz <= band[1])
+    return est, clegg.fit_tf(est.freqs_hz[m], est.frf[m], 0, n_poles)
+
+
+def _coefficient_error(P, fit):
+    a0 = P.den[0][0][0]
+    truth = np.concatenate([P.num[0][0] / a0, P.den[0][0] / a0])
+    return float(np.max(np.abs(np.concatenate([fit.num, fit.den]) - truth) / np.abs(truth)))
+
+
+def _frf_error(P, est, band):
+    m = (est.freqs_hz >= band[0]) & (est.freqs_hz <= band[1])
+    return float(np.max(np.abs(est.frf[m] / P(2j * np.pi * est.freqs_hz[m]) - 1)))
+
+
+def test_auto_takes_the_whole_record_for_a_chirp_that_ends_mid_sweep():
+    # A log chirp 0.5 Hz - 300 Hz over 16 s at 2 kHz through the stage, from rest, cut mid-sweep,
+    # 0.3 % output noise. Welch's 8 s Hann segments smear the 2.5 Hz resonance (zeta 0.024):
+    # damping term 3.455 (4.7x), fit error 19 %; the whole-record DFT with the last 5 % tapered:
+    # 0.7441 (+0.4 %), gain 30451 (+0.2 %), fit error 1.3 %, FRF within 7.7 % in 1-10 Hz.
+    P = systems.stage_plant()
+    u = clegg.chirp(2000.0, 16.0, 0.5, 300.0)[1]
+    est, fit = _identify(P, u, 2000.0, (0.5, 40), 2)
+    assert (est.method, est.excitation) == ("fft", "sweep")
+    assert "last 5 % tapered" in est.method_reason
+    # the tolerances are about twice the observed deviations (the noise and what is left of the cut)
+    assert fit.den[1] == pytest.approx(0.7413, rel=0.01)
+    assert fit.den[2] == pytest.approx(243.3, rel=1e-3)
+    assert fit.num[0] == pytest.approx(3.038e4, rel=5e-3)
+    assert fit.rel_error < 0.03
+    assert _frf_error(P, est, (1.0, 10.0)) < 0.15
+    # Welch on the same record is the smeared estimate, and the fit says so
+    y = control.forced_response(P, np.arange(u.size) / 2000.0, u).outputs
+    welch = clegg.frf_estimate(u, y, 2000.0, method="welch")
+    m = (welch.freqs_hz >= 0.5) & (welch.freqs_hz <= 40)
+    with pytest.warns(clegg.IdentificationWarning, match="relative fit error"):
+        bad = clegg.fit_tf(welch.freqs_hz[m], welch.frf[m], 0, 2)
+    assert bad.den[1] > 3 * 0.7413
+
+
+# Observed (0.3 % output noise, seeds fixed): largest relative coefficient error of the fit and
+# largest relative FRF error in the check band. Bounds are about twice these (the noise divided
+# by the input's spectrum at its weakest kept bin sets them, not a solver's last digits); random
+# noise goes to Welch, whose resolution bias at the lightly damped modes is what is left
+# (Hann segments of a quarter of the record).
+RECORD_CASES = [
+    # kind,        method,     coef err (obs.), FRF err (obs.)
+    ("chirp",      "fft",      0.0016, 0.077),
+    ("chirp+tail", "fft",      0.0010, 0.073),
+    ("stepped",    "fft",      0.034,  0.141),
+    ("multisine",  "periodic", 0.0005, 0.014),
+    ("random",     "welch",    0.211,  0.261),
+]
+
+
+@pytest.mark.parametrize("kind, method, coef_obs, frf_obs", RECORD_CASES)
+def test_auto_estimate_per_record_kind_on_a_two_mass_system(kind, method, coef_obs, frf_obs):
+    # 8 s at 2 kHz (random noise: 30 s), excitation 1-150 Hz; fit 0 zeros / 4 poles on 1-60 Hz,
+    # FRF checked on 1.5-45 Hz (within 40 dB of the first peak, where the noise is small)
+    P = _two_mass()
+    u = _record(kind, 2000.0, 8.0, 1.0, 150.0, 30.0)
+    est, fit = _identify(P, u, 2000.0, (1.0, 60.0), 4)
+    assert est.method == method
+    assert est.excitation == {"chirp": "sweep", "chirp+tail": "sweep", "stepped": "sweep",
+                              "multisine": "periodic", "random": "random"}[kind]
+    assert _coefficient_error(P, fit) < 2 * coef_obs
+    assert _frf_error(P, est, (1.5, 45.0)) < 2 * frf_obs
+
+
+@pytest.mark.parametrize("kind, method, coef_obs, frf_obs", [
+    ("stepped", "fft", 0.014, 0.096),
+    ("multisine", "periodic", 0.0010, 0.038),
+])
+def test_auto_estimate_on_the_stage_from_a_stepped_sine_and_a_multisine(kind, method, coef_obs, frf_obs):
+    # 16 s at 1 kHz; the multisine's 4 s periods: the first 3 hold the start-up transient
+    # (1/(zeta wn) = 2.7 s) and are dropped. Bounds twice the observed errors, as above.
+    P = systems.stage_plant()
+    u = _record(kind, 1000.0, 16.0, 0.5, 50.0, 0.0)
+    est, fit = _identify(P, u, 1000.0, (0.5, 40.0), 2)
+    assert est.method == method
+    assert _coefficient_error(P, fit) < 2 * coef_obs
+    assert _frf_error(P, est, (1.0, 10.0)) < 2 * frf_obs
+
+
+def test_periodic_estimate_is_exact_at_the_lines_and_warns_on_a_transient():
+    # Noise-free multisine in steady state: the DFT of a whole period is exact at its lines.
+    # forced_response interpolates u linearly between samples, whose spectrum is U sinc^2(f/fs):
+    # with that factor (3e-3 at 60 Hz) the oracle is exact but for the transient still left after
+    # 7 periods (9e-6 of the output's RMS, which the low lines dominate): observed 2.1e-5 at the
+    # weakest line, 60 Hz (|P| 60 dB below its peak); bound 1e-4
+    P = _two_mass()
+    u = _multisine(2000.0, 1.0, 2.0, 60.0, 8, lines=40)
+    y = control.forced_response(P, np.arange(u.size) / 2000.0, u).outputs
+    est = clegg.frf_estimate(u, y, 2000.0)
+    assert est.method == "periodic"
+    np.testing.assert_array_equal(est.freqs_hz, np.unique(np.round(np.geomspace(2.0, 60.0, 40))))   # the lines
+    ref = P(2j * np.pi * est.freqs_hz) * np.sinc(est.freqs_hz / 2000.0) ** 2
+    assert np.max(np.abs(est.frf / ref - 1)) < 1e-4
+    # two 1 s periods through the stage (decay time 2.7 s): the output has not settled
+    u = _multisine(1000.0, 1.0, 1.0, 40.0, 2, lines=30)
+    y = control.forced_response(systems.stage_plant(), np.arange(u.size) / 1000.0, u).outputs
+    with pytest.warns(clegg.IdentificationWarning, match="transient"):
+        clegg.frf_estimate(u, y, 1000.0)
+
+
+def test_excitation_kind():
+    t, u = clegg.chirp(1000.0, 4.0, 1.0, 200.0)
+    assert clegg.excitation_kind(u, 1000.0)[0] == "sweep"
+    assert clegg.excitation_kind(_stepped_sine(1000.0, 2.0, 200.0, 20), 1000.0)[0] == "sweep"
+    kind, detail = clegg.excitation_kind(_multisine(1000.0, 0.5, 2.0, 200.0, 3), 1000.0)
+    assert kind == "periodic" and "period 500 samples" in detail
+    assert clegg.excitation_kind(np.random.default_rng(0).standard_normal(4000), 1000.0)[0] == "random"
+    # low-pass filtered noise is still noise (power everywhere in its band at all times)
+    b, a = scipy.signal.butter(4, 20.0, fs=1000.0)
+    noise = scipy.signal.lfilter(b, a, np.random.default_rng(1).standard_normal(8000))
+    assert clegg.excitation_kind(noise, 1000.0)[0] == "random"
+    with pytest.raises(ValueError, match="too short"):
+        clegg.excitation_kind(u[:100], 1000.0)
+    with pytest.raises(ValueError, match="method='periodic' needs a periodic u"):
+        clegg.frf_estimate(u, u, 1000.0, method="periodic")
 
 
 def test_welch_h1_with_noise_excitation():

@@ -9,7 +9,7 @@ from .describing import DescribingResponse, describing_response, df_validity, ho
 from .margins import LoopMargins, loop_grid, loop_margins, open_loop
 from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
-from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
+from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
 from .loop import Loop, SampledStability, TimeRegularization, hold_samples, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
@@ -45,6 +45,6 @@ __all__ = [
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning", "RobustTRChoice",
     "degraded_band", "measured_degraded_band", "DegradedBand",
-    "chirp", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
+    "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
 ]

@@ -18,30 +18,139 @@ class IdentificationWarning(UserWarning):
     """The data support the estimate poorly (low coherence, a large fit error)."""
 
 
-#: ``method="auto"`` rule: a record is a transient (whole-record DFT) when it ends at
-#: rest, i.e. the RMS of ``u`` and of ``y`` over the last ``REST_TAIL_FRACTION`` of the
-#: record are both below ``REST_LEVEL`` times their RMS over the whole record, and it
-#: starts at rest, ``|y|`` over the first ``REST_HEAD_SAMPLES`` below the same level.
+#: A record starts at rest when ``|y|`` over its first ``REST_HEAD_SAMPLES`` samples has an RMS
+#: below ``REST_LEVEL`` times that of the whole record; it ends at rest when ``u`` and ``y`` over
+#: its last ``REST_TAIL_FRACTION`` do.
 REST_TAIL_FRACTION = 0.05
 REST_HEAD_SAMPLES = 16
 REST_LEVEL = 0.05
+#: ``method="auto"``: ``u`` is periodic when its normalized autocorrelation has a local maximum
+#: of at least ``PERIODIC_CORRELATION`` at a lag (the period, in samples) that fits at least
+#: twice in the record.
+PERIODIC_CORRELATION = 0.99
+#: ``method="auto"``: ``u`` is a sweep (chirp, stepped sine) when the median spectral flatness
+#: of its short-time spectra (``SHORT_TIME_SEGMENTS`` Hann segments, each spectrum divided by
+#: the mean one) is below ``SWEEP_FLATNESS``: a sweep has its power at one frequency at a time
+#: (flatness near 0), random noise everywhere in its band at all times (flatness about
+#: exp(-Euler gamma) = 0.56).
+SWEEP_FLATNESS = 0.1
+SHORT_TIME_SEGMENTS = 64
+#: The whole-record DFT tapers (half-cosine) the first / last ``TAPER_FRACTION`` of a record
+#: that does not start / end at rest.
+TAPER_FRACTION = 0.05
+#: The DFT estimates keep the frequencies the input excites: ``|U(f)|^2`` at least
+#: ``EXCITED_LEVEL`` times its largest value within a factor ``EXCITED_SPAN`` in frequency,
+#: and at least ``EXCITED_FLOOR`` times its largest value overall.
+EXCITED_LEVEL = 0.01
+EXCITED_SPAN = 1.2
+EXCITED_FLOOR = 1e-8
+#: ``"periodic"`` warns when the output still changes by more than this fraction of its RMS
+#: from one period to the next.
+PERIODIC_SETTLED = 0.1
 
 
-def _at_rest(u, y):
+def _rms(v):
+    return float(np.sqrt(np.mean(v**2)))
+
+
+def _starts_at_rest(y):
+    return _rms(y[:REST_HEAD_SAMPLES]) <= REST_LEVEL * _rms(y)
+
+
+def _ends_at_rest(u, y):
     n = max(int(REST_TAIL_FRACTION * u.size), REST_HEAD_SAMPLES)
+    return _rms(u[-n:]) <= REST_LEVEL * _rms(u) and _rms(y[-n:]) <= REST_LEVEL * _rms(y)
 
-    def rms(v):
-        return float(np.sqrt(np.mean(v**2)))
-    ends = rms(u[-n:]) <= REST_LEVEL * rms(u) and rms(y[-n:]) <= REST_LEVEL * rms(y)
-    starts = rms(y[:REST_HEAD_SAMPLES]) <= REST_LEVEL * rms(y)
-    return ends and starts
+
+def _period(u):
+    """``(period in samples, correlation)`` of a periodic ``u`` (at least two periods), else None."""
+    n = u.size
+    m = 1 << int(np.ceil(np.log2(2 * n)))
+    r = np.fft.irfft(np.abs(np.fft.rfft(u, m)) ** 2, m)[:n // 2 + 2]
+    tail = np.cumsum((u**2)[::-1])[::-1]                  # sum of u[i]^2 for i >= lag
+    head = np.cumsum(u**2)                                 # sum of u[i]^2 for i <= lag
+    lags = np.arange(1, n // 2 + 2)                        # periods up to n // 2, one lag beyond
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = r[lags] / np.sqrt(tail[lags] * head[n - 1 - lags])
+    rho = np.nan_to_num(rho)
+    # local maxima (a smooth signal correlates with itself at small lags without being periodic)
+    peak = np.zeros(rho.size, bool)
+    peak[1:-1] = (rho[1:-1] >= rho[:-2]) & (rho[1:-1] > rho[2:])
+    cand = np.flatnonzero(peak & (rho >= PERIODIC_CORRELATION) & (lags <= n // 2))
+    if cand.size == 0:
+        return None
+    i = cand[0]
+    return int(lags[i]), float(rho[i])
+
+
+def _short_time_flatness(u, fs):
+    """Median spectral flatness of ``u``'s short-time spectra, each divided by their mean."""
+    L = max(2 ** int(np.log2(max(u.size // SHORT_TIME_SEGMENTS, 1))), 32)
+    _, _, S = scipy.signal.spectrogram(u, fs=fs, window="hann", nperseg=L, noverlap=0, detrend=False)
+    mean = S.mean(axis=1)
+    band = mean >= 1e-3 * mean.max()
+    power = S.sum(axis=0)
+    active = power >= 0.1 * np.median(power)               # segments with the excitation on
+    R = S[band][:, active] / mean[band, None]
+    flat = np.exp(np.mean(np.log(R + 1e-12), axis=0)) / np.mean(R, axis=0)
+    return float(np.median(flat))
+
+
+def excitation_kind(u, fs):
+    """What kind of excitation ``u`` is, as ``frf_estimate(method="auto")`` sees it.
+
+    Parameters
+    ----------
+    u : array_like
+        The input signal, finite, at least 256 samples.
+    fs : float
+        Sample rate in Hz.
+
+    Returns
+    -------
+    kind : {"periodic", "sweep", "random"}
+        ``"periodic"``: ``u`` repeats with a period that fits at least twice in the record
+        (a multisine, periodic noise, a repeated chirp); ``"sweep"``: its short-time power is
+        at one frequency at a time (a chirp, a stepped sine); ``"random"``: its short-time power
+        is spread over its band at all times (noise).
+    detail : str
+        The measure behind the kind, in words.
+
+    Examples
+    --------
+    >>> import numpy as np, clegg
+    >>> t, u = clegg.chirp(1000.0, 4.0, 1.0, 100.0)
+    >>> clegg.excitation_kind(u, 1000.0)[0]
+    'sweep'
+    >>> clegg.excitation_kind(np.random.default_rng(0).standard_normal(4000), 1000.0)[0]
+    'random'
+    >>> clegg.excitation_kind(np.tile(u[:1000], 4), 1000.0)[0]
+    'periodic'
+    """
+    fs = V.real_scalar("fs", fs, positive=True)
+    u = _signal("u", u)
+    if u.size < 256:
+        raise ValueError(f"u is too short to classify: {u.size} samples, need >= 256")
+    if np.std(u) == 0:
+        raise ValueError("u is constant: it excites nothing")
+    per = _period(u)
+    if per is not None:
+        P, rho = per
+        return "periodic", (f"u is periodic: period {P} samples ({P / fs:.6g} s, correlation {rho:.4f}), "
+                            f"{u.size // P} whole periods")
+    flat = _short_time_flatness(u, fs)
+    if flat < SWEEP_FLATNESS:
+        return "sweep", (f"u has its short-time power at one frequency at a time (spectral flatness "
+                         f"{flat:.3f} < {SWEEP_FLATNESS:g})")
+    return "random", (f"u has its short-time power spread over its band (spectral flatness "
+                      f"{flat:.3f} >= {SWEEP_FLATNESS:g})")
 
 
 def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=0.0):
     """Swept-sine excitation ``(t, u)`` sampled at ``fs`` (Hz) from ``f0_hz`` to ``f1_hz``.
 
-    ``tail`` seconds of zero input follow the sweep, so that the response can decay
-    (needed by ``frf_estimate(..., method="fft")``).
+    ``tail`` seconds of zero input follow the sweep, so that the response can decay (then
+    ``frf_estimate``'s whole-record DFT is exact and needs no taper at the end).
 
     Parameters
     ----------
@@ -88,7 +197,9 @@ def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=
 class FRFEstimate(TableResult):
     """Frequency-response estimate with the magnitude-squared coherence, on ``freqs_hz``.
 
-    ``method`` is the estimator used (``"welch"`` or ``"fft"``; what ``"auto"`` chose).
+    ``method`` is the estimator used (``"welch"``, ``"fft"`` or ``"periodic"``; what ``"auto"``
+    chose), ``excitation`` what the input is (``"periodic"``, ``"sweep"`` or ``"random"``, see
+    ``excitation_kind``) and ``method_reason`` why that estimator, in words.
     """
 
     freqs_hz: np.ndarray
@@ -96,6 +207,8 @@ class FRFEstimate(TableResult):
     coherence: np.ndarray
     fs: float
     method: str = "welch"
+    excitation: str = ""
+    method_reason: str = ""
 
     _columns = {"freq_hz": "freqs_hz", "frf": "frf", "coherence": "coherence"}
 
@@ -118,6 +231,62 @@ def _signal(name, x):
     return a
 
 
+def _excited(f, U2):
+    """Mask of the frequencies ``U2 = |U(f)|^2`` excites (``EXCITED_LEVEL``, ``EXCITED_SPAN``)."""
+    n = f.size
+    lo = np.minimum(np.searchsorted(f, f / EXCITED_SPAN, "left"), np.maximum(np.arange(n) - 1, 0))
+    hi = np.maximum(np.searchsorted(f, f * EXCITED_SPAN, "right") - 1, np.minimum(np.arange(n) + 1, n - 1))
+    table = [U2]                                   # sparse table: table[j][i] = max U2[i : i + 2^j]
+    while 2 ** len(table) <= n:
+        prev, h = table[-1], 2 ** (len(table) - 1)
+        table.append(np.maximum(prev[:-h], prev[h:]))
+    j = np.floor(np.log2(hi - lo + 1)).astype(int)
+    local = np.empty(n)
+    for level in np.unique(j):
+        i = j == level
+        t = table[level]
+        local[i] = np.maximum(t[lo[i]], t[hi[i] - 2 ** level + 1])
+    return (U2 >= EXCITED_LEVEL * local) & (U2 >= EXCITED_FLOOR * U2.max()) & (U2 > 0)
+
+
+def _taper(n, start, end):
+    w = np.ones(n)
+    nt = int(TAPER_FRACTION * n)
+    ramp = 0.5 * (1 - np.cos(np.pi * np.arange(nt) / nt)) if nt > 1 else np.ones(0)
+    if start:
+        w[:nt] = ramp
+    if end:
+        w[n - nt:] = ramp[::-1]
+    return w
+
+
+def _periodic(u, y, fs, P):
+    """DFT of the averaged settled periods: freqs, H, coherence (or None), words."""
+    M = u.size // P
+    yp = y[:M * P].reshape(M, P)
+    change = np.sqrt(np.mean(np.diff(yp, axis=0) ** 2, axis=1))      # period to period, M - 1 values
+    # the first period holds the start-up transient; later ones are used once the change from
+    # one period to the next has come down to twice its smallest value (the noise)
+    m0 = 1 + int(np.flatnonzero(change <= 2 * change.min())[0])
+    m0 = min(m0, M - 1)
+    U = np.fft.rfft(u[m0 * P:M * P].reshape(-1, P), axis=1)
+    Y = np.fft.rfft(yp[m0:], axis=1)
+    f = np.fft.rfftfreq(P, 1.0 / fs)
+    Um, Ym = U.mean(axis=0), Y.mean(axis=0)
+    keep = _excited(f, np.abs(Um) ** 2)
+    H = Ym[keep] / Um[keep]
+    coh = None
+    if M - m0 >= 2:
+        Suy = np.mean(np.conj(U[:, keep]) * Y[:, keep], axis=0)
+        coh = np.abs(Suy) ** 2 / (np.mean(np.abs(U[:, keep]) ** 2, axis=0) * np.mean(np.abs(Y[:, keep]) ** 2, axis=0))
+    residual = float(change[-1] / _rms(yp[-1]))
+    used = f"period {M}" if m0 == M - 1 else f"periods {m0 + 1}-{M} averaged"
+    words = (f"{used} of {M} (the first {m0} dropped: start-up transient; the last period of the output "
+             f"differs from the one before by {100 * residual:.2g} % of its RMS), DFT at the "
+             f"{int(keep.sum())} excited lines")
+    return f[keep], H, coh, words, residual
+
+
 def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method="auto"):
     """Frequency-response estimate from input ``u`` and output ``y``.
 
@@ -130,33 +299,52 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     nperseg : int, optional
         Welch segment length (default: a quarter of the record, as a power of 2).
     band_hz : (lo, hi), optional
-        Band of interest: warns (``IdentificationWarning``) when the coherence there
+        Band of interest in Hz: warns (``IdentificationWarning``) when the coherence there
         falls below ``min_coherence``.
-    method : {"auto", "welch", "fft"}
-        ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (stationary
-        noise or repeated excitation). ``"fft"``: ratio of the whole record's DFTs, free
-        of leakage when the record starts and ends at rest (a chirp with a decay tail);
-        the right choice for lightly damped resonances, which Welch's windowed segments
-        smear. ``"auto"`` (default): ``"fft"`` for a transient record, one that starts
-        at rest (``|y|`` over the first ``REST_HEAD_SAMPLES`` samples below ``REST_LEVEL``
-        = 5 % of its RMS) and ends at rest (``u`` and ``y`` over the last
-        ``REST_TAIL_FRACTION`` = 5 % of the record below 5 % of their RMS), else
-        ``"welch"``. The choice is recorded in ``FRFEstimate.method``. The coherence is
-        Welch's in every case.
+    method : {"auto", "welch", "fft", "periodic"}
+        ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (stationary random
+        noise); its segments smear lightly damped resonances narrower than their resolution.
+        ``"fft"``: ratio of the whole record's DFTs, for a deterministic excitation (a chirp, a
+        stepped sine, a transient); exact for a record that starts and ends at rest, and the
+        first / last ``TAPER_FRACTION`` = 5 % of a record that does not are tapered
+        (half-cosine, ``u`` and ``y`` alike) so that the jump where the record is cut does not
+        ring through the resonances. ``"periodic"``: for a periodic ``u`` (a multisine,
+        periodic noise; at least two periods): the DFT of one period of the averaged periods
+        after the start-up transient (the first period, and more while the output still changes
+        from one period to the next by more than twice the least such change), free of leakage.
+        ``"auto"`` (default) decides from ``u`` (``excitation_kind``): ``"periodic"`` for a
+        periodic input, ``"fft"`` for a sweep, and for random noise ``"fft"`` when the record
+        starts and ends at rest (``REST_LEVEL``), else ``"welch"``. ``"fft"`` and ``"periodic"``
+        keep only the frequencies the input excites (``|U|^2`` within ``EXCITED_LEVEL`` = 1 %
+        of its largest value within a factor ``EXCITED_SPAN`` = 1.2 in frequency: the lines of
+        a multisine, the steps of a stepped sine, the band of a chirp).
+        ``FRFEstimate.method`` records the choice, ``excitation`` the kind of input and
+        ``method_reason`` why. The coherence is Welch's (interpolated on ``freqs_hz``), except
+        for ``"periodic"`` over at least two settled periods: the coherence of the periods'
+        DFTs at the lines.
 
     Returns
     -------
     FRFEstimate
 
+    Warns
+    -----
+    IdentificationWarning
+        The coherence in ``band_hz`` falls below ``min_coherence``, or the last period of the
+        output of a periodic record differs from the one before by more than ``PERIODIC_SETTLED``
+        = 10 % of its RMS (a transient is left: record more periods).
+
     Examples
     --------
     >>> import control, numpy as np, clegg
-    >>> t, u = clegg.chirp(1000.0, 20.0, 0.5, 50.0, tail=10.0)
+    >>> t, u = clegg.chirp(1000.0, 20.0, 0.5, 50.0)
     >>> y = control.forced_response(control.tf([100.0], [1.0, 10.0, 100.0]), t, u).outputs
     >>> est = clegg.frf_estimate(u, y, 1000.0)
     >>> i = np.argmin(abs(est.freqs_hz - 1.0))
-    >>> est.method, float(round(abs(est.frf[i]), 2))      # |P(j 2 pi)| = 1.147
-    ('fft', 1.15)
+    >>> est.method, est.excitation, float(round(abs(est.frf[i]), 2))      # |P(j 2 pi)| = 1.147
+    ('fft', 'sweep', 1.15)
+    >>> print(est.method_reason)
+    auto: u has its short-time power at one frequency at a time (...): a deterministic sweep, whole-record DFT (the last 5 % tapered: the record does not end at rest)
     """
     if fs is None:
         raise TypeError("fs (sample rate in Hz) is required")
@@ -168,28 +356,59 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
         raise ValueError(f"u and y are too short for a spectral estimate: {u.size} samples, need >= 256")
     if np.std(u) == 0:
         raise ValueError("u is constant: it excites nothing")
+    V.choice("method", method, {"auto", "welch", "fft", "periodic"})
     nper = nperseg or 2 ** int(np.log2(u.size // 4))
     nper = V.integer("nperseg", nper, low=16, high=u.size)
+    kind, detail = excitation_kind(u, fs)
+    starts, ends = _starts_at_rest(y), _ends_at_rest(u, y)
+    if method == "auto":
+        if kind == "periodic":
+            method, why = "periodic", "DFT of the averaged periods"
+        elif kind == "sweep":
+            method, why = "fft", "a deterministic sweep, whole-record DFT"
+        elif starts and ends:
+            method, why = "fft", "the record starts and ends at rest: whole-record DFT, exact for a transient"
+        else:
+            method, why = "welch", "stationary noise: Welch H1"
+        reason = f"auto: {detail}: {why}"
+    else:
+        reason = f"method={method!r} given; {detail}"
+    if method == "periodic" and kind != "periodic":
+        raise ValueError(f"method='periodic' needs a periodic u (at least two whole periods), but {detail}")
     f, Puu = scipy.signal.welch(u, fs=fs, nperseg=nper)
     _, Puy = scipy.signal.csd(u, y, fs=fs, nperseg=nper)
     f_w, coh = scipy.signal.coherence(u, y, fs=fs, nperseg=nper)
-    V.choice("method", method, {"auto", "welch", "fft"})
-    if method == "auto":
-        method = "fft" if _at_rest(u, y) else "welch"
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if method == "welch":
+    if method == "welch":
+        with np.errstate(divide="ignore", invalid="ignore"):
             H = Puy / Puu
-        else:
-            f = np.fft.rfftfreq(u.size, 1.0 / fs)
-            H = np.fft.rfft(y) / np.fft.rfft(u)
-            coh = np.interp(f, f_w, coh)
+    elif method == "fft":
+        w = _taper(u.size, not starts, not ends)
+        cut = [name for name, c in (("first", not starts), ("last", not ends)) if c]
+        if cut:
+            at_rest = {("first",): "start", ("last",): "end", ("first", "last"): "start or end"}[tuple(cut)]
+            reason += (f" (the {' and '.join(cut)} {100 * TAPER_FRACTION:g} % tapered: the record does not "
+                       f"{at_rest} at rest)")
+        Uf, Yf = np.fft.rfft(w * u), np.fft.rfft(w * y)
+        f = np.fft.rfftfreq(u.size, 1.0 / fs)
+        keep = _excited(f, np.abs(Uf) ** 2)
+        f, H = f[keep], Yf[keep] / Uf[keep]
+        coh = np.interp(f, f_w, coh)
+    else:
+        P = _period(u)[0]
+        f, H, coh_p, words, residual = _periodic(u, y, fs, P)
+        reason += f"; {words}"
+        coh = coh_p if coh_p is not None else np.interp(f, f_w, coh)
+        if residual > PERIODIC_SETTLED:
+            warnings.warn(f"the last period of the output differs from the one before by {100 * residual:.2g} % of "
+                          f"its RMS (> {100 * PERIODIC_SETTLED:g} %): a transient is left in the estimate; record "
+                          "more periods", IdentificationWarning, stacklevel=2)
     if band_hz is not None:
         lo, hi = band_hz
         m = (f >= lo) & (f <= hi)
         if m.any() and np.min(coh[m]) < min_coherence:
             warnings.warn(f"coherence falls to {np.min(coh[m]):.2f} in {lo:g}-{hi:g} Hz (< {min_coherence:g}): "
                           "the FRF is unreliable there", IdentificationWarning, stacklevel=2)
-    return FRFEstimate(f, H, coh, fs, method)
+    return FRFEstimate(f, H, coh, fs, method, kind, reason)
 
 
 @dataclass(frozen=True)
