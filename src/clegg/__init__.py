@@ -3,7 +3,7 @@ sampled-data simulation under quantization and time regularization."""
 from importlib.metadata import PackageNotFoundError, version as _version
 
 from .bands import DegradedBand, degraded_band, measured_degraded_band
-from .closed_loop import ClosedLoopHOSIDF, closed_loop_hosidf
+from .closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_loop_hosidf
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
 from .margins import LoopMargins, loop_grid, loop_margins, open_loop
@@ -34,7 +34,7 @@ __all__ = [
     "ResetElement", "clegg_integrator", "gfore", "gsore", "pi_ci", "cglp", "cglp2",
     "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
     "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "loop_grid", "open_loop", "LoopMargins",
-    "describing_response", "DescribingResponse", "closed_loop_hosidf", "ClosedLoopHOSIDF",
+    "describing_response", "DescribingResponse", "closed_loop_hosidf", "ClosedLoopHOSIDF", "PredictionWarning",
     "Loop", "SampledStability", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer",
     "Noise", "quantize", "white_noise", "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult",
     "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",

@@ -44,6 +44,7 @@ frequency, so the highest frequencies keep all their harmonics.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,17 +58,20 @@ from .loop import base_linear_closed_loop
 from .lti import MODAL_CONDITION, LinearBlock, freqresp_modal
 from .results import TableResult
 
-METHODS = ("hosidf", "orbit")
+METHODS = ("auto", "hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is
 #: located on this grid (zero-padded inverse FFT), then refined by Newton steps.
 SAMPLES_PER_HARMONIC = 8
 #: Newton steps refining the maximum of |e(theta)| and the trigger's crossing.
 REFINE_STEPS = 3
-#: ``method="hosidf"`` is marked valid only where the higher harmonics of the trigger move
-#: its zero crossing by at most this much from the first harmonic's (the method's
-#: assumption). Calibrated on the paper's loops against simulation: at 0.19-0.32 deg the
-#: first three odd harmonics of e are within 1-3 %, at 1.3-1.8 deg within 1-17 %.
-MAX_RESET_SHIFT_DEG = 0.15
+#: Default tolerance (dB) of ``valid`` for ``method="hosidf"``: its S_inf within this of the exact
+#: two-reset orbit's. Measured on four loops not in the paper (``docs/notes/closed-loop.md``):
+#: the orbit agrees with the continuous-mode simulation to 2.4e-3 dB or better wherever the loop
+#: resets twice, so the orbit is the yardstick; the HOSIDF is 0.0-1.3 dB off it there.
+TOL_DB = 0.2
+#: Newton steps on the trigger's derivative that decide whether a dip of the reconstructed
+#: trigger between samples of one sign reaches zero (a close pair of crossings, or a tangency).
+DIP_STEPS = 6
 #: A sample of the orbit's trigger counts towards a sign change only if its magnitude exceeds this
 #: fraction of the largest one: at both resets the trigger is zero up to round-off.
 TRIGGER_CLEARANCE = 1e-9
@@ -89,16 +93,39 @@ class ClosedLoopHOSIDF(TableResult):
     s_inf : ndarray
         Predicted ``max_t |e(t)|`` per unit amplitude (ratio); ``s_inf_db`` in dB.
     crossings : ndarray of int
-        Zero crossings per period of the reset trigger: of its reconstruction from the
-        harmonics (``"hosidf"``), of the orbit's trigger in the time domain (``"orbit"``).
+        Resets per period as far as the frequency domain can tell: the zero crossings of the
+        two-reset orbit's trigger in the time domain (outside the hold, with time
+        regularization) wherever that orbit could be computed, else ``series_crossings``. 2
+        where the loop resets twice; more than 2 means it resets more often (the number is the
+        two-reset orbit's, a lower estimate of the loop's own: the stage at 10 Hz, 6 and 6).
+    series_crossings : ndarray of int
+        Zero crossings per period of the trigger reconstructed from the harmonics returned at
+        that point (of the HOSIDF or the orbit), counted exactly (``series_crossings``).
+        Where it differs from ``crossings`` (``crossings_disagree``) the series misses fast
+        post-reset crossings, or shows crossings the loop does not have.
     reset_shift_deg : ndarray
-        Angle (deg of the input period) between the trigger's first-harmonic zero
-        crossing and the crossing of the whole reconstructed trigger.
+        Angle (deg of the input period) between the trigger's first-harmonic zero crossing and
+        the crossing of the whole reconstructed trigger.
     valid : ndarray of bool
-        Where the method's assumptions hold (see the module notes).
+        The point is the loop's steady state to within ``tol_db``: the two-reset orbit is
+        the loop's (``crossings == 2``, stable base-linear loop, well-conditioned jump
+        equations), and a HOSIDF point's ``S_inf`` is within ``tol_db`` of that orbit's
+        (``|error_db| <= tol_db``). The orbit itself agrees with the continuous-mode
+        simulation to 0.01 dB (2.4e-3 dB observed, ``docs/notes/closed-loop.md``).
+    error_db : ndarray
+        ``S_inf`` of the point minus the exact orbit's, in dB: 0 where the orbit is used,
+        NaN where there is no valid orbit to compare with (or ``check_orbit=False``).
+    method_used : ndarray of str
+        Per point, ``"orbit"`` or ``"hosidf"``: which method gave its harmonics.
     sigma_2 : ndarray
         ``(sqrt(sum_n |S_zn|^2) - |S_z1|) / |S_z1|``: weight of the higher harmonics.
-    method : {"hosidf", "orbit"}
+    method : {"auto", "hosidf", "orbit"}
+        The method requested.
+    tol_db : float
+        Tolerance of ``valid`` for HOSIDF points, dB.
+    ignored : tuple of str
+        What of a ``Loop`` the prediction leaves out (quantization, noise, delay, sampling,
+        time regularization beyond the half period); empty for ``(plant, controller)``.
     """
 
     freqs_hz: np.ndarray
@@ -107,14 +134,21 @@ class ClosedLoopHOSIDF(TableResult):
     s_y: np.ndarray = field(repr=False)
     s_inf: np.ndarray = field(repr=False)
     crossings: np.ndarray = field(repr=False)
+    series_crossings: np.ndarray = field(repr=False)
     reset_shift_deg: np.ndarray = field(repr=False)
     valid: np.ndarray = field(repr=False)
+    error_db: np.ndarray = field(repr=False)
+    method_used: np.ndarray = field(repr=False)
     sigma_2: np.ndarray = field(repr=False)
-    method: str = "hosidf"
+    method: str = "auto"
+    tol_db: float = TOL_DB
+    ignored: tuple = ()
     name: str = ""
 
     _columns = {"freq_hz": "freqs_hz", "s_inf": "s_inf", "s_inf_db": "s_inf_db", "s_z1": "s_z1",
-                "crossings": "crossings", "reset_shift_deg": "reset_shift_deg", "valid": "valid", "sigma_2": "sigma_2"}
+                "crossings": "crossings", "series_crossings": "series_crossings",
+                "reset_shift_deg": "reset_shift_deg", "valid": "valid", "error_db": "error_db",
+                "method_used": "method_used", "sigma_2": "sigma_2"}
 
     @property
     def omega(self):
@@ -124,6 +158,11 @@ class ClosedLoopHOSIDF(TableResult):
     @property
     def s_inf_db(self):
         return 20 * np.log10(self.s_inf)
+
+    @property
+    def crossings_disagree(self):
+        """Where the reconstructed trigger's crossings differ from ``crossings`` (bool array)."""
+        return self.series_crossings != self.crossings
 
     @property
     def s_z1(self):
@@ -143,8 +182,11 @@ class ClosedLoopHOSIDF(TableResult):
     def to_dict(self):
         d = {"name": self.name, "method": self.method, "freqs_hz": self.freqs_hz.tolist(),
              "harmonics": self.harmonics.tolist(), "s_inf": self.s_inf.tolist(), "s_inf_db": self.s_inf_db.tolist(),
-             "crossings": self.crossings.tolist(), "reset_shift_deg": self.reset_shift_deg.tolist(),
-             "valid": self.valid.tolist(), "sigma_2": self.sigma_2.tolist()}
+             "crossings": self.crossings.tolist(), "series_crossings": self.series_crossings.tolist(),
+             "reset_shift_deg": self.reset_shift_deg.tolist(), "valid": self.valid.tolist(),
+             "error_db": [None if np.isnan(x) else x for x in self.error_db.tolist()],
+             "method_used": self.method_used.tolist(), "sigma_2": self.sigma_2.tolist(),
+             "tol_db": self.tol_db, "ignored": list(self.ignored)}
         for key, arr in (("s_z", self.s_z), ("s_y", self.s_y)):
             d[key + "_re"], d[key + "_im"] = arr.real.tolist(), arr.imag.tolist()
         return d
@@ -198,12 +240,65 @@ def _periodic_max(S, ns, N):
     return np.maximum(best, np.abs(_trig(S, ns, th)[0]))
 
 
-def _crossings_and_shift(T, ns, N):
-    """Zero crossings per period of the trigger ``T`` (harmonics) and the shift (deg) of its
-    crossing from the first harmonic's."""
-    v = _synthesize(T, ns, N)
-    sg = np.signbit(v)
-    crossings = np.sum(sg[:, 1:] != sg[:, :-1], axis=1) + (sg[:, 0] != sg[:, -1])
+def series_crossings(T, ns):
+    """Zero crossings per period of ``v(theta) = Im(sum_n T_n e^{j n theta})``, counted exactly.
+
+    ``v`` is a trigonometric polynomial of degree ``n_max = ns[-1]``. It is sampled (double
+    precision) on ``N >= SAMPLES_PER_HARMONIC * n_max`` points per period, each sign change is one
+    crossing, and every local minimum of ``|v|`` between samples of one sign is followed by
+    ``DIP_STEPS`` Newton steps on ``v'`` to the extremum nearby: where it reaches zero or the other
+    sign, the dip holds two crossings closer than a sample (a tangency counts as two). A crossing
+    is never lost to the grid; ``tests/test_closed_loop.py`` checks the count against the roots of
+    the companion matrix of the polynomial.
+
+    Parameters
+    ----------
+    T : ndarray of complex, shape ``(K, H)``
+        Harmonics of the trigger, one row per input frequency.
+    ns : ndarray of int
+        The odd harmonic numbers ``1, 3, ..., n_max`` of the columns of ``T``.
+
+    Returns
+    -------
+    ndarray of int, shape ``(K,)``
+    """
+    N = int(2 ** np.ceil(np.log2(SAMPLES_PER_HARMONIC * max(int(ns[-1]), 4))))
+    X = np.zeros((T.shape[0], N // 2 + 1), complex)
+    X[:, ns] = -1j * T * (N / 2)
+    v = np.fft.irfft(X, N, axis=1)
+    neg = np.signbit(v)
+    count = np.sum(neg != np.roll(neg, -1, axis=1), axis=1)
+    a = np.abs(v)
+    step = 2 * np.pi / N
+    # a zero within one step of sample k needs |v_k| <= |v'_k| step + M step^2 / 2 (Taylor, with
+    # M = sum n^2 |T_n| >= |v''|): only those local minima of |v| are refined
+    X[:, ns] *= 1j * ns
+    slope = np.abs(np.fft.irfft(X, N, axis=1))
+    reach = slope * step + 0.5 * step**2 * np.sum(ns**2 * np.abs(T), axis=1, keepdims=True)
+    dip = ((a <= np.roll(a, 1, axis=1)) & (a < np.roll(a, -1, axis=1)) & (a <= reach)
+           & (neg == np.roll(neg, 1, axis=1)) & (neg == np.roll(neg, -1, axis=1)))
+    rows, cols = np.nonzero(dip)
+    if rows.size:
+        sgn = np.where(neg[rows, cols], -1.0, 1.0)
+        th0 = 2 * np.pi * cols / N
+        th = th0.copy()
+        lowest = a[rows, cols]
+        tiny = 1e-12 * np.max(a, axis=1)[rows]
+        for _ in range(DIP_STEPS):
+            val, d1, d2 = _trig(T[rows], ns, th)
+            lowest = np.minimum(lowest, sgn * val)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dt = np.where(sgn * d2 > 0, -d1 / d2, -np.sign(sgn * d1) * step)
+            th = np.clip(th + np.clip(np.nan_to_num(dt), -step, step), th0 - step, th0 + step)
+        lowest = np.minimum(lowest, sgn * _trig(T[rows], ns, th)[0])
+        hit = lowest <= tiny
+        count = count + 2 * np.bincount(rows[hit], minlength=T.shape[0])
+    return count
+
+
+def _reset_shift(T, ns):
+    """Angle (deg) between the trigger's first-harmonic zero crossing and the crossing of the
+    whole series nearest to it (Newton from the first harmonic's)."""
     th0 = -np.angle(T[:, 0])
     th = th0.copy()
     for _ in range(REFINE_STEPS):
@@ -211,8 +306,7 @@ def _crossings_and_shift(T, ns, N):
         with np.errstate(divide="ignore", invalid="ignore"):
             dt = val / d1
         th = th - np.clip(np.nan_to_num(dt), -0.5, 0.5)
-    shift = np.degrees(np.abs(np.angle(np.exp(1j * (th - th0)))))
-    return crossings, shift
+    return np.degrees(np.abs(np.angle(np.exp(1j * (th - th0)))))
 
 
 def _hosidf(c, P, w, ns):
@@ -262,8 +356,10 @@ def _closed_loop(c, P):
     return A, B, J, rows
 
 
-def _orbit(c, P, w, ns):
-    """``S_zn``, ``S_yn`` and the trigger harmonics of the exact two-reset periodic orbit."""
+def _orbit(c, P, w, ns, rho=0.0):
+    """``S_zn``, ``S_yn``, the trigger harmonics of the exact two-reset periodic orbit, where it
+    can be computed (stable base-linear loop, well-conditioned ``I + J E``, and with a hold
+    ``rho`` (s) shorter than the half period) and the resets per period it implies."""
     A, B, J, rows = _closed_loop(c, P)
     n = A.shape[0]
     eye = np.eye(n)
@@ -299,8 +395,8 @@ def _orbit(c, P, w, ns):
         S[:, 0] += (Cr @ X.T)[0] + Dr
         out[key] = S
     stable = np.max(np.linalg.eigvals(A).real) < 0
-    extra = _orbit_extra_crossings(A, rows["t"], X, th1, -(Mm @ xbl1[..., None])[..., 0], w, lam, Vec, modal)
-    return out["e"], out["y"], out["t"], ok & stable, 2 + 2 * extra
+    extra = _orbit_extra_crossings(A, rows["t"], X, th1, -(Mm @ xbl1[..., None])[..., 0], w, lam, Vec, modal, rho)
+    return out["e"], out["y"], out["t"], ok & stable & (rho < h), 2 + 2 * extra
 
 
 #: The orbit's trigger is sampled on this grid of fractions of the half period between
@@ -309,24 +405,27 @@ _GEOM, _UNIF = np.geomspace(1e-7, 1e-2, 24, endpoint=False), np.linspace(1e-2, 1
 _ORBIT_GRID = np.concatenate([_GEOM, _UNIF])
 
 
-def _orbit_extra_crossings(A, trig, X, th1, z, w, lam, Vec, modal, chunk=256):
+def _orbit_extra_crossings(A, trig, X, th1, z, w, lam, Vec, modal, rho=0.0, chunk=256):
     """Chunked over frequencies (the work arrays stay small); see ``_orbit_crossings_chunk``."""
     out = np.empty(w.size, int)
     for i in range(0, w.size, chunk):
         sl = slice(i, i + chunk)
-        out[sl] = _orbit_crossings_chunk(A, trig, X[sl], th1[sl], z[sl], w[sl], lam, Vec, modal)
+        out[sl] = _orbit_crossings_chunk(A, trig, X[sl], th1[sl], z[sl], w[sl], lam, Vec, modal, rho)
     return out
 
 
-def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
-    """Sign changes of the orbit's trigger strictly between two resets (0 if it is a true orbit).
+def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal, rho=0.0):
+    """Sign changes of the orbit's trigger strictly between two resets and more than the hold
+    ``rho`` (s) after the first (0 if it is a true orbit of the loop).
 
     ``s(tau) = Im((Ct X + Dt) e^{j(th1 + w tau)}) + Ct e^{A tau} z`` on ``_ORBIT_GRID``, in the
-    time domain (a truncated Fourier series would smooth fast post-reset transients away).
+    time domain (a truncated Fourier series would smooth fast post-reset transients away). With
+    time regularization, crossings at ``tau <= rho`` are skipped by the loop (paper eq. 7): the
+    samples before ``rho`` are left out and ``s(rho)`` is put first.
     """
     Ct, Dt = trig
     h = np.pi / w
-    tau = h[:, None] * _ORBIT_GRID[None]                                  # (K, G)
+    tau = np.concatenate([np.full((w.size, 1), float(rho)), h[:, None] * _ORBIT_GRID[None]], axis=1)   # (K, 1 + G)
     first = np.imag(((Ct @ X.T)[0] + Dt)[:, None] * np.exp(1j * (th1[:, None] + w[:, None] * tau)))
     if modal:
         cv = (Ct @ Vec)[0]
@@ -336,12 +435,13 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
         uni = np.repeat(np.exp(lh * (_UNIF[1] - _UNIF[0]))[:, None, :], _UNIF.size, axis=1)
         uni[:, 0] = np.exp(lh * _UNIF[0])
         uni = np.cumprod(uni, axis=1)                                      # e^{lam h u} on the uniform part
-        dev = np.real(np.concatenate([geo, uni], axis=1) @ (cv * vz)[..., None])[..., 0]
+        hold = np.exp(lam[None] * float(rho))[:, None, :] * np.ones((w.size, 1, 1))
+        dev = np.real(np.concatenate([hold, geo, uni], axis=1) @ (cv * vz)[..., None])[..., 0]
     else:
         dev = np.stack([(expm_scaled(A, tk) @ zk) @ Ct[0] for tk, zk in zip(tau, z)])
     s = first + dev
     # sign changes between samples clear of round-off (the trigger is ~0 at both resets)
-    big = np.abs(s) > TRIGGER_CLEARANCE * np.max(np.abs(s), axis=1, keepdims=True)
+    big = (np.abs(s) > TRIGGER_CLEARANCE * np.max(np.abs(s), axis=1, keepdims=True)) & (tau >= rho)
     cols = np.arange(s.shape[1])
     last = np.maximum.accumulate(np.where(big, cols[None], -1), axis=1)   # last clear sample so far
     neg = np.signbit(s)
@@ -350,15 +450,49 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
     return np.sum(change, axis=1)
 
 
+class PredictionWarning(UserWarning):
+    """A frequency-domain prediction of a ``Loop`` leaves out part of it (quantization, noise,
+    delay, time regularization beyond what it models); the result lists them in ``ignored``."""
+
+
+def _loop_effects(loop, f):
+    """What of ``loop`` the prediction leaves out: ``(ignored, warned, rho)``. ``warned`` are the
+    items that change the steady state (a warning), the rest is recorded only."""
+    if loop is None:
+        return (), (), 0.0
+    law = getattr(loop, "reset_law", None)
+    if law is not None and type(law).__name__ != "ZeroCrossing" and getattr(law, "delta", None) != 0:
+        raise ValueError(f"closed_loop_hosidf: the loop's reset law {law!r} is not modelled (both methods place "
+                         "the resets at the zero crossings of the trigger); use a zero-crossing loop or simulate")
+    warned = []
+    s = loop.sensor
+    if s.q > 0:
+        warned.append(f"quantization (Q = {s.q:g}): the prediction is for an ideal sensor")
+    if s.noise is not None:
+        warned.append(f"sensor noise ({s.noise.kind}, level {s.noise.level:g}): the prediction is noise-free")
+    if loop.delay:
+        warned.append(f"computational delay of {loop.delay} sample ({loop.delay / loop.fs:g} s)")
+    rho = loop.rho
+    if rho > 0 and np.any(f >= 1.0 / (2.0 * rho)):
+        warned.append(f"time regularization at f >= 1/(2 rho) = {1 / (2 * rho):.6g} Hz, where the hold blocks "
+                      "resets of whole half periods (those points are not valid)")
+    recorded = [f"sampling at fs = {loop.fs:g} Hz (ZOH, Tustin, {loop.reset_coordinates} reset coordinates): "
+                "the prediction is for the continuous-time loop"]
+    return tuple(warned + recorded), tuple(warned), rho
+
+
 @loop_analysis
-def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="hosidf", check_orbit=True):
+def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="auto", check_orbit=True,
+                       tol_db=TOL_DB, *, loop=None):
     """Closed-loop harmonics and the predicted pseudo-sensitivity ``S_inf`` of a reset loop.
 
     Parameters
     ----------
     plant : linear block or Loop
-        Strictly proper for ``method="orbit"``; or a ``Loop`` (then
-        ``closed_loop_hosidf(loop, freqs_hz, ...)``: its continuous-time plant and controller).
+        Strictly proper for the orbit (``method="auto"`` or ``"orbit"``, and ``"hosidf"`` with
+        ``check_orbit``); or a ``Loop`` (then ``closed_loop_hosidf(loop, freqs_hz, ...)``: its
+        continuous-time plant and controller, its time regularization; what it cannot model is
+        listed in ``ignored``, see Warns).
     controller : ResetController or ResetElement
         Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included. Not with a
         ``Loop``. ``closed_loop_hosidf(controller, plant, freqs_hz)`` (the order of earlier
@@ -367,27 +501,43 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
         Highest harmonic number ``n_max`` (odd harmonics ``1, 3, ..., n_max``), >= 1.
-    method : {"hosidf", "orbit"}
-        ``"hosidf"``: the closed-loop HOSIDF formulas (van Eijk, Kostic, HosseinNia);
-        ``"orbit"``: the exact two-reset periodic orbit (see the module notes).
+    method : {"auto", "hosidf", "orbit"}
+        ``"auto"`` (default): per point the most accurate answer available, the exact
+        two-reset orbit where it is the loop's (``valid``), the HOSIDF formulas elsewhere
+        (``method_used`` says which); ``"hosidf"``: the closed-loop HOSIDF formulas (van Eijk,
+        Kostic, HosseinNia) everywhere; ``"orbit"``: the exact two-reset periodic orbit
+        everywhere (see the module notes).
     check_orbit : bool
-        With ``method="hosidf"``, also require for ``valid`` that the exact two-reset orbit
-        is consistent (its trigger crosses zero only at its two resets). The reconstructed
-        trigger of the HOSIDF misses fast post-reset crossings (the stage at 1 Hz: two
-        predicted, six in the loop); ``False`` skips this check (about half the time) and
-        leaves only the two tests on the reconstructed trigger.
+        ``False`` (only with ``method="hosidf"``) skips the orbit, about half the time: nothing
+        is then checked and ``valid`` is False everywhere.
+    tol_db : float
+        Tolerance (dB, > 0) of ``valid`` for HOSIDF points: ``|S_inf - S_inf(orbit)| <= tol_db``.
 
     Returns
     -------
     ClosedLoopHOSIDF
 
+    Warns
+    -----
+    PredictionWarning
+        For a ``Loop`` with quantization, sensor noise, a computational delay, or time
+        regularization with ``rho >= 1/(2 f)`` at some ``f`` (the hold then blocks resets of
+        whole half periods: not valid there). Time regularization with a shorter hold is
+        modelled exactly by the orbit (crossings inside the hold are skipped, as in the loop).
+        Sampling at ``fs`` is recorded in ``ignored`` without a warning.
+
+    Raises
+    ------
+    ValueError
+        For a reset law other than the zero crossing (neither method models it).
+
     Examples
     --------
     >>> import clegg
     >>> from clegg import systems
-    >>> cl = clegg.closed_loop_hosidf(systems.stage_plant(), systems.stage_controller(), [150.0, 1200.0])
-    >>> cl.crossings.tolist(), cl.valid.tolist()
-    ([2, 2], [False, True])
+    >>> cl = clegg.closed_loop_hosidf(systems.stage_plant(), systems.stage_controller(), [10.0, 150.0, 1200.0])
+    >>> cl.crossings.tolist(), cl.valid.tolist(), cl.method_used.tolist()
+    ([6, 2, 2], [False, True, True], ['hosidf', 'orbit', 'orbit'])
     """
     if freqs_hz is None:
         raise TypeError("closed_loop_hosidf: freqs_hz (Hz) is required")
@@ -396,20 +546,46 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     f = V.frequencies("freqs_hz", freqs_hz)
     n_max = V.integer("n_harmonics", n_harmonics, low=1)
     V.choice("method", method, set(METHODS))
+    check_orbit = V.boolean("check_orbit", check_orbit)
+    if not check_orbit and method != "hosidf":
+        raise ValueError(f"check_orbit=False is only for method='hosidf' (the orbit is its check), got method={method!r}")
+    tol_db = V.real_scalar("tol_db", tol_db, positive=True)
+    ignored, warned, rho = _loop_effects(loop, f)
     w = 2 * np.pi * f
     ns = np.arange(1, n_max + 1, 2)
     N = int(2 ** np.ceil(np.log2(SAMPLES_PER_HARMONIC * max(n_max, 4))))
-    if method == "hosidf":
-        s_z, s_y, trig, ok = _hosidf(c, P, w, ns)
-        crossings, shift = _crossings_and_shift(trig, ns, N)
-        valid = ok & (crossings == 2) & (shift <= MAX_RESET_SHIFT_DEG)
-        if V.boolean("check_orbit", check_orbit):
-            valid &= _orbit(c, P, w, ns[:1])[4] == 2
+    K = f.size
+    if check_orbit:
+        o_z, o_y, o_t, o_ok, o_cross = _orbit(c, P, w, ns, rho)
+        o_valid = o_ok & (o_cross == 2)
+        o_inf = _periodic_max(o_z, ns, N)
+    if method == "orbit":
+        use_orbit = np.ones(K, bool)
+        s_z, s_y, trig, s_inf = o_z, o_y, o_t, o_inf
     else:
-        s_z, s_y, trig, ok, crossings = _orbit(c, P, w, ns)
-        _, shift = _crossings_and_shift(trig, ns, N)
-        valid = ok & (crossings == 2)
-    s_inf = _periodic_max(s_z, ns, N)
+        use_orbit = o_valid if method == "auto" else np.zeros(K, bool)
+        s_z, s_y, trig, s_inf = ((o_z.copy(), o_y.copy(), o_t.copy(), o_inf.copy()) if method == "auto" else
+                                 (np.empty((K, ns.size), complex), np.empty((K, ns.size), complex),
+                                  np.empty((K, ns.size), complex), np.empty(K)))
+        hos = ~use_orbit                                     # HOSIDF formulas only where needed
+        if hos.any():
+            h_z, s_y[hos], trig[hos] = _hosidf(c, P, w[hos], ns)[:3]
+            s_z[hos], s_inf[hos] = h_z, _periodic_max(h_z, ns, N)
+    error_db = np.full(K, np.nan)
+    if check_orbit:
+        error_db = np.where(use_orbit, 0.0, 20 * np.log10(s_inf / o_inf))
+        error_db[~o_valid] = np.nan
+        valid = o_valid & (use_orbit | (np.abs(np.nan_to_num(error_db, nan=np.inf)) <= tol_db))
+    else:
+        valid = np.zeros(K, bool)
+    series = series_crossings(trig, ns)
+    crossings = np.where(o_ok, o_cross, series) if check_orbit else series
+    shift = _reset_shift(trig, ns)
     s1 = np.abs(s_z[:, 0])
     sigma_2 = (np.sqrt(np.sum(np.abs(s_z) ** 2, axis=1)) - s1) / s1
-    return ClosedLoopHOSIDF(f, ns, s_z, s_y, s_inf, crossings, shift, valid, sigma_2, method, c.name)
+    method_used = np.where(use_orbit, "orbit", "hosidf")
+    if warned:
+        warnings.warn(f"closed_loop_hosidf: not modelled: {'; '.join(warned)} (see result.ignored)",
+                      PredictionWarning, stacklevel=3)
+    return ClosedLoopHOSIDF(f, ns, s_z, s_y, s_inf, crossings, series, shift, valid, error_db, method_used,
+                            sigma_2, method, tol_db, ignored, c.name)

@@ -22,7 +22,7 @@ def _case(loop, q, A, f, quick, threads, label):
     quant = pseudo_sensitivity(loop.with_(sensor=Sensor(Quantizer(q=q))), f, A, threads=threads,
                                label=f"{label}: simulated, Q = {q * 1e9:.3g} nm")
     orbit = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51, method="orbit")
-    hos = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51)
+    hos = closed_loop_hosidf(loop.plant, loop.controller, f, n_harmonics=31 if quick else 51, method="hosidf")
     return ideal, quant, orbit, hos
 
 
