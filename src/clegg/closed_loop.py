@@ -9,7 +9,7 @@ The loop in Lur'e form: reference ``w = r``, performance output ``z = e``, reset
 
 Two methods give the harmonics ``S_zn`` (error) and ``S_yn`` (reset input):
 
-``method="hosidf"`` (default): the closed-loop HOSIDF of van Eijk, Kostic and HosseinNia.
+``method="hosidf"``: the closed-loop HOSIDF of van Eijk, Kostic and HosseinNia.
 With the linear blocks ``C_pre``, ``C_par``, ``C_post`` and the plant ``P``::
 
     G_wz = 1/(1 + P C_post C_par C_pre)     G_uz = -P C_post G_wz
@@ -21,12 +21,10 @@ With the linear blocks ``C_pre``, ``C_par``, ``C_post`` and the plant ``P``::
 ``H_n`` are R's open-loop HOSIDFs at ``w`` (for a shaped reset, at the trigger phase
 ``angle C_s(jw)``), ``R_bl`` its base-linear response. It takes the reset instants from
 the first harmonic of the trigger and lets R act on the higher harmonics through its
-base-linear part. Checks of those assumptions make ``valid``: the trigger reconstructed
-from all its harmonics crosses zero twice per period (``crossings``), its crossing lies
-within ``MAX_RESET_SHIFT_DEG`` of the first harmonic's (``reset_shift_deg``; beyond that
-the prediction drifts: on the paper's stage near crossover, 5 deg of shift gives 10 % on
-S_z1 and 30 % on S_z5), and (``check_orbit``) the loop really resets twice per period,
-which the exact orbit below decides.
+base-linear part. A HOSIDF point is ``valid`` when the exact orbit below is the loop's
+and its S_inf lies within ``tol_db`` of the orbit's (``error_db``): no cheaper rule
+predicted that error on the loops of ``docs/notes/closed-loop.md`` (the reset shift
+does not: 4.4 deg gave 0.52 dB on one loop, 4.8 deg 0.05 dB on another).
 
 ``method="orbit"``: the exact two-reset periodic orbit of the closed loop. With
 ``x' = A x + B r``, jump map ``J``, the base-linear response ``x_bl = Im(X e^{jwt})``,
@@ -36,7 +34,12 @@ at ``t_1`` gives ``w t_1 = -atan2(b, a)`` in closed form (``a sin + b cos`` is t
 before the jump). Its harmonics follow exactly from ``(A - j n w I)^-1``. ``valid`` where
 the orbit's trigger crosses zero only at those two instants and the base-linear loop
 is stable: there it is the steady state a simulation converges to (up to the truncation
-of the series at ``n_harmonics``).
+of the series at ``n_harmonics``). With a ``Loop``'s time regularization (hold ``rho``),
+crossings within ``rho`` after a reset are skipped as in the loop, and the orbit needs
+``rho < pi/w``.
+
+``method="auto"`` (default): per point the orbit where it is valid, the HOSIDF elsewhere
+(``method_used``).
 
 Frequencies are in Hz where named ``_hz``, otherwise rad/s. Every harmonic is evaluated
 at ``n w`` itself, i.e. on the grid extended internally to ``n_max`` times the highest
@@ -97,7 +100,8 @@ class ClosedLoopHOSIDF(TableResult):
         two-reset orbit's trigger in the time domain (outside the hold, with time
         regularization) wherever that orbit could be computed, else ``series_crossings``. 2
         where the loop resets twice; more than 2 means it resets more often (the number is the
-        two-reset orbit's, a lower estimate of the loop's own: the stage at 10 Hz, 6 and 6).
+        two-reset orbit's, not the loop's own count: 6 and 6 on the stage at 10 Hz, 10 and 18
+        on the shaped loop of the tests at 28.5 Hz).
     series_crossings : ndarray of int
         Zero crossings per period of the trigger reconstructed from the harmonics returned at
         that point (of the HOSIDF or the orbit), counted exactly (``series_crossings``).
