@@ -13,6 +13,15 @@ from oracles import closed_loop_ss, diagonal_spr_margins, theta_n_spread_deg, ve
 FIRST_ORDER = control.ss(control.tf([1.0], [1.0, 1.0]))
 STAGE = control.ss(systems.stage_plant())
 MASS = control.ss(systems.mass_plant())
+DOUBLE_INTEGRATOR = control.ss(control.tf([1.0], [1.0, 0.0, 0.0]))
+LEAD = control.tf([3.0, 1.0], [1.0 / 3.0, 1.0])  # (s/wz + 1)/(s/wp + 1), wz = 1/3, wp = 3 rad/s
+
+
+def _pi_reset(kp, wr, ki, post=1.0):
+    """``(kp + ki/(s + wr)) post``, the integral state resetting fully; ``wr = 0``: a PCI
+    (proportional + Clegg integrator)."""
+    R = clegg.ResetElement([[-wr]], [[ki]], [[1.0]], [[0.0]], [[0.0]], "PCI" if wr == 0 else "PI-GFORE")
+    return clegg.ResetController(R, parallel=kp, post=post)
 
 
 def _fore(gain=5.0, gamma=0.0):
@@ -69,11 +78,11 @@ def _check_certificate(r, C, P):
     np.testing.assert_allclose(r.P_loop, P_loop, rtol=1e-12)
     m = verify_certificate(sys.A, sys.C, P.nstates, n_r, A_rho_r, P_loop, r.beta)
     print(m)
-    # Measured on the stage: P 6.8e-3, Lyapunov 9.2e-4 (Jacobi-scaled), equality 5e-16 with
-    # Clarabel and 1.7e-7 with SCS (its feasibility tolerance), partial reset 1.0; on the GSORE
-    # loops all margins >= 0.01. The bounds demand a real margin; 1e-6 is above SCS's tolerance.
-    assert m["P"] > 1e-5 and m["lyapunov"] > 1e-5
-    assert m["equality"] < 1e-6
+    # Measured (Jacobi-scaled margins, the certificate re-solved in the coordinates of the first P):
+    # stage P 6.0e-3, Lyapunov 2.7e-2 with Clarabel and 5.5e-3, 1.6e-2 with SCS; GSORE loops >= 0.1.
+    # hbeta projects P onto the equality, so its residual is round-off (measured 0 .. 5e-18).
+    assert m["P"] > 1e-4 and m["lyapunov"] > 1e-4
+    assert m["equality"] < 1e-12
     assert m["partial_reset"] >= -1e-12
     return m
 
@@ -190,10 +199,55 @@ def test_scs_fallback_when_clarabel_fails(monkeypatch):
     monkeypatch.setattr(cp.Problem, "solve", solve)
     C = systems.stage_controller()
     r = clegg.hbeta(STAGE, C)
-    assert calls == ["CLARABEL", "SCS"]
+    assert calls == ["CLARABEL", "SCS", "SCS"]  # SCS, then SCS again in the coordinates of its first P
     assert r.certified and r.solver == "SCS", str(r)
     assert any("CLARABEL: SolverError" in n and "SCS: optimal" in n for n in r.notes)
+    # The certificate has room: relative margins measured 2.0e-3 (P) and 8.7e-4 (Lyapunov) on SCS
+    # 3.3.2 with any of its settings tried (eps 1e-4 .. 1e-9, acceleration off, no normalisation),
+    # Clarabel's are the same to 2 digits; SCS's error at eps 1e-9 is ~1e-9. Before the re-solve
+    # they were 9e-6 and -2e-6 .. +2e-6, the sign left to SCS's last digits on the CPU at hand.
+    assert r.margins["min_eig_P"] > 1e-4 and r.margins["max_eig_lyap"] < -1e-4, str(r)
     _check_certificate(r, C, STAGE)  # SCS's certificate, verified from scratch
+
+
+@pytest.mark.parametrize("solver", ["CLARABEL", "SCS"])
+def test_certificate_survives_round_off_far_above_the_solvers(monkeypatch, solver):
+    """Every P a solver returns is disturbed by a seeded symmetric matrix of norm 3e-5 ||P|| (a CPU
+    or BLAS changes the solver's answer by ~1e-9 of it): the stage is still certified, because the
+    certificate is solved for in coordinates where its margins are ~1e-3 of ||P||. Without the
+    re-solve (margins ~2e-6 of ||P||) the same disturbance leaves it undecided: the test can fail."""
+    real = clegg.stability._solve_lmi
+    rng = np.random.default_rng(7)
+
+    def disturbed(*args, **kwargs):
+        status, P, b = real(*args, **kwargs)
+        if P is not None:
+            E = rng.standard_normal(P.shape)
+            E = E + E.T
+            P = P + 3e-5 * np.linalg.norm(P, 2) * E / np.linalg.norm(E, 2)
+        return status, P, b
+
+    monkeypatch.setattr(clegg.stability, "_solve_lmi", disturbed)
+    C = systems.stage_controller()
+    r = clegg.hbeta(STAGE, C, solver=solver)
+    assert r.certified and r.solver == solver, str(r)
+    assert r.margins["max_eig_lyap"] < -5e-4 and len([n for n in r.notes if "again in the coordinates" in n]) == 1
+    _check_certificate(r, C, STAGE)
+    monkeypatch.setattr(clegg.stability, "REFINE_SPREAD", np.inf)  # no re-solve
+    r = clegg.hbeta(STAGE, C, solver=solver)
+    assert r.verdict == "undecided" and "fails the re-check" in r.reason, str(r)
+
+
+def test_refined_certificate_on_loops_other_than_the_papers():
+    """GFORE + lead on a double integrator, PI with a Clegg integrator on a first-order plant: the
+    re-solve and the projection onto the equality leave certificates that the oracle verifies in
+    the loops' own coordinates, with both solvers (Clarabel and SCS agree on the verdict)."""
+    for C, P in ((_pi_reset(1.0, 0.05, 0.1, LEAD), DOUBLE_INTEGRATOR), (_pi_reset(1.0, 0.0, 1.0), FIRST_ORDER)):
+        for solver in ("CLARABEL", "SCS"):
+            r = clegg.hbeta(P, C, solver=solver)
+            assert r.certified and r.solver == solver, str(r)
+            assert r.margins["equality_residual"] < 1e-14  # projected: round-off only
+            _check_certificate(r, C, P)
 
 
 # ---------------------------------------------------------------- invariances and notes

@@ -144,18 +144,39 @@ def closed_loop_matrix(plant, controller=None):
     return A, (npl, real.nstates - real.n_reset, real.n_reset)
 
 
+def _keep_reset_scale(d, n_r):
+    """``d`` divided by the geometric mean of its reset entries, which are then set to 1."""
+    d = d / np.exp(np.mean(np.log(d[-n_r:])))
+    d[-n_r:] = 1.0
+    return d
+
+
+def _jacobi(M, n_r):
+    """Diagonal ``d`` with ``d_i d_j M_ij`` of unit diagonal (``M`` symmetric, positive diagonal),
+    reset states kept at scale 1; ``None`` if ``diag(M)`` is not finite and positive."""
+    dg = np.diag(M)
+    if not np.all(np.isfinite(dg)) or np.any(dg <= 0):
+        return None
+    return _keep_reset_scale(1.0 / np.sqrt(dg), n_r)
+
+
 def _scaling(A, n_r):
     """Diagonal similarity that balances A, with the reset states' scale kept at 1."""
     _, (sc, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-    sc = np.asarray(sc, float)
-    sc = sc / np.exp(np.mean(np.log(sc[-n_r:])))
-    sc[-n_r:] = 1.0
-    return sc
+    return _keep_reset_scale(np.asarray(sc, float), n_r)
 
 
 #: Absolute bound (relative to ``||P||``) on the equality residual ``P B_0 - C_0^T`` and on the
 #: partial-reset condition accepted by the re-check: the solver's feasibility tolerance is ~1e-8.
 EQUALITY_TOL = 1e-7
+#: Options per ``(solver, stage)``. The first solve (balanced coordinates) decides feasibility with
+#: the solver's defaults (SCS's ``eps 1e-4`` detects the paper's infeasible loops there; tighter, it
+#: stalls at "infeasible_inaccurate" on the feasible stage). The refined solve, in the coordinates of
+#: the first P, asks SCS for ``1e-9``: its error is then ~1e-6 of the margins there (~1e-3 of ``||P||``).
+SOLVER_SETTINGS = {("SCS", "refined"): {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 50_000}}
+#: The first solver answer is solved again in its own Jacobi-scaled coordinates (``P`` with a unit
+#: diagonal) when its diagonal spreads over more than this factor.
+REFINE_SPREAD = 2.0
 #: theta_N's default grid: from ``10^-THETA_N_DECADES[0]`` to ``10^THETA_N_DECADES[1]`` times the
 #: largest closed-loop pole magnitude, ``THETA_N_POINTS`` points.
 THETA_N_DECADES = (6, 4)
@@ -237,57 +258,102 @@ def _hbeta(controller, plant, solver, tol, notes):
         return HBetaResult("not certified", "base-linear closed loop is not Hurwitz (max Re pole "
                            f"{np.max(poles.real):.4g} rad/s); H_beta requires a stable base-linear loop",
                            notes=notes, base_linear_poles=poles)
-    sc = _scaling(A, n_r)
     wn = float(np.max(np.abs(poles)))
-    As = np.diag(1 / sc) @ A @ np.diag(sc) / wn
-    Cps = Cp * sc[None, :npl]
     Arr = real.A_rho_r
     R = slice(n - n_r, n)
+    sc0 = _scaling(A, n_r)
+    tried, last = [], None
 
+    def tried_notes():
+        return notes + (("solvers tried: " + "; ".join(tried),) if len(tried) > 1 else ())
+
+    def attempt(s, sc, stage):
+        """One solve in the coordinates ``x = diag(sc) x_s``; None if the solver failed or returned
+        no usable point, else the HBetaResult it supports."""
+        label = s if stage == "first" else f"{s} again in the coordinates of its first P"
+        As = A * sc[None, :] / sc[:, None] / wn
+        Cps = Cp * sc[None, :npl]
+        scales = {"state_scale": sc, "time_scale": wn, "base_linear_poles": poles}
+        try:
+            status, P, b = _solve_lmi(As, Cps, npl, n_nr, Arr, s, SOLVER_SETTINGS.get((s, stage), {}))
+        except (cp.error.SolverError, ValueError) as exc:  # solver missing or crashed
+            tried.append(f"{label}: {exc.__class__.__name__}")
+            return None
+        tried.append(f"{label}: {status}")
+        if status == "infeasible":  # a similarity does not change feasibility
+            return HBetaResult("not certified", "LMI infeasible", solver=s, **scales)
+        if status not in ("optimal", "optimal_inaccurate") or P is None:
+            return None
+        P, b = _project(P, b, Cps, npl, n_nr)
+        m = recheck(As, P, b, Cps, npl, n_nr, Arr)
+        if (m["min_eig_P"] > tol and m["max_eig_lyap"] < -tol and m["equality_residual"] < EQUALITY_TOL
+                and m["max_eig_partial_reset"] < EQUALITY_TOL):
+            return HBetaResult("certified", "LMI feasible and the certificate passes the re-check", P, b, P[R, R],
+                               m, s, **scales)
+        return HBetaResult("undecided", f"{label} reported {status} but the certificate fails the re-check",
+                           P, b, P[R, R], m, s, **scales)
+
+    for s in dict.fromkeys([solver, "SCS"]):
+        res = attempt(s, sc0, "first")
+        if res is None:
+            continue
+        # Solve again in the coordinates in which the found P has a unit diagonal: there the LMI's
+        # margins I are large relative to ||P|| (the paper's stage: 1/||P|| = 2.0e-6 -> 8.7e-4), so
+        # the certificate keeps its margins whatever the solver's last digits.
+        d = _jacobi(res.P, n_r) if res.P is not None else None
+        if d is not None and d.max() / d.min() > REFINE_SPREAD:
+            again = attempt(s, sc0 * d, "refined")
+            if again is not None and (again.certified or not res.certified):
+                res = again
+        if res.verdict != "undecided":
+            return replace(res, notes=tried_notes())
+        last = res
+    if last is not None:
+        return replace(last, notes=tried_notes())
+    return HBetaResult("undecided", "no solver returned a usable answer (" + "; ".join(tried) + ")",
+                       notes=notes, state_scale=sc0, time_scale=wn, base_linear_poles=poles)
+
+
+def _solve_lmi(As, Cps, npl, n_nr, Arr, solver, settings):
+    """Solve the LMI in the given coordinates: ``(status, P, beta)``, ``P`` symmetrised
+    (``None`` when the solver returned no point)."""
+    import cvxpy as cp
+
+    n = As.shape[0]
+    n_r = n - npl - n_nr
+    R = slice(n - n_r, n)
     Pv = cp.Variable((n, n), symmetric=True)
     beta = cp.Variable((n_r, 1))
     I = np.eye(n)
-    cons = [Pv >> I, As.T @ Pv + Pv @ As << -I,
-            Pv[:npl, R] == Cps.T @ beta.T]
+    cons = [Pv >> I, As.T @ Pv + Pv @ As << -I, Pv[:npl, R] == Cps.T @ beta.T]
     if n_nr:
         cons.append(Pv[npl:npl + n_nr, R] == 0)
     Prr = Pv[R, R]
     cons.append(Arr.T @ Prr @ Arr - Prr << 0)
     prob = cp.Problem(cp.Minimize(cp.trace(Pv)), cons)
-    tried, last = [], None
-    scales = {"state_scale": sc, "time_scale": wn, "base_linear_poles": poles}
+    prob.solve(solver=solver, **settings)
+    if Pv.value is None or beta.value is None:
+        return prob.status, None, None
+    return prob.status, 0.5 * (Pv.value + Pv.value.T), np.asarray(beta.value, float).reshape(n_r, 1)
 
-    def tried_notes():
-        return notes + (("solvers tried: " + "; ".join(tried),) if len(tried) > 1 else ())
 
-    for s in dict.fromkeys([solver, "SCS"]):
-        try:
-            prob.solve(solver=s)
-        except (cp.error.SolverError, ValueError) as exc:  # solver missing or crashed
-            tried.append(f"{s}: {exc.__class__.__name__}")
-            continue
-        tried.append(f"{s}: {prob.status}")
-        if prob.status in ("infeasible", "infeasible_inaccurate"):
-            if prob.status == "infeasible":
-                return HBetaResult("not certified", "LMI infeasible", solver=s, notes=tried_notes(), **scales)
-            continue
-        if prob.status in ("optimal", "optimal_inaccurate") and Pv.value is not None:
-            P = 0.5 * (Pv.value + Pv.value.T)
-            b = np.asarray(beta.value).reshape(n_r, 1)
-            m = recheck(As, P, b, Cps, npl, n_nr, Arr)
-            ok = (m["min_eig_P"] > tol and m["max_eig_lyap"] < -tol and m["equality_residual"] < EQUALITY_TOL
-                  and m["max_eig_partial_reset"] < EQUALITY_TOL)
-            if ok:
-                return HBetaResult("certified", "LMI feasible and the certificate passes the re-check", P, b,
-                                   P[R, R], m, s, tried_notes(), **scales)
-            last = (s, prob.status, P, b, m)
-            continue
-    if last is not None:
-        s, status, P, b, m = last
-        return HBetaResult("undecided", f"{s} reported {status} but the certificate fails the re-check",
-                           P, b, P[R, R], m, s, tried_notes(), **scales)
-    return HBetaResult("undecided", "no solver returned a usable answer (" + "; ".join(tried) + ")",
-                       notes=notes, **scales)
+def _project(P, beta, Cps, npl, n_nr):
+    """``(P, beta)`` moved onto the equality ``P B_0 = C_0^T`` exactly: ``beta`` fitted to ``P``'s
+    plant-reset block by least squares, that block set to ``C_p^T beta^T`` and the
+    non-resetting-reset block to 0 (the nearest such ``P`` in the Frobenius norm for that ``beta``).
+    A solver meets the equality only to its tolerance; the definiteness margins move by about
+    that much, far less than the margins the LMI asks for."""
+    n = P.shape[0]
+    R = slice(n - (n - npl - n_nr), n)
+    P = P.copy()
+    bt = np.linalg.lstsq(Cps.T, P[:npl, R], rcond=None)[0]
+    if not np.all(np.isfinite(bt)):
+        return P, beta
+    P[:npl, R] = Cps.T @ bt
+    P[R, :npl] = P[:npl, R].T
+    P[npl:npl + n_nr, R] = 0.0
+    P[R, npl:npl + n_nr] = 0.0
+    return P, bt.T.copy()
 
 
 def recheck(A, P, beta, Cp, npl, n_nr, A_rho_r):
