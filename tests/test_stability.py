@@ -66,7 +66,11 @@ def test_lmi_and_theta_n_agree_with_an_independent_frequency_test(name):
     assert r.verdict == want, str(r)
     assert th.verdict == want, th.reason
     if name.startswith("mass"):
-        assert th.spread_deg > 180
+        assert th.spread_deg > 180 and th.failed_condition == "frequency"
+    if name.startswith("unstable"):
+        assert th.failed_condition == "hurwitz"
+    if want == "certified":
+        assert th.failed_condition == "" and th.hf_coefficients[1] > 0  # A_cl[r, r] = -wr of a GFORE
 
 
 def _check_certificate(r, C, P):
@@ -291,3 +295,89 @@ def test_bad_input():
         clegg.theta_n_test(STAGE, C, omega="fast")
     with pytest.raises(TypeError, match="plant is required"):
         clegg.theta_n_test(C)
+
+
+# ---------------------------------------------------------------- theta_N at high frequency
+def _w2_re_h(C, P, b, w):
+    """``w^2 Re H_beta(jw) / p_rho`` for ``b = beta / p_rho``, from python-control's closed loop and a
+    plain linear solve (not clegg's builder or frequency response)."""
+    sys, n_r, _ = closed_loop_ss(C, P)
+    n = sys.A.shape[0]
+    scalar = np.ndim(w) == 0
+    w = np.atleast_1d(np.asarray(w, float))
+    b0 = np.zeros((w.size, n, 1))
+    b0[:, -1] = 1.0
+    x = np.linalg.solve(1j * w.reshape(-1, 1, 1) * np.eye(n) - sys.A, b0)[:, :, 0]
+    out = w**2 * (b * (x @ sys.C[0]) + x[:, -1]).real
+    return float(out[0]) if scalar else out
+
+
+@pytest.mark.parametrize("plant", ["double integrator", "second order"])
+def test_theta_n_refuses_a_pci_whose_h_beta_vanishes_at_high_frequency(plant):
+    """PCI + lead on 1/s^2 (and PCI + lead on 1/(s^2 + 1.4 s + 1)): Re H_beta(jw) > 0 on the whole
+    grid for a range of beta (theta_N spreads 122-137 deg), but C_p A_cl B_0 = C_p B_p C_c,r = 0 (plant of relative degree 2) and A_cl[r, r] = 0
+    (an integrator), so w^2 Re H_beta(jw) -> 0 for every beta: H_beta is not strictly positive
+    real and the LMI is infeasible (Clarabel and SCS)."""
+    P = DOUBLE_INTEGRATOR if plant == "double integrator" else control.ss(control.tf([1.0], [1.0, 1.4, 1.0]))
+    C = _pi_reset(1.0, 0.0, 0.1, LEAD) if plant == "double integrator" else _pi_reset(1.0, 0.0, 0.3, LEAD)
+    sys, n_r, _ = closed_loop_ss(C, P)
+    assert np.max(np.linalg.eigvals(sys.A).real) < 0
+    # on the grid, Re H_beta(jw) > 0 (computed here) for beta/p_rho = -0.5 and -0.1: the grid alone passes
+    # (the LP oracle's margin, normalised by |H|, is ~ -1e-11 here: Re H_beta ~ w^-4 against |H| ~ w^-1)
+    w = _grid(sys.A)
+    for b in (-0.5, -0.1):
+        assert np.min(_w2_re_h(C, P, b, w) / w**2) > 0
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "not certified" and th.failed_condition == "high frequency", th.reason
+    assert th.spread_deg < 180 and "-> 0 for every beta" in th.reason and "on the grid for beta/p_rho in" in th.reason
+    assert th.hf_coefficients == (0.0, 0.0) and np.all(np.isnan(th.hf_beta_range))
+    assert "high frequency" in th.to_dict()["failed_condition"] and str(th).startswith("theta_N: not certified")
+    # independently: w^2 Re H_beta falls 100x per decade (Re H_beta ~ w^-4) at any beta of the grid's range
+    wn = np.max(np.abs(np.linalg.eigvals(sys.A)))
+    for b in (-0.5, -0.1):
+        hi, higher = _w2_re_h(C, P, b, 1e3 * wn), _w2_re_h(C, P, b, 1e4 * wn)
+        assert 0 < higher < 1e-5 and hi / higher == pytest.approx(100.0, rel=1e-3)
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.verdict == "not certified" and r.reason == "LMI infeasible", str(r)
+
+
+def test_theta_n_certifies_when_the_high_frequency_condition_holds():
+    """The same PCI + lead on 1/s^2 with a leaky reset integrator ki/(s + 0.05): A_cl[r, r] = -0.05,
+    so w^2 Re H_beta(jw) -> 0.05 p_rho for every beta; theta_N certifies, and the LMI (both solvers)
+    finds a certificate whose beta/p_rho lies in theta_N's range."""
+    C, P = _pi_reset(1.0, 0.05, 0.1, LEAD), DOUBLE_INTEGRATOR
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "certified" and th.failed_condition == "", th.reason
+    assert th.hf_coefficients == (0.0, pytest.approx(0.05, rel=1e-12))
+    assert th.hf_beta_range == (-np.inf, np.inf)
+    wn = np.max(np.abs(np.linalg.eigvals(closed_loop_ss(C, P)[0].A)))
+    # the limit from python-control's loop at 1e4 wn: the next term is O(w^-2) of it
+    assert _w2_re_h(C, P, np.mean(th.beta_range), 1e4 * wn) == pytest.approx(0.05, rel=1e-5)
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.certified, str(r)
+        b = r.beta.item() / r.P_rho.item()
+        assert th.beta_range[0] < b < th.beta_range[1], (b, th.beta_range)
+
+
+def test_theta_n_high_frequency_condition_bounds_beta():
+    """PCI (kp + 1/s, reset integrator) on 1/(s + 1): C_p A_cl B_0 = C_p B_p C_c,r = 1 and
+    A_cl[r, r] = 0, so w^2 Re H_beta(jw) -> -beta: only beta/p_rho < 0 qualifies. The grid alone
+    gives (-2, 2e-8) (its highest frequency still sees Re H_beta > 0 for a tiny beta > 0); the
+    condition closes it at 0 exactly. The LMI certificate has beta/p_rho = -0.29, inside."""
+    C, P = _pi_reset(1.0, 0.0, 1.0), FIRST_ORDER
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "certified", th.reason
+    assert th.hf_coefficients == (pytest.approx(-1.0, rel=1e-12), 0.0)
+    assert th.hf_beta_range == (-np.inf, 0.0) and th.beta_range[1] == 0.0
+    assert th.beta_range[0] == pytest.approx(-2.0, rel=1e-6)  # 2 = lim_{w->0} of the grid's bound
+    # w^2 Re H_beta -> -b: +0.5 at b = -0.5, and negative for any b > 0 (here 1e-3)
+    sys = closed_loop_ss(C, P)[0]
+    wn = np.max(np.abs(np.linalg.eigvals(sys.A)))
+    assert _w2_re_h(C, P, -0.5, 1e4 * wn) == pytest.approx(0.5, rel=1e-6)
+    assert _w2_re_h(C, P, 1e-3, 1e5 * wn) < 0
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.certified, str(r)
+        assert th.beta_range[0] < r.beta.item() / r.P_rho.item() < th.beta_range[1]

@@ -58,7 +58,8 @@ class HBetaResult(Result):
     base_linear_poles : ndarray
         Continuous base-linear closed-loop poles (rad/s).
     state_scale : ndarray
-        Diagonal of the balancing similarity ``S`` (``x = S x_s``).
+        Diagonal of the similarity ``S`` (``x = S x_s``): balancing, then the scaling that gives the
+        first certificate found a unit diagonal.
     time_scale : float
         Time normalisation in rad/s (the largest pole magnitude): ``A_s = S^-1 A_cl S / time_scale``.
     sampled : SampledStability or None
@@ -214,6 +215,18 @@ def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
     HBetaResult
         ``verdict`` "certified", "not certified" or "undecided" with the reason; ``solver`` the
         solver whose answer was used; ``sampled`` the sampled base-linear stability (Loop only).
+
+    Notes
+    -----
+    The LMI asks for ``P >= I`` and ``A^T P + P A <= -I`` (minimising ``trace P``): margins of
+    ``1/||P||`` relative to the certificate. It is solved first in balanced, time-normalised
+    coordinates with the solver's defaults (this decides feasibility), then again, same solver, in
+    the coordinates in which the ``P`` found has a unit diagonal, where SCS is asked for
+    ``eps 1e-9`` (``SOLVER_SETTINGS``). There the margins are large: on the paper's stage
+    ``8.7e-4`` (``A^T P + P A``) and ``2.0e-3`` (``P``) of ``||P||`` with either solver, against
+    ``2e-6`` in the balanced coordinates, SCS's error of ~1e-9 and ``tol``. The certificate is
+    moved onto the equality ``P B_0 = C_0^T`` exactly and re-checked in floating point on the
+    returned matrices (``margins``); only a certificate that passes is "certified".
 
     Examples
     --------
@@ -377,11 +390,40 @@ class ThetaNResult(TableResult):
 
     ``N(w) = (Re G_1, Re G_2)`` with ``G_1 = C_p (jwI - A_cl)^-1 B_0`` and
     ``G_2 = B_0^T (jwI - A_cl)^-1 B_0``; ``theta_n_deg`` its angle. H_beta
-    ``= beta G_1 + p_rho G_2`` is SPR for some ``beta`` and ``p_rho > 0`` iff every
-    ``N(w)`` lies in one open half-plane whose normal has a positive second
-    component, i.e. the spread of theta_N is below 180 deg and contains no
-    direction that forbids ``p_rho > 0``. ``beta_range`` is the interval of
-    admissible ``beta / p_rho``.
+    ``= beta G_1 + p_rho G_2`` is strictly positive real for some ``beta`` and ``p_rho > 0``
+    iff, with ``b = beta / p_rho``,
+
+    * ``b Re G_1(jw) + Re G_2(jw) > 0`` at every frequency: every ``N(w)`` lies in one open
+      half-plane whose normal ``(b, 1)`` has a positive second component (the spread of
+      theta_N is below 180 deg), checked on the grid ``omega``; and
+    * ``lim w^2 Re H_beta(jw) > 0`` as ``w -> inf``. H_beta has relative degree 1 for every
+      ``beta`` (its first Markov parameter is ``C_0 B_0 = p_rho``), so the limit is
+      ``-C_0 A_cl B_0 = p_rho (a b + c)`` with ``a = -C_p A_cl B_0``, ``c = -A_cl[r, r]``,
+      computed from the realisation, not sampled. It is also necessary for the LMI:
+      ``C_0 A_cl B_0 = B_0^T P A_cl B_0 = B_0^T (A_cl^T P + P A_cl) B_0 / 2 < 0``.
+
+    Attributes
+    ----------
+    verdict : {"certified", "not certified", "undecided"}
+    omega : ndarray
+        The grid in rad/s.
+    theta_n_deg : ndarray
+        theta_N on the grid, deg.
+    spread_deg : float
+        Angular spread of theta_N on the grid, deg.
+    beta_range : tuple of float
+        Interval of ``b = beta / p_rho`` that meets both conditions (empty, ``lo >= hi`` or nan,
+        unless the verdict is "certified").
+    reason : str
+        The verdict's reason, naming the condition that fails and its numbers.
+    failed_condition : {"", "frequency", "high frequency", "hurwitz", "shaped"}
+        "" when certified; "frequency": no ``b`` gives ``Re H_beta(jw) > 0`` on the grid;
+        "high frequency": some ``b`` does, but none of them gives ``lim w^2 Re H_beta(jw) > 0``;
+        "hurwitz": the base-linear loop is not Hurwitz; "shaped": a shaped reset, not attempted.
+    hf_beta_range : tuple of float
+        The interval of ``b`` with ``lim w^2 Re H_beta(jw) > 0`` (``(nan, nan)`` if there is none).
+    hf_coefficients : tuple of float
+        ``(a, c)``: ``lim w^2 Re H_beta(jw) = p_rho (a b + c)``.
     """
 
     verdict: str
@@ -390,6 +432,9 @@ class ThetaNResult(TableResult):
     spread_deg: float
     beta_range: tuple
     reason: str = ""
+    failed_condition: str = ""
+    hf_beta_range: tuple = (np.nan, np.nan)
+    hf_coefficients: tuple = (np.nan, np.nan)
 
     _columns = {"omega": "omega", "theta_n_deg": "theta_n_deg"}
 
@@ -399,7 +444,30 @@ class ThetaNResult(TableResult):
 
     def to_dict(self):
         return {"verdict": self.verdict, "spread_deg": self.spread_deg, "beta_range": list(self.beta_range),
-                "reason": self.reason}
+                "reason": self.reason, "failed_condition": self.failed_condition,
+                "hf_beta_range": list(self.hf_beta_range), "hf_coefficients": list(self.hf_coefficients)}
+
+    def __str__(self):
+        return f"theta_N: {self.verdict} ({self.reason})"
+
+
+def _high_frequency_limit(A, Cp_full, B0):
+    """``(a, c)`` with ``lim_{w -> inf} w^2 Re H_beta(jw) = p_rho (a b + c)``, ``b = beta / p_rho``.
+
+    ``H_beta(s) = C_0 (sI - A)^-1 B_0 = sum_k C_0 A^k B_0 s^-(k+1)``, ``C_0 = [beta C_p, 0, p_rho]``.
+    At ``s = jw`` the odd powers of ``1/(jw)`` are imaginary, so
+    ``Re H_beta(jw) = -C_0 A B_0 / w^2 + C_0 A^3 B_0 / w^4 - ...`` and
+    ``w^2 Re H_beta(jw) -> -C_0 A B_0 = -(beta C_p A B_0 + p_rho B_0^T A B_0)``. A coefficient
+    below ``THETA_N_ZERO`` of the sum of its terms' magnitudes is round-off and set to 0.
+    """
+    ab = A @ B0[:, 0]
+    a = -float(Cp_full[0] @ ab)
+    c = -float(ab[-1])
+    if abs(a) <= THETA_N_ZERO * float(np.abs(Cp_full[0]) @ np.abs(ab)):
+        a = 0.0
+    if abs(c) <= THETA_N_ZERO * float(np.max(np.abs(ab), initial=0.0)):
+        c = 0.0
+    return a, c
 
 
 @loop_analysis
@@ -417,6 +485,9 @@ def theta_n_test(plant, controller=None, omega=None):
     Returns
     -------
     ThetaNResult
+        "certified" if some ``b = beta / p_rho`` gives ``Re H_beta(jw) > 0`` at every grid frequency
+        and ``lim w^2 Re H_beta(jw) > 0`` (from the realisation's Markov parameters, not sampled);
+        ``failed_condition`` and ``reason`` say which fails.
 
     Examples
     --------
@@ -437,10 +508,11 @@ def theta_n_test(plant, controller=None, omega=None):
     lo, hi = THETA_N_DECADES
     w = np.logspace(np.log10(wn) - lo, np.log10(wn) + hi, THETA_N_POINTS) if omega is None else omega
     if as_controller(controller).is_shaped:
-        return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON)
+        return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON,
+                            "shaped")
     if np.max(poles.real) >= 0:
         return ThetaNResult("not certified", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan),
-                            "base-linear closed loop is not Hurwitz")
+                            "base-linear closed loop is not Hurwitz", "hurwitz")
     B0 = np.zeros((n, 1))
     B0[-1, 0] = 1.0
     Cp_full = np.hstack([Cp, np.zeros((1, n - npl))])
@@ -462,7 +534,34 @@ def theta_n_test(plant, controller=None, omega=None):
     s = np.sort(np.mod(th, 360.0))
     gaps = np.diff(np.concatenate([s, [s[0] + 360.0]]))
     spread = float(360.0 - gaps.max())
-    feasible = ok and lo < hi
-    reason = (f"beta/p_rho in ({lo:.4g}, {hi:.4g})" if feasible else
-              f"no beta makes H_beta positive real (theta_N spreads {spread:.1f} deg)")
-    return ThetaNResult("certified" if feasible else "not certified", w, th, spread, (lo, hi), reason)
+    # w -> inf: lim w^2 Re H_beta(jw) = p_rho (a b + c) > 0, from the realisation
+    ha, hc = _high_frequency_limit(A, Cp_full, B0)
+    if ha > 0:
+        hf = (-hc / ha, np.inf)
+    elif ha < 0:
+        hf = (-np.inf, -hc / ha)
+    else:
+        hf = (-np.inf, np.inf) if hc > 0 else (np.nan, np.nan)
+    grid_ok = ok and lo < hi
+    rng = (max(lo, hf[0]), min(hi, hf[1])) if not np.isnan(hf[0]) else (np.nan, np.nan)
+    feasible = bool(grid_ok and rng[0] < rng[1])
+    limit = f"w^2 Re H_beta(jw) -> p_rho ({ha:.4g} beta/p_rho + {hc:.4g})"
+    if ha == 0 and hc == 0:
+        hf_text = ("w^2 Re H_beta(jw) -> 0 for every beta (C_p A_cl B_0 = 0 and A_cl[r, r] = 0), so H_beta is "
+                   "not strictly positive real")
+    elif ha == 0:
+        hf_text = f"w^2 Re H_beta(jw) -> {hc:.4g} p_rho <= 0 for every beta"
+    else:
+        hf_text = f"{limit} > 0 needs beta/p_rho {'>' if ha > 0 else '<'} {-hc / ha:.4g}"
+    if feasible:
+        failed = ""
+        reason = f"beta/p_rho in ({rng[0]:.4g}, {rng[1]:.4g}): Re H_beta(jw) > 0 on the grid and {limit} > 0"
+    elif not grid_ok:
+        failed = "frequency"
+        reason = f"no beta makes Re H_beta(jw) > 0 on the grid (theta_N spreads {spread:.1f} deg)"
+    else:
+        failed = "high frequency"
+        reason = (f"Re H_beta(jw) > 0 on the grid for beta/p_rho in ({lo:.4g}, {hi:.4g}) (theta_N spreads "
+                  f"{spread:.1f} deg), but {hf_text}")
+    return ThetaNResult("certified" if feasible else "not certified", w, th, spread, rng, reason, failed, hf,
+                        (ha, hc))
