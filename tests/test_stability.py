@@ -13,6 +13,15 @@ from oracles import closed_loop_ss, diagonal_spr_margins, theta_n_spread_deg, ve
 FIRST_ORDER = control.ss(control.tf([1.0], [1.0, 1.0]))
 STAGE = control.ss(systems.stage_plant())
 MASS = control.ss(systems.mass_plant())
+DOUBLE_INTEGRATOR = control.ss(control.tf([1.0], [1.0, 0.0, 0.0]))
+LEAD = control.tf([3.0, 1.0], [1.0 / 3.0, 1.0])  # (s/wz + 1)/(s/wp + 1), wz = 1/3, wp = 3 rad/s
+
+
+def _pi_reset(kp, wr, ki, post=1.0):
+    """``(kp + ki/(s + wr)) post``, the integral state resetting fully; ``wr = 0``: a PCI
+    (proportional + Clegg integrator)."""
+    R = clegg.ResetElement([[-wr]], [[ki]], [[1.0]], [[0.0]], [[0.0]], "PCI" if wr == 0 else "PI-GFORE")
+    return clegg.ResetController(R, parallel=kp, post=post)
 
 
 def _fore(gain=5.0, gamma=0.0):
@@ -57,7 +66,11 @@ def test_lmi_and_theta_n_agree_with_an_independent_frequency_test(name):
     assert r.verdict == want, str(r)
     assert th.verdict == want, th.reason
     if name.startswith("mass"):
-        assert th.spread_deg > 180
+        assert th.spread_deg > 180 and th.failed_condition == "frequency"
+    if name.startswith("unstable"):
+        assert th.failed_condition == "hurwitz"
+    if want == "certified":
+        assert th.failed_condition == "" and th.hf_coefficients[1] > 0  # A_cl[r, r] = -wr of a GFORE
 
 
 def _check_certificate(r, C, P):
@@ -69,11 +82,11 @@ def _check_certificate(r, C, P):
     np.testing.assert_allclose(r.P_loop, P_loop, rtol=1e-12)
     m = verify_certificate(sys.A, sys.C, P.nstates, n_r, A_rho_r, P_loop, r.beta)
     print(m)
-    # Measured on the stage: P 6.8e-3, Lyapunov 9.2e-4 (Jacobi-scaled), equality 5e-16 with
-    # Clarabel and 1.7e-7 with SCS (its feasibility tolerance), partial reset 1.0; on the GSORE
-    # loops all margins >= 0.01. The bounds demand a real margin; 1e-6 is above SCS's tolerance.
-    assert m["P"] > 1e-5 and m["lyapunov"] > 1e-5
-    assert m["equality"] < 1e-6
+    # Measured (Jacobi-scaled margins, the certificate re-solved in the coordinates of the first P):
+    # stage P 6.0e-3, Lyapunov 2.7e-2 with Clarabel and 5.5e-3, 1.6e-2 with SCS; GSORE loops >= 0.1.
+    # hbeta projects P onto the equality, so its residual is round-off (measured 0 .. 5e-18).
+    assert m["P"] > 1e-4 and m["lyapunov"] > 1e-4
+    assert m["equality"] < 1e-12
     assert m["partial_reset"] >= -1e-12
     return m
 
@@ -190,10 +203,55 @@ def test_scs_fallback_when_clarabel_fails(monkeypatch):
     monkeypatch.setattr(cp.Problem, "solve", solve)
     C = systems.stage_controller()
     r = clegg.hbeta(STAGE, C)
-    assert calls == ["CLARABEL", "SCS"]
+    assert calls == ["CLARABEL", "SCS", "SCS"]  # SCS, then SCS again in the coordinates of its first P
     assert r.certified and r.solver == "SCS", str(r)
     assert any("CLARABEL: SolverError" in n and "SCS: optimal" in n for n in r.notes)
+    # The certificate has room: relative margins measured 2.0e-3 (P) and 8.7e-4 (Lyapunov) on SCS
+    # 3.3.2 with any of its settings tried (eps 1e-4 .. 1e-9, acceleration off, no normalisation),
+    # Clarabel's are the same to 2 digits; SCS's error at eps 1e-9 is ~1e-9. Before the re-solve
+    # they were 9e-6 and -2e-6 .. +2e-6, the sign left to SCS's last digits on the CPU at hand.
+    assert r.margins["min_eig_P"] > 1e-4 and r.margins["max_eig_lyap"] < -1e-4, str(r)
     _check_certificate(r, C, STAGE)  # SCS's certificate, verified from scratch
+
+
+@pytest.mark.parametrize("solver", ["CLARABEL", "SCS"])
+def test_certificate_survives_round_off_far_above_the_solvers(monkeypatch, solver):
+    """Every P a solver returns is disturbed by a seeded symmetric matrix of norm 3e-5 ||P|| (a CPU
+    or BLAS changes the solver's answer by ~1e-9 of it): the stage is still certified, because the
+    certificate is solved for in coordinates where its margins are ~1e-3 of ||P||. Without the
+    re-solve (margins ~2e-6 of ||P||) the same disturbance leaves it undecided: the test can fail."""
+    real = clegg.stability._solve_lmi
+    rng = np.random.default_rng(7)
+
+    def disturbed(*args, **kwargs):
+        status, P, b = real(*args, **kwargs)
+        if P is not None:
+            E = rng.standard_normal(P.shape)
+            E = E + E.T
+            P = P + 3e-5 * np.linalg.norm(P, 2) * E / np.linalg.norm(E, 2)
+        return status, P, b
+
+    monkeypatch.setattr(clegg.stability, "_solve_lmi", disturbed)
+    C = systems.stage_controller()
+    r = clegg.hbeta(STAGE, C, solver=solver)
+    assert r.certified and r.solver == solver, str(r)
+    assert r.margins["max_eig_lyap"] < -5e-4 and len([n for n in r.notes if "again in the coordinates" in n]) == 1
+    _check_certificate(r, C, STAGE)
+    monkeypatch.setattr(clegg.stability, "REFINE_SPREAD", np.inf)  # no re-solve
+    r = clegg.hbeta(STAGE, C, solver=solver)
+    assert r.verdict == "undecided" and "fails the re-check" in r.reason, str(r)
+
+
+def test_refined_certificate_on_loops_other_than_the_papers():
+    """GFORE + lead on a double integrator, PI with a Clegg integrator on a first-order plant: the
+    re-solve and the projection onto the equality leave certificates that the oracle verifies in
+    the loops' own coordinates, with both solvers (Clarabel and SCS agree on the verdict)."""
+    for C, P in ((_pi_reset(1.0, 0.05, 0.1, LEAD), DOUBLE_INTEGRATOR), (_pi_reset(1.0, 0.0, 1.0), FIRST_ORDER)):
+        for solver in ("CLARABEL", "SCS"):
+            r = clegg.hbeta(P, C, solver=solver)
+            assert r.certified and r.solver == solver, str(r)
+            assert r.margins["equality_residual"] < 1e-14  # projected: round-off only
+            _check_certificate(r, C, P)
 
 
 # ---------------------------------------------------------------- invariances and notes
@@ -237,3 +295,89 @@ def test_bad_input():
         clegg.theta_n_test(STAGE, C, omega="fast")
     with pytest.raises(TypeError, match="plant is required"):
         clegg.theta_n_test(C)
+
+
+# ---------------------------------------------------------------- theta_N at high frequency
+def _w2_re_h(C, P, b, w):
+    """``w^2 Re H_beta(jw) / p_rho`` for ``b = beta / p_rho``, from python-control's closed loop and a
+    plain linear solve (not clegg's builder or frequency response)."""
+    sys, n_r, _ = closed_loop_ss(C, P)
+    n = sys.A.shape[0]
+    scalar = np.ndim(w) == 0
+    w = np.atleast_1d(np.asarray(w, float))
+    b0 = np.zeros((w.size, n, 1))
+    b0[:, -1] = 1.0
+    x = np.linalg.solve(1j * w.reshape(-1, 1, 1) * np.eye(n) - sys.A, b0)[:, :, 0]
+    out = w**2 * (b * (x @ sys.C[0]) + x[:, -1]).real
+    return float(out[0]) if scalar else out
+
+
+@pytest.mark.parametrize("plant", ["double integrator", "second order"])
+def test_theta_n_refuses_a_pci_whose_h_beta_vanishes_at_high_frequency(plant):
+    """PCI + lead on 1/s^2 (and PCI + lead on 1/(s^2 + 1.4 s + 1)): Re H_beta(jw) > 0 on the whole
+    grid for a range of beta (theta_N spreads 122-137 deg), but C_p A_cl B_0 = C_p B_p C_c,r = 0 (plant of relative degree 2) and A_cl[r, r] = 0
+    (an integrator), so w^2 Re H_beta(jw) -> 0 for every beta: H_beta is not strictly positive
+    real and the LMI is infeasible (Clarabel and SCS)."""
+    P = DOUBLE_INTEGRATOR if plant == "double integrator" else control.ss(control.tf([1.0], [1.0, 1.4, 1.0]))
+    C = _pi_reset(1.0, 0.0, 0.1, LEAD) if plant == "double integrator" else _pi_reset(1.0, 0.0, 0.3, LEAD)
+    sys, n_r, _ = closed_loop_ss(C, P)
+    assert np.max(np.linalg.eigvals(sys.A).real) < 0
+    # on the grid, Re H_beta(jw) > 0 (computed here) for beta/p_rho = -0.5 and -0.1: the grid alone passes
+    # (the LP oracle's margin, normalised by |H|, is ~ -1e-11 here: Re H_beta ~ w^-4 against |H| ~ w^-1)
+    w = _grid(sys.A)
+    for b in (-0.5, -0.1):
+        assert np.min(_w2_re_h(C, P, b, w) / w**2) > 0
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "not certified" and th.failed_condition == "high frequency", th.reason
+    assert th.spread_deg < 180 and "-> 0 for every beta" in th.reason and "on the grid for beta/p_rho in" in th.reason
+    assert th.hf_coefficients == (0.0, 0.0) and np.all(np.isnan(th.hf_beta_range))
+    assert "high frequency" in th.to_dict()["failed_condition"] and str(th).startswith("theta_N: not certified")
+    # independently: w^2 Re H_beta falls 100x per decade (Re H_beta ~ w^-4) at any beta of the grid's range
+    wn = np.max(np.abs(np.linalg.eigvals(sys.A)))
+    for b in (-0.5, -0.1):
+        hi, higher = _w2_re_h(C, P, b, 1e3 * wn), _w2_re_h(C, P, b, 1e4 * wn)
+        assert 0 < higher < 1e-5 and hi / higher == pytest.approx(100.0, rel=1e-3)
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.verdict == "not certified" and r.reason == "LMI infeasible", str(r)
+
+
+def test_theta_n_certifies_when_the_high_frequency_condition_holds():
+    """The same PCI + lead on 1/s^2 with a leaky reset integrator ki/(s + 0.05): A_cl[r, r] = -0.05,
+    so w^2 Re H_beta(jw) -> 0.05 p_rho for every beta; theta_N certifies, and the LMI (both solvers)
+    finds a certificate whose beta/p_rho lies in theta_N's range."""
+    C, P = _pi_reset(1.0, 0.05, 0.1, LEAD), DOUBLE_INTEGRATOR
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "certified" and th.failed_condition == "", th.reason
+    assert th.hf_coefficients == (0.0, pytest.approx(0.05, rel=1e-12))
+    assert th.hf_beta_range == (-np.inf, np.inf)
+    wn = np.max(np.abs(np.linalg.eigvals(closed_loop_ss(C, P)[0].A)))
+    # the limit from python-control's loop at 1e4 wn: the next term is O(w^-2) of it
+    assert _w2_re_h(C, P, np.mean(th.beta_range), 1e4 * wn) == pytest.approx(0.05, rel=1e-5)
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.certified, str(r)
+        b = r.beta.item() / r.P_rho.item()
+        assert th.beta_range[0] < b < th.beta_range[1], (b, th.beta_range)
+
+
+def test_theta_n_high_frequency_condition_bounds_beta():
+    """PCI (kp + 1/s, reset integrator) on 1/(s + 1): C_p A_cl B_0 = C_p B_p C_c,r = 1 and
+    A_cl[r, r] = 0, so w^2 Re H_beta(jw) -> -beta: only beta/p_rho < 0 qualifies. The grid alone
+    gives (-2, 2e-8) (its highest frequency still sees Re H_beta > 0 for a tiny beta > 0); the
+    condition closes it at 0 exactly. The LMI certificate has beta/p_rho = -0.29, inside."""
+    C, P = _pi_reset(1.0, 0.0, 1.0), FIRST_ORDER
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "certified", th.reason
+    assert th.hf_coefficients == (pytest.approx(-1.0, rel=1e-12), 0.0)
+    assert th.hf_beta_range == (-np.inf, 0.0) and th.beta_range[1] == 0.0
+    assert th.beta_range[0] == pytest.approx(-2.0, rel=1e-6)  # 2 = lim_{w->0} of the grid's bound
+    # w^2 Re H_beta -> -b: +0.5 at b = -0.5, and negative for any b > 0 (here 1e-3)
+    sys = closed_loop_ss(C, P)[0]
+    wn = np.max(np.abs(np.linalg.eigvals(sys.A)))
+    assert _w2_re_h(C, P, -0.5, 1e4 * wn) == pytest.approx(0.5, rel=1e-6)
+    assert _w2_re_h(C, P, 1e-3, 1e5 * wn) < 0
+    for solver in ("CLARABEL", "SCS"):
+        r = clegg.hbeta(P, C, solver=solver)
+        assert r.certified, str(r)
+        assert th.beta_range[0] < r.beta.item() / r.P_rho.item() < th.beta_range[1]
