@@ -49,7 +49,7 @@ def main(quick=False):
         clegg.loop_margins(P, C)  # warm up imports and caches
         t_new, m = best_of(lambda: clegg.loop_margins(P, C), 20)
         t_old, ref = best_of(lambda: reference_loop_margins(C, P, grid), 1)
-        new = np.array([m.wc, m.pm_deg, m.gm, m.w_gm])
+        new = np.array([m.wc, m.pm_deg, m.gm, m.w_gm])  # gm: the binding one, nearest 0 dB
         old = np.array(ref[:4], float)
         dev = float(np.max(np.abs(new - old) / np.abs(old)))
         if dev > 1e-9:

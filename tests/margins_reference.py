@@ -31,7 +31,8 @@ def open_loop_scalar(controller, plant, w):
 
 
 def reference_loop_margins(controller, plant, omega):
-    """``(wc, pm_deg, gm, w_gm, crossovers, pms_deg)`` by the scalar method on grid ``omega``."""
+    """``(wc, pm_deg, gm, w_gm, crossovers, pms_deg, phase_crossovers, gms)`` by the scalar
+    method on grid ``omega``: every phase crossover on the grid, ``gm`` the one nearest 1."""
     w = np.sort(np.asarray(omega, float))
     L = np.array([open_loop_scalar(controller, plant, x) for x in w])
 
@@ -47,14 +48,18 @@ def reference_loop_margins(controller, plant, omega):
     ph = np.unwrap(np.angle(L))
     k = np.round((ph + np.pi) / (2 * np.pi))
     dist = ph - (-np.pi + 2 * np.pi * k)
-    gm, w_gm = np.inf, np.nan
-    for i in np.flatnonzero((np.sign(dist[:-1]) != np.sign(dist[1:])) & (w[:-1] >= wc)):
+    w_pc = []
+    for i in np.flatnonzero(np.sign(dist[:-1]) != np.sign(dist[1:])):
         if abs(dist[i]) > 1.0 or abs(dist[i + 1]) > 1.0:
             continue
 
         def rot(x, kk=k[i]):
             return np.angle(open_loop_scalar(controller, plant, x) * np.exp(-1j * (-np.pi + 2 * np.pi * kk)))
-        w_gm = scipy.optimize.brentq(rot, w[i], w[i + 1], xtol=1e-12)
-        gm = 1.0 / abs(open_loop_scalar(controller, plant, w_gm))
-        break
-    return wc, pms[0], gm, w_gm, cross, pms
+        w_pc.append(scipy.optimize.brentq(rot, w[i], w[i + 1], xtol=1e-12))
+    w_pc = np.array(w_pc)
+    gms = np.array([1.0 / abs(open_loop_scalar(controller, plant, x)) for x in w_pc])
+    gm, w_gm = np.inf, np.nan
+    if gms.size:
+        j = int(np.argmin(np.abs(np.log(gms))))
+        gm, w_gm = gms[j], w_pc[j]
+    return wc, pms[0], gm, w_gm, cross, pms, w_pc, gms

@@ -79,7 +79,12 @@ def test_design_that_misses_its_request_raises_or_is_flagged():
     with pytest.raises(clegg.DesignError) as exc:
         clegg.design_cglp_pid(RESONANT, 600.0, 40.0)
     msg = str(exc.value)
-    for part in ("first crosses 0 dB at 289.2 Hz, not at 600 Hz", "phase margin 23.44 deg", "gain margin -12.52 dB",
+    # the SIDF loop's phase crosses -180 deg at 167.3 Hz and 688 Hz, both with |L| > 1 (gain-reduction
+    # margins); the 688 Hz one is the phase crossover above the crossover that a gain margin read only
+    # there reports. Nyquist: two clockwise encirclements (python-control's count on the FRD below).
+    for part in ("first crosses 0 dB at 289.2 Hz, not at 600 Hz", "phase margin 23.44 deg",
+                 "unstable by the Nyquist criterion (+2 clockwise encirclements of -1, 0 open-loop poles",
+                 "gain margins -7.75 dB at 167.3 Hz (binding), -12.52 dB at 688 Hz",
                  "base-linear closed loop unstable: poles at 53.08"):
         assert part in msg
     assert isinstance(exc.value, ValueError) and not exc.value.result.met
@@ -90,6 +95,12 @@ def test_design_that_misses_its_request_raises_or_is_flagged():
     cl = control.feedback(d.controller.base_linear() * RESONANT, 1)
     assert np.max(control.poles(cl).real) == pytest.approx(53.08, abs=0.01)
     assert d.to_dict()["met"] is False
+    # the phase crossovers and their margins equal python-control's on an FRD of the same SIDF loop
+    # (its crossings interpolate the FRD: observed 4e-8 relative in frequency, 2.1e-4 dB)
+    m = d.margins
+    gm, _, _, w_pc, _, _ = control.stability_margins(control.frd(m.L, m.omega), returnall=True)
+    np.testing.assert_allclose(m.phase_crossovers, w_pc, rtol=1e-6)
+    np.testing.assert_allclose(m.gms_db, 20 * np.log10(gm), atol=2e-3)
 
 
 def test_base_linear_instability_alone_is_caught():

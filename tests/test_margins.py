@@ -31,7 +31,12 @@ def test_margins_equal_the_scalar_method(name):
     # (brentq's xtol=1e-12 rad/s and the expm round-off); 1e-9 is the requirement.
     C, P = LOOPS[name]
     m = clegg.loop_margins(P, C)
-    wc, pm, gm, w_gm, cross, pms = reference_loop_margins(C, P, np.logspace(1.5, 4.7, 200))
+    grid = np.logspace(1.5, 4.7, 200)
+    wc, pm, gm, w_gm, cross, pms, w_pc, gms = reference_loop_margins(C, P, grid)
+    # the reference sees only its own grid (the stage's resonance at 15.7 rad/s is below it)
+    seen = (m.phase_crossovers > grid[0]) & (m.phase_crossovers < grid[-1])
+    np.testing.assert_allclose(m.phase_crossovers[seen], w_pc, rtol=1e-9)
+    np.testing.assert_allclose(m.gms[seen], gms, rtol=1e-9)
     assert m.wc == pytest.approx(wc, rel=1e-9)
     assert m.pm_deg == pytest.approx(pm, rel=1e-9)
     assert m.gm == pytest.approx(gm, rel=1e-9)
@@ -134,3 +139,135 @@ def test_loop_margins_gain_margin_on_known_loop():
     assert m.gm == pytest.approx(6 / K, rel=1e-4)
 
 
+
+
+def _two_mass(m1=1.0, m2=0.5, f_res=200.0, zeta=0.02):
+    """Two masses (kg) joined by a spring and a damper, force on the first, position of the second
+    (non-collocated): a double integrator with a resonance at ``f_res`` Hz above it."""
+    s = control.tf("s")
+    wr = 2 * np.pi * f_res
+    k = wr ** 2 * m1 * m2 / (m1 + m2)
+    c = 2 * zeta * wr * m1 * m2 / (m1 + m2)
+    return (c * s + k) / (s ** 2 * (m1 * m2 * s ** 2 + c * (m1 + m2) * s + k * (m1 + m2)))
+
+
+TWO_MASS = _two_mass()
+# the CgLp-PID that design_cglp_pid gives for 20 Hz, 40 deg, gamma = 0 on TWO_MASS, and the same
+# parameters with gamma = 1 (no reset: its SIDF is the linear transfer function)
+_D = clegg.design_cglp_pid(TWO_MASS, 20.0, 40.0, 0.0)
+_P = _D.params
+TWO_MASS_CGLP = _D.controller
+TWO_MASS_LINEAR = clegg.cglp_pid(_P["K"], _P["wi"], _P["wd"], _P["wt"], _P["wr_alpha"], _P["wr"], _P["wf"], 1.0)
+LAG_PLANT = 1 / (control.tf("s") ** 2 * (control.tf("s") / (2 * np.pi * 500) + 1))   # a mass with a lag at 500 Hz
+WC_LAG = 2 * np.pi * 50
+
+
+def _lag_pid(gain=1.0, gamma=1.0):
+    """A PID for 50 Hz on the mass with a lag, behind a first-order reset element (gamma = 1: linear)."""
+    return clegg.ResetController(clegg.gfore(10 * WC_LAG if gamma < 1 else 1e7, gamma),
+                                 post=clegg.pid(gain * WC_LAG ** 2 / 3, WC_LAG / 10, WC_LAG / 3, 3 * WC_LAG))
+
+
+@pytest.mark.parametrize("name, P, C, linear", [
+    ("two-mass CgLp-PID", TWO_MASS, TWO_MASS_CGLP, False),
+    ("two-mass linear", TWO_MASS, TWO_MASS_LINEAR, True),
+    ("mass with lag, reset PID", LAG_PLANT, _lag_pid(gamma=0.0), False),
+    ("mass with lag, linear PID", LAG_PLANT, _lag_pid(), True),
+])
+def test_every_crossover_and_margin_equals_python_control(name, P, C, linear):
+    """Every phase crossover with its gain margin (the gain-reduction one below the crossover
+    included), every gain crossover with its phase margin, against
+    ``control.stability_margins(..., returnall=True)``: on the transfer function where the SIDF is
+    the linear loop (gamma = 1; observed agreement 1e-12 relative, tolerance 1e-9), else on an FRD
+    of the same SIDF loop (python-control interpolates between the FRD's points: observed 4e-8
+    relative and 3e-4 dB on the default grid, tolerance 1e-6 and 2e-3 dB)."""
+    m = clegg.loop_margins(P, C)
+    if linear:
+        gm, pm, _, w_pc, w_gc, _ = control.stability_margins(C.base_linear() * P, returnall=True)
+        keep = w_pc < 1e6                     # python-control's spurious crossing at |L| ~ 1e-21
+        gm, w_pc = gm[keep], w_pc[keep]
+        rtol, db = 1e-9, 1e-9
+    else:
+        gm, pm, _, w_pc, w_gc, _ = control.stability_margins(control.frd(m.L, m.omega), returnall=True)
+        rtol, db = 1e-6, 2e-3
+    assert m.phase_crossovers.size == w_pc.size >= 2
+    np.testing.assert_allclose(m.phase_crossovers, w_pc, rtol=rtol)
+    np.testing.assert_allclose(m.gms_db, 20 * np.log10(gm), atol=db)
+    np.testing.assert_allclose(m.crossovers, w_gc, rtol=rtol)
+    np.testing.assert_allclose(m.pms_deg, pm, atol=1e-3 if not linear else 1e-7)
+    # one gain-reduction margin below the crossover (|L| > 1 there), one gain-increase margin above
+    assert m.gms[0] < 1 < m.gms[-1] and m.phase_crossovers[0] < m.wc < m.phase_crossovers[-1]
+    # the summary is the binding one: nearest 0 dB, as python-control's single-margin answer
+    gm1, _, _, w1, _, _ = control.stability_margins(control.frd(m.L, m.omega))
+    assert m.w_gm == pytest.approx(w1, rel=1e-6) and m.gm_db == pytest.approx(20 * np.log10(gm1), abs=2e-3)
+    assert m.gm_db == pytest.approx(min(m.gms_db, key=abs), abs=0)
+    assert m.gm_reduction == m.gms[0] and m.gm_increase == m.gms[-1]
+
+
+def test_two_mass_stage_reports_its_gain_reduction_margin():
+    # design_cglp_pid's 20 Hz loop on the two-mass stage: the phase rises through -180 deg at
+    # 38.95 rad/s with |L| = 7.4 (a -17.4 dB gain-reduction margin, the binding one) and falls
+    # through it above the crossover at 1153.8 rad/s (+20.1 dB), the only one reported before
+    m = clegg.loop_margins(TWO_MASS, TWO_MASS_CGLP)
+    np.testing.assert_allclose(m.phase_crossovers, [38.9515, 1153.79], rtol=1e-5)
+    np.testing.assert_allclose(m.gms_db, [-17.413, 20.105], atol=1e-3)
+    assert m.gm_db == m.gms_db[0] and m.w_gm == m.phase_crossovers[0]
+    assert _D.met and _D.margins.gm_db == m.gm_db
+
+
+@pytest.mark.parametrize("gain, count", [(0.02, 2), (0.2, 0), (1.0, 0), (5.0, 0), (50.0, 2)])
+def test_nyquist_count_equals_python_control(gain, count):
+    """The encirclements counted from the phase crossovers equal python-control's Nyquist count
+    (``nyquist_response(...).count``, clockwise) on the linear mass-with-lag loop, whose gain range
+    (0.2 .. 5 times the nominal) is bounded by a gain-reduction and a gain-increase margin."""
+    C = _lag_pid(gain)
+    m = clegg.loop_margins(LAG_PLANT, C)
+    n = control.nyquist_response(C.base_linear() * LAG_PLANT, warn_encirclements=False, warn_nyquist=False).count
+    assert n == count == -m.encirclements
+    assert m.rhp_poles == 0 and m.nyquist_stable == (count == 0)
+
+
+def test_unstable_open_loop_is_counted():
+    # P = 1/(s - 1) with the gain 3 behind a linear element: Nyquist encircles -1 once
+    # counter-clockwise, as the one open-loop RHP pole requires (python-control: count -1)
+    P = control.tf([3.0], [1.0, -1.0])
+    el = clegg.gfore(1e6, 1.0)
+    m = clegg.loop_margins(P, el, omega=np.logspace(-3, 3, 2000))
+    assert m.rhp_poles == 1 and m.encirclements == 1 and m.nyquist_stable
+    assert control.nyquist_response(P * clegg.as_controller(el).base_linear(), warn_nyquist=False).count == -1
+    # its gain margin is a gain-reduction margin at 0 rad/s: none on the grid's open interval
+    assert m.gms.size == 0 and m.gm == np.inf
+
+
+def test_margins_survive_save_and_load(tmp_path):
+    m = clegg.loop_margins(TWO_MASS, TWO_MASS_CGLP)
+    for name in ("m.npz", "m.json"):
+        back = clegg.LoopMargins.load(m.save(tmp_path / name))
+        np.testing.assert_array_equal(back.phase_crossovers, m.phase_crossovers)
+        np.testing.assert_array_equal(back.gms, m.gms)
+        assert (back.gm, back.w_gm, back.encirclements, back.rhp_poles) == (m.gm, m.w_gm, 0, 0)
+    d = m.to_dict()
+    assert d["gms_db"] == pytest.approx(list(m.gms_db)) and d["nyquist_stable"] is True
+
+
+def test_loop_plot_marks_every_margin():
+    import matplotlib
+    matplotlib.use("Agg")
+    m = clegg.loop_margins(TWO_MASS, TWO_MASS_CGLP)
+    fig = m.plot()
+    am, ap, _ = fig.axes
+    # one bar per phase crossover from 0 dB to |L|, the binding one red; one per gain crossover
+    bars = [ln for ln in am.lines if ln.get_gid() == "gain margin"]
+    assert sorted(float(ln.get_xdata()[0]) for ln in bars) == pytest.approx(list(m.phase_crossovers))
+    red = [ln for ln in bars if ln.get_color() == "C3"]
+    assert len(red) == 1 and float(red[0].get_xdata()[0]) == m.w_gm
+    assert float(red[0].get_ydata()[1]) == pytest.approx(-m.gm_db)
+    pm_bars = [ln for ln in ap.lines if ln.get_gid() == "phase margin"]
+    # each phase-margin bar starts on a -180 + 360 k line (the drawn phase minus the computed margin;
+    # 0.5 deg: the plot grid's linear interpolation of the phase)
+    starts = np.array([float(ln.get_ydata()[0]) for ln in pm_bars])
+    assert len(pm_bars) == m.crossovers.size
+    np.testing.assert_allclose((starts + 180 + 1) % 360 - 1, 0, atol=0.5)
+    text = " ".join(t.get_text() for ax in fig.axes for t in ax.texts)
+    assert "GM = -17.4 dB at 38.95 rad/s (binding); +20.1 dB at 1154 rad/s" in text
+    matplotlib.pyplot.close(fig)

@@ -285,8 +285,12 @@ def _misses(m, poles, fc, pm_deg):
     if np.any(bad):
         out.append("phase margin <= 0 at " + ", ".join(f"{w / (2 * np.pi):.4g} Hz ({p:.1f} deg)"
                                                       for w, p in zip(m.crossovers[bad], m.pms_deg[bad])))
-    if not m.gm > 1.0:
-        out.append(f"gain margin {m.gm_db:.2f} dB at {m.w_gm / (2 * np.pi):.4g} Hz (must be > 0 dB)")
+    if not m.nyquist_stable:
+        gms = ", ".join(f"{20 * np.log10(g):.2f} dB at {w / (2 * np.pi):.4g} Hz" + (" (binding)" if w == m.w_gm else "")
+                        for w, g in zip(m.phase_crossovers, m.gms))
+        out.append(f"the SIDF loop is unstable by the Nyquist criterion ({-m.encirclements:+d} clockwise "
+                   f"encirclements of -1, {m.rhp_poles} open-loop poles in the right half-plane); "
+                   f"gain margins {gms}")
     unstable = poles[poles.real >= 0]
     if unstable.size:
         out.append("base-linear closed loop unstable: poles at " +

@@ -44,7 +44,13 @@ MS_ZOOM_ROUNDS = 3
 
 @dataclass(frozen=True)
 class LoopMargins(TableResult):
-    """Margins of the SIDF-based open loop ``L = C_DF P``.
+    """Margins of the SIDF-based open loop ``L = C_DF P`` (treated as a transfer function).
+
+    A phase crossover is a frequency where ``angle L = -180 deg`` (modulo 360). Its gain
+    margin ``1/|L|`` is a gain-increase margin (> 1, > 0 dB) where ``|L| < 1`` there and a
+    gain-reduction margin (< 1, < 0 dB) where ``|L| > 1``, as in ``control.stability_margins``:
+    a loop with a PID-type controller on a double integrator has one below its crossover.
+    The summary ``gm`` is the binding one, nearest 0 dB (``min |gm_db|``).
 
     Attributes
     ----------
@@ -53,21 +59,41 @@ class LoopMargins(TableResult):
     fc_hz : float
         Same, in Hz.
     pm_deg : float
-        Phase margin at ``wc`` in degrees, ``180 + angle L(j wc)``.
+        Phase margin at ``wc`` in degrees, ``180 + angle L(j wc)`` (in [-180, 180)).
     gm : float
-        Gain margin (absolute) at the lowest phase crossover above ``wc``; ``inf`` if none.
+        The binding gain margin (absolute): of all phase crossovers, the one nearest 1
+        (0 dB); ``inf`` if the loop has no phase crossover.
     gm_db : float
-        Same in dB.
+        Same in dB (negative for a gain-reduction margin).
     w_gm : float
-        Phase-crossover frequency in rad/s (``nan`` if none).
+        Its phase-crossover frequency in rad/s (``nan`` if none).
     crossovers : ndarray
-        All gain crossovers found on the grid, rad/s; ``pms_deg`` the phase margin at each.
+        All gain crossovers (``|L| = 1``) found on the grid, rad/s, ascending.
+    pms_deg : ndarray
+        The phase margin at each of ``crossovers``, deg.
     omega, L, S : ndarray
         Frequency grid (rad/s), open loop and SIDF sensitivity ``1/(1+L)``.
     ms : float
         Peak of ``|S|`` (grid maximum refined between grid points).
     w_df_max : float
         Validity limit of the SIDF (rad/s), ``inf`` without time regularization.
+    phase_crossovers : ndarray
+        All phase crossovers found on the grid, rad/s, ascending.
+    gms : ndarray
+        The gain margin (absolute) at each of ``phase_crossovers``: ``> 1`` a gain-increase,
+        ``< 1`` a gain-reduction margin.
+    encirclements : int
+        Counter-clockwise encirclements of ``-1`` by ``L`` over the whole Nyquist contour
+        (negative frequencies and the detour around poles at ``s = 0`` included), counted from
+        the phase crossovers with ``|L| > 1``.
+    rhp_poles : int
+        Open-loop poles with positive real part (plant and the controller's linear dynamics).
+
+    Notes
+    -----
+    ``nyquist_stable`` (``encirclements == rhp_poles``) is the Nyquist criterion applied to the
+    SIDF as if it were a transfer function: a first-harmonic prediction, not a proof (the
+    H_beta condition of ``clegg.hbeta`` is one).
     """
 
     wc: float
@@ -83,8 +109,34 @@ class LoopMargins(TableResult):
     S: np.ndarray = field(repr=False)
     ms: float = np.nan
     w_df_max: float = np.inf
+    phase_crossovers: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    gms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    encirclements: int = 0
+    rhp_poles: int = 0
 
     _columns = {"omega": "omega", "L": "L", "S": "S"}
+
+    @property
+    def gms_db(self):
+        """``gms`` in dB (ndarray)."""
+        return 20 * np.log10(self.gms)
+
+    @property
+    def gm_increase(self):
+        """The smallest gain-increase margin (absolute, > 1); ``inf`` if there is none."""
+        up = self.gms[self.gms > 1]
+        return float(np.min(up)) if up.size else np.inf
+
+    @property
+    def gm_reduction(self):
+        """The largest gain-reduction margin (absolute, < 1); ``0`` if there is none."""
+        down = self.gms[self.gms < 1]
+        return float(np.max(down)) if down.size else 0.0
+
+    @property
+    def nyquist_stable(self):
+        """Whether the Nyquist criterion on the SIDF loop predicts a stable closed loop."""
+        return self.encirclements == self.rhp_poles
 
     def plot(self, **kwargs):
         from .plotting import plot_loop
@@ -93,7 +145,10 @@ class LoopMargins(TableResult):
     def to_dict(self):
         return {"wc": self.wc, "fc_hz": self.fc_hz, "pm_deg": self.pm_deg, "gm": self.gm,
                 "gm_db": self.gm_db, "w_gm": self.w_gm, "crossovers": self.crossovers.tolist(),
-                "pms_deg": self.pms_deg.tolist(), "ms": self.ms, "w_df_max": self.w_df_max}
+                "pms_deg": self.pms_deg.tolist(), "phase_crossovers": self.phase_crossovers.tolist(),
+                "gms": self.gms.tolist(), "gms_db": self.gms_db.tolist(), "encirclements": self.encirclements,
+                "rhp_poles": self.rhp_poles, "nyquist_stable": self.nyquist_stable, "ms": self.ms,
+                "w_df_max": self.w_df_max}
 
 
 @loop_analysis
@@ -266,23 +321,66 @@ def loop_margins(plant, controller=None, omega=None, rho=None, *, loop=None):
     Lc = open_loop(P, C, cross)
     pms = np.mod(np.degrees(np.angle(Lc)), 360.0) - 180.0
     wc = float(cross[0])
-    # phase crossover above wc: where the unwrapped phase crosses a -180 + 360 k line
+    # phase crossovers: where the unwrapped phase crosses a -180 + 360 k line
     ph = np.unwrap(np.angle(L))
     k = np.round((ph + np.pi) / (2 * np.pi))  # nearest -180 + 360k line
     dist = ph - (-np.pi + 2 * np.pi * k)
-    cand = np.flatnonzero((np.sign(dist[:-1]) != np.sign(dist[1:])) & (w[:-1] >= wc)
+    cand = np.flatnonzero((np.sign(dist[:-1]) != np.sign(dist[1:]))
                           & (np.abs(dist[:-1]) <= PHASE_WRAP_RAD) & (np.abs(dist[1:]) <= PHASE_WRAP_RAD))
-    gm, w_gm = np.inf, np.nan
+    w_pc, gms = np.zeros(0), np.zeros(0)
+    rising = np.zeros(0, bool)
     if cand.size:
-        i = cand[:1]
-        rot = np.exp(-1j * (-np.pi + 2 * np.pi * k[i]))
-        x = _refine(lambda x: np.angle(ol(x) * rot), lw[i], lw[i + 1],
-                    np.angle(L[i] * rot), np.angle(L[i + 1] * rot))
-        w_gm = float(np.exp(x[0]))
-        gm = 1.0 / abs(open_loop(P, C, [w_gm])[0])
+        # angle(-L) is the distance to the nearest -180 + 360 k line, continuous within 1 rad of it
+        x = _refine(lambda x: np.angle(-ol(x)), lw[cand], lw[cand + 1], dist[cand], dist[cand + 1])
+        w_pc = np.exp(x)
+        gms = 1.0 / np.abs(open_loop(P, C, w_pc))
+        rising = dist[cand + 1] > dist[cand]
+    if gms.size:
+        j = int(np.argmin(np.abs(np.log(gms))))
+        gm, w_gm = float(gms[j]), float(w_pc[j])
+    else:
+        gm, w_gm = np.inf, np.nan
+    enc = _encirclements(L, lw, lm, gms, rising)
+    rhp = _rhp_poles(P, C)
     S = 1.0 / (1.0 + L)
     ms = _peak(lambda x: np.abs(1.0 / (1.0 + open_loop(P, C, x))), w, int(np.argmax(np.abs(S))))
     w_df = np.inf if rho is None else df_validity(rho)
-    return LoopMargins(wc, wc / (2 * np.pi), float(pms[0]), float(gm),
-                       float(20 * np.log10(gm)) if np.isfinite(gm) else np.inf, float(w_gm),
-                       cross, pms, w, L, S, float(ms), w_df)
+    return LoopMargins(wc, wc / (2 * np.pi), float(pms[0]), gm,
+                       float(20 * np.log10(gm)) if np.isfinite(gm) else np.inf, w_gm,
+                       cross, pms, w, L, S, float(ms), w_df, w_pc, gms, enc, rhp)
+
+
+#: An open-loop pole counts as unstable when its real part exceeds this fraction of its
+#: magnitude (or of 1 rad/s): integrators, whose poles are at the origin up to round-off, do not.
+RHP_RTOL = 1e-9
+
+
+def _rhp_poles(P, C):
+    """Open-loop poles in the open right half-plane: the plant's and the controller's linear
+    dynamics (C_pre, R's flow, C_par, C_post; the shaping filter only triggers resets)."""
+    mats = [abcd(P)[0]] + [b.abcd()[0] for b in (C.pre_block, C.parallel_block, C.post_block)] + [C.reset.A]
+    lam = np.concatenate([np.linalg.eigvals(np.asarray(A, float)) if np.size(A) else np.zeros(0) for A in mats])
+    return int(np.sum(lam.real > RHP_RTOL * np.maximum(np.abs(lam), 1.0)))
+
+
+def _encirclements(L, lw, lm, gms, rising):
+    """Counter-clockwise encirclements of -1 by ``L`` over the Nyquist contour.
+
+    Each crossing of the real axis left of -1 counts +1 counter-clockwise (the phase rises
+    through -180 deg) or -1 clockwise, twice (``L(-jw)`` is the mirror image of ``L(jw)``,
+    run backwards: the same sense). Below the grid ``L ~ c / s^n`` (``n`` from the slope of
+    ``|L|`` at the grid's low end): the detour around ``s = 0`` maps to an arc at infinity
+    (``n >= 1``) from ``conj L`` to ``L`` turning by about ``-n pi``, whose crossings of the
+    negative real axis count once each. A strictly proper loop adds nothing at infinity.
+    """
+    big = 1.0 / gms > 1.0
+    count = 2 * int(np.sum(np.where(rising[big], 1, -1))) if np.any(big) else 0
+    n = int(np.round(-(lm[1] - lm[0]) / (lw[1] - lw[0])))
+    if n >= 1 or (n == 0 and lm[0] > 0):
+        phi0 = float(np.angle(L[0]))
+        sweep = 2 * phi0 + 2 * np.pi * np.round((-n * np.pi - 2 * phi0) / (2 * np.pi))
+        a, b = sorted((-phi0, -phi0 + sweep))
+        # odd multiples of pi strictly inside (a, b)
+        inside = int(np.ceil((b - np.pi) / (2 * np.pi)) - np.floor((a - np.pi) / (2 * np.pi)) - 1)
+        count += int(np.sign(sweep)) * max(inside, 0)
+    return count

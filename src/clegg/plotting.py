@@ -67,7 +67,11 @@ def unwrapped_phase_deg(omega, L, wc):
 
 
 def plot_loop(margins, title=None):
-    """Open loop ``|L|``, its phase and ``|S_DF|`` with crossover, PM and SIDF validity marked.
+    """Open loop ``|L|``, its phase and ``|S_DF|`` with crossovers, margins and SIDF validity marked.
+
+    Every gain crossover is marked on the phase plot (its phase margin, a bar from -180 deg),
+    every phase crossover on the magnitude plot (its gain margin, a bar from 0 dB: up for a
+    gain-increase, down for a gain-reduction margin); the binding gain margin is drawn in red.
 
     Parameters
     ----------
@@ -75,7 +79,8 @@ def plot_loop(margins, title=None):
     """
     fig, (am, ap, asens) = _figure(3, figsize=(7.0, 7.5))
     w = margins.omega
-    am.semilogx(w, 20 * np.log10(np.abs(margins.L)))
+    mag_db = 20 * np.log10(np.abs(margins.L))
+    am.semilogx(w, mag_db)
     am.axhline(0, color="k", lw=0.7)
     ph = unwrapped_phase_deg(w, margins.L, margins.wc)
     ap.semilogx(w, ph)
@@ -86,16 +91,39 @@ def plot_loop(margins, title=None):
         if np.isfinite(margins.w_df_max):
             ax.axvline(margins.w_df_max, color="C2", ls=":", lw=1.0)
         ax.grid(True, which="both", alpha=0.3)
+    for wg, pm in zip(margins.crossovers, margins.pms_deg):
+        at = np.interp(np.log(wg), np.log(w), ph)
+        line = at - pm                               # the -180 + 360 k line this margin is read from
+        ap.plot([wg, wg], [line, at], color="C1", lw=1.5, gid="phase margin")
+        ap.plot([wg], [at], "o", color="C1", ms=4)
+    binding = margins.w_gm
+    for wp, g in zip(margins.phase_crossovers, margins.gms):
+        color = "C3" if wp == binding else "0.4"
+        am.plot([wp, wp], [0.0, -20 * np.log10(g)], color=color, lw=1.5, gid="gain margin")
+        am.plot([wp], [-20 * np.log10(g)], "v" if g > 1 else "^", color=color, ms=5)
     am.set_ylabel("|L| [dB]")
     ap.set_ylabel("angle L [deg]")
     asens.set_ylabel("|S_DF| [dB]")
     asens.set_xlabel(r"$\omega$ [rad/s]")
-    txt = (f"wc = {margins.wc:.4g} rad/s ({margins.fc_hz:.4g} Hz), PM = {margins.pm_deg:.2f} deg, "
-           f"GM = {margins.gm_db:.1f} dB, Ms = {20 * np.log10(margins.ms):.2f} dB")
+    txt = f"wc = {margins.wc:.4g} rad/s ({margins.fc_hz:.4g} Hz), PM = {margins.pm_deg:.2f} deg"
+    if margins.crossovers.size > 1:
+        txt += " (" + ", ".join(f"{p:.1f} deg at {x:.4g}" for x, p in
+                                zip(margins.crossovers[1:], margins.pms_deg[1:])) + " rad/s)"
+    if np.isfinite(margins.gm):
+        txt += f"\nGM = {margins.gm_db:.1f} dB at {margins.w_gm:.4g} rad/s (binding)"
+        others = [(x, g) for x, g in zip(margins.phase_crossovers, margins.gms) if x != margins.w_gm]
+        if others:
+            txt += "; " + ", ".join(f"{20 * np.log10(g):+.1f} dB at {x:.4g}" for x, g in others) + " rad/s"
+    else:
+        txt += "\nGM = inf (no phase crossover)"
+    txt += f", Ms = {20 * np.log10(margins.ms):.2f} dB"
+    if not margins.nyquist_stable:
+        txt += (f"\nNyquist on the SIDF loop: UNSTABLE ({margins.encirclements:+d} encirclements of -1, "
+                f"{margins.rhp_poles} open-loop RHP poles)")
     if np.isfinite(margins.w_df_max):
         txt += f"\nSIDF valid below pi/rho = {margins.w_df_max:.4g} rad/s (dotted)"
     am.set_title(title or "SIDF open loop", fontsize=10)
-    asens.text(0.01, 0.02, txt, transform=asens.transAxes, fontsize=8, va="bottom")
+    asens.text(0.01, 0.02, txt, transform=asens.transAxes, fontsize=7, va="bottom")
     return fig
 
 
