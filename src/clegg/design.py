@@ -21,16 +21,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import threading
 import warnings
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 
 from . import _validate as V
 from .controller import cglp_pid, pid
 from .describing import sidf
 from .elements import cglp
-from .lti import ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp
+from .lti import INFINITE_ZERO, ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp, frequency_grid
 from .margins import loop_margins
 from .results import Result
 from .stability import closed_loop_matrix
@@ -211,17 +213,16 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
         if a is not None and wr is not None:
             raise ValueError("give pm_deg with at most one of a and wr (the other is solved for the margin)")
 
-    # phase of everything but D and CgLp at wc
-    base = freqresp(*abcd(P), [wc])[0] * freqresp(*abcd(as_ss(pid(1.0, wi, 1.0, 1.0), "pid")), [wc])[0]
-    phi_base = float(np.degrees(np.angle(base)))
+    # phase of everything but D and CgLp at wc, continuous in frequency from the plant's
+    # low-frequency asymptote (not modulo 360 deg: a delay's lag grows without bound)
+    phi_pi = -float(np.degrees(np.arctan(1.0 / wi_factor)))
+    phi_p = float(_plant_phase_deg(P, [wc])[0])
     if pm_deg is not None:
-        need = (-180.0 + pm_deg - phi_base) % 360.0  # lead needed at wc, defined modulo 360 deg
-        if need > 270.0:
-            raise ValueError(f"the plant and PI alone give {360.0 - need:.2f} deg more than pm_deg = {pm_deg:g} "
-                             f"at {fc:g} Hz: no lead is needed; lower pm_deg or use a PI")
-        if need >= 180.0:
-            raise ValueError(f"{need:.1f} deg of lead would be needed at {fc:g} Hz, more than D and a CgLp "
-                             "can give; lower fc_hz or pm_deg")
+        need = -180.0 + pm_deg - phi_p - phi_pi   # lead needed at wc
+        lead = _Request(P, fc, pm_deg, g, share, a, wr, wi_factor, wf / wc, phi_p, phi_pi, need, order)
+        lo, hi = lead.reach()
+        if not lo <= need <= hi:
+            raise ValueError(lead.refusal())
         if a is None and wr is None:
             phi_c = share * need
             phi_d = need - phi_c
@@ -251,6 +252,10 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     if not result.met:
         msg = (f"design_cglp_pid: the design for fc_hz = {fc:g} Hz" + (f", pm_deg = {pm_deg:g}" if pm_deg else "")
                + " misses its request: " + "; ".join(result.problems))
+        obstacles = _obstacles(P, wc, near=True) if pm_deg is not None and not _searching() else []
+        if obstacles:    # name what in the plant stands in the way, and a change that works
+            msg += (". In the plant at fc: " + "; ".join(o[1] for o in obstacles) + ". "
+                    + lead.remedy(obstacles, phase_note=False).rstrip("."))
         if on_miss == "raise":
             raise DesignError(msg + " (on_miss='warn' returns the design flagged instead)", result)
         warnings.warn(msg, DesignWarning, stacklevel=2)
@@ -298,15 +303,310 @@ def _misses(m, poles, fc, pm_deg):
     return out
 
 
+def _wr_lowest(wc, wf, gamma):
+    """The lowest reset corner ``wr`` (rad/s, from ``wc / WR_SPAN``) at which some ``wr_alpha``
+    gives the CgLp unit SIDF gain at ``wc``.
+
+    For ``gamma > -1`` that is ``wc / WR_SPAN``. With ``gamma = -1`` the first-order reset
+    element's SIDF gain never falls below ``8/pi^2`` (its state is flipped, not emptied, at each
+    reset), so the lead's own gain at ``wc`` must stay below ``pi^2/8``: ``wr`` above about
+    ``1.4 wc``. Raises ``ValueError`` when no ``wr < wf`` allows unit gain.
+    """
+    def h(x):   # log of the smallest gain within the wr_alpha search window
+        return np.log(abs(sidf(cglp(x / WR_ALPHA_SPAN, x, wf, gamma), wc)[0]))
+    lo, hi = wc / WR_SPAN, wf * (1 - 1e-6)
+    if h(lo) < 0:
+        return lo
+    if not h(hi) < 0:
+        raise ValueError(f"no CgLp with gamma = {gamma:g} and wf = {wf:g} rad/s has unit SIDF gain at wc = "
+                         f"{wc:g} rad/s: its reset element's SIDF gain stays above 1/|lead(j wc)|; "
+                         "raise gamma above -1 or wf_factor")
+    return float(scipy.optimize.brentq(h, lo, hi, xtol=WR_XTOL * wc)) * (1 + 1e-6)
+
+
+def cglp_max_lead_deg(wc, wf, gamma):
+    """The most phase lead (deg) a unit-gain CgLp gives at ``wc``: at its lowest ``wr``.
+
+    Parameters
+    ----------
+    wc, wf : float
+        Crossover and the lead's pole, rad/s.
+    gamma : float
+        Reset coefficient in [-1, 1).
+
+    Returns
+    -------
+    float
+        Degrees; for ``wf = 10 wc``: 46.1 (gamma = 0), 81.9 (-0.9), 30.3 (-1, where the CgLp
+        needs ``wr`` above about 1.4 wc to keep unit gain).
+    """
+    return cglp_phase_deg(wc, _wr_lowest(wc, wf, gamma), wf, gamma)
+
+
 def _wr_for_phase(wc, wf, gamma, phi_deg):
     """Reset corner ``wr`` whose unit-gain CgLp gives ``phi_deg`` of lead at ``wc``."""
-    if phi_deg <= 0:
+    if phi_deg < 0:
         raise ValueError(f"the CgLp would need {phi_deg:.2f} deg of lead; choose a smaller D share")
     # the lead (s/wr + 1)/(s/wf + 1) needs wr < wf; the CgLp's lead at wc falls as wr grows
-    lo, hi = wc / WR_SPAN, wf * (1 - 1e-6)   # wr < wf strictly
+    lo, hi = _wr_lowest(wc, wf, gamma), wf * (1 - 1e-6)   # wr < wf strictly
     f_lo = cglp_phase_deg(wc, lo, wf, gamma) - phi_deg
     if f_lo < 0:
         raise ValueError(f"a CgLp with gamma = {gamma:g} and wf = {wf:g} rad/s gives at most "
-                         f"{f_lo + phi_deg:.1f} deg at wc, {phi_deg:.1f} deg requested: lower cglp_share or gamma")
+                         f"{f_lo + phi_deg:.1f} deg at wc, {phi_deg:.1f} deg requested")
     return float(scipy.optimize.brentq(lambda x: cglp_phase_deg(wc, x, wf, gamma) - phi_deg, lo, hi,
                                        xtol=WR_XTOL * wc))
+
+
+def _plant_phase_deg(P, omega):
+    """Phase of ``P(j omega)`` in degrees, continuous in frequency from its low-frequency
+    asymptote ``-n 90`` deg (``n``: integrators), so a delay or an RHP zero shows its whole lag."""
+    A, B, C, D = abcd(P)
+    omega = np.atleast_1d(np.asarray(omega, float))
+    roots = break_frequencies(A, B, C, D)
+    w0 = frequency_grid(roots)
+    grid = np.union1d(frequency_grid(roots, min(w0[0], omega.min() / 100), max(w0[-1], omega.max())), omega)
+    H = freqresp(A, B, C, D, grid)
+    ph = np.unwrap(np.angle(H))
+    n = np.round(-np.log(abs(H[1]) / abs(H[0])) / np.log(grid[1] / grid[0]))
+    ph += 2 * np.pi * np.round((-n * np.pi / 2 - ph[0]) / (2 * np.pi))
+    return np.degrees(ph[np.searchsorted(grid, omega)])
+
+
+#: Poles or zeros with damping ratio below this are named as a resonance when ``fc`` lies where
+#: their phase swings: more than ``SWING_EDGE_DEG`` from both its asymptotes (0 and 180 deg).
+RESONANCE_ZETA = 0.3
+SWING_EDGE_DEG = 10.0
+#: A design that misses its request names a lightly damped resonance within this factor of fc.
+NEAR_FACTOR = 2.0
+#: An RHP zero whose mirror image ``-conj(z)`` is a pole within this relative distance is part of
+#: an all-pass factor: a delay (e.g. ``control.pade``), named as such.
+MIRROR_RTOL = 1e-6
+
+
+def _poles_zeros(P):
+    """Poles and finite zeros of ``P``; the zeros from the Rosenbrock pencil balanced first (a
+    companion realisation with entries of 1e10 otherwise moves them by percents)."""
+    A, B, C, D = abcd(P)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex), np.zeros(0, complex)
+    R = np.block([[A, B], [C, D]])
+    t = np.diag(scipy.linalg.matrix_balance(R, permute=False, separate=False)[1])
+    E = np.zeros_like(R)
+    E[:n, :n] = np.eye(n)                 # a diagonal similarity leaves E as it is
+    z = scipy.linalg.eigvals(R * (t[None, :] / t[:, None]), E)
+    return np.linalg.eigvals(A), z[np.isfinite(z) & (np.abs(z) < INFINITE_ZERO)]
+
+
+def _swing_band(wn, zeta):
+    """Frequencies (rad/s) where a second-order factor's phase is ``SWING_EDGE_DEG`` from 0 and
+    from 180 deg."""
+    t = np.tan(np.radians(SWING_EDGE_DEG))
+    return wn * (-zeta + np.hypot(zeta, t)) / t, wn * (zeta + np.hypot(zeta, t)) / t
+
+
+def _rhp_lag_deg(z, w):
+    """Phase lag (deg, >= 0) at ``w`` of the factor ``(1 - s/z)`` of an RHP zero ``z``, from 0 at dc."""
+    return float(np.degrees(np.arctan((w - z.imag) / z.real) + np.arctan(z.imag / z.real)))
+
+
+def _obstacles(P, wc, near=False):
+    """What in the plant costs phase at ``wc``: a delay (all-pass part), RHP zeros, a resonance
+    whose phase swings at ``wc`` (``near``: or that lies within a factor ``NEAR_FACTOR`` of it);
+    a list of ``(kind, sentence, swing band in rad/s or None)``."""
+    poles, zeros = _poles_zeros(P)
+    hz = 2 * np.pi
+    out = []
+    rhp = zeros[zeros.real > ORIGIN_RTOL * np.maximum(np.abs(zeros), 1.0)]
+    mirrored = np.array([np.min(np.abs(poles + np.conj(z)), initial=np.inf) < MIRROR_RTOL * abs(z) for z in rhp],
+                        bool)
+    if np.any(mirrored):
+        zs = rhp[mirrored]
+        tau = float(np.sum(2 * (1 / zs).real))
+        lag = sum(2 * _rhp_lag_deg(z, wc) for z in zs)
+        out.append(("delay", f"a delay of {1e3 * tau:.4g} ms (an all-pass factor, {zs.size} RHP zeros mirrored by "
+                             f"poles) costs {lag:.1f} deg at {wc / hz:.4g} Hz", None))
+    for z in rhp[~mirrored]:
+        if z.imag < 0:
+            continue
+        pair = z.imag > 0
+        lag = _rhp_lag_deg(z, wc) + (_rhp_lag_deg(np.conj(z), wc) if pair else 0.0)
+        what = (f"a pair of RHP zeros at {abs(z) / hz:.4g} Hz" if pair else f"an RHP zero at {z.real / hz:.4g} Hz "
+                f"({z.real:.4g} rad/s)")
+        out.append(("RHP zero", f"{what} costs {lag:.1f} deg at {wc / hz:.4g} Hz", None))
+    for kind, roots in (("resonance", poles), ("anti-resonance", zeros)):
+        for r in roots[(roots.imag > 0) & (roots.real < 0)]:
+            wn, zeta = abs(r), -r.real / abs(r)
+            lo, hi = _swing_band(wn, zeta)
+            if zeta >= RESONANCE_ZETA:
+                continue
+            article = "an" if kind[0] == "a" else "a"
+            if lo < wc < hi:
+                turn = float(np.degrees(np.arctan2(2 * zeta * wc / wn, 1 - (wc / wn) ** 2)))
+                out.append((kind, f"{article} {kind} at {wn / hz:.4g} Hz (zeta {zeta:.3g}) at fc: its phase swings "
+                                  f"by 180 deg between {lo / hz:.4g} and {hi / hz:.4g} Hz and is {turn:.1f} deg into "
+                                  f"the swing at {wc / hz:.4g} Hz", (lo, hi)))
+            elif near and wc / NEAR_FACTOR < wn < wc * NEAR_FACTOR:
+                out.append((kind, f"{article} {kind} at {wn / hz:.4g} Hz (zeta {zeta:.3g}) near fc, where "
+                                  f"|P| {'peaks' if kind == 'resonance' else 'dips'} by "
+                                  f"{20 * np.log10(1 / (2 * zeta)):.1f} dB", (lo, hi)))
+    return out
+
+
+class _Request:
+    """The lead a request needs at ``wc`` against what D and the CgLp can give, and what to say
+    when it is out of reach."""
+
+    def __init__(self, P, fc, pm_deg, gamma, share, a, wr, wi_factor, wf_ratio, phi_p, phi_pi, need, order):
+        self.order = order
+        self.P, self.fc, self.pm, self.gamma, self.share, self.a, self.wr = P, fc, pm_deg, gamma, share, a, wr
+        self.wi_factor, self.wf_ratio, self.phi_p, self.phi_pi, self.need = wi_factor, wf_ratio, phi_p, phi_pi, need
+        self.wc = 2 * np.pi * fc
+        self.cmax = cglp_max_lead_deg(self.wc, wf_ratio * self.wc, gamma)
+
+    def reach(self):
+        """``(lo, hi)``: the lead (deg) D and the CgLp give together at wc in this request's split.
+        D gives less than 90 deg; ``hi`` is the limit, reached only as ``a`` grows without bound."""
+        if self.a is not None:
+            d = 2 * np.degrees(np.arctan(self.a)) - 90.0
+            return d, d + self.cmax
+        if self.wr is not None:
+            c = cglp_phase_deg(self.wc, self.wr, self.wf_ratio * self.wc, self.gamma)
+            return c, c + 90.0
+        if self.share == 0:
+            return 0.0, 90.0
+        if self.share == 1:
+            return 0.0, self.cmax
+        return 0.0, min(self.cmax / self.share, 90.0 / (1 - self.share))
+
+    def _split(self):
+        g = f"gamma = {self.gamma:g}, wf = {self.wf_ratio:g} wc"
+        if self.a is not None:
+            return f"D (a = {self.a:g}) and the CgLp (at most {self.cmax:.1f} deg with {g})"
+        if self.wr is not None:
+            return f"the CgLp (wr = {self.wr:g} rad/s) and D (below 90 deg)"
+        return (f"D (below 90 deg) and the CgLp (at most {self.cmax:.1f} deg with {g}) with "
+                f"cglp_share = {self.share:g}")
+
+    def _feasible_fc(self, bands=()):
+        """The nearest crossovers (Hz) below and above fc at which the same request's lead is in
+        reach, outside the resonances' swing ``bands`` (rad/s); None where there is none within
+        three decades below and one above (on a grid of 200 points per decade)."""
+        lo, hi = self.reach()
+        f = self.fc * np.logspace(-3, 1, 801)
+        need = -180.0 + self.pm - _plant_phase_deg(self.P, 2 * np.pi * f) - self.phi_pi
+        ok = (need >= lo) & (need <= hi)
+        for b0, b1 in bands:
+            ok &= ~((2 * np.pi * f > b0) & (2 * np.pi * f < b1))
+        below, above = f[(f < self.fc) & ok], f[(f > self.fc) & ok]
+        return (float(below[-1]) if below.size else None), (float(above[0]) if above.size else None)
+
+    def meets(self, **change):
+        """Whether the request with ``change`` (fc, pm, share) gives a design that meets it."""
+        if _searching():            # a remedy is only looked for by the outermost request
+            return False
+        fc, pm, share = change.get("fc", self.fc), change.get("pm", self.pm), change.get("share", self.share)
+        _SEARCH.active = True
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DesignWarning)
+                return design_cglp_pid(self.P, fc, pm, self.gamma, cglp_share=share, a=self.a, wr=self.wr,
+                                       wi_factor=self.wi_factor, wf_factor=self.wf_ratio, order=self.order,
+                                       on_miss="warn").met
+        except ValueError:
+            return False
+        finally:
+            _SEARCH.active = False
+
+    def _highest_fc_below(self, start):
+        """The highest crossover (Hz) at or below ``start`` whose design meets the request: ``start``
+        itself, else halving until one does (``REMEDY_HALVINGS`` times at most), then bisecting
+        (``REMEDY_BISECTIONS`` times, in log f) towards the last that does not; None if none does."""
+        bad, f = None, start
+        for _ in range(REMEDY_HALVINGS + 1):
+            if self.meets(fc=f):
+                break
+            bad, f = f, f / 2
+        else:
+            return None
+        if bad is None:
+            return f
+        for _ in range(REMEDY_BISECTIONS):
+            mid = np.sqrt(f * bad)
+            if self.meets(fc=mid):
+                f = mid
+            else:
+                bad = mid
+        return f
+
+    def refusal(self):
+        lo, hi = self.reach()
+        need, fc = self.need, self.fc
+        head = (f"design_cglp_pid: at fc_hz = {fc:g} Hz the plant gives {self.phi_p:.1f} deg and the PI "
+                f"{self.phi_pi:.1f} deg; a phase margin of {self.pm:g} deg needs {-180 + self.pm:.1f} deg, so "
+                f"{need:.1f} deg of lead")
+        checked = " (checked: that design meets its request)"
+        if need < lo:
+            below, above = self._feasible_fc()
+            spare = 180.0 + self.phi_p + self.phi_pi + lo
+            least = f" (at least {lo:.1f} deg here)" if lo > 0 else ""
+            msg = (head + f": the plant already has {lo - need:.1f} deg of phase to spare (with the PI alone the "
+                   f"phase margin would be {180.0 + self.phi_p + self.phi_pi:.1f} deg), and {self._split()} add "
+                   f"only lead{least}. The loop needs lag, not lead. Remedy: ")
+            remedies = []
+            if spare < 180.0 and self.meets(pm=min(spare + 0.5, 180.0)):
+                remedies.append(f"request pm_deg >= {spare:.1f} (what the plant{', D' if lo > 0 else ''} and the PI "
+                                "give)" + checked)
+            if above is not None and self.meets(fc=above):
+                remedies.append(f"a crossover where the plant lags more, fc_hz >= {above:.4g} Hz" + checked)
+            remedies.append("add the lag outside this design (a CgLp-PID adds only lead)")
+            return msg + "; or ".join(remedies) + "."
+        obstacles = _obstacles(self.P, self.wc)
+        msg = head + f", more than {self._split()} can give ({hi:.1f} deg). "
+        if obstacles:
+            msg += "The obstacle: " + "; ".join(o[1] for o in obstacles) + ". "
+        else:
+            msg += f"The obstacle: the plant's own phase lag at {fc:g} Hz. "
+        return msg + self.remedy(obstacles)
+
+    def remedy(self, obstacles, phase_note=True):
+        """``"Remedy: ..."``: changes of the request whose designs meet it (each one checked);
+        ``phase_note``: say where the lead alone would allow a higher crossover."""
+        lo, hi = self.reach()
+        need, fc = self.need, self.fc
+        checked = " (checked: that design meets its request)"
+        below, above = self._feasible_fc([o[2] for o in obstacles if o[2] is not None])
+        below = min(below, fc / 1.5) if below is not None and below >= fc else below
+        remedies = []
+        if below is not None:
+            f = self._highest_fc_below(below)
+            if f is not None:
+                remedies.append(f"lower fc_hz to at most {f:.3g} Hz" + checked
+                                + (f"; the lead alone would allow {below:.3g} Hz, the base-linear loop and the "
+                                   "margins do not" if phase_note and f < 0.99 * below else ""))
+        if above is not None and self.meets(fc=above):
+            remedies.append(f"raise fc_hz to {above:.4g} Hz" + checked)
+        pm_max = min(self.pm, self.pm - (need - hi))
+        if pm_max > 1 and self.meets(pm=pm_max - 1):
+            remedies.append(f"lower pm_deg to {pm_max - 1:.1f}" + checked)
+        if self.a is None and self.wr is None and 0 < need < 90.0 + self.cmax and not lo <= need <= hi:
+            s_lo, s_hi = max(0.0, 1.0 - 90.0 / need), min(1.0, self.cmax / need)
+            if s_hi - s_lo > 0.01 and self.meets(share=0.5 * (s_lo + s_hi)):
+                remedies.append(f"cglp_share = {0.5 * (s_lo + s_hi):.2f}" + checked)
+        if not remedies:
+            remedies.append(f"no crossover from {fc:g} Hz down to {fc / 2 ** REMEDY_HALVINGS:.3g} Hz gives a design "
+                            "that meets the request: this plant needs more than a CgLp-PID"
+                            + (" (e.g. a notch for the resonance)" if any(o[0] == "resonance" for o in obstacles)
+                               else ""))
+        return "Remedy: " + "; or ".join(remedies) + "."
+
+
+#: A refusal's remedy is checked by designing at it: ``fc_hz`` is halved at most this many times
+#: from the highest crossover the phase allows, then bisected this many times (to 2 % in f).
+REMEDY_HALVINGS = 10
+REMEDY_BISECTIONS = 5
+_SEARCH = threading.local()
+
+
+def _searching():
+    return getattr(_SEARCH, "active", False)
