@@ -149,3 +149,90 @@ def test_unity_gain_rule():
 def test_bad_design_requests(kw, arg):
     with pytest.raises(ValueError, match=arg):
         clegg.design_cglp_pid(systems.stage_plant(), **kw)
+
+
+_s = control.tf("s")
+_PADE = control.tf(*control.pade(2e-3, 3))            # a 2 ms delay, third-order Pade approximant
+_W150 = 2 * np.pi * 150
+
+# Each hard plant -> (request, what the refusal must name, the obstacle's phase cost at fc from
+# its own formula, the remedy's parameter). The costs: the delay's lag of the Pade all-pass
+# 2 (atan(w/z1) + ...) = 108.0 deg at 150 Hz (e^{-sT} itself: 360 f T = 108 deg), an RHP zero at
+# 50 Hz atan(150/50) = 71.57 deg, a resonance at fc exactly 90 deg into its swing.
+HARD_PLANTS = {
+    "delayed mass": (_PADE / _s ** 2, 150.0, ["a delay of 2 ms", "costs 108.0 deg at 150 Hz", "lower fc_hz to at most"],
+                     "fc"),
+    "RHP zero": ((1 - _s / (2 * np.pi * 50)) / _s ** 2, 150.0,
+                 ["an RHP zero at 50 Hz", f"costs {np.degrees(np.arctan(3.0)):.1f} deg at 150 Hz",
+                  "lower fc_hz to at most"], "fc"),
+    "resonance at fc": (_W150 ** 2 / (_s ** 2 * (_s ** 2 + 2 * 0.02 * _W150 * _s + _W150 ** 2)), 150.0,
+                        ["a resonance at 150 Hz (zeta 0.02) at fc", "is 90.0 deg into the swing",
+                         "lower fc_hz to at most"], "fc"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(HARD_PLANTS))
+def test_hard_plant_refusal_names_the_obstacle_and_a_remedy_that_works(name):
+    P, fc, parts, _ = HARD_PLANTS[name]
+    with pytest.raises(ValueError) as exc:
+        clegg.design_cglp_pid(P, fc, 40.0)
+    msg = str(exc.value)
+    for part in parts:
+        assert part in msg, msg
+    # "lower cglp_share or gamma" cannot help with a delay, an RHP zero or a resonance
+    assert "lower cglp_share or gamma" not in msg and "modulo" not in msg
+    # the remedy is real: designing at the crossover it names meets the request (the oracle is
+    # the design's own checks plus python-control's closed loop of the base-linear design)
+    import re
+    f = float(re.search(r"lower fc_hz to at most ([0-9.e+]+) Hz", msg).group(1))
+    d = clegg.design_cglp_pid(P, f, 40.0)
+    assert d.met and d.fc_hz == pytest.approx(f, rel=1e-3)
+    assert np.max(control.poles(control.feedback(d.controller.base_linear() * P, 1)).real) < 0
+
+
+def test_plant_with_phase_to_spare_is_told_it_needs_lag():
+    # a first-order lag at 1 kHz has -0.57 deg at 10 Hz, the PI -5.71: the loop already has
+    # 173.7 deg of phase margin, 133.7 deg more than 40 deg asks for (it used to be told that
+    # 360 - 133.7 = 226.3 deg of lead would be needed)
+    P = 1 / (_s / 6283.0 + 1)
+    with pytest.raises(ValueError) as exc:
+        clegg.design_cglp_pid(P, 10.0, 40.0)
+    msg = str(exc.value)
+    assert "-133.7 deg of lead" in msg and "133.7 deg of phase to spare" in msg
+    assert "phase margin would be 173.7 deg" in msg and "needs lag, not lead" in msg
+    assert "226" not in msg
+
+
+def test_lead_is_counted_from_the_continuous_phase():
+    # a 2 ms delay on a mass at 150 Hz: the plant's phase is -180 - 108 = -288 deg, not +72 deg
+    from clegg.design import _plant_phase_deg
+    ph = _plant_phase_deg(clegg.lti.as_ss(_PADE / _s ** 2), [_W150])[0]
+    pade_lag = np.degrees(np.angle(complex(_PADE(1j * _W150))))        # wrapped: -108 deg
+    assert ph == pytest.approx(-180.0 + pade_lag, abs=1e-9) and ph < -270
+
+
+def test_gamma_minus_one_designs_where_a_unit_gain_cglp_exists():
+    # With gamma = -1 the reset element's SIDF gain never falls below 8/pi^2 (its state is
+    # flipped, not emptied): unit CgLp gain at wc needs |lead(j wc)| <= pi^2/8, so the lead is at
+    # most atan(wc/wr) - atan(wc/wf) with (1 + (wc/wr)^2)/(1 + 0.01) = (pi^2/8)^2: 30.53 deg for
+    # wf = 10 wc, at wr = 1.3643 wc. clegg's (wr_alpha searched down to wr/1e3, not 0) is 30.50
+    # at wr = 1.3643 wc; 0.1 deg and 1e-4 cover the window's end.
+    from clegg.design import cglp_max_lead_deg
+    wc = _W150
+    x = np.sqrt((np.pi ** 2 / 8) ** 2 * 1.01 - 1)
+    bound = np.degrees(np.arctan(x) - np.arctan(0.1))
+    assert cglp_max_lead_deg(wc, 10 * wc, -1.0) == pytest.approx(bound, abs=0.1)
+    assert cglp_max_lead_deg(wc, 10 * wc, -1.0) < bound
+    assert clegg.design._wr_lowest(wc, 10 * wc, -1.0) == pytest.approx(wc / x, rel=1e-4)
+    # a share within that bound designs and meets its request; the SIDF crossover and margin from
+    # the controller's time-domain periodic orbit (not clegg.sidf) agree to the oracle's 1e-9
+    plant = systems.stage_plant()
+    d = clegg.design_cglp_pid(plant, 150.0, 40.0, -1.0, cglp_share=0.2)
+    assert d.met and d.phase_split_deg["CgLp"] < bound
+    w0, pm0 = _oracle_crossover(d.controller, plant, wc)
+    assert w0 == pytest.approx(wc, rel=1e-9) and pm0 == pytest.approx(40.0, abs=1e-6)
+    # a share beyond it is refused, naming the CgLp's limit with gamma = -1 and a share that works
+    with pytest.raises(ValueError, match=r"CgLp \(at most 30.5 deg with gamma = -1.*the CgLp's share, 41.1 deg, "
+                                         r"is more than it gives.*Remedy: cglp_share = 0.33 \(checked"):
+        clegg.design_cglp_pid(plant, 150.0, 40.0, -1.0, cglp_share=0.9)

@@ -565,6 +565,11 @@ class _Request:
         msg = head + f", more than {self._split()} can give ({hi:.1f} deg). "
         if obstacles:
             msg += "The obstacle: " + "; ".join(o[1] for o in obstacles) + ". "
+        elif self.a is None and self.wr is None and need < 90.0 + self.cmax:
+            part = (f"the CgLp's share, {self.share * need:.1f} deg, is more than it gives"
+                    if self.share * need > self.cmax else
+                    f"D's share, {(1 - self.share) * need:.1f} deg, is not below 90 deg")
+            msg += f"The obstacle: the split: {part}. "
         else:
             msg += f"The obstacle: the plant's own phase lag at {fc:g} Hz. "
         return msg + self.remedy(obstacles)
