@@ -149,7 +149,8 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
         Phase margin in degrees. Needed unless both ``a`` and ``wr`` are given
         (then the margin is what they give, and is reported).
     gamma : float
-        Reset coefficient of the CgLp, in [-1, 1).
+        Reset coefficient of the CgLp, in [-1, 1). With -1 the CgLp gives at most about 30 deg
+        at wc (``cglp_max_lead_deg``: its SIDF gain stays above ``8/pi^2`` of the lead's).
     cglp_share : float
         Share of the lead at wc given by the CgLp (the rest by D), in [0, 1];
         used when neither ``a`` nor ``wr`` is given.
@@ -164,8 +165,9 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
         What to do with a design that misses its request. It misses when its SIDF
         loop first crosses 0 dB more than ``FC_RTOL`` (relative) away from ``fc_hz``,
         its phase margin is more than ``PM_TOL_DEG`` from ``pm_deg`` (or not positive
-        at some crossover), its gain margin is not above 0 dB, or its base-linear
-        closed loop has a pole with real part >= 0. ``"raise"`` (default): raise
+        at some crossover), its SIDF loop is unstable by the Nyquist criterion
+        (``LoopMargins.nyquist_stable``), or its base-linear closed loop has a pole with
+        real part >= 0. ``"raise"`` (default): raise
         ``DesignError`` (a ``ValueError``; ``.result`` holds the design); ``"warn"``:
         return it with ``met=False`` and ``problems``, and warn (``DesignWarning``).
 
@@ -177,7 +179,9 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     ------
     ValueError
         For an impossible request (e.g. ``fc_hz`` more than ``MAX_DECADES_FROM_PLANT``
-        decades from the plant's dynamics, more lead than D and CgLp can give), and
+        decades from the plant's dynamics, more lead than D and CgLp can give, or a plant
+        that needs lag), naming what in the plant stands in the way (a delay, an RHP zero,
+        a resonance at fc) and changes of the request checked to work; and
         ``DesignError`` for a design that misses its request (``on_miss="raise"``).
 
     Examples

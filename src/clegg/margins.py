@@ -271,7 +271,8 @@ def _peak(fun, w, i):
 
 @loop_analysis
 def loop_margins(plant, controller=None, omega=None, rho=None, *, loop=None):
-    """Crossover, phase and gain margin of the SIDF-based open loop.
+    """Crossovers, phase margins, every phase crossover's gain margin and the Nyquist count of
+    the SIDF-based open loop (see ``LoopMargins``).
 
     Parameters
     ----------
