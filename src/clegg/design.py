@@ -29,7 +29,7 @@ import scipy.linalg
 import scipy.optimize
 
 from . import _validate as V
-from .controller import cglp_pid, pid
+from .controller import cglp_pid
 from .describing import sidf
 from .elements import cglp
 from .lti import INFINITE_ZERO, ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp, frequency_grid
@@ -510,11 +510,12 @@ class _Request:
         if _searching():            # a remedy is only looked for by the outermost request
             return False
         fc, pm, share = change.get("fc", self.fc), change.get("pm", self.pm), change.get("share", self.share)
+        a = change.get("a", self.a)
         _SEARCH.active = True
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", DesignWarning)
-                return design_cglp_pid(self.P, fc, pm, self.gamma, cglp_share=share, a=self.a, wr=self.wr,
+                return design_cglp_pid(self.P, fc, pm, self.gamma, cglp_share=share, a=a, wr=self.wr,
                                        wi_factor=self.wi_factor, wf_factor=self.wf_ratio, order=self.order,
                                        on_miss="warn").met
         except ValueError:
@@ -574,6 +575,12 @@ class _Request:
                     if self.share * need > self.cmax else
                     f"D's share, {(1 - self.share) * need:.1f} deg, is not below 90 deg")
             msg += f"The obstacle: the split: {part}. "
+        elif self.a is not None and need - lo > self.cmax and need - self.cmax < 90.0:
+            msg += (f"The obstacle: the split: with a = {self.a:g} D gives {lo:.1f} deg, and the CgLp would need "
+                    f"{need - lo:.1f} deg. ")
+        elif self.wr is not None and need - lo >= 90.0 and need - 90.0 < self.cmax:
+            msg += (f"The obstacle: the split: with wr = {self.wr:g} rad/s the CgLp gives {lo:.1f} deg, and D "
+                    f"would need {need - lo:.1f} deg (below 90 deg): a lower wr gives more. ")
         else:
             msg += f"The obstacle: the plant's own phase lag at {fc:g} Hz. "
         return msg + self.remedy(obstacles)
@@ -602,6 +609,10 @@ class _Request:
             s_lo, s_hi = max(0.0, 1.0 - 90.0 / need), min(1.0, self.cmax / need)
             if s_hi - s_lo > 0.01 and self.meets(share=0.5 * (s_lo + s_hi)):
                 remedies.append(f"cglp_share = {0.5 * (s_lo + s_hi):.2f}" + checked)
+        if self.a is not None and not lo <= need <= hi and lo < need < 90.0 + self.cmax:
+            a_new = float(np.tan(np.radians(max(need - self.cmax + 1.0, 0.0) + 90.0) / 2.0))
+            if self.meets(a=a_new):
+                remedies.append(f"a = {a_new:.3g}" + checked)
         if not remedies:
             remedies.append(f"no crossover from {fc:g} Hz down to {fc / 2 ** REMEDY_HALVINGS:.3g} Hz gives a design "
                             "that meets the request: this plant needs more than a CgLp-PID"
