@@ -83,7 +83,7 @@ def _cmd_check(args):
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
           f"gain margin {m.gm_db:.2f} dB at {m.w_gm:.2f} rad/s (of {m.gms.size} phase crossovers, the one nearest "
           f"0 dB), peak |S_DF| {20 * math.log10(m.ms):.2f} dB"
-          + ("" if m.nyquist_stable else "; UNSTABLE by the Nyquist criterion on the SIDF loop"))
+          + ("; UNSTABLE by the Nyquist criterion on the SIDF loop" if m.nyquist_stable is False else ""))
     print(hb)
     return 0
 

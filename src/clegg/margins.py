@@ -85,7 +85,9 @@ class LoopMargins(TableResult):
     encirclements : int
         Counter-clockwise encirclements of ``-1`` by ``L`` over the whole Nyquist contour
         (negative frequencies and the detour around poles at ``s = 0`` included), counted from
-        the phase crossovers with ``|L| > 1``.
+        the phase crossovers with ``|L| > 1``; ``None`` in a file saved before it was counted
+        (as are ``rhp_poles`` and ``nyquist_stable``; ``phase_crossovers`` and ``gms`` are then
+        empty and ``gm`` is the gain margin above ``wc``).
     rhp_poles : int
         Open-loop poles with positive real part (plant and the controller's linear dynamics).
 
@@ -111,8 +113,8 @@ class LoopMargins(TableResult):
     w_df_max: float = np.inf
     phase_crossovers: np.ndarray = field(default_factory=lambda: np.zeros(0))
     gms: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    encirclements: int = 0
-    rhp_poles: int = 0
+    encirclements: int = None
+    rhp_poles: int = None
 
     _columns = {"omega": "omega", "L": "L", "S": "S"}
 
@@ -135,7 +137,10 @@ class LoopMargins(TableResult):
 
     @property
     def nyquist_stable(self):
-        """Whether the Nyquist criterion on the SIDF loop predicts a stable closed loop."""
+        """Whether the Nyquist criterion on the SIDF loop predicts a stable closed loop (``None``:
+        not counted, a file saved before the count existed)."""
+        if self.encirclements is None or self.rhp_poles is None:
+            return None
         return self.encirclements == self.rhp_poles
 
     def plot(self, **kwargs):

@@ -117,7 +117,7 @@ def plot_loop(margins, title=None):
     else:
         txt += "\nGM = inf (no phase crossover)"
     txt += f", Ms = {20 * np.log10(margins.ms):.2f} dB"
-    if not margins.nyquist_stable:
+    if margins.nyquist_stable is False:
         txt += (f"\nNyquist on the SIDF loop: UNSTABLE ({margins.encirclements:+d} encirclements of -1, "
                 f"{margins.rhp_poles} open-loop RHP poles)")
     if np.isfinite(margins.w_df_max):
