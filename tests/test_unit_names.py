@@ -30,11 +30,12 @@ def test_quantizer_full_scale_and_the_deprecated_range():
     assert clegg.Quantizer(None, 1.0, 2, "floor") == clegg.Quantizer(full_scale=1.0, bits=2, mode="floor")
 
 
-def test_loop_fingerprint_is_unchanged_by_the_new_name():
-    # the fingerprint keeps its key "range": folders of earlier sweeps stay valid
+def test_loop_fingerprint_names_the_quantizer_fields():
+    # the description is the quantizer's own fields, under their names
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
                       clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
-    assert loop.fingerprint_parts()["sensor"]["range"] == 5000e-6
+    assert loop.fingerprint_parts()["sensor"]["quantizer"] == {"q": 5000e-6 / 2**9, "full_scale": 5000e-6, "bits": 9,
+                                                               "mode": "round"}
 
 
 def test_noise_std_and_max_amplitude():

@@ -1,7 +1,8 @@
 """The ``clegg`` command line. Thin: parses arguments and calls the library.
 
-Exit codes: 0 success, 1 a run failed (e.g. a diverging simulation), 2 a usage
-or input mistake (one line on stderr, no traceback).
+Exit codes: 0 success, 1 a run failed (e.g. a diverging simulation, or a file that could not
+be written: disk full, permissions, read-only file system), 2 a usage or input mistake (one line
+on stderr, no traceback).
 """
 from __future__ import annotations
 
@@ -98,8 +99,20 @@ def _cmd_export(args):
     if args.k is not None and not (math.isfinite(args.k) and args.k >= 0):
         raise UsageError(f"--k must be a finite number >= 0 (0: no time regularization), got {args.k:g}")
     k = ks[0] if args.k is None else args.k
-    loop = apply_setting(loop, "k", k)
-    ex = export_c(loop, args.out, name=args.name, precision=args.precision)
+    if k not in ks:  # the export is of a loop the study simulated, checked and reported
+        raise UsageError(f"--k {k:g}: {args.study} studies tr_k = {[float(x) for x in ks]} only; export one of them, "
+                         f"or add {k:g} to study.tr_k and run the study")
+    # the hold the study simulated: rho = 1/(2 k f_c) with the study's f_c (study.tr_fc_hz, else the SIDF crossover)
+    loop = apply_setting(loop, "k", k, opt.get("tr_fc_hz"))
+    st = loop.sampled_stability()
+    if not st.stable:
+        if not args.allow_unstable:
+            raise UsageError(f"{args.study}: the {st} (the plant is not stabilized at this rate); "
+                             "export anyway with --allow-unstable")
+        print(f"clegg: warning: exporting a controller whose {st}; the header says so", file=sys.stderr)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the instability: said above
+        ex = export_c(loop, args.out, name=args.name, precision=args.precision)
     print(f"time regularization: k = {k:g}" + (f", rho = {loop.rho:.6g} s" if loop.rho else " (none)"))
     for line in ex.summary():
         print(line)
@@ -168,6 +181,9 @@ def build_parser():
     pe.add_argument("--name", default="reset_ctrl", help="file and C identifier prefix (default: reset_ctrl)")
     pe.add_argument("--precision", choices=("double", "single"), default="double",
                     help="double (default, bit-identical with clegg) or single (float arithmetic)")
+    pe.add_argument("--allow-unstable", action="store_true",
+                    help="export even when the sampled closed loop with the study's plant is unstable at its fs "
+                         "(refused otherwise); the header carries a warning")
     return p
 
 
@@ -228,6 +244,14 @@ def main(argv=None):
     except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
         print(f"clegg: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a full disk, permissions, a read-only file system, ...: the run failed
+        from .fileio import OutputWriteError
+        if isinstance(exc, OutputWriteError):
+            what = str(exc)
+        else:
+            what = f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else (str(exc) or type(exc).__name__)
+        print(f"clegg: failed: {what.splitlines()[0]}", file=sys.stderr)
+        return 1
     except RuntimeError as exc:
         print(f"clegg: failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1

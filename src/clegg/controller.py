@@ -11,12 +11,13 @@ a phase-lead ``C_s`` gives a "shaped reset".
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import control
 import numpy as np
 
 from . import _validate as V
+from ._describe import describe_fields
 from .elements import ResetElement, cglp
 from .lti import LinearBlock
 
@@ -186,25 +187,50 @@ class ResetController:
         return (self.pre_block.nstates + self.reset.nstates + self.parallel_block.nstates
                 + self.post_block.nstates + self.shaping_block.nstates)
 
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``): the reset element, the linear
+        blocks' matrices, the name and the factory parameters."""
+        return describe_fields(self)
+
+    #: Constructor argument of each field (the linear blocks are given as ``pre``, ``parallel``, ...).
+    _INIT_ARGS = {"reset": "reset", "pre_block": "pre", "parallel_block": "parallel", "post_block": "post",
+                  "name": "name", "params": "params", "shaping_block": "shaping"}
+
+    def with_(self, **changes):
+        """Copy with some fields (``reset``, ``pre_block``, ..., ``params``) changed and every other
+        field kept."""
+        kw = {f.name: getattr(self, f.name) for f in fields(self)}
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise TypeError(f"ResetController.with_: unknown field {unknown[0]!r} (fields: {', '.join(kw)})")
+        kw.update(changes)
+        return ResetController(**{self._INIT_ARGS[k]: v for k, v in kw.items()})
+
     def with_reset(self, reset):
         """Copy with another reset element (same linear parts)."""
-        return ResetController(reset, self.pre_block, self.parallel_block, self.post_block, self.name, self.params,
-                               self.shaping_block)
+        return self.with_(reset=reset)
 
     def with_shaping(self, shaping):
         """Copy with the reset-shaping filter ``C_s`` replaced (same R and linear parts)."""
-        return ResetController(self.reset, self.pre_block, self.parallel_block, self.post_block, self.name,
-                               self.params, shaping)
+        return self.with_(shaping_block=LinearBlock.of(shaping, "shaping"))
 
     def with_gamma(self, gamma):
-        """Copy with the reset coefficient of R replaced by ``gamma``."""
-        return self.with_reset(self.reset.with_gamma(gamma))
+        """Copy with the reset coefficient of R replaced by ``gamma`` (and ``params["gamma"]``, when
+        the factory recorded one)."""
+        reset = self.reset.with_gamma(gamma)
+        params = dict(self.params, gamma=reset.params["gamma"]) if "gamma" in self.params else self.params
+        return self.with_(reset=reset, params=params)
 
     def scaled(self, gain):
-        """Copy with the output multiplied by ``gain``."""
+        """Copy with the output multiplied by ``gain``; ``params["K"]`` (a CgLp-PID's gain) is
+        multiplied too, or, without a ``K``, ``params["gain"]`` records the factor."""
         g = V.real_scalar("gain", gain)
-        return ResetController(self.reset, self.pre_block, self.parallel_block, self.post_block.scaled(g),
-                               self.name, self.params, self.shaping_block)
+        p = dict(self.params)
+        if "K" in p:
+            p["K"] = p["K"] * g
+        else:
+            p["gain"] = p.get("gain", 1.0) * g
+        return self.with_(post_block=self.post_block.scaled(g), params=p)
 
     def __repr__(self):
         shaped = ", shaped reset" if self.is_shaped else ""

@@ -134,8 +134,8 @@ class DesignResult(Result):
         return self.margins.plot(**kwargs)
 
 
-def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=None, wr=None,
-                    wi_factor=10.0, wf_factor=10.0, wf=None, order="cglp-first", on_miss="raise"):
+def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=None, wr=None,
+                    wi_factor=10.0, wf_factor=None, wf=None, order="cglp-first", on_miss="raise"):
     """Design a CgLp-PID for crossover ``fc_hz`` and phase margin ``pm_deg`` (SIDF-based).
 
     Parameters
@@ -148,15 +148,17 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
         (then the margin is what they give, and is reported).
     gamma : float
         Reset coefficient of the CgLp, in [-1, 1).
-    cglp_share : float
-        Share of the lead at wc given by the CgLp (the rest by D), in [0, 1];
-        used when neither ``a`` nor ``wr`` is given.
+    cglp_share : float, optional
+        Share of the lead at wc given by the CgLp (the rest by D), in [0, 1]; default 0.5.
+        Only without ``a`` and ``wr`` (each of them fixes the split: giving both is refused).
     a : float, optional
         D lead ratio (``wd = wc/a``, ``wt = wc a``); the CgLp supplies the rest of the lead.
     wr : float, optional
         CgLp reset corner (rad/s); D supplies the rest of the lead.
-    wi_factor, wf_factor : float
-        ``wi = wc / wi_factor``, ``wf = wf_factor * wc`` (``wf`` overrides).
+    wi_factor : float
+        ``wi = wc / wi_factor``.
+    wf_factor : float, optional
+        ``wf = wf_factor * wc`` (default 10); or give ``wf`` itself (not both).
     order : {"cglp-first", "pid-first"}
     on_miss : {"raise", "warn"}
         What to do with a design that misses its request. It misses when its SIDF
@@ -191,9 +193,16 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=0.5, a=N
     g = V.real_scalar("gamma", gamma, low=-1.0, high=1.0)
     if g == 1.0:
         raise ValueError("gamma must be < 1 for a CgLp design (gamma = 1 gives no phase lead)")
-    share = V.real_scalar("cglp_share", cglp_share, low=0.0, high=1.0)
+    if cglp_share is not None and (a is not None or wr is not None):
+        raise ValueError(f"cglp_share and {'a' if a is not None else 'wr'} both set the split of the phase lead "
+                         f"between D and the CgLp; give one of them (got cglp_share={cglp_share!r}, "
+                         f"{'a' if a is not None else 'wr'}={a if a is not None else wr!r})")
+    if wf_factor is not None and wf is not None:
+        raise ValueError(f"wf_factor and wf both set the CgLp lead pole wf; give one of them (got "
+                         f"wf_factor={wf_factor!r}, wf={wf!r})")
+    share = V.real_scalar("cglp_share", 0.5 if cglp_share is None else cglp_share, low=0.0, high=1.0)
     wi_factor = V.real_scalar("wi_factor", wi_factor, positive=True)
-    wf_factor = V.real_scalar("wf_factor", wf_factor, positive=True)
+    wf_factor = V.real_scalar("wf_factor", 10.0 if wf_factor is None else wf_factor, positive=True)
     V.choice("on_miss", on_miss, {"raise", "warn"})
     V.choice("order", order, {"cglp-first", "pid-first"})
     wc = 2 * np.pi * fc

@@ -11,12 +11,13 @@ All corner frequencies are angular frequencies in rad/s.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
 
 from . import _validate as V
+from ._describe import describe_fields
 from .lti import series_abcd
 
 
@@ -97,6 +98,10 @@ class ResetElement:
     def abcd(self):
         return self.A, self.B, self.C, self.D
 
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        return describe_fields(self)
+
     def with_gamma(self, gamma):
         """Copy with the resetting states' reset coefficient replaced by ``gamma``."""
         g = V.gamma(gamma)
@@ -105,8 +110,7 @@ class ResetElement:
         if not np.any(m):
             raise ValueError("with_gamma: this element has no resetting state")
         A_rho[np.ix_(m, m)] = g * np.eye(int(m.sum()))
-        params = dict(self.params, gamma=g)
-        return ResetElement(self.A, self.B, self.C, self.D, A_rho, self.name, params)
+        return replace(self, A_rho=A_rho, params=dict(self.params, gamma=g))
 
     def __repr__(self):
         p = ", ".join(f"{k}={v:g}" for k, v in self.params.items())

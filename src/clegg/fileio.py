@@ -17,6 +17,20 @@ class OutputFolderError(ValueError):
     """An output folder that cannot be used: names the path and why."""
 
 
+class OutputWriteError(OSError):
+    """A file that could not be written (disk full, permission denied, read-only file system, ...):
+    ``filename`` is the file meant, ``errno``/``strerror`` the reason. One line as text."""
+
+    def __str__(self):
+        return f"cannot write {self.filename}: {self.strerror}"
+
+
+def _write_error(exc, path):
+    if isinstance(exc, OutputWriteError):
+        return exc
+    return OutputWriteError(exc.errno, exc.strerror or str(exc), str(path))
+
+
 def _fsync_dir(folder):
     try:
         fd = os.open(folder, os.O_RDONLY)
@@ -53,21 +67,28 @@ def atomic_path(path):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
 
     The caller writes the whole file to the yielded path (by name, e.g. ``fig.savefig(tmp)``).
-    On an exception the temporary file is removed and ``path`` is left as it was.
+    On an exception the temporary file is removed and ``path`` is left as it was; an ``OSError``
+    (a full disk, permissions, a read-only file system, ...) is raised as ``OutputWriteError``
+    naming ``path``.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, FILE_MODE)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        os.chmod(tmp, FILE_MODE)
+    except OSError as exc:
+        raise _write_error(exc, path) from None
     try:
         yield Path(tmp)
         with open(tmp, "rb+") as fh:
             fh.flush()
             os.fsync(fh.fileno())
         _commit(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _write_error(exc, path) from None
         raise
 
 
@@ -130,13 +151,22 @@ def write_csv(path, rows):
     return atomic_write(path, buf.getvalue())
 
 
+#: Bytes the write check of an output folder writes and syncs (one page: a full disk refuses it).
+PROBE_BYTES = 4096
+
+
 def ensure_folder(path, name="out"):
     """Create the output folder ``path`` (and its parents) and check that files can be written there.
+
+    The check writes ``PROBE_BYTES`` bytes to a temporary file and flushes them to disk
+    (``fsync``), so that a full disk fails here, not after a run, as well as a folder without
+    write permission or on a read-only file system.
 
     Raises
     ------
     OutputFolderError
-        One line naming ``name``, the path and the reason (a file in the way, permissions, ...).
+        One line naming ``name``, the path and the reason (a file in the way, permissions, a full
+        disk, ...).
     """
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"{name} must be a path (str or pathlib.Path), got {path!r} ({type(path).__name__})")
@@ -151,8 +181,14 @@ def ensure_folder(path, name="out"):
     try:
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".clegg-write-test.", dir=p)
-        os.close(fd)
-        os.unlink(probe)
+        try:
+            data = b"\0" * PROBE_BYTES
+            while data:
+                data = data[os.write(fd, data):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
     except OSError as exc:
         raise OutputFolderError(f"{name} {str(p)!r}: cannot write there ({exc.strerror or exc})") from None
     return p

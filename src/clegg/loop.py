@@ -2,11 +2,12 @@
 regularization and sampling rate."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from . import _validate as V
+from ._describe import describe_fields
 from .controller import ResetController, as_controller
 from .describing import df_validity
 from .discretize import COORDINATES, tustin_controller, zoh
@@ -24,6 +25,10 @@ class TimeRegularization:
 
     def __post_init__(self):
         object.__setattr__(self, "rho", V.real_scalar("rho", self.rho, nonnegative=True))
+
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        return describe_fields(self)
 
     @classmethod
     def from_crossover(cls, fc_hz, k=2.5):
@@ -265,8 +270,7 @@ class Loop:
 
     def __reduce__(self):
         # python-control state-space objects do not pickle: send the plant's matrices
-        return (Loop, (abcd(self.plant), self.controller, self.fs, self.sensor, self.time_regularization,
-                       self.reset_coordinates, self.delay))
+        return (Loop, tuple(abcd(self.plant) if f.name == "plant" else getattr(self, f.name) for f in fields(self)))
 
     # ---------------------------------------------------------------- derived
     @property
@@ -367,51 +371,38 @@ class Loop:
         return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):
-        """Everything that determines a simulation of this loop, as named parts of plain data.
+        """The description of this loop: ``{field: its description}`` for every field of the loop.
 
-        Taken from the realization, not from how the loop was built: the plant's ``A, B, C, D``;
-        every matrix of the controller realization (``A, B, C, D, A_rho`` and the trigger
-        ``Ct, Dt``); the sensor (quantizer step, range and bits, noise kind, level and seed); the
-        time-regularization hold (s, and in samples); ``fs``; the reset coordinates; the delay.
-        Floats are kept exactly (``tolist`` round-trips them).
+        Each component describes all of its own dataclass fields (``describe()``): the plant's
+        ``A, B, C, D``; the controller's reset element (matrices, name, parameters), its linear
+        blocks (``pre``, ``parallel``, ``post``, ``shaping``), name and parameters; the sensor's
+        quantizer (step, full scale, bits, mode) and noise (kind, level, seed); the
+        time-regularization hold (s); ``fs``; the reset coordinates; the delay. Floats are kept
+        exactly (``tolist`` round-trips them). The parts are what a folder of results is keyed on
+        (a folder of another loop names the parts that differ).
         """
-        Ap, Bp, Cp, Dp = abcd(self.plant)
-        real = self.controller.realization()
-        qz, nz = self.sensor.quantizer, self.sensor.noise
-        mats = {k: np.asarray(getattr(real, k)).tolist() for k in ("A", "B", "C", "D", "A_rho", "Ct", "Dt")}
-        return {
-            "plant": {"A": Ap.tolist(), "B": Bp.tolist(), "C": Cp.tolist(), "D": np.asarray(Dp).tolist()},
-            "controller": {**mats, "n_reset": real.n_reset},
-            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.full_scale,
-                       "bits": None if qz is None else qz.bits,
-                       "noise": None if nz is None else {"kind": nz.kind, "level": nz.level, "seed": nz.seed}},
-            "time_regularization": {"rho": self.rho, "hold_samples": self.hold_samples},
-            "fs": self.fs,
-            "reset_coordinates": self.reset_coordinates,
-            "delay": self.delay,
-        }
+        return describe_fields(self)
 
     def fingerprint(self):
-        """Hash (16 hex digits) of ``fingerprint_parts()``: equal for loops that simulate identically."""
+        """Hash (16 hex digits) of ``fingerprint_parts()``: loops that differ in any field of any
+        component differ in their fingerprint."""
         import hashlib
         import json
         return hashlib.sha256(json.dumps(self.fingerprint_parts(), sort_keys=True).encode()).hexdigest()[:16]
 
     def describe(self):
-        """Plain-data settings of this loop (for JSON), read from the realization.
+        """Plain-data settings of this loop (for JSON): ``fingerprint_parts()`` and derived values.
 
-        ``controller.gamma`` is the diagonal of the resetting states' jump map, ``controller.reset``
-        the reset element's own parameters, ``controller.realization`` every matrix; so a copy
-        made with ``with_gamma`` or ``scaled`` records what it is, not the factory's arguments.
+        Derived, read from the realization: ``controller.gamma`` (the diagonal of the resetting
+        states' jump map, one number when they agree), ``controller.realization`` (every matrix
+        ``A, B, C, D, A_rho``, the trigger ``Ct, Dt`` and ``n_reset``) and ``hold_samples``. So a
+        copy made with ``with_gamma`` or ``scaled`` records what it is.
         """
-        parts = self.fingerprint_parts()
+        d = self.fingerprint_parts()
         real = self.controller.realization()
         g = np.diag(real.A_rho_r).tolist()
-        R = self.controller.reset
-        noise = parts["sensor"]["noise"]
-        return {"plant": {k: parts["plant"][k] for k in ("A", "B", "C")},
-                "controller": {"name": self.controller.name, "gamma": g[0] if len(set(g)) == 1 else g,
-                               "reset": {"name": R.name, **R.params}, "realization": parts["controller"]},
-                "fs": self.fs, "q": self.sensor.q, "noise": noise,
-                "rho": self.rho, "hold_samples": self.hold_samples,
-                "reset_coordinates": self.reset_coordinates, "delay": self.delay}
+        mats = {k: np.asarray(getattr(real, k)).tolist() for k in ("A", "B", "C", "D", "A_rho", "Ct", "Dt")}
+        d["controller"] = {**d["controller"], "gamma": g[0] if len(set(g)) == 1 else g,
+                           "realization": {**mats, "n_reset": real.n_reset}}
+        d["hold_samples"] = self.hold_samples
+        return d

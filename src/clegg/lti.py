@@ -41,7 +41,8 @@ class LinearBlock:
 
     def __reduce__(self):
         # rebuild through the constructor, so that a loaded block is read-only again
-        return (LinearBlock, (np.array(self.A), np.array(self.B), np.array(self.C), np.array(self.D)))
+        from dataclasses import fields
+        return (LinearBlock, tuple(np.array(getattr(self, f.name)) for f in fields(self)))
 
     @classmethod
     def of(cls, block, name="block"):
@@ -57,13 +58,19 @@ class LinearBlock:
     def abcd(self):
         return self.A, self.B, self.C, self.D
 
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        from ._describe import describe_fields
+        return describe_fields(self)
+
     def ss(self):
         """The block as a ``control.StateSpace`` (a new object on each call)."""
         return control.ss(self.A, self.B, self.C, self.D)
 
     def scaled(self, gain):
         """The block times ``gain`` (input matrices scaled, as python-control's ``gain * sys``)."""
-        return LinearBlock(self.A, gain * self.B, self.C, gain * self.D)
+        from dataclasses import replace
+        return replace(self, B=gain * self.B, D=gain * self.D)
 
     def freqresp(self, omega):
         """``C (j w I - A)^-1 B + D`` at ``omega`` (rad/s)."""

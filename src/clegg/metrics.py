@@ -202,6 +202,10 @@ def steady_options(steady=None, **legacy):
     if not isinstance(opts, SteadyState):
         raise TypeError(f"steady must be a clegg.SteadyState, got {type(opts).__name__}")
     given = {k: v for k, v in legacy.items() if v is not None}
+    if given and steady is not None:
+        k = sorted(given)[0]
+        raise ValueError(f"steady and {k} both set SteadyState.{_LEGACY[k]}; give steady only "
+                         f"(got steady={steady!r}, {k}={given[k]!r})")
     if given:
         warnings.warn(f"{', '.join(sorted(given))}: deprecated, use steady=clegg.SteadyState(...) "
                       f"({', '.join(f'{k} -> {_LEGACY[k]}' for k in sorted(given))})", DeprecationWarning,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from pathlib import Path
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -388,6 +389,33 @@ def _manifest(loop, unc, n, seed, chunk, freqs, amps, steady):
             "options": {"steady": steady.to_dict()}}
 
 
+def _mc_store(out, loop, unc, n, seed, chunk, f, A, steady, resume):
+    """The folder of a run: ``ceil(n / chunk)`` chunks, the last one shorter (sizes computed, not listed)."""
+    return ChunkStore(out, _manifest(loop, unc, n, seed, chunk, f, A, steady), n_chunks=-(-n // chunk),
+                      rows_per_chunk=lambda i: min(chunk, n - i * chunk), resume=resume, what="Monte Carlo run")
+
+
+def remaining_samples(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, chunk=CHUNK, steady=None, out=None,
+                      resume=True):
+    """Samples of a ``monte_carlo`` run with these arguments that its folder ``out`` does not hold yet.
+
+    Read only: a folder that does not exist is not made, and nothing in one is changed.
+
+    Raises
+    ------
+    StoreMismatch
+        With ``resume=True``, when ``out`` holds another run.
+    """
+    n = V.integer("n", n, low=1)
+    if out is None or not resume or not (Path(out) / ChunkStore.MANIFEST).exists():
+        return n
+    chunk = V.integer("chunk", chunk, low=1)
+    f = _check_freqs(loop, freqs_hz)
+    A = amplitudes(amplitude, f)
+    done = _mc_store(out, loop, uncertainty, n, seed, chunk, f, A, steady_options(steady), resume).read()
+    return n - sum(min(chunk, n - i * chunk) for i in done)
+
+
 def mc_points(loop, uncertainty, freqs_hz, amplitude, n, seed=0):
     """The S_sigma points of the first ``n`` samples (for ``estimate_steps``): the loops are built
     as the run builds them."""
@@ -511,23 +539,28 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         sample_loop(uncertainty, nominal, *draw(uncertainty, nominal, seed, 0))
     options = {"steady": steady, "max_steps": max_steps}
     ff, aa = tuple(map(float, f)), tuple(map(float, A))
-    chunks = [MCChunk(i, s, min(s + chunk, n), loop, uncertainty, seed, ff, aa, options)
-              for i, s in enumerate(range(0, n, chunk))]
+    n_chunks = -(-n // chunk)
+
+    def rows_of(i):
+        return min(chunk, n - i * chunk)
+
     done, store = {}, None
     if out is not None:
-        store = ChunkStore(out, _manifest(loop, uncertainty, n, seed, chunk, f, A, steady), n_chunks=len(chunks),
-                           rows_per_chunk=[c.n for c in chunks], resume=resume, what="Monte Carlo run")
-        done = store.open()
-    todo = [c for c in chunks if c.index not in done]
-    n_todo = sum(c.n for c in todo)
-    if n_todo:  # the whole run's worst case, estimated from its first samples, before anything runs
+        store = _mc_store(out, loop, uncertainty, n, seed, chunk, f, A, steady, resume)
+        done = store.read()  # changes nothing yet: a refused run leaves the folder as it was
+    n_todo = n - sum(rows_of(i) for i in done)
+    if n_todo:  # the whole run's worst case, estimated from its first samples, before anything is built
         worst = estimate_mc_steps(loop, uncertainty, f, A, n_todo, seed, steady)[1]
         if worst > max_steps:
-            refuse_budget(f, worst, max_steps, steady)
+            refuse_budget(f, worst, max_steps, steady, samples=n_todo)
+    if store is not None:
+        store.prepare()
+    todo = [MCChunk(i, i * chunk, i * chunk + rows_of(i), loop, uncertainty, seed, ff, aa, options)
+            for i in range(n_chunks) if i not in done]
     bar = None
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=n, initial=sum(chunks[i].n for i in done), unit="sample", desc="Monte Carlo",
+        bar = tqdm(total=n, initial=n - n_todo, unit="sample", desc="Monte Carlo",
                    disable=None, leave=False)
 
     run_stored(todo, done, local=run_mc_chunks, remote=_run_in_worker, store=store, bar=bar, threads=threads,
@@ -564,4 +597,4 @@ def _warn(res):
                       "established steady state; their values may be too low", ConvergenceWarning, stacklevel=3)
 
 
-__all__ = ["monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "estimate_mc_steps"]
+__all__ = ["monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "estimate_mc_steps", "remaining_samples"]

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from . import _validate as V
+from ._describe import describe_fields
 
 NOISE_KINDS = {"none": 0, "gaussian": 1, "uniform": 2}
 QUANTIZER_MODES = ("round", "floor")
@@ -72,6 +73,35 @@ class Quantizer:
             q = full_scale / 2.0**bits
         for k, v in (("q", q), ("full_scale", full_scale), ("bits", bits), ("mode", mode)):
             object.__setattr__(self, k, v)
+
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        return describe_fields(self)
+
+    def with_(self, **changes):
+        """Copy with some fields changed and the others (e.g. ``mode``) kept.
+
+        Setting ``q`` gives the step directly (``full_scale`` and ``bits`` become None); setting
+        ``full_scale`` or ``bits`` recomputes ``q`` from both.
+
+        Examples
+        --------
+        >>> Quantizer(full_scale=1.0, bits=2, mode="floor").with_(bits=3)
+        Quantizer(q=0.125, full_scale=1.0, bits=3, mode='floor')
+        """
+        kw = {f.name: getattr(self, f.name) for f in fields(self)}
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise TypeError(f"Quantizer.with_: unknown field {unknown[0]!r} (fields: {', '.join(kw)})")
+        if "q" in changes and ({"full_scale", "bits"} & set(changes)):
+            raise ValueError("Quantizer.with_: give q, or full_scale and/or bits, not both "
+                             f"(got {', '.join(f'{k}={v!r}' for k, v in changes.items())})")
+        kw.update(changes)
+        if "q" in changes:
+            kw["full_scale"] = kw["bits"] = None
+        elif kw["full_scale"] is not None or kw["bits"] is not None:
+            kw["q"] = None
+        return Quantizer(**kw)
 
     @property
     def range(self):
@@ -141,6 +171,10 @@ class Noise:
         object.__setattr__(self, "level", V.real_scalar("level", self.level, nonnegative=True))
         object.__setattr__(self, "seed", V.integer("seed", self.seed, low=0, high=2**63 - 1))
 
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        return describe_fields(self)
+
     @property
     def std(self) -> float:
         """Standard deviation (plant output unit): ``level`` (gaussian) or ``level / sqrt(3)`` (uniform)."""
@@ -196,6 +230,10 @@ class Sensor:
             raise TypeError(f"quantizer must be a clegg.Quantizer, got {type(self.quantizer).__name__}")
         if self.noise is not None and not isinstance(self.noise, Noise):
             raise TypeError(f"noise must be a clegg.Noise, got {type(self.noise).__name__}")
+
+    def describe(self):
+        """Plain data of every field (``clegg.Loop.describe``)."""
+        return describe_fields(self)
 
     @property
     def q(self) -> float:

@@ -58,8 +58,9 @@ class ChunkStore:
         Named parts of plain data that identify the computation (their hashes are compared).
     n_chunks : int
         Number of chunks: a chunk file with an index outside ``0 .. n_chunks - 1`` is damaged.
-    rows_per_chunk : int or sequence of int
-        Rows of every chunk, or of each chunk by index: a chunk file with another row count is damaged.
+    rows_per_chunk : int, sequence of int or callable
+        Rows of every chunk, or of each chunk by index (a sequence, or a function of the index): a
+        chunk file with another row count is damaged.
     resume : bool
         Keep the finished chunks of the same computation (``True``), or start over.
     what : str
@@ -80,7 +81,9 @@ class ChunkStore:
 
     def _rows_of(self, index):
         r = self.rows_per_chunk
-        return r if isinstance(r, int) else r[index]
+        if isinstance(r, int):
+            return r
+        return r(index) if callable(r) else r[index]
 
     def _chunk_path(self, index):
         return self.folder / f"chunk_{index:05d}.json"
@@ -118,8 +121,10 @@ class ChunkStore:
             return None
         return d["index"], rows
 
-    def open(self):
-        """Check the folder against the manifest and return the finished chunks ``{index: rows}``.
+    def read(self):
+        """Check the folder against the manifest and return the finished chunks ``{index: rows}``
+        (none with ``resume=False``), changing nothing but setting damaged files aside: a
+        computation refused after ``read`` (e.g. over its work budget) leaves the folder as it was.
 
         Raises
         ------
@@ -130,23 +135,33 @@ class ChunkStore:
         remove_stale_temps(self.folder)
         mpath = self.folder / self.MANIFEST
         old = self._read_manifest(mpath) if mpath.exists() else None
+        self._old_hash = None if old is None else old["hash"]
         if self.resume and old is not None and old["hash"] != self.hash:
             theirs = old["part_hashes"]
             differ = [k for k in dict.fromkeys([*self.part_hashes, *theirs])
                       if self.part_hashes.get(k) != theirs.get(k)]
             raise StoreMismatch(self.folder, differ or ["the manifest"], self.what)
-        chunks = sorted(self.folder.glob("chunk_*.json"))
-        if not self.resume:
-            for p in chunks:
-                p.unlink()
-        else:
-            for p in chunks:
+        if self.resume:
+            for p in sorted(self.folder.glob("chunk_*.json")):
                 got = self._read_chunk(p)
                 if got is not None:
                     done[got[0]] = got[1]
-        if old is None or old["hash"] != self.hash:
-            atomic_write(mpath, dumps_json({"hash": self.hash, "part_hashes": self.part_hashes, **self.parts},
-                                           indent=1))
+        return done
+
+    def prepare(self):
+        """Make the folder this computation's (after ``read``): without ``resume`` remove the
+        chunk files found there; write the manifest."""
+        if not self.resume:
+            for p in sorted(self.folder.glob("chunk_*.json")):
+                p.unlink()
+        if self._old_hash != self.hash:
+            atomic_write(self.folder / self.MANIFEST, dumps_json({"hash": self.hash, "part_hashes": self.part_hashes,
+                                                                  **self.parts}, indent=1))
+
+    def open(self):
+        """``read()`` then ``prepare()``: the finished chunks ``{index: rows}``."""
+        done = self.read()
+        self.prepare()
         return done
 
     def save(self, index, rows):

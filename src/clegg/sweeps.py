@@ -6,74 +6,152 @@ This module expands grids and builds the tables; ``clegg.executors`` runs the ch
 (in-process, in worker processes or on any ``concurrent.futures`` executor) and ``clegg.store``
 keeps the finished ones on disk.
 
-Settings a grid may vary (``apply_setting``):
+Settings a grid may vary (``apply_setting``, the registry ``SETTINGS``):
 
 =============== ==========================================================
 ``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
                 crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
                 crossover); ``0`` means no time regularization
 ``rho``         TR hold in s (``0``: none)
-``q``           quantization step (``0``: none)
-``bits``        quantizer bits over the loop's quantizer range (or ``range``)
+``q``           quantization step (``0``: none); the quantizer's other
+                fields (``mode``) are kept
+``bits``        quantizer bits over the loop's quantizer full scale; the
+                other fields (``mode``) are kept
 ``noise_level`` noise std (gaussian) or max amplitude (uniform)
 ``noise_seed``  noise seed
 ``plant_gain``  multiplies the plant
 ``gamma``       reset coefficient of the controller
 ``amplitude``   reference amplitude
 =============== ==========================================================
+
+Each setting rebuilds the one component it sets with ``with_``/``dataclasses.replace``, so every
+field it does not set is kept; ``k`` and ``rho`` both set the hold, ``q`` and ``bits`` both the
+quantization step: a grid may give only one of each pair.
 """
 from __future__ import annotations
 
 import itertools
+import math
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _validate as V
+from ._describe import with_fields
 from .executors import parallelism, run_stored
 from .fileio import write_csv
 from .loop import Loop, TimeRegularization, rho_for
 from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
-from .sensor import Noise, Quantizer, Sensor
+from .sensor import Noise, Quantizer
 from .simulation import DivergenceWarning
 from .results import TableResult
 from .store import ChunkStore
 
-SETTINGS = ("k", "rho", "q", "bits", "noise_level", "noise_seed", "plant_gain", "gamma", "amplitude")
+
+def _with_hold(loop, rho):
+    if rho == 0:
+        return loop.with_(time_regularization=None)
+    tr = loop.time_regularization
+    return loop.with_(time_regularization=TimeRegularization(rho) if tr is None else with_fields(tr, rho=rho))
+
+
+def _set_k(loop, value, fc_hz):
+    k = V.real_scalar("k", value, nonnegative=True)
+    if k == 0:
+        return _with_hold(loop, 0.0)
+    fc = fc_hz if fc_hz is not None else loop.margins().fc_hz
+    return _with_hold(loop, rho_for(fc, k))
+
+
+def _set_rho(loop, value, fc_hz):
+    return _with_hold(loop, V.real_scalar("rho", value, nonnegative=True))
+
+
+def _with_quantizer(loop, **changes):
+    return loop.with_(sensor=with_fields(loop.sensor, quantizer=loop.sensor.quantizer.with_(**changes)))
+
+
+def _set_q(loop, value, fc_hz):
+    q = V.real_scalar("q", value, nonnegative=True)
+    if loop.sensor.quantizer is None:
+        return loop if q == 0 else loop.with_(sensor=with_fields(loop.sensor, quantizer=Quantizer(q=q)))
+    return _with_quantizer(loop, q=q)
+
+
+def _set_bits(loop, value, fc_hz):
+    qz = loop.sensor.quantizer
+    if qz is None or qz.full_scale is None:
+        raise ValueError("bits: the loop's quantizer needs a full scale (Quantizer(full_scale=..., bits=...))")
+    return _with_quantizer(loop, bits=value)
+
+
+def _with_noise(loop, **changes):
+    nz = loop.sensor.noise or Noise("gaussian", 0.0, 0)
+    return loop.with_(sensor=with_fields(loop.sensor, noise=with_fields(nz, **changes)))
+
+
+def _set_plant_gain(loop, value, fc_hz):
+    return loop.with_(plant=V.real_scalar("plant_gain", value, positive=True) * loop.plant)
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting a sweep grid may vary.
+
+    ``sets`` are the paths in ``Loop.fingerprint_parts()`` that the setting may change (a path
+    covers everything below it); two settings whose paths overlap set the same thing and may not
+    be given together. ``what`` names that thing in messages; ``apply(loop, value, fc_hz)``
+    returns the changed loop.
+    """
+
+    name: str
+    sets: tuple
+    what: str
+    apply: object
+
+    def overlaps(self, other):
+        """True when this setting and ``other`` set the same part of the loop."""
+        return any(a == b or a.startswith(b + ".") or b.startswith(a + ".") for a in self.sets for b in other.sets)
+
+
+#: The settings of a grid, by name (module docs).
+SETTINGS = {s.name: s for s in (
+    Setting("k", ("time_regularization",), "the time-regularization hold rho", _set_k),
+    Setting("rho", ("time_regularization",), "the time-regularization hold rho", _set_rho),
+    Setting("q", ("sensor.quantizer",), "the quantization step", _set_q),
+    Setting("bits", ("sensor.quantizer.q", "sensor.quantizer.bits"), "the quantization step", _set_bits),
+    Setting("noise_level", ("sensor.noise.level",), "the noise level",
+            lambda loop, v, fc: _with_noise(loop, level=v)),
+    Setting("noise_seed", ("sensor.noise.seed",), "the noise seed", lambda loop, v, fc: _with_noise(loop, seed=v)),
+    Setting("plant_gain", ("plant",), "the plant", _set_plant_gain),
+    Setting("gamma", ("controller.reset.A_rho", "controller.reset.params.gamma", "controller.params.gamma"),
+            "the reset coefficient", lambda loop, v, fc: loop.with_(controller=loop.controller.with_gamma(v))),
+    Setting("amplitude", (), "the reference amplitude", lambda loop, v, fc: loop),  # not a loop setting
+)}
 
 
 def apply_setting(loop, name, value, fc_hz=None):
-    """Return a copy of ``loop`` with one named setting changed (see module docs)."""
+    """Return a copy of ``loop`` with one named setting changed (see module docs); every field the
+    setting does not set is kept."""
     V.choice("setting", name, set(SETTINGS))
-    if name == "k":
-        k = V.real_scalar("k", value, nonnegative=True)
-        if k == 0:
-            return loop.with_(time_regularization=None)
-        fc = fc_hz if fc_hz is not None else loop.margins().fc_hz
-        return loop.with_(time_regularization=TimeRegularization(rho_for(fc, k)))
-    if name == "rho":
-        rho = V.real_scalar("rho", value, nonnegative=True)
-        return loop.with_(time_regularization=None if rho == 0 else TimeRegularization(rho))
-    if name == "q":
-        q = V.real_scalar("q", value, nonnegative=True)
-        return loop.with_(sensor=Sensor(Quantizer(q=q) if q > 0 else None, loop.sensor.noise))
-    if name == "bits":
-        qz = loop.sensor.quantizer
-        if qz is None or qz.full_scale is None:
-            raise ValueError("bits: the loop's quantizer needs a full scale (Quantizer(full_scale=..., bits=...))")
-        return loop.with_(sensor=Sensor(Quantizer(full_scale=qz.full_scale, bits=value), loop.sensor.noise))
-    if name in ("noise_level", "noise_seed"):
-        nz = loop.sensor.noise or Noise("gaussian", 0.0, 0)
-        nz = Noise(nz.kind, value, nz.seed) if name == "noise_level" else Noise(nz.kind, nz.level, value)
-        return loop.with_(sensor=Sensor(loop.sensor.quantizer, nz))
-    if name == "plant_gain":
-        g = V.real_scalar("plant_gain", value, positive=True)
-        return loop.with_(plant=g * loop.plant)
-    if name == "gamma":
-        return loop.with_(controller=loop.controller.with_gamma(value))
-    return loop  # amplitude: not a loop setting
+    return SETTINGS[name].apply(loop, value, fc_hz)
+
+
+def check_settings(names, where="grid"):
+    """Refuse settings that set the same thing twice (``k`` and ``rho``; ``q`` and ``bits``).
+
+    Raises
+    ------
+    ValueError
+        Naming both keys and what they both set.
+    """
+    names = list(names)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if SETTINGS[a].overlaps(SETTINGS[b]):
+                raise ValueError(f"{where}: {a!r} and {b!r} both set {SETTINGS[a].what}; give one of them")
 
 
 @dataclass(frozen=True)
@@ -94,21 +172,34 @@ class SweepChunk:
 _WORK_SETTINGS = ("plant_gain",)
 
 
-def check_budget(chunks, steady, max_steps):
+def check_budget(grid, chunk, steady, max_steps, done=()):
     """Refuse a sweep, before anything runs, whose worst case (every point running to
-    ``steady.max_periods``) needs more than ``max_steps`` loop-steps in all."""
+    ``steady.max_periods``) needs more than ``max_steps`` loop-steps in all.
+
+    O(number of work groups + finished chunks): the combinations of ``grid`` (a ``Grid``) are not
+    built; ``chunk(i)`` builds the chunk of combination ``i``, one per group (the loop with that
+    group's ``plant_gain``), and the chunks in ``done`` are not counted.
+    """
     max_steps = V.real_scalar("max_steps", max_steps, positive=True)
-    groups = {}
-    for ch in chunks:
-        key = tuple((k, ch.settings[k]) for k in _WORK_SETTINGS if k in ch.settings)
-        groups.setdefault(key, []).append(ch)
-    worst = 0
-    for members in groups.values():
-        loop, A = _chunk_loop(members[0])
-        _, w = estimate_steps([SigmaPoint(loop, float(x), A) for x in members[0].freqs_hz], steady)
-        worst += w * len(members)
+    work = [k for k in _WORK_SETTINGS if k in grid.lists]
+    todo = {}  # group (the work settings' value indices) -> chunks still to run
+    per_group = grid.n // math.prod(len(grid.lists[k]) for k in work)
+    for g in itertools.product(*(range(len(grid.lists[k])) for k in work)):
+        todo[g] = per_group
+    for i in done:
+        g = tuple(grid.digits(i)[k] for k in work)
+        todo[g] -= 1
+    worst, freqs = 0, None
+    for g, count in todo.items():
+        if count <= 0:
+            continue
+        ch = chunk(grid.index({k: j for k, j in zip(work, g)}))
+        loop, A = _chunk_loop(ch)
+        freqs = ch.freqs_hz
+        _, w = estimate_steps([SigmaPoint(loop, float(x), A) for x in ch.freqs_hz], steady)
+        worst += w * count
     if worst > max_steps:
-        refuse_budget(chunks[0].freqs_hz, worst, max_steps, steady)
+        refuse_budget(freqs, worst, max_steps, steady)
 
 
 def _chunk_loop(ch):
@@ -216,11 +307,54 @@ class SweepResult(TableResult):
         return len(self.rows)
 
 
-def expand_grid(grid):
-    """Validate a grid ``{setting: values}`` and return ``(grid as lists, combinations)``.
+@dataclass(frozen=True)
+class Grid:
+    """The Cartesian product of a grid's value lists, without building it: ``n`` combinations in
+    the order of ``itertools.product`` (the last key varies fastest); ``combo(i)`` is the i-th."""
 
-    Each value sequence is read once (a generator is fine); the combinations are the
-    Cartesian product, in the order of the grid's keys, as plain Python scalars.
+    lists: dict
+
+    @property
+    def n(self):
+        return math.prod(len(v) for v in self.lists.values())
+
+    def digits(self, i):
+        """``{key: index into its list}`` of combination ``i``."""
+        out = {}
+        for k in reversed(list(self.lists)):
+            i, out[k] = divmod(i, len(self.lists[k]))
+        return out
+
+    def index(self, digits):
+        """The combination whose list indices are ``digits`` (missing keys: 0)."""
+        i = 0
+        for k, vals in self.lists.items():
+            i = i * len(vals) + digits.get(k, 0)
+        return i
+
+    def combo(self, i):
+        d = self.digits(i)
+        return {k: self.lists[k][d[k]] for k in self.lists}
+
+
+def _once(key, vals):
+    """Refuse a value given twice in one list of a grid (two rows with the same settings)."""
+    try:
+        seen = set()
+        for v in vals:
+            if v in seen:
+                raise ValueError(f"grid[{key!r}]: {v!r} is given twice (each value once), got {vals!r}")
+            seen.add(v)
+    except TypeError:  # an unhashable value: its own check names it
+        pass
+
+
+def expand_grid(grid):
+    """Validate a grid ``{setting: values}`` and return it as a ``Grid`` (lists of plain values).
+
+    Each value sequence is read once (a generator is fine); the combinations are the Cartesian
+    product, in the order of the grid's keys (``Grid.combo``), not built here. Settings that set
+    the same thing (``k`` and ``rho``, ``q`` and ``bits``) and values given twice are refused.
     """
     if not isinstance(grid, dict) or not grid:
         raise TypeError(f"grid must be a non-empty dict of setting -> values, got {grid!r}")
@@ -232,10 +366,10 @@ def expand_grid(grid):
         vals = [_plain(v) for v in vals]
         if not vals:
             raise ValueError(f"grid[{k!r}] must be a non-empty list of values, got {vals!r}")
+        _once(k, vals)
         lists[k] = vals
-    keys = list(lists)
-    combos = [dict(zip(keys, c)) for c in itertools.product(*(lists[k] for k in keys))]
-    return lists, combos
+    check_settings(lists)
+    return Grid(lists)
 
 
 def _options_record(options):
@@ -316,7 +450,8 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
-    lists, combos = expand_grid(grid)
+    g = expand_grid(grid)
+    lists = g.lists
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
     threads, workers, executor = parallelism("sweep", threads, workers, executor, jobs)
@@ -325,6 +460,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     V.boolean("progress", progress)
     steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                             rtol=rtol)
+    max_steps = V.real_scalar("max_steps", max_steps, positive=True)
     options = {"steady": steady, "max_steps": max_steps}
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
@@ -332,20 +468,26 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     for name, vals in lists.items():  # every value is checked before anything runs
         for v in vals:
             apply_setting(loop, name, v, fc)
-    chunks = [SweepChunk(i, c, loop, tuple(map(float, f)), A, fc, options) for i, c in enumerate(combos)]
+    ff = tuple(map(float, f))
+
+    def chunk(i):
+        return SweepChunk(i, g.combo(i), loop, ff, A, fc, options)
+
     store = None
     done = {}
     if out is not None:
         # keyed on what determines the results: the work budget does not
-        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, {"steady": steady}), n_chunks=len(chunks),
+        store = ChunkStore(out, _manifest(loop, lists, f, A, fc, {"steady": steady}), n_chunks=g.n,
                            rows_per_chunk=len(f), resume=resume)
-        done = store.open()
-    todo = [c for c in chunks if c.index not in done]
-    check_budget(todo, steady, max_steps)
+        done = store.read()  # changes nothing yet: a refused sweep leaves the folder as it was
+    check_budget(g, chunk, steady, max_steps, done)
+    if store is not None:
+        store.prepare()
+    todo = [chunk(i) for i in range(g.n) if i not in done]
     bar = None
     if progress:
         from tqdm.auto import tqdm
-        bar = tqdm(total=len(chunks) * len(f), initial=len(done) * len(f), unit="pt", desc="sweep",
+        bar = tqdm(total=g.n * len(f), initial=len(done) * len(f), unit="pt", desc="sweep",
                    disable=None, leave=False)
 
     run_stored(todo, done, local=run_chunks, remote=_run_in_worker, store=store, bar=bar, threads=threads,

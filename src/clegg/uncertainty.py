@@ -47,7 +47,7 @@ import hashlib
 import inspect
 import math
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
@@ -55,7 +55,7 @@ import numpy as np
 from . import _validate as V
 from .loop import Loop
 from .lti import abcd
-from .sensor import Noise, Quantizer, Sensor
+from .sensor import Noise, Quantizer
 
 #: Parameters with a built-in meaning: name -> (lowest value, value allowed at the bound).
 BUILTIN = {"gain": (0.0, False), "mass": (0.0, False), "resonance_hz": (0.0, False), "damping": (0.0, True),
@@ -363,6 +363,10 @@ class Nominal:
                 raise ValueError(f"uncertainty.{other}: the plant 1/(m s^2) has no resonance or damping; only gain "
                                  "and mass can vary")
         nz = loop.sensor.noise
+        if unc.noise_kind is not None and nz is not None:
+            raise ValueError(f"uncertainty.noise_kind: the loop's sensor noise (kind {nz.kind!r}) and noise_kind="
+                             f"{unc.noise_kind!r} both set the kind of the noise; noise_kind is for a sensor without "
+                             "noise: give one of them")
         if not unc.distributions() and (nz is None or unc.noise_seed == "fixed"):
             raise ValueError("uncertainty: nothing varies (no distribution is given"
                              + ("" if nz is None else " and the noise seed is fixed")
@@ -453,11 +457,12 @@ def sample_loop(unc, nominal, values, factors):
     qz, nz = s.quantizer, s.noise
     if "q" in values:
         q = values["q"]
-        qz = Quantizer(q=q, mode=qz.mode if qz is not None else "round") if q > 0 else None
+        qz = (Quantizer(q=q) if q > 0 else None) if qz is None else qz.with_(q=q)
     if "noise_level" in values or "noise_seed" in values:
         kind = nz.kind if nz is not None else (unc.noise_kind or "gaussian")
         level = values.get("noise_level", 0.0 if nz is None else nz.level)
-        nz = Noise(kind, level, values.get("noise_seed", 0 if nz is None else nz.seed))
+        seed = values.get("noise_seed", 0 if nz is None else nz.seed)
+        nz = Noise(kind, level, seed) if nz is None else replace(nz, level=level, seed=seed)
     if qz is not s.quantizer or nz is not s.noise:
-        changes["sensor"] = Sensor(qz, nz)
+        changes["sensor"] = replace(s, quantizer=qz, noise=nz)
     return loop.with_(**changes) if changes else loop

@@ -77,7 +77,9 @@ class CExport:
     ops_no_reset : OpCount
         A step without a reset.
     loop : dict
-        The loop it came from (controller, fs, TR, coordinates, delay; no plant).
+        The loop it came from (controller, fs, TR, coordinates, delay; no plant), and whether its
+        sampled base-linear closed loop with the simulated plant is stable (``sampled_stable``,
+        ``max_abs_z``).
     """
 
     header: Path
@@ -208,6 +210,12 @@ def _loop_lines(loop, a):
              f"Reset coordinates: {_coordinates(loop.reset_coordinates)}",
              f"Computational delay in the simulated loop: {loop.delay} sample(s)",
              "Plant-independent: the plant, the sensor (quantizer, noise) and the reference are not part of it."]
+    st = loop.sampled_stability()
+    if st.stable:
+        lines.append(f"With the simulated plant, the sampled base-linear closed loop is stable (max |z| = {st.max_abs_z:.6g}).")
+    else:
+        lines += [f"WARNING: with the simulated plant, the sampled base-linear closed loop is UNSTABLE at fs = {loop.fs:.10g} Hz",
+                  f"  (max |z| = {st.max_abs_z:.6g}): this controller does not stabilize that plant at this rate."]
     return lines
 
 
@@ -324,8 +332,10 @@ def render(loop, name="reset_ctrl", precision="double"):
 
 def _loop_dict(loop, a):
     c = loop.controller
+    st = loop.sampled_stability()
     return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold_samples,
-            "reset_coordinates": loop.reset_coordinates, "delay": loop.delay}
+            "reset_coordinates": loop.reset_coordinates, "delay": loop.delay, "sampled_stable": st.stable,
+            "max_abs_z": st.max_abs_z}
 
 
 def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
@@ -374,9 +384,13 @@ def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir must be a folder, got the file {str(out)!r}")
-    from ..fileio import ensure_folder
+    from ..fileio import atomic_write, ensure_folder
     ensure_folder(out, "out_dir")  # a file on the way or an unwritable folder: one line naming it
     h, c = out / f"{name}.h", out / f"{name}.c"
-    h.write_text(header, encoding="utf-8")
-    c.write_text(source, encoding="utf-8")
+    atomic_write(h, header)  # whole or absent; a full disk is an OutputWriteError naming the file
+    atomic_write(c, source)
+    if not info["loop"]["sampled_stable"]:
+        warnings.warn(f"export_c: the sampled base-linear closed loop with the loop's plant is unstable at fs = "
+                      f"{loop.fs:g} Hz (max |z| = {info['loop']['max_abs_z']:.4g}); the header says so",
+                      RuntimeWarning, stacklevel=2)
     return CExport(h, c, **info)

@@ -65,6 +65,8 @@ def reference_system(loop):
     c = loop.controller
     if loop.sensor.noise_level > 0:
         raise ValueError("the reference has no sensor noise")
+    if c.is_shaped:
+        raise ValueError("the reference has no reset-shaping filter (its trigger is C_pre's output)")
     Pd = control.c2d(control.ss(loop.plant), T, "zoh")
     Ap, Bp, Cp = (np.asarray(m, float) for m in (Pd.A, Pd.B[:, 0], Pd.C[0]))
     pre, R, par, post = (_Block(b, T) for b in (c.pre, c.reset.base_linear(), c.parallel, c.post))
@@ -76,6 +78,7 @@ def reference_system(loop):
     cuts = np.cumsum(sizes)
     n_lin = int(cuts[-1])
     q = loop.sensor.q
+    half = 0.0 if loop.sensor.quantizer is not None and loop.sensor.quantizer.mode == "floor" else 0.5
     hold_samples = loop.hold_samples  # integers: the same rule as every sampled mode
 
     def step(t, x, inp):
@@ -84,7 +87,7 @@ def reference_system(loop):
         r = inp[0]
         k = round(t / T)
         y = float(Cp @ xp)
-        ym = q * np.floor(y / q + 0.5) if q > 0 else y
+        ym = q * np.floor(y / q + half) if q > 0 else y
         e = r - ym
         v = pre.out(xpre, e)  # the reset trigger: C_pre's output
         s = float(np.sign(v))

@@ -113,8 +113,9 @@ def estimate_steps(points, steady=None):
     return int(k_first.sum()), int(k_worst.sum())
 
 
-def refuse_budget(freqs_hz, worst, max_steps, opts):
-    """Raise the ``max_steps`` refusal, with the estimate and how to get under the budget."""
+def refuse_budget(freqs_hz, worst, max_steps, opts, samples=None):
+    """Raise the ``max_steps`` refusal, with the estimate and how to get under the budget
+    (``samples``: the Monte Carlo samples the estimate counts, named as one of the ways)."""
     f = np.asarray(freqs_hz, float)
     secs = worst / NOMINAL_STEPS_PER_SECOND
     lowest = float(f.min())
@@ -122,7 +123,8 @@ def refuse_budget(freqs_hz, worst, max_steps, opts):
         f"max_steps: this S_sigma computation may need up to {worst:.3g} loop-steps (every point running to "
         f"max_periods = {opts.max_periods} periods; about {secs / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} "
         f"loop-steps/s), more than max_steps = {max_steps:.3g}; raise max_steps, lower SteadyState.max_periods, or "
-        f"drop the lowest frequencies (lowest: {lowest:.3g} Hz, {len(f)} points)")
+        f"drop the lowest frequencies (lowest: {lowest:.3g} Hz, {len(f)} points)"
+        + ("" if samples is None else f", or run fewer samples (n = {samples})"))
 
 
 def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False,

@@ -12,7 +12,7 @@ from ..controller import ResetController, cglp_pid
 from ..elements import ResetElement
 from ..loop import Loop
 from ..sensor import Noise, Quantizer, Sensor
-from .schema import StudyFileError
+from .schema import StudyFileError, _show
 
 CGLP_KEYS = ("K", "wi", "wd", "wt", "wr_alpha", "wr", "wf", "gamma")
 DESIGN_OPTIONS = ("cglp_share", "a", "wr", "wf", "wi_factor", "wf_factor", "order")
@@ -49,9 +49,9 @@ def _controller(c, plant):
 def _sensor(s):
     q = None
     if "q" in s:
-        q = Quantizer(q=s["q"])
+        q = Quantizer(q=s["q"], mode=s.get("mode", "round"))
     elif "range" in s:
-        q = Quantizer(full_scale=s["range"], bits=s["bits"])
+        q = Quantizer(full_scale=s["range"], bits=s["bits"], mode=s.get("mode", "round"))
     noise = Noise(s["noise"], s["noise_level"], s["seed"]) if "noise" in s else None
     return Sensor(q, noise)
 
@@ -78,6 +78,7 @@ def build(d):
         raise StudyFileError(f"simulation: {_first_line(exc)}") from None
     st = d["study"]
     start, stop, n = st["freqs_hz"]
+    _check_points(loop, st)
     opts = {"amplitude": float(st["amplitude"]), "freqs_hz": np.logspace(np.log10(start), np.log10(stop), n),
             "tr_k": [float(k) for k in st["tr_k"]]}
     if "max_steps" in st:
@@ -87,6 +88,24 @@ def build(d):
     if "uncertainty" in d:
         opts["uncertainty"] = _uncertainty(d["uncertainty"], loop)
     return loop, opts
+
+
+def _check_points(loop, st):
+    """Refuse a frequency grid whose sweep cannot fit the work budget, before its frequencies are
+    made (O(1) in the number of points): every point needs at least half the first round of the
+    cheapest one (the highest frequency; the transient is the same for all, rounded to whole
+    periods, and the lower frequencies' periods are longer)."""
+    from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND, SigmaPoint, estimate_steps
+    start, stop, n = st["freqs_hz"]
+    max_steps = st.get("max_steps", DEFAULT_MAX_STEPS)
+    n_pts = n * len(st["tr_k"])
+    cheapest = estimate_steps([SigmaPoint(loop, float(stop), float(st["amplitude"]))])[0] / 2
+    least = n_pts * cheapest
+    if least > max_steps:
+        raise StudyFileError(
+            f"study.freqs_hz: {n} frequencies x {len(st['tr_k'])} tr_k need at least {least:.3g} loop-steps (about "
+            f"{least / NOMINAL_STEPS_PER_SECOND / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} loop-steps/s), more "
+            f"than study.max_steps = {max_steps:.3g}; use fewer points, got {_show(st['freqs_hz'])}")
 
 
 #: ``[uncertainty]`` keys that are distributions or noise options of ``clegg.Uncertainty``.

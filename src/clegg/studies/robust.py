@@ -3,10 +3,39 @@ into ``OUT/monte_carlo/k_<k>/`` (resumable), with the percentile-band figure and
 from __future__ import annotations
 
 from ..fileio import write_csv
-from ..robustness import estimate_mc_steps, monte_carlo
-from ..simulation.sinusoid import NOMINAL_STEPS_PER_SECOND
+from ..robustness import estimate_mc_steps, monte_carlo, remaining_samples
+from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND
 from ..sweeps import apply_setting
 from .plot import k_label
+from .schema import StudyFileError
+
+
+def _tr_fc(loop, opt):
+    return opt.get("tr_fc_hz") or (loop.margins().fc_hz if any(opt["tr_k"]) else None)
+
+
+def check_budget(loop, opt, out, resume):
+    """Refuse, before anything runs, a study whose Monte Carlo runs exceed the work budget
+    (``study.max_steps``): each ``tr_k``'s worst case, estimated from its first samples (O(1) in
+    ``uncertainty.n``), less the samples its folder already holds with ``resume``."""
+    mo = opt["uncertainty"]
+    f, A = opt["freqs_hz"], opt["amplitude"]
+    fc = _tr_fc(loop, opt)
+    max_steps = opt.get("max_steps", DEFAULT_MAX_STEPS)
+    for k in opt["tr_k"]:
+        lk = apply_setting(loop, "k", k, fc)
+        todo = remaining_samples(lk, mo["uncertainty"], f, A, n=mo["n"], seed=mo["seed"], chunk=mo["chunk"],
+                                 out=out / "monte_carlo" / f"k_{k:g}", resume=resume)
+        if not todo:
+            continue
+        worst = estimate_mc_steps(lk, mo["uncertainty"], f, A, todo, mo["seed"])[1]
+        if worst > max_steps:
+            raise StudyFileError(
+                f"uncertainty.n: the Monte Carlo run of {k_label(k)} may need up to {worst:.3g} loop-steps "
+                f"({todo} samples x {len(f)} frequencies, every point running to its longest steady-state extension; "
+                f"about {worst / NOMINAL_STEPS_PER_SECOND / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} loop-steps/s), "
+                f"more than study.max_steps = {max_steps:.3g}; lower uncertainty.n or raise study.max_steps "
+                f"(got n = {mo['n']})")
 
 
 def run_monte_carlo(loop, opt, out, stage, *, resume, threads, workers, executor, progress, nominal_curves=()):
@@ -15,7 +44,7 @@ def run_monte_carlo(loop, opt, out, stage, *, resume, threads, workers, executor
     ``monte_carlo_samples.csv`` (every sample, tidy), ``monte_carlo.png``/``.svg``."""
     mo = opt["uncertainty"]
     f, A = opt["freqs_hz"], opt["amplitude"]
-    fc = opt.get("tr_fc_hz") or (loop.margins().fc_hz if any(opt["tr_k"]) else None)
+    fc = _tr_fc(loop, opt)
     extra = {k: opt[k] for k in ("max_steps",) if k in opt}
     first, worst = (x * len(opt["tr_k"]) for x in estimate_mc_steps(loop, mo["uncertainty"], f, A, mo["n"], mo["seed"]))
     rate = NOMINAL_STEPS_PER_SECOND * 60

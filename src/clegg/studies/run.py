@@ -43,6 +43,10 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
     remove_stale_temps(out)
     with stage("SIDF margins"):
         m = margins(loop, d)
+    if "uncertainty" in opt:  # the long part's work budget, before anything runs
+        from .robust import check_budget
+        with _study_errors(out, out_flag):
+            check_budget(loop, opt, out, resume)
     with stage("H_beta LMI"):
         try:
             hb = hbeta(loop).to_dict() if loop.controller.realization().n_reset else None
@@ -62,7 +66,7 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
     if len(curves) > MAX_CURVES:
         stage.note(f"s_sigma.png: {drawn}")
     summary = {"name": name, "margins": m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
-    save_run(out, d, res, summary)
+    save_run(out, d, res, summary, loop)
     if "uncertainty" in opt:  # after the nominal results are written: the long part, resumable
         from .robust import run_monte_carlo
         with _study_errors(out, out_flag), warnings.catch_warnings():
@@ -71,7 +75,7 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
                                  executor=executor, progress=not quiet, nominal_curves=curves)[1]
         summary["monte_carlo"] = mc
         summary["monte_carlo_diverged_samples"] = sum(round(v["diverged_fraction"] * v["n"]) for v in mc.values())
-        save_run(out, d, res, summary)
+        save_run(out, d, res, summary, loop)
     return out, summary
 
 

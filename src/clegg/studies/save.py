@@ -5,8 +5,9 @@ from .. import __version__
 from ..fileio import write_json
 
 
-def save_run(out, study, res, summary):
-    """Write ``s_sigma.csv``, ``settings.json`` (re-runs the study) and ``summary.json`` into ``out``."""
+def save_run(out, study, res, summary, loop):
+    """Write ``s_sigma.csv``, ``settings.json`` (re-runs the study; with the nominal loop's full
+    description, ``Loop.describe()``) and ``summary.json`` into ``out``."""
     res.to_csv(out / "s_sigma.csv")
-    write_json(out / "settings.json", {"study_file": study, "clegg": __version__})
+    write_json(out / "settings.json", {"study_file": study, "loop": loop.describe(), "clegg": __version__})
     write_json(out / "summary.json", summary)

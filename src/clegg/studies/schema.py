@@ -117,13 +117,13 @@ KEYS = (
     Key("controller", "fc_hz", "number", "Hz", "requested crossover", "yes", low=0, open_low=True, types=_DS),
     Key("controller", "pm_deg", "number", "deg", "requested phase margin (needed unless a and wr are given)",
         low=0, high=180, types=_DS),
-    Key("controller", "cglp_share", "number", "", "share of the lead at wc given by the CgLp", default=0.5,
-        low=0, high=1, types=_DS),
+    Key("controller", "cglp_share", "number", "", "share of the lead at wc given by the CgLp (default 0.5; not with "
+        "a or wr, which fix the split)", low=0, high=1, types=_DS),
     Key("controller", "a", "number", "", "lead ratio of D (wd = wc/a, wt = wc a)", low=1, types=_DS),
     Key("controller", "wi_factor", "number", "", "wi = wc / wi_factor", default=10.0, low=0, open_low=True,
         types=_DS),
-    Key("controller", "wf_factor", "number", "", "wf = wf_factor wc", default=10.0, low=0, open_low=True,
-        types=_DS),
+    Key("controller", "wf_factor", "number", "", "wf = wf_factor wc (default 10; not with wf)", low=0,
+        open_low=True, types=_DS),
     Key("controller", "A", "matrix", "", "controller state matrix, states [non-resetting; resetting]", "yes",
         types=_MX),
     Key("controller", "B", "matrix", "", "controller input matrix", "yes", types=_MX),
@@ -139,6 +139,8 @@ KEYS = (
     Key("sensor", "range", "number", "plant output unit", "measurement range; q = range / 2**bits", "with bits",
         low=0, open_low=True),
     Key("sensor", "bits", "integer", "", "quantizer bits", "with range", low=1, high=64),
+    Key("sensor", "mode", "string", "", "quantizer: rounding q floor(v/q + 1/2) (the paper's) or truncating "
+        "q floor(v/q)", default="round", choices=("round", "floor")),
     Key("sensor", "noise", "string", "", "sensor noise", choices=("gaussian", "uniform")),
     Key("sensor", "noise_level", "number", "plant output unit", "std (gaussian) or max amplitude (uniform)",
         "with noise", low=0),
@@ -332,6 +334,8 @@ def _check_sensor(d):
     if "q" in d and ("range" in d or "bits" in d):
         raise StudyFileError("sensor.q: give q, or range and bits, not both")
     _require_together("sensor", d, ("range", "bits"))
+    if "mode" in d and not {"q", "range"} & set(d):
+        raise StudyFileError("sensor.mode: needs a quantizer (sensor.q, or sensor.range and sensor.bits)")
     for k in ("noise_level", "seed"):
         if k in d and "noise" not in d:
             raise StudyFileError(f"sensor.{k}: needs sensor.noise (\"gaussian\" or \"uniform\")")
@@ -393,14 +397,25 @@ def validate(d):
     if ctype == "design" and "pm_deg" not in out["controller"] and not {"a", "wr"} <= set(out["controller"]):
         raise StudyFileError("controller.pm_deg: missing (required unless both a and wr are given)")
     _require_together("controller", out["controller"], ("shaping_num", "shaping_den"))
+    for a, b in (("wf", "wf_factor"), ("a", "cglp_share"), ("wr", "cglp_share")):
+        if ctype == "design" and a in c and b in c:
+            raise StudyFileError(f"controller.{b}: controller.{a} and controller.{b} both set "
+                                 + ("the CgLp lead pole wf" if a == "wf" else "the split of the lead between D and "
+                                    "the CgLp") + f"; give one of them (got {a} = {_show(c[a])}, {b} = {_show(c[b])})")
     if "shaping_den" in out["controller"] and all(x == 0 for x in out["controller"]["shaping_den"]):
         raise _bad(_keys_of("controller")["shaping_den"], out["controller"]["shaping_den"], " with a nonzero entry")
     out["sensor"] = _section(d.get("sensor", {}), "sensor")
     _check_sensor(d.get("sensor", {}))  # on the keys the user wrote, not the defaults
+    if "mode" in out["sensor"] and not {"q", "range"} & set(out["sensor"]):
+        out["sensor"].pop("mode")  # the mode's default belongs to a quantizer (validate stays idempotent)
     if "noise" not in out["sensor"]:
         out["sensor"].pop("seed", None)  # the seed's default belongs to a noise (validate stays idempotent)
     out["simulation"] = _section(d["simulation"], "simulation")
     out["study"] = _section(d["study"], "study")
+    ks = out["study"]["tr_k"]
+    for i, k in enumerate(ks):
+        if k in ks[:i]:
+            raise StudyFileError(f"study.tr_k: {_show(k)} is given twice (each k once), got {_show(ks)}")
     fr, fs = out["study"]["freqs_hz"], out["simulation"]["fs"]
     if fr[1] >= fs / 2:
         raise StudyFileError(f"study.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
@@ -411,6 +426,10 @@ def validate(d):
     if "uncertainty" in d:
         u = out["uncertainty"] = _section(d["uncertainty"], "uncertainty")
         _require_together("uncertainty", u, ("spec_freqs_hz", "spec_max_db"))
+        if "noise_kind" in u and "noise" in out["sensor"]:
+            raise StudyFileError(f"uncertainty.noise_kind: sensor.noise = {_show(out['sensor']['noise'])} and "
+                                 f"uncertainty.noise_kind = {_show(u['noise_kind'])} both set the kind of the noise; "
+                                 "noise_kind is for a sensor without noise: give one of them")
         if "spec_freqs_hz" in u:
             sf, sm = u["spec_freqs_hz"], u["spec_max_db"]
             if len(sf) != len(sm):
