@@ -52,6 +52,7 @@ FEATURES = {
     "pre + physical + disturbance": dict(structure="pid-first", reset_coordinates="physical", d=True),
     "everything": dict(structure="pre+par+post", reset_coordinates="physical", delay=1, d=True),
     "no TR, ideal sensor, delay": dict(sensor=None, time_regularization=None, delay=1),
+    "truncating quantizer": dict(floor=True),
 }
 
 
@@ -60,7 +61,10 @@ FEATURES = {
 def test_kernel_equals_reference_sample_for_sample(which, feature):
     kw = dict(FEATURES[feature])
     use_d = kw.pop("d", False)
+    floor = kw.pop("floor", False)
     loop = make_loop(which, **kw)
+    if floor:  # the reference reads the quantizer's mode: q floor(y/q), not q floor(y/q + 1/2)
+        loop = loop.with_(sensor=clegg.Sensor(loop.sensor.quantizer.with_(mode="floor")))
     t = np.arange(N) / loop.fs
     r = AMPLITUDE[which] * np.sin(2 * np.pi * 10 * t)
     d = DISTURBANCE[which] * np.sin(2 * np.pi * 3 * t + 0.4) if use_d else None

@@ -90,6 +90,10 @@ def build(d):
     return loop, opts
 
 
+#: Frequencies a study file may ask for before they are estimated without being made.
+_FEW_POINTS = 100_000
+
+
 def _check_points(loop, st):
     """Refuse a frequency grid whose sweep cannot fit the work budget, before its frequencies are
     made (O(1) in the number of points): every point needs at least half the first round of the
@@ -99,13 +103,15 @@ def _check_points(loop, st):
     start, stop, n = st["freqs_hz"]
     max_steps = st.get("max_steps", DEFAULT_MAX_STEPS)
     n_pts = n * len(st["tr_k"])
+    if n <= _FEW_POINTS:  # cheap to make: the sweep's own estimate (the worst case) decides
+        return
     cheapest = estimate_steps([SigmaPoint(loop, float(stop), float(st["amplitude"]))])[0] / 2
     least = n_pts * cheapest
     if least > max_steps:
         raise StudyFileError(
             f"study.freqs_hz: {n} frequencies x {len(st['tr_k'])} tr_k need at least {least:.3g} loop-steps (about "
             f"{least / NOMINAL_STEPS_PER_SECOND / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} loop-steps/s), more "
-            f"than study.max_steps = {max_steps:.3g}; use fewer points, got {_show(st['freqs_hz'])}")
+            f"than study.max_steps = {max_steps:.3g}; use fewer points or raise max_steps, got {_show(st['freqs_hz'])}")
 
 
 #: ``[uncertainty]`` keys that are distributions or noise options of ``clegg.Uncertainty``.
