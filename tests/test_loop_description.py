@@ -137,6 +137,21 @@ def test_a_setting_keeps_every_field_it_does_not_set(name):
     assert loop.sensor.quantizer.mode == "floor"
 
 
+@pytest.mark.parametrize("unc, sets", [
+    (clegg.Uncertainty(q=clegg.Distribution.uniform(1e-6, 3e-6)), ("sensor.quantizer", "sensor.noise.seed")),
+    (clegg.Uncertainty(noise_level=clegg.Distribution.uniform(1e-7, 2e-7)), ("sensor.noise.level", "sensor.noise.seed")),
+    (clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2), noise_seed="fixed"), ("plant",)),
+], ids=["q", "noise_level", "gain"])
+def test_a_monte_carlo_sample_keeps_every_field_it_does_not_draw(unc, sets):
+    from clegg.uncertainty import Nominal, draw, sample_loop
+    nominal = Nominal.of(BASE, unc)
+    loop = sample_loop(unc, nominal, *draw(unc, nominal, 7, 3))
+    old, new = leaves(BASE.fingerprint_parts()), leaves(loop.fingerprint_parts())
+    changed = [p for p in old if old[p] != new.get(p)]
+    assert changed and all(any(p == s or p.startswith(s + ".") for s in sets) for p in changed), changed
+    assert (loop.sensor.quantizer.mode, loop.sensor.noise.kind) == ("floor", "uniform")
+
+
 @pytest.mark.parametrize("a, b, overlap", [(a, b, {a, b} in ({"k", "rho"}, {"q", "bits"}))
                                            for i, a in enumerate(SETTINGS) for b in list(SETTINGS)[i + 1:]])
 def test_only_k_rho_and_q_bits_set_the_same_thing(a, b, overlap):
