@@ -38,9 +38,10 @@ def test_check_of_a_study_checks_the_loop_as_it_runs(tmp_path, capsys):
     slow = tmp_path / "slow.toml"
     slow.write_text(open("examples/stage.toml").read().replace("fs = 10000.0", "fs = 400.0")
                     .replace("freqs_hz = [1.0, 1000.0, 40]", "freqs_hz = [1.0, 150.0, 10]"))
-    assert main(["check", str(slow)]) == 0
-    out = capsys.readouterr().out
-    assert "H_beta: not certified" in out and "fs = 400 Hz (delay 0): UNSTABLE" in out
+    assert main(["check", str(slow)]) == 1
+    cap = capsys.readouterr()
+    assert "H_beta: not certified" in cap.out and "fs = 400 Hz (delay 0): UNSTABLE" in cap.out
+    assert cap.err == f"clegg: failed: {slow} is unstable: its sampled base-linear loop\n"
     assert main(["check", "examples/stage.toml"]) == 0
     out = capsys.readouterr().out
     assert "H_beta: certified" in out and "fs = 10000 Hz (delay 0): stable" in out

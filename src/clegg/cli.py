@@ -86,6 +86,13 @@ def _cmd_check(args):
           f"0 dB), peak |S_DF| {20 * math.log10(m.ms):.2f} dB"
           + ("; UNSTABLE by the Nyquist criterion on the SIDF loop" if m.nyquist_stable is False else ""))
     print(hb)
+    # exit 1 where the loop is known to be unstable; "not certified" alone is not a failure
+    unstable = [what for what, bad in (("its SIDF loop by the Nyquist criterion", m.nyquist_stable is False),
+                                       ("its sampled base-linear loop", hb.sampled is not None
+                                        and not hb.sampled.stable)) if bad]
+    if unstable:
+        print(f"clegg: failed: {name} is unstable: {' and '.join(unstable)}", file=sys.stderr)
+        return 1
     return 0
 
 
