@@ -68,6 +68,17 @@ def ps(**kw):
     return lambda: clegg.pseudo_sensitivity(_stage(), [50.0], 30e-6, **kw)
 
 
+def ps_at(freqs_hz, amplitude=30e-6, **kw):
+    return lambda: clegg.pseudo_sensitivity(_stage(), freqs_hz, amplitude, **kw)
+
+
+def _fit_data():
+    """40 points of 3 / (s^2 + 2 s + 100) on 0.5-20 Hz: an FRF ``fit_tf`` fits."""
+    f = np.linspace(0.5, 20.0, 40)
+    s = 2j * np.pi * f
+    return f, 3.0 / (s**2 + 2 * s + 100)
+
+
 def dask(address, **kw):
     def call():
         with clegg.dask_executor(address, **kw):
@@ -105,12 +116,12 @@ API = [
     ("mc seed = -1", mc(seed=-1), ValueError, "seed must be >= 0, got -1"),
     ("mc seed = 'a'", mc(seed="a"), TypeError, "seed must be an integer"),
     ("mc which = 'both'", mc(which="both"), ValueError, r"which must be one of \['meas', 'true'\], got 'both'"),
-    ("mc percentiles = 101", mc(percentiles=[50, 101]), ValueError, "percentiles must be <= 100.0, got 101"),
+    ("mc percentiles = 101", mc(percentiles=[50, 101]), ValueError, r"percentiles must be finite, >= 0 and <= 100, got \[101.0\]"),
     ("mc percentiles = []", mc(percentiles=[]), ValueError, "percentiles must not be empty"),
     ("mc percentiles a number", mc(percentiles=50), TypeError, "percentiles must be a sequence of numbers in "
                                                                r"\[0, 100\], got 50"),
     ("mc percentiles a string", mc(percentiles="50"), TypeError, "percentiles must be a sequence of numbers"),
-    ("mc percentiles nan", mc(percentiles=[np.nan]), ValueError, "percentiles must be a finite number"),
+    ("mc percentiles nan", mc(percentiles=[np.nan]), ValueError, r"percentiles must be finite, .*got \[nan\]"),
     ("mc chunk = 0", mc(chunk=0), ValueError, "chunk must be >= 1, got 0"),
     ("mc chunk = 1.5", mc(chunk=1.5), TypeError, "chunk must be an integer"),
     ("mc block = 0", mc(block=0), ValueError, "block must be >= 1"),
@@ -131,7 +142,7 @@ API = [
     ("mc spec nan", mc(spec=np.nan), ValueError, "spec must be a finite number"),
     ("mc spec unsorted", mc(spec=([100.0, 10.0], [0.0, -20.0])), ValueError, "spec freqs_hz must be increasing"),
     ("mc spec mismatched", mc(spec=([10.0, 100.0], [0.0])), ValueError, r"one max_db per frequency \(2\), got 1"),
-    ("mc spec strings", mc(spec=("10", "0")), TypeError, r"spec freqs_hz must be numbers, got \('10',\)"),
+    ("mc spec strings", mc(spec=("10", "0")), TypeError, r"spec freqs_hz must be frequencies .*got strings \('10',\)"),
     ("mc spec three parts", mc(spec=([10.0], [0.0], [1.0])), TypeError, "pair"),
     ("mc spec zero frequency", mc(spec=([0.0, 100.0], [0.0, 0.0])), ValueError, "spec freqs_hz must be finite and > 0"),
     ("mc spec a 2-D bound", mc(spec=([10.0, 100.0], [[0.0, 1.0]])), ValueError, "max_db"),
@@ -195,10 +206,10 @@ API = [
     # ------------------------------------------------ tune_time_regularization
     ("tune k_grid a number", tune(k_grid=2.5), TypeError, "k_grid must be a sequence of numbers > 0, got 2.5"),
     ("tune k_grid empty", tune(k_grid=[]), ValueError, "k_grid must not be empty"),
-    ("tune k_grid = 0", tune(k_grid=[0.0]), ValueError, "k_grid must be > 0"),
+    ("tune k_grid = 0", tune(k_grid=[0.0]), ValueError, r"k_grid must be finite and > 0, got \[0.0\]"),
     ("tune gains an array", tune(gains=np.array([0.8, 1.2])), None, None),
     ("tune gains a number", tune(gains=0.8), TypeError, "gains must be a sequence of numbers > 0, got 0.8"),
-    ("tune gains negative", tune(gains=[-1.0]), ValueError, "gains must be > 0"),
+    ("tune gains negative", tune(gains=[-1.0]), ValueError, r"gains must be finite and > 0, got \[-1.0\]"),
     ("tune peak_tol_db < 0", tune(peak_tol_db=-1.0), ValueError, "peak_tol_db must be >= 0"),
     ("tune band_excess_db 'x'", tune(band_excess_db="x"), TypeError, "band_excess_db must be a real number"),
     ("tune band_excess_db < 0", tune(band_excess_db=-3.0), ValueError, "band_excess_db must be >= 0"),
@@ -302,7 +313,7 @@ API = [
     ("stepper run 2-D", lambda: clegg.ControllerStepper(_stage()).run(np.ones((2, 2))), ValueError,
      "e must be a 1-D array"),
     ("stepper run inf", lambda: clegg.ControllerStepper(_stage()).run([1.0, np.inf]), ValueError, "e must be finite"),
-    ("stepper run strings", lambda: clegg.ControllerStepper(_stage()).run(["a"]), TypeError, "e must be a 1-D array"),
+    ("stepper run strings", lambda: clegg.ControllerStepper(_stage()).run(["a"]), TypeError, r"e must be .*got strings"),
     # ------------------------------------------------ export_c
     ("export name a keyword", lambda: clegg.export_c(_stage(), "/tmp/never", name="int"), ValueError,
      "name must be a C identifier.*got 'int'"),
@@ -335,6 +346,202 @@ API = [
     ("Noise kind none", lambda: clegg.Noise("none", 1.0), ValueError, "kind must be one of"),
     ("Noise seed -1", lambda: clegg.Noise("uniform", 1.0, -1), ValueError, "seed must be >= 0"),
     ("Noise level nan", lambda: clegg.Noise("uniform", np.nan), ValueError, "level must be a finite number"),
+    ("Quantizer q subnormal", lambda: clegg.Quantizer(q=5e-324), ValueError, r"q must be 0 \(no quantization\) or >= 2.2"),
+    ("Quantizer full_scale / 2**bits subnormal", lambda: clegg.Quantizer(full_scale=1e-300, bits=64), ValueError,
+     r"q = full_scale / 2\*\*bits must be 0 .*got 5.42"),
+    # ------------------------------------------------ quantize()
+    ("quantize q = -1", lambda: clegg.quantize([0.3], -1.0), ValueError, "q must be >= 0, got -1"),
+    ("quantize q = nan", lambda: clegg.quantize([0.3], np.nan), ValueError, "q must be a finite number, got nan"),
+    ("quantize q a string", lambda: clegg.quantize([0.3], "1"), TypeError, "q must be a real number, got '1'"),
+    ("quantize q an array", lambda: clegg.quantize([0.3], [1.0, 2.0]), TypeError, "q must be a real number"),
+    ("quantize q subnormal", lambda: clegg.quantize([0.3], 5e-324), ValueError, "q must be 0 .* or >= 2.2"),
+    ("quantize v complex", lambda: clegg.quantize(np.array([0.3 + 1j]), 1.0), TypeError, "v must be real numbers"),
+    ("quantize v [True]", lambda: clegg.quantize([True], 1.0), TypeError, "v must be real numbers .*booleans"),
+    ("quantize v nan", lambda: clegg.quantize([np.nan], 1.0), ValueError, r"v must be finite, got \[nan\]"),
+    ("quantize v 2-D", lambda: clegg.quantize([[0.4, 1.6]], 1.0), None, None),  # elementwise: any shape
+    # ------------------------------------------------ arrays that are not real numbers (one row per kind and function)
+    ("sidf omega complex array", analysis("sidf", C, np.array([10.0, 100.0]) + 1j), TypeError,
+     "omega must be frequencies .*complex values .*imaginary part would be dropped"),
+    ("sidf omega [True]", analysis("sidf", C, [True]), TypeError, "omega must be frequencies .*booleans"),
+    ("sidf omega [True, 10.0]", analysis("sidf", C, [True, 10.0]), TypeError, "omega .*boolean entry True"),
+    ("sidf omega None entry", analysis("sidf", C, np.array([10.0, None], dtype=object)), TypeError,
+     "omega .*entry None"),
+    ("hosidf omega complex", analysis("hosidf", C, [10.0 + 1j], 3), TypeError, "omega must be frequencies"),
+    ("theta omega bool array", lambda: clegg.theta(clegg.cglp(160, 172, 9420, 0.5), np.ones(2, bool)), TypeError,
+     "omega .*booleans"),
+    ("describing_response omega 2-D", analysis("describing_response", C, [[10.0, 100.0]]), ValueError,
+     r"omega must be a 1-D array or a number, got an array of shape \(1, 2\)"),
+    ("describing_response harmonics [True]", analysis("describing_response", C, [10.0], harmonics=[True]),
+     TypeError, "harmonics must be an integer, got True"),
+    ("describing_response harmonics a number", analysis("describing_response", C, [10.0], harmonics=3), TypeError,
+     "harmonics must be a sequence of integers"),
+    ("open_loop omega complex", analysis("open_loop", L, np.array([10.0 + 1j])), TypeError, "omega .*complex"),
+    ("theta_n_test omega [True]", analysis("theta_n_test", L, [True]), TypeError, "omega .*booleans"),
+    ("closed_loop_hosidf freqs complex", analysis("closed_loop_hosidf", L, np.array([10.0 + 1j])), TypeError,
+     "freqs_hz must be frequencies .*complex"),
+    ("closed_loop_hosidf n_harmonics 2**40", analysis("closed_loop_hosidf", L, [10.0], n_harmonics=2**40), ValueError,
+     "n_harmonics must be <= 10000"),
+    ("ps freqs [True]", ps_at([True]), TypeError, "freqs_hz must be frequencies .*booleans"),
+    ("ps freqs complex", ps_at(np.array([50.0 + 1j])), TypeError, "freqs_hz .*complex"),
+    ("ps amplitude complex array", ps_at([50.0, 60.0], np.array([1e-6, 2e-6]) + 1j), TypeError,
+     "amplitude must be amplitudes .*complex"),
+    ("ps amplitude [True, 1e-6]", ps_at([50.0, 60.0], [True, 1e-6]), TypeError, "amplitude .*boolean entry True"),
+    ("ps amplitude callable returning complex", ps_at([50.0], lambda f: 1e-6 + 1j), TypeError,
+     r"amplitude: the callable must map a frequency in Hz to a number > 0 .*amplitude\(50\) must be a real"),
+    ("ps label = 3", ps(label=3), TypeError, "label must be a string, got 3"),
+    ("quantization_floor_db amplitude [None]", lambda: clegg.quantization_floor_db(1e-8, [30e-6, None]), TypeError,
+     "amplitude .*entry None"),
+    ("quantization_floor_db amplitude nan", lambda: clegg.quantization_floor_db(1e-8, [np.nan]), ValueError,
+     "amplitude must be finite and > 0"),
+    ("quantization_floor_db q subnormal", lambda: clegg.quantization_floor_db(5e-324, 1e-3), ValueError,
+     "q must be 0 .* or >= 2.2"),
+    ("cumulative_psd x [True]*16", lambda: clegg.cumulative_psd([True] * 16, 1e3), TypeError, "x must be .*booleans"),
+    ("cumulative_psd x too short", lambda: clegg.cumulative_psd(np.ones(8), 1e3), ValueError,
+     "x must have at least 16 entries, got 8"),
+    ("cumulative_psd nperseg 0", lambda: clegg.cumulative_psd(np.ones(64), 1e3, nperseg=0), ValueError,
+     "nperseg must be >= 2, got 0"),
+    ("cumulative_psd nperseg 2.5", lambda: clegg.cumulative_psd(np.ones(64), 1e3, nperseg=2.5), TypeError,
+     "nperseg must be an integer"),
+    ("cumulative_psd nperseg above the record", lambda: clegg.cumulative_psd(np.ones(64), 1e3, nperseg=2**70),
+     ValueError, "nperseg must be <= 64"),
+    ("error_cpsd label = 3", lambda: clegg.error_cpsd(_stage(), 0.05, label=3), TypeError, "label must be a string"),
+    ("error_cpsd nperseg 1", lambda: clegg.error_cpsd(_stage(), 0.05, nperseg=1), ValueError, "nperseg must be >= 2"),
+    ("simulate t complex", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4 + 0j, 1e-6), TypeError,
+     "t must be times in s .*complex"),
+    ("simulate t [True, ...]", lambda: clegg.simulate(_stage(), [True] + [k / 1e4 for k in range(1, 10)], 1e-6),
+     TypeError, "t must be .*boolean entry True"),
+    ("simulate t decreasing", lambda: clegg.simulate(_stage(), [0.0, 2e-4, 1e-4], 1e-6), ValueError,
+     r"t must be an increasing .*t\[1\] = 0.0002 followed by 0.0001"),
+    ("simulate r complex array", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, np.full(10, 1e-6) + 1j),
+     TypeError, "r must be real numbers .*complex"),
+    ("simulate r bool array", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, np.ones(10, bool)), TypeError,
+     "r must be .*booleans"),
+    ("simulate r callable returning complex", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, lambda t: t + 1j),
+     TypeError, r"r\(t\) must be real numbers .*complex"),
+    ("simulate d None entries", lambda: clegg.simulate(_stage(), np.arange(3) / 1e4, 1e-6, d=[0.0, None, 0.0]),
+     TypeError, "d must be .*entry None"),
+    ("simulate r nan", lambda: clegg.simulate(_stage(), np.arange(3) / 1e4, [0.0, np.nan, 0.0]), ValueError,
+     r"r must be finite, got \[nan\] \(at index 1\)"),
+    ("simulate decimate 2**70", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, 1e-6, decimate=2**70),
+     ValueError, "decimate must be <= 10"),
+    ("simulate_open_loop e complex", lambda: clegg.simulate_open_loop(clegg.clegg_integrator(), np.linspace(0, 1, 11),
+                                                                      np.ones(11) + 1j), TypeError, "e must be .*complex"),
+    ("stepper run complex", lambda: clegg.ControllerStepper(_stage()).run(np.array([1e-6 + 1j])), TypeError,
+     "e must be measured errors .*complex"),
+    ("stepper run [True]", lambda: clegg.ControllerStepper(_stage()).run([True]), TypeError, "e must be .*booleans"),
+    ("stepper run empty", lambda: clegg.ControllerStepper(_stage()).run([]), None, None),  # steps nothing
+    ("frf_estimate u complex", lambda: clegg.frf_estimate(np.ones(256) + 1j, np.ones(256), 1e3), TypeError,
+     "u must be samples of a 1-D signal .*complex"),
+    ("frf_estimate y [True]", lambda: clegg.frf_estimate(np.ones(256), [True] * 256, 1e3), TypeError,
+     "y must be .*booleans"),
+    ("fit_tf frf strings", lambda: clegg.fit_tf([1.0, 2.0, 3.0, 4.0], ["a"] * 4, 0, 2), TypeError, "frf must be .*strings"),
+    ("fit_tf frf complex accepted", lambda: clegg.fit_tf(*_fit_data(), 0, 2), None, None),
+    ("fit_tf freqs complex", lambda: clegg.fit_tf(_fit_data()[0] + 1j, _fit_data()[1], 0, 2), TypeError,
+     "freqs_hz must be frequencies .*complex"),
+    ("fit_tf weights complex", lambda: clegg.fit_tf(*_fit_data(), 0, 2, weights=np.ones(40) + 1j), TypeError,
+     "weights must be .*complex"),
+    ("fit_tf weights nan", lambda: clegg.fit_tf(*_fit_data(), 0, 2, weights=[np.nan] + [1.0] * 39), ValueError,
+     r"weights must be finite and >= 0, got \[nan\]"),
+    ("fit_tf weights wrong length", lambda: clegg.fit_tf(*_fit_data(), 0, 2, weights=[1.0]), ValueError,
+     r"weights must have one value per frequency \(40\)"),
+    ("fit_tf weights all zero", lambda: clegg.fit_tf(*_fit_data(), 0, 2, weights=np.zeros(40)), ValueError,
+     "weights must not all be 0"),
+    ("fit_tf n_iter 0", lambda: clegg.fit_tf(*_fit_data(), 0, 2, n_iter=0), ValueError, "n_iter must be >= 1"),
+    ("fit_tf n_poles far above the data", lambda: clegg.fit_tf(*_fit_data(), 0, 2**40), ValueError,
+     "n_zeros = 0 and n_poles = 1099511627776 need at least"),
+    ("degraded_band sensitivity [True]*4", lambda: clegg.degraded_band([True] * 4, 1e-3, 1e-5, [1.0, 2.0, 4.0, 8.0]),
+     TypeError, "sensitivity must be .*booleans"),
+    ("degraded_band sensitivity complex accepted",
+     lambda: clegg.degraded_band(np.full(4, 0.5 + 0.1j), 1e-3, 1e-5, [1.0, 2.0, 4.0, 8.0]), None, None),
+    ("degraded_band amplitude complex", lambda: clegg.degraded_band([0.5] * 4, np.full(4, 1e-3) + 1j, 1e-5,
+                                                                    [1.0, 2.0, 4.0, 8.0]), TypeError, "amplitude .*complex"),
+    ("measured_degraded_band s_sigma_db None", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [None, -30.0], [-90.0, -90.0], -40.0), TypeError, "s_sigma_db must be levels in dB .*entry None"),
+    ("measured_degraded_band s_sigma_db +inf", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [np.inf, -30.0], [-90.0, -90.0], -40.0), ValueError, r"s_sigma_db must be finite, NaN or -inf dB"),
+    ("measured_degraded_band NaN accepted (diverged)", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [np.nan, -30.0], [-90.0, -90.0], -np.inf), None, None),
+    ("SpecMask max_db [True]", lambda: clegg.SpecMask([10.0], [True]), TypeError, "spec max_db must be bounds in dB"),
+    ("SpecMask freqs complex", lambda: clegg.SpecMask(np.array([10.0 + 1j]), [0.0]), TypeError,
+     "spec freqs_hz .*complex"),
+    ("SpecMask.at freqs nan", lambda: clegg.SpecMask([10.0, 100.0], [0.0, -20.0]).at([np.nan]), ValueError,
+     "freqs_hz must be finite and > 0"),
+    ("SpecMask.at freqs complex", lambda: clegg.SpecMask([10.0, 100.0], [0.0, -20.0]).at(np.array([20.0 + 1j])),
+     TypeError, "freqs_hz must be frequencies .*complex"),
+    ("tune k_grid [True]", tune(k_grid=[True]), TypeError, "k_grid must be numbers > 0 .*booleans"),
+    ("tune k_grid complex", tune(k_grid=np.array([2.5 + 1j])), TypeError, "k_grid .*complex"),
+    ("tune k_grid duplicates", tune(k_grid=[2.5, 2.5]), ValueError,
+     r"k_grid must not repeat a value, got \[2.5, 2.5\] \(2.5 more than once\)"),
+    ("tune gains duplicates", tune(gains=[0.8, 1.2, 0.8]), ValueError, r"gains must not repeat a value.*0.8 more"),
+    ("mc percentiles [True]", mc(percentiles=[True]), TypeError, "percentiles .*booleans"),
+    ("ResetElement A complex", lambda: clegg.ResetElement([[-1.0 + 1j]], [[1.0]], [[1.0]], [[0.0]], [[0.0]]),
+     TypeError, r"A must be real numbers \(a matrix\) .*complex"),
+    ("ResetElement A_rho [[True]]", lambda: clegg.ResetElement([[-1.0]], [[1.0]], [[1.0]], [[0.0]], [[True]]),
+     TypeError, "A_rho must be .*booleans"),
+    ("plant (num, den) complex", lambda: clegg.Loop((np.array([3e4 + 1j]), [1.0, 0.7, 243.3]), C(), 10e3), TypeError,
+     "plant numerator must be real polynomial coefficients .*complex"),
+    ("plant (num, den) [True]", lambda: clegg.Loop(([True], [1.0, 0.7, 243.3]), C(), 10e3), TypeError,
+     "plant numerator .*booleans"),
+    ("plant (A, B, C, D) complex", lambda: clegg.Loop(([[-1.0 + 1j]], [[1.0]], [[1.0]], [[0.0]]), C(), 10e3),
+     TypeError, "plant A must be real numbers .*complex"),
+    ("controller pre (num, den) complex", lambda: clegg.ResetController(clegg.clegg_integrator(),
+                                                                        pre=([1.0 + 1j], [1.0, 1.0])),
+     TypeError, "pre numerator .*complex"),
+    # ------------------------------------------------ values the arithmetic cannot carry
+    ("hold 1e16 s at 10 kHz", lambda: _stage().with_(time_regularization=clegg.TimeRegularization(1e16)), ValueError,
+     r"time_regularization: rho = 1e\+16 s at fs = 10000 Hz is a hold of 1e\+20 samples, more than the 9.01e\+15 "
+     r"\(2\*\*53\) allowed; rho must be <= 9.01e\+11 s"),
+    ("hold_samples 1e300 s", lambda: clegg.hold_samples(1e300, 1e4), ValueError, r"rho = 1e\+300 s at fs = 10000 Hz"),
+    ("hold_samples at 2**53 samples", lambda: clegg.hold_samples(2.0**53 / 1e4, 1e4), None, None),
+    ("simulate r = 1e300", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, 1e300), ValueError,
+     r"r: magnitudes up to 1e\+300 are more than this loop's arithmetic carries"),
+    ("simulate d = 1e300", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, 0.0, d=1e300), ValueError,
+     r"d: magnitudes up to 1e\+300"),
+    ("simulate continuous r = 1e300", lambda: clegg.simulate(_stage(), np.arange(10) / 1e4, 1e300, mode="continuous"),
+     ValueError, r"r: magnitudes up to 1e\+300 are more than the continuous loop's arithmetic carries"),
+    ("simulate q too small for r", lambda: clegg.simulate(_stage().with_(sensor=clegg.Sensor(clegg.Quantizer(q=1e-299))),
+                                                          np.arange(10) / 1e4, 1.0), ValueError,
+     r"q = 1e-299 is too small for signals up to 1 \(r\)"),
+    ("ps amplitude 1e300", ps_at([50.0], 1e300), ValueError, r"amplitude: magnitudes up to 1e\+300"),
+    ("ps q too small for the amplitude", lambda: clegg.pseudo_sensitivity(
+        _stage().with_(sensor=clegg.Sensor(clegg.Quantizer(q=1e-306))), [50.0], 30e-6), ValueError,
+     r"q = 1e-306 is too small for signals up to 3e-05 \(amplitude\)"),
+    ("controller scaled 1e300", lambda: clegg.simulate(clegg.Loop(P(), C().scaled(1e300), 10e3), np.arange(10) / 1e4,
+                                                       1e-6), ValueError,
+     r"controller: its matrices discretized at fs = 10000 Hz reach 3.9.e\+302, more than 1e\+100"),
+    ("plant gain 1e300", lambda: clegg.ControllerStepper(clegg.Loop(([1e300], [1.0, 0.7413, 243.3]), C(), 10e3)),
+     ValueError, r"plant: its matrices discretized .* reach 1e\+300"),
+    ("mc gain up to 1e300", mc(uncertainty=Uncertainty(gain=Distribution.uniform(1e299, 1e300))), ValueError,
+     r"plant: its matrices discretized .* more than 1e\+100 .*narrow the distribution"),
+    ("mc n = 2**70", mc(n=2**70), ValueError, r"n = 1180591620717411303424 samples at 1 frequencies are more points than "
+                                              "max_steps"),
+    ("stepper e = 1e305", lambda: clegg.ControllerStepper(_stage()).step(1e305), ValueError,
+     r"e: magnitudes up to 1e\+305 are more than the controller's arithmetic carries"),
+    ("stepper run e = 1e305", lambda: clegg.ControllerStepper(_stage()).run([0.0, 1e305]), ValueError,
+     r"e: magnitudes up to 1e\+305"),
+    ("chirp duration 1e300", lambda: clegg.chirp(1e3, 1e300, 1.0, 10.0), ValueError,
+     r"duration = 1e\+300 s at fs = 1000 Hz is 1e\+303 samples"),
+    ("chirp tail 1e300", lambda: clegg.chirp(1e3, 1.0, 1.0, 10.0, tail=1e300), ValueError, r"tail = 1e\+300 s"),
+    ("error_cpsd duration 1e300", lambda: clegg.error_cpsd(_stage(), 1e300), ValueError,
+     r"duration, settle: .* 1e\+300 s at fs = 10000 Hz are 1e\+304 samples"),
+    ("SteadyState max_periods 2**62", lambda: clegg.SteadyState(max_periods=2**62), ValueError,
+     "max_periods must be <= 1000000"),
+    ("SteadyState window above max_periods", lambda: clegg.SteadyState(window=401), ValueError,
+     "window must be <= max_periods = 400"),
+    # ------------------------------------------------ time regularization that cannot act
+    ("rho_for overflows", lambda: clegg.rho_for(1e-300, 1e-10), ValueError,
+     r"fc_hz = 1e-300 Hz and k = 1e-10 give rho = 1/\(2 k fc_hz\) = inf s"),
+    ("from_crossover overflows", lambda: clegg.TimeRegularization.from_crossover(1e-300, k=1e-10), ValueError,
+     "fc_hz = 1e-300 Hz and k = 1e-10"),
+    ("from_crossover underflows", lambda: clegg.TimeRegularization.from_crossover(1e308, k=10.0), ValueError,
+     r"fc_hz = 1e\+308 Hz and k = 10.0 give rho = 1/\(2 k fc_hz\) = 0.0 s"),
+    ("hold of 0 samples warns", lambda: _stage().with_(time_regularization=clegg.TimeRegularization.from_crossover(1e5)),
+     clegg.TimeRegularizationWarning, r"rho = 2e-06 s is shorter than one sample .* the hold is 0 samples"),
+    ("fs lowered under the hold warns", lambda: _stage().with_(time_regularization=clegg.TimeRegularization(1e-3),
+                                                               fs=100.0),
+     clegg.TimeRegularizationWarning, r"rho = 0.001 s .*fs = 100 Hz.*0 samples"),
+    ("tune k whose hold is 0 samples", tune(k_grid=[2.5, 100.0], fc_hz=150.0), ValueError,
+     r"k_grid: k = 100 give rho .*a hold of 0 samples.*k must be <= fs / \(2 fc_hz\) = 33.33"),
 ]
 
 
@@ -630,3 +837,45 @@ def _answers(capsys, argv, code, needles):
     err = capsys.readouterr().err
     assert (got, err.count("\n")) == (code, 1), err
     assert all(n in err for n in needles), (needles, err)
+
+
+# ---------------------------------------------------------------- workers that cannot run clegg
+class _ClientOfWorkersWithoutClegg:
+    """A stand-in for ``dask.distributed.Client`` whose workers fail to unpickle clegg's probe."""
+
+    closed = False
+
+    def __init__(self, address, timeout=None):
+        pass
+
+    def run(self, fn, *args):
+        raise ModuleNotFoundError("No module named 'clegg'")
+
+    def close(self):
+        type(self).closed = True
+
+
+def test_dask_workers_without_clegg_give_one_cluster_error_line(monkeypatch):
+    import clegg.cluster
+    monkeypatch.setattr(clegg.cluster, "_require_dask", lambda: _ClientOfWorkersWithoutClegg)
+    monkeypatch.setattr(clegg.cluster, "_check_address", lambda address: None)
+    with pytest.raises(clegg.ClusterError) as info:
+        with clegg.dask_executor("tcp://10.0.0.1:8786", timeout=1):
+            pass
+    msg = str(info.value)
+    assert "\n" not in msg and info.value.__cause__ is None and info.value.__suppress_context__, msg
+    assert msg.startswith("--scheduler 'tcp://10.0.0.1:8786': the workers cannot import clegg "
+                          "(ModuleNotFoundError: No module named 'clegg'); install clegg "), msg
+    assert _ClientOfWorkersWithoutClegg.closed  # the client is closed all the same
+
+
+def test_worker_process_that_dies_names_the_main_guard():
+    """A worker that dies (here by ``os._exit``; in a script without its ``__main__`` guard, by the
+    re-import of the script under the spawn start method) is a ``WorkerError`` naming the guard."""
+    import os
+    from clegg.executors import START_METHOD, WorkerError, run_in_processes
+    assert START_METHOD == "spawn"
+    with pytest.raises(WorkerError, match=r'workers=2: a worker process died .* the \'spawn\' method, .*'
+                                          r'`if __name__ == "__main__":`') as info:
+        run_in_processes(os._exit, [1, 1], lambda chunk, result: None, workers=2)
+    assert info.value.__suppress_context__

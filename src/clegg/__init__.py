@@ -10,7 +10,7 @@ from .margins import LoopMargins, loop_grid, loop_margins, open_loop
 from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, fit_tf, frf_estimate
-from .loop import Loop, SampledStability, TimeRegularization, hold_samples, rho_for
+from .loop import Loop, SampledStability, TimeRegularization, TimeRegularizationWarning, hold_samples, rho_for
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
@@ -35,7 +35,7 @@ __all__ = [
     "ResetController", "ControllerRealization", "cglp_pid", "pid", "as_controller",
     "theta", "sidf", "hosidf", "sidf_frd", "df_validity", "loop_margins", "loop_grid", "open_loop", "LoopMargins",
     "describing_response", "DescribingResponse", "closed_loop_hosidf", "ClosedLoopHOSIDF",
-    "Loop", "SampledStability", "TimeRegularization", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer",
+    "Loop", "SampledStability", "TimeRegularization", "TimeRegularizationWarning", "rho_for", "hold_samples", "SteadyState", "Sensor", "Quantizer",
     "Noise", "quantize", "white_noise", "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult",
     "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",

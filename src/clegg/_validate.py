@@ -81,18 +81,119 @@ def boolean(name, value):
     return bool(value)
 
 
-def matrix(name, value, shape=None):
-    """Return a finite 2-D float array; ``shape`` entries of ``None`` are free."""
+def _short(value, limit=80):
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _allowed(finite, positive, nonnegative, low, high):
+    """The allowed values in words: ``finite and > 0``, ``finite, >= 0 and <= 100``."""
+    parts = ["finite"] if finite else []
+    if positive:
+        parts.append("> 0")
+    elif nonnegative:
+        parts.append(">= 0")
+    if low is not None:
+        parts.append(f">= {low:g}")
+    if high is not None:
+        parts.append(f"<= {high:g}")
+    if len(parts) <= 1:
+        return "".join(parts)
+    return ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+def array(name, value, *, positive=False, nonnegative=False, finite=True, low=None, high=None, ndim=1,
+          scalar=True, min_size=1, size=None, complex_ok=False, nan_ok=False, what=None):
+    """Return ``value`` as a float ndarray (complex with ``complex_ok``) after checking every entry.
+
+    The one check of array arguments. Refused, with ``TypeError``: strings, ``None``, dicts, sets;
+    booleans (``[True]`` is not 1 Hz); complex values (their imaginary part would be dropped) unless
+    ``complex_ok``; strings, ``None`` or other objects among the entries; ragged nesting. Refused
+    with ``ValueError``: the wrong number of dimensions (``ndim``; ``None``: any), fewer than
+    ``min_size`` entries (``1``: not empty), not exactly ``size`` entries, NaN or +-inf (unless
+    ``finite=False``: then only NaN; ``nan_ok`` lets NaN entries through, e.g. the values of
+    diverged points), and entries out of range (``positive``, ``nonnegative``, ``low``, ``high``;
+    not with ``complex_ok``). With ``scalar``, a single number is taken as an
+    array of one entry (of ``ndim`` dimensions). ``what`` names the expected entries in messages
+    (default ``"real numbers"``).
+    """
+    what = what or ("numbers" if complex_ok else "real numbers")
+    dims = "an array" if ndim is None else f"a {ndim}-D array" + (" or a number" if scalar else "")
+    if value is None or isinstance(value, (str, bytes, dict, set, frozenset)):
+        raise TypeError(f"{name} must be {what} ({dims}), got {_short(value)} ({type(value).__name__})")
     try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a real matrix, got {value!r}") from exc
-    if a.ndim == 0:
-        a = a.reshape(1, 1)
-    if a.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must contain only finite numbers, got {a.tolist()}")
+        a = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting, objects numpy cannot hold
+        raise TypeError(f"{name} must be {what} ({dims}), got {_short(value)} ({str(exc).splitlines()[0]})") \
+            from None
+    if isinstance(value, (list, tuple)) and a.dtype.kind in "iuf":  # numpy turns [True, 2.5] into [1.0, 2.5]
+        flat = np.asarray(value, dtype=object).ravel()
+        flags = [isinstance(x, (bool, np.bool_)) for x in flat]
+        if any(flags):
+            i = flags.index(True)
+            raise TypeError(f"{name} must be {what} ({dims}), got the boolean entry {flat[i]!r} (entry {i} of "
+                            f"{_short(value)}; True and False are not numbers here)")
+    kind = a.dtype.kind
+    if kind == "O":  # mixed entries: name the first that is not a number
+        flat = a.ravel()
+        for x in flat:
+            if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Number, np.number)):
+                raise TypeError(f"{name} must be {what} ({dims}), got the entry {_short(x)} "
+                                f"({type(x).__name__}) in {_short(value)}")
+        kind = "c" if any(isinstance(x, (complex, np.complexfloating)) for x in flat) else "f"
+        try:
+            a = a.astype(complex if kind == "c" else float)
+        except (TypeError, ValueError, OverflowError) as exc:  # e.g. an int beyond floating point
+            raise ValueError(f"{name} must be {what} ({dims}), got {_short(value)} ({exc})") from None
+    if kind == "b":
+        raise TypeError(f"{name} must be {what} ({dims}), got booleans {_short(value)} (True and False are "
+                        "not numbers here)")
+    if kind == "c" and not complex_ok:
+        raise TypeError(f"{name} must be {what} ({dims}), got complex values {_short(value)} (the imaginary "
+                        "part would be dropped; pass the real part, e.g. np.real(x), if that is meant)")
+    if kind in "US":
+        raise TypeError(f"{name} must be {what} ({dims}), got strings {_short(value)}")
+    if kind not in "iufc":
+        raise TypeError(f"{name} must be {what} ({dims}), got {_short(value)} (entries of type {a.dtype})")
+    a = a.astype(complex if kind == "c" else float)  # a copy: the caller's array is never aliased
+    if scalar and a.ndim == 0 and ndim is not None:
+        a = a.reshape((1,) * ndim)
+    if ndim is not None and a.ndim != ndim:
+        raise ValueError(f"{name} must be {dims}, got an array of shape {a.shape}")
+    if size is not None and a.size != size:
+        raise ValueError(f"{name} must have {size} entries, got {a.size}")
+    if a.size < min_size:
+        raise ValueError(f"{name} must not be empty" if min_size == 1 else
+                         f"{name} must have at least {min_size} entries, got {a.size}")
+    bad = np.isnan(a) | (~np.isfinite(a) if finite else False)
+    if not complex_ok:
+        with np.errstate(invalid="ignore"):
+            if positive:
+                bad |= ~(a > 0)
+            elif nonnegative:
+                bad |= ~(a >= 0)
+            if low is not None:
+                bad |= ~(a >= low)
+            if high is not None:
+                bad |= ~(a <= high)
+    if nan_ok:
+        bad &= ~np.isnan(a)
+    if np.any(bad):
+        where = np.argwhere(bad)
+        at = ", ".join(str(tuple(int(j) for j in i) if a.ndim > 1 else int(i[0])) for i in where[:3]) if a.ndim else "0"
+        allowed = (("finite" if finite else "") if complex_ok else
+                   _allowed(finite, positive, nonnegative, low, high)) or "numbers, not NaN"
+        if nan_ok:
+            allowed += " (or NaN)"
+        raise ValueError(f"{name} must be {allowed}, got {a[bad][:5].tolist()} (at index {at}"
+                         f"{'' if where.shape[0] <= 3 else ', ...'})")
+    return a
+
+
+def matrix(name, value, shape=None):
+    """Return a finite 2-D float array (``array`` with ``ndim=2``); a number is a 1 x 1 matrix;
+    ``shape`` entries of ``None`` are free."""
+    a = array(name, value, ndim=2, what="real numbers (a matrix)", min_size=0)
     if shape is not None:
         for want, got in zip(shape, a.shape):
             if want is not None and want != got:
@@ -102,29 +203,33 @@ def matrix(name, value, shape=None):
 
 
 def frequencies(name, value, *, allow_zero=False):
-    """Return a 1-D float array of positive, finite frequencies."""
-    try:
-        a = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be real frequencies, got {value!r}") from exc
-    if a.ndim != 1:
-        raise ValueError(f"{name} must be a scalar or a 1-D array, got shape {a.shape}")
-    if a.size == 0:
-        raise ValueError(f"{name} must not be empty")
-    bad = ~np.isfinite(a) | ((a < 0) if allow_zero else (a <= 0))
-    if np.any(bad):
-        need = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {need}, got {a[bad][:5].tolist()}")
-    return a
+    """Return a 1-D float array of positive (or, with ``allow_zero``, nonnegative), finite
+    frequencies (``array``)."""
+    return array(name, value, positive=not allow_zero, nonnegative=allow_zero, what="frequencies")
 
 
 def reals(name, value, *, what="numbers", **checks):
-    """A list of floats from a sequence (list, tuple, 1-D array, generator) of real numbers, each
-    checked as ``real_scalar(name, x, **checks)``; a single number or a string is refused."""
+    """A list of floats from a sequence (list, tuple, 1-D array, generator) of real numbers, checked
+    as one ``array(name, ..., **checks)``; a single number or a string is refused, an empty sequence
+    is returned empty (the caller says whether that is allowed)."""
     if (isinstance(value, (str, bytes, dict)) or not hasattr(value, "__iter__")
             or isinstance(value, np.ndarray) and value.ndim != 1):
         raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
-    return [real_scalar(name, x, **checks) for x in value]
+    return array(name, value if isinstance(value, np.ndarray) else list(value), scalar=False, min_size=0,
+                 what=what, **checks).tolist()
+
+
+def unique(name, values):
+    """Refuse repeated entries of a 1-D sequence (a grid where each value is one run)."""
+    seen, twice = set(), []
+    for v in values:
+        if v in seen and v not in twice:
+            twice.append(v)
+        seen.add(v)
+    if twice:
+        raise ValueError(f"{name} must not repeat a value, got {list(values)!r} ({', '.join(map(repr, twice))} "
+                         "more than once)")
+    return values
 
 
 def string(name, value):

@@ -174,19 +174,19 @@ def _sensitivity(sensitivity, f, basis):
         return np.abs(1.0 / (1.0 + L))
     if callable(sensitivity):
         try:
-            s = np.abs(np.asarray([sensitivity(float(x)) for x in f], dtype=complex))
+            s = np.abs(V.array("sensitivity", [sensitivity(float(x)) for x in f], complex_ok=True,
+                               what="values S(f_hz) of the callable"))
         except (TypeError, ValueError) as exc:
-            raise TypeError(f"sensitivity: the callable must map a frequency in Hz to a number ({exc})") from None
+            raise type(exc)(f"sensitivity: the callable must map a frequency in Hz to a number ({exc})") from None
     else:
-        try:
-            s = np.abs(np.asarray(sensitivity, dtype=complex))
-        except (TypeError, ValueError):
+        if isinstance(sensitivity, (str, bytes)) or not hasattr(sensitivity, "__len__"):
             raise TypeError("sensitivity must be a clegg.Loop, a callable f_hz -> S or an array of |S|, "
-                            f"got {type(sensitivity).__name__}") from None
+                            f"got {type(sensitivity).__name__}")
+        s = np.abs(V.array("sensitivity", sensitivity, complex_ok=True, scalar=False, what="values of S or |S|"))
         if s.shape != f.shape:
             raise ValueError(f"sensitivity must have one value per frequency ({f.size}), got shape {s.shape}")
-    if not np.all(np.isfinite(s)) or np.any(s <= 0):
-        raise ValueError("sensitivity must be finite and nonzero at every frequency")
+    if np.any(s <= 0):
+        raise ValueError(f"sensitivity must be nonzero at every frequency, got 0 at {f[s <= 0][:3].tolist()} Hz")
     return s
 
 
@@ -298,12 +298,12 @@ def measured_degraded_band(freqs_hz, s_sigma_db, ideal_db, floor_db, *, excess_d
     f = _sorted_grid("freqs_hz", freqs_hz)
     arrs = []
     for name, v in (("s_sigma_db", s_sigma_db), ("ideal_db", ideal_db), ("floor_db", floor_db)):
-        try:
-            a = np.broadcast_to(np.asarray(v, float), f.shape)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a number or one value per frequency ({f.size}), "
-                             f"got {np.shape(v)}") from None
-        arrs.append(a)
+        a = V.array(name, v, ndim=None, finite=False, nan_ok=True, what="levels in dB")
+        if a.shape not in ((), (1,), f.shape):
+            raise ValueError(f"{name} must be a number or one value per frequency ({f.size}), got shape {a.shape}")
+        if np.any(a == np.inf):
+            raise ValueError(f"{name} must be finite, NaN or -inf dB, got +inf at {f[np.broadcast_to(a, f.shape) == np.inf][:3].tolist()} Hz")
+        arrs.append(np.broadcast_to(a, f.shape))
     s, ideal, floor = arrs
     excess_db = V.real_scalar("excess_db", excess_db, nonnegative=True)
     with np.errstate(invalid="ignore"):

@@ -350,6 +350,10 @@ def _orbit_crossings_chunk(A, trig, X, th1, z, w, lam, Vec, modal):
     return np.sum(change, axis=1)
 
 
+#: Highest harmonic ``closed_loop_hosidf`` computes (its arrays are frequencies x harmonics).
+MAX_HARMONICS = 10_000
+
+
 @loop_analysis
 def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="hosidf", check_orbit=True):
     """Closed-loop harmonics and the predicted pseudo-sensitivity ``S_inf`` of a reset loop.
@@ -366,7 +370,8 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     freqs_hz : array_like
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
-        Highest harmonic number ``n_max`` (odd harmonics ``1, 3, ..., n_max``), >= 1.
+        Highest harmonic number ``n_max`` (odd harmonics ``1, 3, ..., n_max``), 1 to
+        ``MAX_HARMONICS`` (10 000).
     method : {"hosidf", "orbit"}
         ``"hosidf"``: the closed-loop HOSIDF formulas (van Eijk, Kostic, HosseinNia);
         ``"orbit"``: the exact two-reset periodic orbit (see the module notes).
@@ -394,7 +399,7 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     c = as_controller(controller)
     P = LinearBlock.of(plant, "plant")
     f = V.frequencies("freqs_hz", freqs_hz)
-    n_max = V.integer("n_harmonics", n_harmonics, low=1)
+    n_max = V.integer("n_harmonics", n_harmonics, low=1, high=MAX_HARMONICS)
     V.choice("method", method, set(METHODS))
     w = 2 * np.pi * f
     ns = np.arange(1, n_max + 1, 2)

@@ -150,7 +150,15 @@ def dask_executor(address, loop=None, timeout=None):
         raise ClusterError(f"--scheduler {address!r}: cannot connect ({str(exc).splitlines()[0] or type(exc).__name__})") \
             from None
     try:
-        versions = set(client.run(_worker_version).values())
+        try:
+            versions = set(client.run(_worker_version).values())
+        except Exception as exc:  # noqa: BLE001 - a worker that cannot run clegg's probe: one line naming why
+            first = (str(exc).splitlines() or [""])[0]
+            why = (f"the workers cannot import clegg ({type(exc).__name__}: {first})"
+                   if isinstance(exc, ImportError) or "clegg" in first else
+                   f"the workers cannot run clegg's version check ({type(exc).__name__}: {first})")
+            raise ClusterError(f"--scheduler {address!r}: {why}; install clegg {__version__} on every worker") \
+                from None
         if not versions:
             raise ClusterError(f"--scheduler {address!r}: the cluster has no workers")
         if versions != {__version__}:

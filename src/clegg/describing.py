@@ -427,7 +427,9 @@ def describing_response(obj, omega=None, harmonics=(3, 5)):
         r = obj if isinstance(obj, ResetElement) else as_controller(obj, "obj").realization()
         omega = frequency_grid(break_frequencies(r.A, r.B, r.C, r.D))
     w = V.frequencies("omega", omega)
-    hs = {int(n): hosidf(obj, w, n) for n in harmonics}
+    if isinstance(harmonics, (str, bytes)) or not hasattr(harmonics, "__iter__"):
+        raise TypeError(f"harmonics must be a sequence of integers >= 1, got {harmonics!r}")
+    hs = {n: hosidf(obj, w, n) for n in (V.integer("harmonics", h, low=1) for h in harmonics)}
     if isinstance(obj, ResetElement):
         bl = freqresp(*obj.abcd(), w)
         name = obj.name

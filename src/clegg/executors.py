@@ -21,11 +21,20 @@ import signal
 import sys
 import threading
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures.process import BrokenProcessPool
 
 from . import _validate as V
 
 #: How often a worker checks that its parent is alive where the OS cannot tell it (s).
 PARENT_POLL_S = 0.25
+#: How worker processes are started: spawn, not fork (the kernel's OpenMP runtime may already run in
+#: this process). A spawned worker imports the caller's main script again.
+START_METHOD = "spawn"
+
+
+class WorkerError(RuntimeError):
+    """A worker process died before returning its work (the script lacks its ``__main__`` guard,
+    or the operating system killed the worker)."""
 
 
 def run_in_process(run, chunks, finish, *, block=8, threads=None):
@@ -94,8 +103,7 @@ def _kill_workers(ex):
 
 def run_in_processes(work, chunks, finish, *, workers):
     """Run ``work(chunk)`` (a picklable module-level function) in ``workers`` processes."""
-    # spawn, not fork: the kernel's OpenMP runtime may already run in this process
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context(START_METHOD)
     with _streams_to_devnull():
         ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
                                  initargs=(os.getpid(),))
@@ -108,6 +116,14 @@ def run_in_processes(work, chunks, finish, *, workers):
     try:
         for fu in as_completed(futs):
             finish(futs[fu], fu.result())
+    except BrokenProcessPool as exc:
+        _kill_workers(ex)
+        ex.shutdown(wait=True, cancel_futures=True)
+        raise WorkerError(f"workers={workers}: a worker process died before returning its chunk ({exc}). The workers "
+                          f"are started with the {START_METHOD!r} method, which imports the main script again in "
+                          "each of them: a script that calls clegg with workers=N at its top level must put that "
+                          "code under `if __name__ == \"__main__\":`. Other causes: the operating system killed a "
+                          "worker (out of memory)") from None
     except BaseException:
         _kill_workers(ex)  # an interrupted run stops now, not after the chunks in flight
         ex.shutdown(wait=True, cancel_futures=True)

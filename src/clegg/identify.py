@@ -25,6 +25,8 @@ class IdentificationWarning(UserWarning):
 REST_TAIL_FRACTION = 0.05
 REST_HEAD_SAMPLES = 16
 REST_LEVEL = 0.05
+#: Longest sweep or tail of ``chirp``, in samples (8e8 bytes per array).
+MAX_CHIRP_SAMPLES = 1e8
 
 
 def _at_rest(u, y):
@@ -78,6 +80,10 @@ def chirp(fs, duration, f0_hz, f1_hz, amplitude=1.0, method="logarithmic", tail=
         raise ValueError(f"need 0 < f0_hz < f1_hz < fs/2 = {fs / 2:g} Hz, got f0_hz={f0:g}, f1_hz={f1:g}")
     V.choice("method", method, {"logarithmic", "linear", "quadratic", "hyperbolic"})
     tail = V.real_scalar("tail", tail, nonnegative=True)
+    for name, sec in (("duration", duration), ("tail", tail)):
+        if sec * fs > MAX_CHIRP_SAMPLES:
+            raise ValueError(f"{name} = {sec:g} s at fs = {fs:g} Hz is {sec * fs:.3g} samples, more than the "
+                             f"{MAX_CHIRP_SAMPLES:.3g} a chirp may have; {name} must be <= {MAX_CHIRP_SAMPLES / fs:.3g} s")
     t = np.arange(int(round(duration * fs))) / fs
     u = V.real_scalar("amplitude", amplitude, positive=True) * scipy.signal.chirp(t, f0, t[-1], f1, method=method)
     n_tail = int(round(tail * fs))
@@ -110,12 +116,7 @@ class FRFEstimate(TableResult):
 
 
 def _signal(name, x):
-    a = np.asarray(x, dtype=float)
-    if a.ndim != 1:
-        raise ValueError(f"{name} must be a 1-D signal, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or inf ({int(np.sum(~np.isfinite(a)))} samples)")
-    return a
+    return V.array(name, x, scalar=False, what="samples of a 1-D signal")
 
 
 def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method="auto"):
@@ -235,19 +236,25 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
     (array([3.]), array([  1.,   2., 100.]))
     """
     f = V.frequencies("freqs_hz", freqs_hz)
-    H = np.asarray(frf, dtype=complex)
+    H = V.array("frf", frf, complex_ok=True, scalar=False, what="frequency-response values")
     if H.shape != f.shape:
         raise ValueError(f"frf must match freqs_hz in shape, got {H.shape} and {f.shape}")
-    if not np.all(np.isfinite(H)):
-        raise ValueError("frf contains NaN or inf")
     nz = V.integer("n_zeros", n_zeros, low=0)
     npo = V.integer("n_poles", n_poles, low=1)
     if nz > npo:
         raise ValueError(f"n_zeros ({nz}) must be <= n_poles ({npo}) for a proper model")
     if f.size < nz + npo + 1:
-        raise ValueError(f"need at least {nz + npo + 1} frequency points, got {f.size}")
+        raise ValueError(f"n_zeros = {nz} and n_poles = {npo} need at least n_zeros + n_poles + 1 = {nz + npo + 1} "
+                         f"frequency points, got {f.size} in freqs_hz")
     max_rel_error = V.real_scalar("max_rel_error", max_rel_error, positive=True)
-    w = np.ones(f.size) if weights is None else np.asarray(weights, float)
+    n_iter = V.integer("n_iter", n_iter, low=1)
+    tol = V.real_scalar("tol", tol, nonnegative=True)
+    w = np.ones(f.size) if weights is None else V.array("weights", weights, nonnegative=True, scalar=False,
+                                                         what="weights (one per frequency)")
+    if w.shape != f.shape:
+        raise ValueError(f"weights must have one value per frequency ({f.size}), got shape {w.shape}")
+    if not np.any(w > 0):
+        raise ValueError(f"weights must not all be 0, got {w[:5].tolist()}")
     # frequency scaling for conditioning: s = wn * p
     wn = float(np.exp(np.mean(np.log(2 * np.pi * f))))
     p = 1j * 2 * np.pi * f / wn

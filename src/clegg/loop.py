@@ -39,6 +39,15 @@ class TimeRegularization:
 #: Relative tolerance of the seconds -> samples conversion of the hold: ``rho * fs`` within
 #: this of an integer m counts as exactly m (``3e-4 * 1e4`` is 2.9999999999999996 in floating point).
 HOLD_ROUNDOFF = 1e-9
+#: Longest hold in samples, 2**53 (9.0e15 samples, 28 500 years at 10 kHz): every hold up to it is
+#: an exact double and an int64 far below the sample counters of the kernels (their "no reset yet"
+#: is 2**62 samples in the past), so ``k - k_last > hold`` never overflows.
+MAX_HOLD_SAMPLES = 2**53
+
+
+class TimeRegularizationWarning(UserWarning):
+    """A time regularization that cannot act: its hold is shorter than one sample (0 samples), so
+    the loop resets as without it."""
 
 
 def hold_samples(rho, fs):
@@ -60,6 +69,8 @@ def hold_samples(rho, fs):
     Returns
     -------
     int
+        At most ``MAX_HOLD_SAMPLES`` (2**53); a longer hold is refused (``ValueError`` naming
+        ``rho`` and ``fs``).
 
     Examples
     --------
@@ -69,6 +80,9 @@ def hold_samples(rho, fs):
     rho = V.real_scalar("rho", rho, nonnegative=True)
     fs = V.real_scalar("fs", fs, positive=True)
     x = rho * fs
+    if not x <= MAX_HOLD_SAMPLES:
+        raise ValueError(f"rho = {rho:g} s at fs = {fs:g} Hz is a hold of {x:.3g} samples, more than the "
+                         f"{MAX_HOLD_SAMPLES:.3g} (2**53) allowed; rho must be <= {MAX_HOLD_SAMPLES / fs:.3g} s")
     m = round(x)
     if abs(x - m) <= HOLD_ROUNDOFF * max(1.0, x):
         return int(m)
@@ -212,7 +226,13 @@ def rho_for(fc_hz, k=2.5):
     """
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
     k = V.real_scalar("k", k, positive=True)
-    return 1.0 / (2.0 * k * fc)
+    with np.errstate(over="ignore"):
+        rho = 1.0 / (2.0 * k * fc)
+    if not (np.isfinite(rho) and rho > 0):
+        raise ValueError(f"fc_hz = {fc_hz!r} Hz and k = {k!r} give rho = 1/(2 k fc_hz) = {rho!r} s, "
+                         "beyond floating point: the product 2 k fc_hz must be a finite number > 0 whose "
+                         "inverse is finite")
+    return rho
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,6 +282,18 @@ class Loop:
             raise TypeError(f"time_regularization must be a clegg.TimeRegularization, got {type(tr).__name__}")
         V.choice("reset_coordinates", self.reset_coordinates, set(COORDINATES))
         object.__setattr__(self, "delay", V.integer("delay", self.delay, low=0, high=1))
+        if tr is not None:
+            try:
+                hold = self.hold_samples
+            except ValueError as exc:
+                raise ValueError(f"time_regularization: {exc}") from None
+            if hold == 0 and self.rho > 0:
+                import warnings
+                warnings.warn(f"time_regularization: rho = {self.rho:.4g} s is shorter than one sample (T = "
+                              f"{self.T:.4g} s at fs = {self.fs:g} Hz): the hold is 0 samples and time regularization "
+                              "does nothing (the loop resets as without it); a hold of one sample needs rho >= 1/fs, "
+                              "i.e. k <= fs / (2 fc_hz) for TimeRegularization.from_crossover(fc_hz, k)",
+                              TimeRegularizationWarning, stacklevel=4)
 
     def __reduce__(self):
         # python-control state-space objects do not pickle: send the plant's matrices

@@ -12,6 +12,8 @@ import control
 import numpy as np
 import scipy.linalg
 
+from . import _validate as V
+
 
 @dataclass(frozen=True, eq=False)
 class LinearBlock:
@@ -28,14 +30,13 @@ class LinearBlock:
     D: np.ndarray
 
     def __post_init__(self):
-        A = np.array(self.A, dtype=float, copy=True)
+        A = V.array("LinearBlock A", self.A, ndim=None, min_size=0)
         n = A.shape[0] if A.ndim == 2 else 0
         A = A.reshape(n, n)
-        mats = {"A": A, "B": np.array(self.B, float).reshape(n, 1), "C": np.array(self.C, float).reshape(1, n),
-                "D": np.array(self.D, float).reshape(1, 1)}
+        mats = {"A": A, "B": V.array("LinearBlock B", self.B, ndim=None, min_size=0).reshape(n, 1),
+                "C": V.array("LinearBlock C", self.C, ndim=None, min_size=0).reshape(1, n),
+                "D": V.array("LinearBlock D", self.D, ndim=None).reshape(1, 1)}
         for k, v in mats.items():
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f"LinearBlock: {k} has non-finite entries")
             v.setflags(write=False)
             object.__setattr__(self, k, v)
 
@@ -96,9 +97,11 @@ def as_ss(block, name="block"):
                 raise ValueError(f"{name} must be SISO, got {block.noutputs} outputs x {block.ninputs} inputs")
             sys = _tf_to_ss(block, name)
         elif isinstance(block, tuple) and len(block) == 2:
-            sys = _tf_to_ss(control.tf(*block), name)
+            num, den = (V.array(f"{name} {part}", x, min_size=0, what="real polynomial coefficients")
+                        for part, x in zip(("numerator", "denominator"), block))
+            sys = _tf_to_ss(control.tf(num, den), name)
         elif isinstance(block, tuple) and len(block) == 4:
-            sys = control.ss(*block)
+            sys = control.ss(*(V.array(f"{name} {m}", x, ndim=None, min_size=0) for m, x in zip("ABCD", block)))
         elif isinstance(block, control.LTI):
             sys = control.ss(block)
         else:

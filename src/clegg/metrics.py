@@ -15,10 +15,12 @@ import scipy.signal
 
 from . import _validate as V
 from .loop import Loop
-from .simulation import simulate
+from .simulation import DEFAULT_MAX_BYTES, simulate
+from .simulation.batch import trace_bytes
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .simulation.steady import SteadyState
 from .results import TableResult
+from .sensor import quantizer_step
 
 
 @dataclass(frozen=True)
@@ -150,11 +152,11 @@ def quantization_floor_db(q, amplitude):
     >>> round(clegg.quantization_floor_db(10e-9, 30e-6), 2)
     -69.54
     """
-    q = V.real_scalar("q", q, nonnegative=True)
-    if np.ndim(amplitude) == 0:
+    q = quantizer_step(q)
+    if np.ndim(amplitude) == 0 and not isinstance(amplitude, np.ndarray):
         a = V.real_scalar("amplitude", amplitude, positive=True)
         return -np.inf if q == 0 else float(20 * np.log10(q / a))
-    a = np.asarray(amplitude, float)
+    a = V.array("amplitude", amplitude, positive=True, ndim=None, min_size=0)
     return np.full(a.shape, -np.inf) if q == 0 else 20 * np.log10(q / a)
 
 
@@ -171,23 +173,19 @@ def amplitudes(amplitude, freqs_hz):
     callable ``f_hz -> A``; every value finite and > 0."""
     f = np.asarray(freqs_hz, float)
     if callable(amplitude):
-        try:
-            a = np.asarray([amplitude(float(x)) for x in f], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"amplitude: the callable must map a frequency in Hz to a number ({exc})") from None
-    elif np.ndim(amplitude) == 0:
+        values = []
+        for x in f:
+            try:
+                values.append(V.real_scalar(f"amplitude({float(x):g})", amplitude(float(x)), positive=True))
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"amplitude: the callable must map a frequency in Hz to a number > 0 ({exc})") \
+                    from None
+        return np.array(values)
+    if np.ndim(amplitude) == 0 and not isinstance(amplitude, np.ndarray):
         return np.full(f.size, V.real_scalar("amplitude", amplitude, positive=True))
-    else:
-        try:
-            a = np.asarray(amplitude, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"amplitude must be a number, an array or a callable f_hz -> A, got {amplitude!r}") from None
+    a = V.array("amplitude", amplitude, positive=True, scalar=False, what="amplitudes (one per frequency)")
     if a.shape != f.shape:
         raise ValueError(f"amplitude must have one value per frequency ({f.size}), got shape {a.shape}")
-    bad = ~np.isfinite(a) | (a <= 0)
-    if np.any(bad):
-        raise ValueError(f"amplitude must be finite and > 0, got {a[bad][:3].tolist()} "
-                         f"at {f[bad][:3].tolist()} Hz")
     return a
 
 
@@ -261,6 +259,7 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, 
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     f = _check_freqs(loop, freqs_hz)
     A = amplitudes(amplitude, f)
+    V.string("label", label)
     opts = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
                           rtol=rtol)
     V.boolean("progress", progress)
@@ -336,10 +335,10 @@ def cumulative_psd(x, fs, nperseg=None):
     >>> round(float(np.sqrt(c[-1])), 1)               # the RMS: sigma = 2
     2.0
     """
-    x = np.asarray(x, float)
+    x = V.array("x", x, scalar=False, min_size=16, what="samples of a signal")
     fs = V.real_scalar("fs", fs, positive=True)
-    if x.ndim != 1 or x.size < 16 or not np.all(np.isfinite(x)):
-        raise ValueError(f"x must be a finite 1-D signal of at least 16 samples, got shape {x.shape}")
+    if nperseg is not None:
+        nperseg = V.integer("nperseg", nperseg, low=2, high=x.size)
     nper = min(x.size, nperseg or 2 ** int(np.log2(max(16, x.size // 8))))
     f, p = scipy.signal.welch(x, fs=fs, nperseg=nper, detrend="constant")
     c = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(f))])
@@ -385,10 +384,17 @@ def error_cpsd(loop, duration, r=0.0, *, which="meas", settle=None, nperseg=None
     ('meas', True)
     """
     V.choice("which", which, {"meas", "true"})
+    V.string("label", label)
+    if nperseg is not None:
+        V.integer("nperseg", nperseg, low=2)
     duration = V.real_scalar("duration", duration, positive=True)
     ts = loop.settling_time() if settle is None else V.real_scalar("settle", settle, nonnegative=True)
     n0 = int(math.ceil(ts * loop.fs))
     N = n0 + int(math.ceil(duration * loop.fs))
+    if trace_bytes(N) > DEFAULT_MAX_BYTES:
+        raise ValueError(f"duration, settle: {ts:g} s of transient and {duration:g} s at fs = {loop.fs:g} Hz are "
+                         f"{N:.3g} samples, about {trace_bytes(N) / 1e9:.3g} GB to simulate, more than "
+                         f"{DEFAULT_MAX_BYTES / 1e9:g} GB; shorten them")
     t = np.arange(N) / loop.fs
     res = simulate(loop, t, r)
     if res.diverged:

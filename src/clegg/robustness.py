@@ -52,20 +52,10 @@ class SpecMask:
     max_db: tuple
 
     def __post_init__(self):
-        for part in ("freqs_hz", "max_db"):
-            if any(isinstance(x, (str, bytes)) for x in np.atleast_1d(np.asarray(getattr(self, part), dtype=object))):
-                raise TypeError(f"spec {part} must be numbers, got {getattr(self, part)!r}")
         f = V.frequencies("spec freqs_hz", self.freqs_hz)
-        try:
-            m = np.atleast_1d(np.asarray(self.max_db, dtype=float))
-        except (TypeError, ValueError):
-            raise TypeError(f"spec max_db must be numbers (dB), got {self.max_db!r}") from None
-        if m.ndim != 1:
-            raise ValueError(f"spec max_db must be a 1-D list of bounds (dB), got shape {m.shape}")
+        m = V.array("spec max_db", self.max_db, what="bounds in dB")
         if m.shape != f.shape:
             raise ValueError(f"spec: one max_db per frequency ({f.size}), got {m.size}")
-        if not np.all(np.isfinite(m)):
-            raise ValueError(f"spec max_db must be finite (dB), got {m.tolist()}")
         if np.any(np.diff(f) <= 0):
             raise ValueError(f"spec freqs_hz must be increasing, got {f.tolist()}")
         object.__setattr__(self, "freqs_hz", tuple(map(float, f)))
@@ -88,8 +78,8 @@ class SpecMask:
         return cls(_entries(f), _entries(m))
 
     def at(self, freqs_hz):
-        """The bound (dB) at each frequency; NaN where the mask says nothing."""
-        f = np.asarray(freqs_hz, float)
+        """The bound (dB) at each frequency (Hz, > 0); NaN where the mask says nothing."""
+        f = V.frequencies("freqs_hz", freqs_hz)
         fm, mm = np.array(self.freqs_hz), np.array(self.max_db)
         if fm.size == 1:
             return np.full(f.shape, mm[0])
@@ -489,6 +479,9 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     f = _check_freqs(loop, freqs_hz)
     A = amplitudes(amplitude, f)
     n = V.integer("n", n, low=1)
+    if n * f.size > V.real_scalar("max_steps", max_steps, positive=True):  # each point needs >= 1 step
+        raise ValueError(f"n = {n} samples at {f.size} frequencies are more points than max_steps = {max_steps:.3g} "
+                         "loop-steps could run (each needs at least one); lower n or raise max_steps")
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     V.choice("which", which, {"meas", "true"})
     pcts = tuple(sorted(set(V.reals("percentiles", percentiles, what="numbers in [0, 100]", low=0.0, high=100.0))))

@@ -16,6 +16,18 @@ from . import _validate as V
 
 NOISE_KINDS = {"none": 0, "gaussian": 1, "uniform": 2}
 QUANTIZER_MODES = ("round", "floor")
+#: Smallest quantization step: the smallest normal double. Below it ``v / q`` overflows for any
+#: signal above ~1e-16 of the plant's unit, and ``q`` itself has lost its precision.
+MIN_STEP = float(np.finfo(float).tiny)
+
+
+def quantizer_step(q, name="q"):
+    """A quantization step: ``0`` (no quantization) or a finite number >= ``MIN_STEP``."""
+    q = V.real_scalar(name, q, nonnegative=True)
+    if 0 < q < MIN_STEP:
+        raise ValueError(f"{name} must be 0 (no quantization) or >= {MIN_STEP:.4g} (the smallest normal "
+                         f"double: signal / q overflows below it), got {q!r}")
+    return q
 
 
 @dataclass(frozen=True, init=False)
@@ -62,14 +74,14 @@ class Quantizer:
             if full_scale is not None or bits is not None:
                 raise ValueError("Quantizer: give either q, or full_scale and bits, not both "
                                  f"(got q={q!r}, full_scale={full_scale!r}, bits={bits!r})")
-            q = V.real_scalar("q", q, nonnegative=True)
+            q = quantizer_step(q)
         else:
             if full_scale is None or bits is None:
                 raise ValueError("Quantizer needs q, or both full_scale and bits "
                                  f"(got full_scale={full_scale!r}, bits={bits!r})")
             full_scale = V.real_scalar("full_scale", full_scale, positive=True)
             bits = V.integer("bits", bits, low=1, high=64)
-            q = full_scale / 2.0**bits
+            q = quantizer_step(full_scale / 2.0**bits, "q = full_scale / 2**bits")
         for k, v in (("q", q), ("full_scale", full_scale), ("bits", bits), ("mode", mode)):
             object.__setattr__(self, k, v)
 
@@ -87,6 +99,14 @@ def quantize(v, q, mode="round"):
     """``q * floor(v/q + 1/2)`` (``mode="round"``) or ``q * floor(v/q)`` (``"floor"``);
     ``q = 0`` returns ``v`` unchanged.
 
+    Parameters
+    ----------
+    v : float or array_like
+        Finite real values, any shape (the plant output unit).
+    q : float
+        Quantization step, ``0`` or >= ``MIN_STEP`` (the smallest normal double), same unit.
+    mode : {"round", "floor"}
+
     Returns
     -------
     ndarray of float
@@ -100,7 +120,8 @@ def quantize(v, q, mode="round"):
     array([0., 1.])
     """
     V.choice("mode", mode, set(QUANTIZER_MODES))
-    v = np.asarray(v, dtype=float)
+    q = quantizer_step(q)
+    v = V.array("v", v, ndim=None, min_size=0)
     if q == 0:
         return v.copy()
     if mode == "floor":

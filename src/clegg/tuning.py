@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as V
-from .loop import Loop, rho_for
+from .loop import Loop, hold_samples, rho_for
 from .metrics import pseudo_sensitivity
 from .executors import parallelism
 from .sensor import Sensor
@@ -123,7 +123,9 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     loop : Loop
         The loop with its sensor (quantizer, noise), without time regularization.
     k_grid : sequence of float
-        Safety factors to try, > 0 (``rho = 1/(2 k f_c)``, ``f_c = fc_hz``).
+        Safety factors to try, > 0, each once (``rho = 1/(2 k f_c)``, ``f_c = fc_hz``), and at most
+        ``fs / (2 f_c)``: a larger k gives a hold shorter than one sample, which does nothing, and
+        is refused (``ValueError`` naming the k).
     freqs_hz : array_like
         S_sigma frequencies in Hz.
     amplitude : float
@@ -134,7 +136,8 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         Excess over max(ideal S_sigma, quantization floor) that marks the band where
         quantization degrades the loop.
     gains : sequence of float, optional
-        Plant gains for the robustness check (e.g. 0.7 .. 1.3); rho stays at its nominal value.
+        Plant gains for the robustness check (e.g. 0.7 .. 1.3), > 0, each once; rho stays at its
+        nominal value.
     fc_hz : float, optional
         Design crossover in Hz of the tuning rule; default: the SIDF crossover of ``loop``. The
         band of low-frequency improvement is taken below it.
@@ -168,18 +171,23 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
-    ks = np.array(V.reals("k_grid", k_grid, what="numbers > 0", positive=True), float)
+    ks = np.array(V.unique("k_grid", V.reals("k_grid", k_grid, what="numbers > 0", positive=True)), float)
     if ks.size == 0:
         raise ValueError("k_grid must not be empty")
     tol = V.real_scalar("peak_tol_db", peak_tol_db, nonnegative=True)
     band_excess_db = V.real_scalar("band_excess_db", band_excess_db, nonnegative=True)
-    gl = [1.0] + [g for g in V.reals("gains", [] if gains is None else gains, what="numbers > 0", positive=True)
-                  if g != 1.0]
+    gl = [1.0] + [g for g in V.unique("gains", V.reals("gains", [] if gains is None else gains, what="numbers > 0",
+                                                       positive=True)) if g != 1.0]
     V.boolean("progress", progress)
     nominal = loop.with_(time_regularization=None)
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
+    idle = [float(k) for k in ks if hold_samples(rho_for(fc, k), loop.fs) == 0]
+    if idle:  # TR asked for by name, that cannot act: a refusal, not a row equal to the no-TR one
+        raise ValueError(f"k_grid: k = {', '.join(f'{k:g}' for k in idle)} give rho = 1/(2 k fc_hz) shorter than one "
+                         f"sample at fs = {loop.fs:g} Hz (fc_hz = {fc:.4g} Hz), a hold of 0 samples: no time "
+                         f"regularization; k must be <= fs / (2 fc_hz) = {loop.fs / (2 * fc):.4g}")
     A = V.real_scalar("amplitude", amplitude, positive=True)
     threads, workers, executor = parallelism("tune_time_regularization", threads, workers, executor, jobs)
     n = V.integer("n", n, low=1)  # checked with or without an uncertainty: a typo is never ignored

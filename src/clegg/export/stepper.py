@@ -16,7 +16,7 @@ from numba import njit
 
 from .. import _validate as V
 from ..loop import Loop
-from ..simulation.pack import NO_RESET_YET, loop_arrays
+from ..simulation.pack import NO_RESET_YET, OVERFLOW_BOUND, SIGNAL_HEADROOM, loop_arrays, loop_gain
 from ..simulation.step import controller_step
 
 # integer state: sample index of the next step, sample index of the last reset
@@ -107,6 +107,7 @@ class ControllerStepper:
         self.loop = loop
         self._params = (a.Ka.ravel().copy(), a.Kb.copy(), a.Kc.copy(), float(a.Kd), a.Rm.ravel().copy(),
                         a.Rn.copy(), a.Tc.copy(), float(a.Td), int(a.hold_samples))
+        self._gain = loop_gain(a, controller_only=True)
         self._x = np.zeros(a.Ka.shape[0])
         self._last_sign = np.zeros(1)
         self._ist = np.zeros(2, np.int64)
@@ -169,7 +170,7 @@ class ControllerStepper:
         float
             ``u_k`` (see the class notes for what to apply with a computational delay).
         """
-        ev = np.array([V.real_scalar("e", e)])
+        ev = self._inputs(np.array([V.real_scalar("e", e)]))
         _advance(*self._params, self._x, self._last_sign, self._ist, ev, self._u1)
         return float(self._u1[0])
 
@@ -179,7 +180,7 @@ class ControllerStepper:
         Parameters
         ----------
         e : array_like
-            1-D array of measured errors, one per sample, finite.
+            1-D array of measured errors, one per sample, finite (an empty array steps nothing).
 
         Returns
         -------
@@ -187,18 +188,19 @@ class ControllerStepper:
             ``u`` for each sample; the state is left after the last one (``step`` and ``run``
             can be mixed).
         """
-        try:
-            ev = np.ascontiguousarray(e, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"e must be a 1-D array of real numbers, got {type(e).__name__}") from exc
-        if ev.ndim != 1:
-            raise ValueError(f"e must be a 1-D array, got shape {ev.shape}")
-        if not np.all(np.isfinite(ev)):
-            raise ValueError(f"e must be finite, got {ev[~np.isfinite(ev)][:3].tolist()} "
-                             f"at index {int(np.flatnonzero(~np.isfinite(ev))[0])}")
+        ev = self._inputs(V.array("e", e, scalar=False, min_size=0, what="measured errors"))
         u = np.empty(ev.size)
         _advance(*self._params, self._x, self._last_sign, self._ist, ev, u)
         return u
+
+    def _inputs(self, ev):
+        """``ev`` after checking that its products with the controller's gains stay finite."""
+        top = float(np.max(np.abs(ev))) if ev.size else 0.0
+        if not top * self._gain * SIGNAL_HEADROOM <= OVERFLOW_BOUND:
+            raise ValueError(f"e: magnitudes up to {top:.3g} are more than the controller's arithmetic carries (at "
+                             f"most {OVERFLOW_BOUND / (self._gain * SIGNAL_HEADROOM):.3g}: |e| times its largest gain "
+                             f"{self._gain:.3g} must stay far below {OVERFLOW_BOUND:g}); express e in a smaller unit")
+        return ev
 
     def __repr__(self):
         return (f"ControllerStepper({self.loop.controller.name}, fs={self.loop.fs:g} Hz, hold={self.hold_samples} samples, "

@@ -17,6 +17,7 @@ from ..loop import Loop
 from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
+from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
 from .sinusoid import ConvergenceWarning, DivergenceWarning
 
 MODES = ("sampled", "continuous")
@@ -113,20 +114,21 @@ def _signal(name, value, t):
         return np.zeros(t.size)
     if callable(value):
         value = value(t)
-    a = np.asarray(value, dtype=float)
+        name = f"{name}(t)"
+    a = V.array(name, value, ndim=None, min_size=0, what="real numbers (a number or one per sample of t)")
     if a.ndim == 0:
         a = np.full(t.size, float(a))
     if a.shape != t.shape:
         raise ValueError(f"{name} must be a scalar, a callable of t or an array of len(t)={t.size}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
     return a
 
 
 def _time_grid(t):
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError(f"t must be an increasing 1-D time grid with at least 2 points, got shape {t.shape}")
+    t = V.array("t", t, scalar=False, min_size=2, what="times in s")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise ValueError(f"t must be an increasing 1-D time grid with at least 2 points, got t[{i}] = {float(t[i])!r} "
+                         f"followed by {float(t[i + 1])!r}")
     return t
 
 
@@ -173,7 +175,7 @@ def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAUL
     mode : {"sampled", "continuous"}
     decimate : int
         Keep every ``decimate``-th sample of the traces (sampled mode; reset instants stay exact),
-        for long runs.
+        for long runs; 1 to ``len(t)``.
     max_bytes : float
         Refuse, with the estimate, a sampled run that would need more memory than this.
 
@@ -194,9 +196,9 @@ def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAUL
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     V.choice("mode", mode, set(MODES))
-    decimate = V.integer("decimate", decimate, low=1)
     max_bytes = V.real_scalar("max_bytes", max_bytes, positive=True)
     t = _time_grid(t)
+    decimate = V.integer("decimate", decimate, low=1, high=t.size)
     if mode == "sampled":
         need = batch.trace_bytes(t.size, decimate, d is not None)
         if need > max_bytes:
@@ -231,6 +233,8 @@ def _simulate_sampled(loop, t, r, d, decimate=1):
     if not np.allclose(np.diff(t), T, rtol=SAMPLE_GRID_RTOL, atol=0):
         raise ValueError(f"t must be the sample grid of the loop (spacing 1/fs = {T:g} s) in sampled mode")
     a = batch.loop_arrays(loop)
+    check_signal_scale(a, DIVERGENCE_FACTOR, {"r": float(np.max(np.abs(r))),
+                                              **({} if d is None else {"d": float(np.max(np.abs(d)))})})
     thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
     y, ym, u, resets, div_k, div_v = batch.simulate_traces(a, r, d, thr, decimate=decimate)
     return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v, decimate)
@@ -252,6 +256,14 @@ def _simulate_continuous(loop, t, r, d):
     J[npl:, npl:] = real.A_rho
     w = np.column_stack([r, np.zeros_like(r) if d is None else d])
     thr = divergence_threshold(r, d if d is not None else [])
+    gain = max(1.0, float(np.max(np.abs(A))), float(np.max(np.abs(B))))
+    for name, x in (("r", r), ("d", d)):
+        top = 0.0 if x is None else float(np.max(np.abs(x)))
+        if not top * DIVERGENCE_FACTOR * STATE_NORM_FACTOR * gain * SIGNAL_HEADROOM <= OVERFLOW_BOUND:
+            raise ValueError(f"{name}: magnitudes up to {top:.3g} are more than the continuous loop's arithmetic "
+                             f"carries (its state bound {DIVERGENCE_FACTOR * STATE_NORM_FACTOR:g} x |{name}| times its "
+                             f"largest matrix entry {gain:.3g} must stay far below {OVERFLOW_BOUND:g}); express the "
+                             "signals in a smaller unit")
     Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * STATE_NORM_FACTOR)
     y = Z[:, :npl] @ Cp[0]
     u = Z[:, npl:] @ real.C[0] + real.D[0, 0] * (r - y)

@@ -44,6 +44,9 @@ ST_E_TRUE, ST_E_MEAS, ST_RESETS = 0, 1, 2
 #: Magnitudes at or beyond this are overflow, not signal values: the kernels stop a loop whose
 #: ``|u|`` reaches it, and it is the divergence threshold on ``|y|`` of a run given none.
 OVERFLOW_BOUND = 1e300
+#: Largest magnitude of an entry of a discretized plant or controller matrix: the sampled closed
+#: loop multiplies up to three of them (``Kd Pb Pc``), which stays below ``OVERFLOW_BOUND``.
+MAX_LOOP_GAIN = 1e100
 #: ``IS[:, J_K_LAST]`` before the first reset: far enough in the past for any hold.
 NO_RESET_YET = -(1 << 62)
 
@@ -153,11 +156,22 @@ class LoopArrays:
 
 
 def loop_arrays(loop):
-    """Discretize ``loop`` (exact ZOH plant, Tustin controller) into ``LoopArrays``."""
+    """Discretize ``loop`` (exact ZOH plant, Tustin controller) into ``LoopArrays``.
+
+    Raises ``ValueError`` when a discretized matrix is not finite (gains whose products with the
+    sample time overflow floating point)."""
     T = loop.T
     Ap, Bp, Cp, _ = abcd(loop.plant)
-    Pa, Pb = zoh(Ap, Bp, T)
-    dc = tustin_controller(loop.controller.realization(), T, loop.reset_coordinates)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Pa, Pb = zoh(Ap, Bp, T)
+        dc = tustin_controller(loop.controller.realization(), T, loop.reset_coordinates)
+    for what, mats in (("plant", (Pa, Pb, Cp)), ("controller", (dc.Ad, dc.Bd, dc.Cd, dc.Dd, dc.Rm, dc.Rn, dc.Ctd,
+                                                                 dc.Dtd))):
+        top = max(float(np.max(np.abs(m), initial=0.0)) for m in mats)
+        if not top <= MAX_LOOP_GAIN:
+            raise ValueError(f"{what}: its matrices discretized at fs = {loop.fs:g} Hz reach {top:.3g}, more than "
+                             f"{MAX_LOOP_GAIN:g} (products of the loop's signals and gains would overflow floating "
+                             "point); rescale its units or gains (or narrow the distribution that drew them)")
     s = loop.sensor
     nz = s.noise
     qz = s.quantizer
@@ -167,6 +181,46 @@ def loop_arrays(loop):
                       0 if s.noise_level == 0 else NOISE_KINDS[nz.kind],
                       s.noise_level, 0 if nz is None else nz.seed,
                       loop.hold_samples, loop.delay, loop.reset_coordinates)
+
+
+#: Decades kept free between the largest value a run may legitimately reach (its divergence bound
+#: times the loop's largest gain) and ``OVERFLOW_BOUND``, for controller states that exceed the
+#: error by more than the largest matrix entry (integrators, slow poles).
+SIGNAL_HEADROOM = 1e10
+
+
+def loop_gain(a, controller_only=False):
+    """Largest magnitude of the discretized loop's entries (at least 1): how much one step can
+    amplify a signal."""
+    mats = [a.Ka, a.Kb, a.Kc, a.Kd, a.Rm, a.Rn, a.Tc, a.Td]
+    if not controller_only:
+        mats += [a.Pa, a.Pb, a.Pc]
+    return max([1.0] + [float(np.max(np.abs(m))) if np.size(m) else 0.0 for m in mats])
+
+
+def check_signal_scale(a, factor, signals):
+    """Refuse signals the loop's arithmetic cannot carry, naming them.
+
+    ``signals`` maps argument names to their largest magnitude; ``factor`` is the run's divergence
+    factor (its bound on ``|y|`` is ``factor`` times the largest signal). A signal ``s`` is refused
+    when ``factor * s * loop_gain(a) * SIGNAL_HEADROOM`` exceeds ``OVERFLOW_BOUND`` (the products of
+    the loop would overflow before the run could be called diverged); a quantization step ``q`` when
+    ``factor * s / q`` exceeds ``OVERFLOW_BOUND`` (``v / q`` would overflow).
+    """
+    gain = loop_gain(a)
+    limit = OVERFLOW_BOUND / (factor * gain * SIGNAL_HEADROOM)
+    for name, v in signals.items():
+        if not v <= limit:
+            raise ValueError(f"{name}: magnitudes up to {v:.3g} are more than this loop's arithmetic carries (at most "
+                             f"{limit:.3g}: its divergence bound {factor:g} x |{name}| times the largest gain of its "
+                             f"discretized plant and controller, {gain:.3g}, must stay far below {OVERFLOW_BOUND:g}); "
+                             "express the signals in a smaller unit or rescale the gains")
+    scale = max(list(signals.values()) + [a.noise_level])
+    if a.q > 0 and factor * scale / a.q > OVERFLOW_BOUND:
+        big = max(signals, key=signals.get) if signals and max(signals.values()) >= a.noise_level else "noise level"
+        raise ValueError(f"q = {a.q:g} is too small for signals up to {scale:.3g} ({big}): the quantizer's "
+                         f"v / q would reach {factor * scale / a.q:.3g}, beyond {OVERFLOW_BOUND:g}; q must be >= "
+                         f"{factor * scale / OVERFLOW_BOUND:.3g}")
 
 
 def sampled_closed_loop(a):

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import _validate as V
 from . import batch
-from .pack import ST_E_MEAS, ST_E_TRUE, ST_RESETS, Packed, loop_arrays, sampled_closed_loop
+from .pack import ST_E_MEAS, ST_E_TRUE, ST_RESETS, Packed, check_signal_scale, loop_arrays, sampled_closed_loop
 from .steady import SteadyState, assess, first_target, next_target
 
 #: Default budget of loop-steps for one S_sigma computation (``max_steps``): about four
@@ -175,6 +175,11 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
     if n == 0:
         return res
     prepared, rec_from, fT, k_first, k_worst = plan(points, opts)
+    top = {}
+    for p in points:
+        top[id(p.loop)] = max(top.get(id(p.loop), 0.0), float(p.amplitude))
+    for lid, amp in top.items():
+        check_signal_scale(prepared[lid].arrays, SIGMA_DIVERGENCE_FACTOR, {"amplitude": amp})
     worst = int(k_worst.sum())
     if worst > max_steps:
         refuse_budget([p.freq_hz for p in points], worst, max_steps, opts)

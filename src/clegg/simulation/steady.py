@@ -24,6 +24,11 @@ import numpy as np
 from .. import _validate as V
 
 
+#: Largest period count of ``SteadyState`` (the per-point record of period maxima is
+#: ``3 * max_periods`` floats, 24 MB at this bound).
+MAX_PERIODS = 10**6
+
+
 @dataclass(frozen=True)
 class SteadyState:
     """Options of the steady-state detection of S_sigma.
@@ -50,7 +55,8 @@ class SteadyState:
         paper's loops), so its record is longer.
     max_periods : int
         Cap on the recorded periods per point; a point that has not converged by then is
-        returned with ``converged = False``.
+        returned with ``converged = False``. Every period count here is at most ``MAX_PERIODS``
+        (10**6), and ``window`` at most ``max_periods``.
     tol : float
         Relative growth of the running maximum that counts as growth (0.01 = 0.09 dB).
     max_subharmonic : int
@@ -74,16 +80,20 @@ class SteadyState:
 
     def __post_init__(self):
         V.real_scalar("n_tau", self.n_tau, nonnegative=True)
-        V.integer("min_transient_periods", self.min_transient_periods, low=0)
-        V.integer("min_periods", self.min_periods, low=2)
-        V.integer("window", self.window, low=1)
+        V.integer("min_transient_periods", self.min_transient_periods, low=0, high=MAX_PERIODS)
+        V.integer("min_periods", self.min_periods, low=2, high=MAX_PERIODS)
+        V.integer("window", self.window, low=1, high=MAX_PERIODS)
         f = V.real_scalar("window_fraction", self.window_fraction, positive=True)
         if f >= 1:
             raise ValueError(f"window_fraction must be < 1, got {self.window_fraction!r}")
-        V.integer("min_periods_stochastic", self.min_periods_stochastic, low=2)
-        V.integer("max_periods", self.max_periods, low=max(self.min_periods, self.min_periods_stochastic))
+        V.integer("min_periods_stochastic", self.min_periods_stochastic, low=2, high=MAX_PERIODS)
+        V.integer("max_periods", self.max_periods, low=max(self.min_periods, self.min_periods_stochastic),
+                  high=MAX_PERIODS)
+        if self.window > self.max_periods:
+            raise ValueError(f"window must be <= max_periods = {self.max_periods} (a longer window is never "
+                             f"complete, so no point could converge), got {self.window!r}")
         V.real_scalar("tol", self.tol, nonnegative=True)
-        V.integer("max_subharmonic", self.max_subharmonic, low=1)
+        V.integer("max_subharmonic", self.max_subharmonic, low=1, high=MAX_PERIODS)
         V.real_scalar("periodic_tol", self.periodic_tol, nonnegative=True)
 
     def to_dict(self):
