@@ -99,7 +99,7 @@ def test_bad_identification_data():
     u, y, fs = _experiment()
     bad = y.copy()
     bad[10] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match=r"y must be finite, got \[nan\] \(at index 10\)"):
         clegg.frf_estimate(u, bad, fs)
     with pytest.raises(ValueError, match="too short"):
         clegg.frf_estimate(u[:100], y[:100], fs)

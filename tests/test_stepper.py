@@ -82,6 +82,6 @@ def test_bad_arguments():
         st.run(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="e must be finite"):
         st.run([0.0, np.inf])
-    with pytest.raises(TypeError, match="e must be a 1-D array of real numbers"):
+    with pytest.raises(TypeError, match=r"e must be measured errors \(a 1-D array\), got strings"):
         st.run(["a"])
     assert st.state.k == 0           # nothing ran
