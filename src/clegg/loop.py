@@ -249,6 +249,10 @@ class Loop:
     sensor : Sensor, optional
         Quantizer and noise on the measured output (default: ideal sensor).
     time_regularization : TimeRegularization, optional
+        Its hold at ``fs`` must be at most ``MAX_HOLD_SAMPLES`` samples (refused above, naming
+        ``rho`` and ``fs``). A hold of 0 samples (``rho < 1/fs``) does nothing and warns
+        (``TimeRegularizationWarning``), not refused: such a loop is well defined (it resets as
+        without time regularization), and grids over ``k`` or ``fs`` legitimately cross that edge.
     reset_coordinates : {"tustin", "physical"}
         Which state the reset acts on in sampled mode (see ``clegg.discretize``).
     delay : int
