@@ -237,7 +237,7 @@ def test_save_load_plot_and_tables(stage, tmp_path):
     ({"n": 2.5}, "n must be an integer"),
     ({"seed": -1}, "seed must be >= 0"),
     ({"which": "both"}, "which must be one of"),
-    ({"percentiles": (5, 101)}, "percentiles must be <= 100"),
+    ({"percentiles": (5, 101)}, r"percentiles must be finite, >= 0 and <= 100, got \[101.0\]"),
     ({"chunk": 0}, "chunk must be >= 1"),
     ({"executor": object()}, "executor must be a concurrent.futures.Executor"),
     ({"spec": "low"}, "spec must be"),
