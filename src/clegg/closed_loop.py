@@ -464,10 +464,6 @@ def _loop_effects(loop, f):
     items that change the steady state (a warning), the rest is recorded only."""
     if loop is None:
         return (), (), 0.0
-    law = getattr(loop, "reset_law", None)
-    if law is not None and type(law).__name__ != "ZeroCrossing" and getattr(law, "delta", None) != 0:
-        raise ValueError(f"closed_loop_hosidf: the loop's reset law {law!r} is not modelled (both methods place "
-                         "the resets at the zero crossings of the trigger); use a zero-crossing loop or simulate")
     warned = []
     s = loop.sensor
     if s.q > 0:
@@ -483,6 +479,10 @@ def _loop_effects(loop, f):
     recorded = [f"sampling at fs = {loop.fs:g} Hz (ZOH, Tustin, {loop.reset_coordinates} reset coordinates): "
                 "the prediction is for the continuous-time loop"]
     return tuple(warned + recorded), tuple(warned), rho
+
+
+#: Highest harmonic ``closed_loop_hosidf`` computes (its arrays are frequencies x harmonics).
+MAX_HARMONICS = 10_000
 
 
 @loop_analysis
@@ -504,7 +504,8 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     freqs_hz : array_like
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
-        Highest harmonic number ``n_max`` (odd harmonics ``1, 3, ..., n_max``), >= 1.
+        Highest harmonic number ``n_max`` (odd harmonics ``1, 3, ..., n_max``), 1 to
+        ``MAX_HARMONICS`` (10 000).
     method : {"auto", "hosidf", "orbit"}
         ``"auto"`` (default): per point the most accurate answer available, the exact
         two-reset orbit where it is the loop's (``valid``), the HOSIDF formulas elsewhere
@@ -530,11 +531,6 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
         modelled exactly by the orbit (crossings inside the hold are skipped, as in the loop).
         Sampling at ``fs`` is recorded in ``ignored`` without a warning.
 
-    Raises
-    ------
-    ValueError
-        For a reset law other than the zero crossing (neither method models it).
-
     Examples
     --------
     >>> import clegg
@@ -548,7 +544,7 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     c = as_controller(controller)
     P = LinearBlock.of(plant, "plant")
     f = V.frequencies("freqs_hz", freqs_hz)
-    n_max = V.integer("n_harmonics", n_harmonics, low=1)
+    n_max = V.integer("n_harmonics", n_harmonics, low=1, high=MAX_HARMONICS)
     V.choice("method", method, set(METHODS))
     check_orbit = V.boolean("check_orbit", check_orbit)
     if not check_orbit and method != "hosidf":
