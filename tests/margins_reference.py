@@ -1,4 +1,4 @@
-"""Reference for ``clegg.loop_margins``: the previous, scalar method, written plainly.
+"""Reference for ``clegg.loop_margins``: a scalar method, written plainly.
 
 The SIDF of the controller from the formula of the method notes, one frequency at a
 time (``scipy.linalg.expm`` per frequency, no batching, no eigen- or Pade tricks of

@@ -35,7 +35,7 @@ wr = 172.0
 wf = 9420.0
 gamma = 0.5
 [sensor]
-range = 5000e-6
+full_scale = 5000e-6
 bits = 9
 [simulation]
 fs = 10000.0

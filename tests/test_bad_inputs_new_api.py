@@ -9,7 +9,6 @@ Nothing here runs a long simulation: the calls are refused before any work, or r
 at one frequency.
 """
 
-import warnings
 
 import control
 import numpy as np
@@ -77,7 +76,7 @@ def dask(address, **kw):
 
 def _after_bad_addresses():
     """Two malformed addresses, then an unreachable one: each its own ClusterError, fast (a failed
-    ``Client`` used to leave Dask's event loop broken: the third call hung 10 s, then asserted)."""
+    ``Client`` that left Dask's event loop broken would make the third call hang 10 s, then assert)."""
     for a in ("foo://127.0.0.1:1", "not a url::"):
         with pytest.raises(clegg.ClusterError):
             dask(a, timeout=1)()
@@ -86,10 +85,7 @@ def _after_bad_addresses():
 
 def analysis(name, *args, **kw):
     def call():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            return getattr(clegg, name)(*[a() if callable(a) and not isinstance(a, type) else a for a in args],
-                                        **kw)
+        return getattr(clegg, name)(*[a() if callable(a) and not isinstance(a, type) else a for a in args], **kw)
     return call
 
 
@@ -216,25 +212,16 @@ API = [
     # ------------------------------------------------ parallelism on each entry point
     ("ps threads = 0", ps(threads=0), ValueError, "threads must be >= 1, got 0"),
     ("ps threads = 1.0", ps(threads=1.0), TypeError, "threads must be an integer"),
-    ("ps jobs = 'x'", ps(jobs="x"), TypeError, "jobs must be an integer"),
-    ("ps jobs = 2 with threads", ps(jobs=2, threads=2), ValueError, "jobs"),
-    ("ps jobs = 2", ps(jobs=2), DeprecationWarning, "jobs= is deprecated"),
     ("ps workers", ps(workers=2), TypeError, "workers"),
     ("sweep executor a string", sweep(executor="dask"), TypeError, "executor must be a concurrent.futures.Executor"),
     ("sweep threads with executor", sweep(threads=1, executor=clegg.executors.Executor()), ValueError,
      "give executor or threads, not both"),
-    ("sweep jobs with threads", sweep(jobs=1, threads=1), ValueError, "give threads/workers or the deprecated jobs"),
-    ("sweep jobs with executor", sweep(jobs=2, executor=clegg.executors.Executor()), ValueError,
-     "give executor or jobs, not both"),
     ("mc threads = 0", mc(threads=0), ValueError, "threads must be >= 1"),
     ("mc workers = '2'", mc(workers="2"), TypeError, "workers must be an integer"),
     ("mc threads and workers", mc(threads=2, workers=2), ValueError, "threads=2 is for a run in this process"),
     ("mc workers with executor", mc(workers=2, executor=clegg.executors.Executor()), ValueError,
      "give executor or workers, not both"),
-    ("mc jobs and workers", mc(jobs=2, workers=2), ValueError, "give threads/workers or the deprecated jobs"),
-    ("mc jobs = 0", mc(jobs=0), ValueError, "jobs must be >= 1"),
     ("tune workers = 0", tune(workers=0), ValueError, "workers must be >= 1"),
-    ("tune jobs with threads", tune(jobs=2, threads=1), ValueError, "give threads/workers or the deprecated jobs"),
     # ------------------------------------------------ Dask
     ("dask address empty", dask(""), TypeError, "address must be a scheduler address"),
     ("dask address None", dask(None), TypeError, "address must be a scheduler address"),
@@ -255,12 +242,15 @@ API = [
     # ------------------------------------------------ the one argument shape
     ("margins (loop)", analysis("loop_margins", L), None, None),
     ("margins (plant, controller)", analysis("loop_margins", P, C), None, None),
-    ("margins (controller, plant)", analysis("loop_margins", C, P), None, None),
+    ("margins (controller, plant)", analysis("loop_margins", C, P), TypeError,
+     "controller must be a ResetController or ResetElement, got TransferFunction"),
     ("margins (loop, controller)", analysis("loop_margins", L, C), TypeError, "must not be given with a clegg.Loop"),
     ("margins (loop, plant)", analysis("loop_margins", L, P), TypeError, "must not be given with a clegg.Loop"),
     ("margins (plant, Loop)", analysis("loop_margins", P, L), TypeError, "a clegg.Loop goes first"),
-    ("margins (plant)", analysis("loop_margins", P), TypeError, "controller is required"),
-    ("margins (controller)", analysis("loop_margins", C), TypeError, "plant is required"),
+    ("margins (plant)", analysis("loop_margins", P), TypeError,
+     r"missing a required argument: 'controller': loop_margins\(plant, controller, "),
+    ("margins (controller)", analysis("loop_margins", C), TypeError,
+     r"missing a required argument: 'controller': loop_margins\(plant, controller, "),
     ("margins ()", analysis("loop_margins"), TypeError, "loop_margins: .*plant"),
     ("margins (plant, plant)", analysis("loop_margins", P, P), TypeError,
      "controller must be a ResetController or ResetElement, got TransferFunction"),
@@ -326,9 +316,8 @@ API = [
     ("Quantizer full_scale only", lambda: clegg.Quantizer(full_scale=1e-3), ValueError, "needs q, or both full_scale"),
     ("Quantizer bits only", lambda: clegg.Quantizer(bits=9), ValueError, "needs q, or both full_scale"),
     ("Quantizer q and bits", lambda: clegg.Quantizer(q=1e-6, bits=9), ValueError, "not both"),
-    ("Quantizer range and full_scale", lambda: clegg.Quantizer(full_scale=1e-3, range=1e-3, bits=9), ValueError,
-     "give full_scale or the deprecated range, not both"),
-    ("Quantizer range = 'x'", lambda: clegg.Quantizer(range="x", bits=9), TypeError, "full_scale must be a real"),
+    ("Quantizer full_scale = 'x'", lambda: clegg.Quantizer(full_scale="x", bits=9), TypeError,
+     "full_scale must be a real"),
     ("Quantizer q < 0", lambda: clegg.Quantizer(q=-1.0), ValueError, "q must be >= 0"),
     ("Quantizer mode", lambda: clegg.Quantizer(q=1e-6, mode="ceil"), ValueError, "mode must be one of"),
     ("Noise level < 0", lambda: clegg.Noise("gaussian", -1.0), ValueError, "level must be >= 0"),
@@ -342,12 +331,8 @@ API = [
 def test_api_case(call, exc, match):
     if exc is None:  # a valid call of an accepted shape: it must run
         call()
-    elif issubclass(exc, Warning):
-        with pytest.warns(exc, match=match):
-            call()
     else:
-        with warnings.catch_warnings(), pytest.raises(exc, match=match):
-            warnings.simplefilter("ignore", DeprecationWarning)  # the rows of deprecated jobs= and range=
+        with pytest.raises(exc, match=match):
             call()
 
 
@@ -421,8 +406,8 @@ RESULT_FILES = [
     ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
      "r.json: not a clegg result file"),
     ("load a path a number", lambda t: (lambda: clegg.LoopMargins.load(3)), TypeError, "path must be a path"),
-    ("load a damaged first-layout MonteCarloResult", load("MonteCarloResult", lambda t: _legacy(t)), ResultFileError,
-     "legacy.npz: damaged MonteCarloResult file of the first layout"),
+    ("load an .npz of arrays only", load("MonteCarloResult", lambda t: _arrays_only(t)), ResultFileError,
+     "a.npz: not a clegg result file"),
     ("load a zip of no arrays", load("LoopMargins", lambda t: _zip(t)), ResultFileError, "not a clegg result"),
     ("save into a missing folder", save(lambda t: t / "no" / "m.npz"), ResultFileError,
      r"m.npz: cannot write \(no folder"),
@@ -436,10 +421,10 @@ RESULT_FILES = [
 ]
 
 
-def _legacy(tmp):
-    """An .npz of the first MonteCarloResult layout whose meta entry lacks its keys."""
+def _arrays_only(tmp):
+    """An .npz of NumPy's own ``savez``: arrays and a ``meta`` entry, no clegg header."""
     import json
-    p = tmp / "legacy.npz"
+    p = tmp / "a.npz"
     np.savez(p, meta=np.array(json.dumps({"n": 1})), freqs_hz=np.array([1.0]))
     return p
 
@@ -584,7 +569,6 @@ CLI = [
     ("--scheduler empty", _run("--scheduler", ""), 2, ["--scheduler", "''"]),
     ("--scheduler with --threads", _run("--scheduler", NOWHERE, "--threads", "2"), 2, ["--threads", "--scheduler"]),
     ("--scheduler with --workers", _run("--scheduler", NOWHERE, "--workers", "2"), 2, ["--workers", "--scheduler"]),
-    ("--scheduler with --jobs", _run("--scheduler", NOWHERE, "--jobs", "2"), 2, ["--jobs", "--scheduler"]),
     ("--scheduler and a bad study", lambda tmp: ["run", str(_file(tmp, BASE.replace("K = 16.41", "K = -1"))),
                                                  "--scheduler", NOWHERE], 2, ["controller.K"]),
     ("--threads 0", _run("--threads", "0"), 2, ["--threads must be >= 1, got 0"]),
@@ -592,13 +576,8 @@ CLI = [
     ("--threads 2.5", _run("--threads", "2.5"), 2, ["--threads", "'2.5'"]),
     ("--workers -1", _run("--workers", "-1"), 2, ["--workers must be >= 1, got -1"]),
     ("--workers with --threads", _run("--workers", "2", "--threads", "2"), 2, ["--threads 2", "--workers 2"]),
-    ("--jobs 0", _run("--jobs", "0"), 2, ["--jobs must be >= 1, got 0"]),
-    ("--jobs with --threads", _run("--jobs", "2", "--threads", "1"), 2, ["--jobs is deprecated", "only the new flags"]),
-    ("--jobs with --workers", _run("--jobs", "2", "--workers", "2"), 2, ["--jobs is deprecated", "only the new flags"]),
     ("paper --threads 0", lambda tmp: ["paper", "--out", str(tmp / "p"), "--threads", "0"], 2, ["--threads must be"]),
     ("paper --workers", lambda tmp: ["paper", "--out", str(tmp / "p"), "--workers", "2"], 2, ["--workers"]),
-    ("paper --jobs with --threads", lambda tmp: ["paper", "--out", str(tmp / "p"), "--jobs", "2", "--threads", "2"], 2,
-     ["--jobs is deprecated"]),
     ("run without a study", lambda tmp: ["run"], 2, ["study"]),
     ("run an unknown flag", _run("--sheduler", NOWHERE), 2, ["--sheduler"]),
     ("export name a keyword", _export("--out", "OUT", "--name", "int"), 2, ["name must be a C identifier", "'int'"]),

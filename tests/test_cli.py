@@ -17,19 +17,16 @@ def test_no_command_prints_help_and_exits_2(capsys):
     assert "paper" in capsys.readouterr().out
 
 
-def test_bad_jobs_one_line(capsys):
+def test_bad_threads_or_workers_one_line(capsys):
     assert main(["paper", "--threads", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--threads must be >= 1, got 0" in err
     assert main(["run", "examples/stage.toml", "--workers", "2", "--threads", "2"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "with --workers 2 each worker runs one kernel thread" in err
-    assert main(["run", "examples/stage.toml", "--jobs", "2", "--workers", "2"]) == 2
+    assert main(["run", "examples/stage.toml", "--workers", "0"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--jobs is deprecated" in err
-    assert main(["paper", "--jobs", "0"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--jobs" in err
+    assert err.count("\n") == 1 and "--workers must be >= 1, got 0" in err
 
 
 def test_check_of_a_study_checks_the_loop_as_it_runs(tmp_path, capsys):

@@ -77,7 +77,7 @@ def test_prediction_where_valid_agrees_with_continuous_simulation(loop, f):
     # the exact orbit: observed 3e-4 .. 2e-3 dB on S_inf and 1e-6 .. 6e-3 relative on S_z1,
     # S_z3, S_z5 (largest for the tiny S_z5 at 1200 Hz: the simulation's 128 points per period
     # and the truncation at 51 harmonics); the HOSIDF where valid: 2e-4 .. 5e-4 dB, up to 7e-3.
-    # The 0.3 dB / 2 % are asserted; tighter ones would test the simulation's grid.
+    # 0.3 dB and 2 % are asserted; tighter ones would test the simulation's grid.
     _check(orbit, sim)
     auto = clegg.closed_loop_hosidf(P, C, [f], 51)     # the default: the orbit wherever it is valid
     assert auto.method_used[0] == "orbit" and auto.valid[0]
@@ -252,7 +252,7 @@ def test_validity_on_loops_not_in_the_paper():
     # The 0.8 kg mass at 60, 120, 240 Hz (two resets per period): the default uses the exact
     # orbit, valid, within 3e-4 dB of the continuous-mode simulation (0.01 dB asserted: the
     # simulation's 128 points per period); the HOSIDF is 0.049, 0.025, 0.001 dB off the orbit,
-    # within tol_db = 0.2 dB, and now valid (the old 0.15 deg reset-shift threshold rejected all
+    # within tol_db = 0.2 dB, and valid (a 0.15 deg reset-shift threshold would reject all
     # three: shifts 4.8, 1.1, 0.15 deg).
     C, P = MASS
     f = [60.0, 120.0, 240.0]

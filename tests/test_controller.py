@@ -16,7 +16,7 @@ BLOCKS = [2.5, control.tf([1 / 5, 1.0], [1 / 50, 1.0]), ([3.0, 1.0], [1.0, 4.0, 
 
 @pytest.mark.parametrize("block", BLOCKS, ids=range(len(BLOCKS)))
 def test_linear_block_stores_the_same_matrices_as_python_control(block):
-    # the stored arrays are exactly python-control's realisation (as before): bit for bit
+    # the stored arrays are exactly python-control's realisation: bit for bit
     lb = LinearBlock.of(block, "pre")
     for got, ref in zip(lb.abcd(), abcd(as_ss(block, "pre"))):
         assert np.array_equal(got, ref)

@@ -109,7 +109,8 @@ def test_controller_sidf_is_product_and_matches_oracle(mass_controller):
 LEAD = control.tf([1 / 5, 1.0], [1 / 50, 1.0])          # +55 deg near 16 rad/s
 LAG = control.tf([1 / 400, 1.0], [1 / 40, 1.0])          # -55 deg near 130 rad/s
 CONTROLLERS = {
-    # issue 9 item 4: a phase-shifting pre ahead of a GFORE (n = 3, 5 were 90-190 % off)
+    # a phase-shifting pre ahead of a GFORE: R's n-th harmonic carries |pre(jw)| e^{j n phi}
+    # (pre(jw) itself would put n = 3, 5 90-190 % off)
     "lead-GFORE": (clegg.ResetController(clegg.gfore(30.0, 0.0), pre=LEAD), [3.0, 15.0, 60.0]),
     "lag-PI+CI-post": (clegg.ResetController(clegg.pi_ci(2.0, 0.05, 0.4, 0.2), pre=LAG,
                                              post=control.tf([1.0], [1 / 300, 1.0])), [20.0, 130.0, 600.0]),

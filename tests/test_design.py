@@ -9,8 +9,8 @@ from clegg import systems
 from clegg.design import cglp_unity_gain_wr_alpha
 from oracles import periodic_harmonics, triggered_harmonics
 
-# The resonant plant: a 600 Hz, 40 deg request gave fc 289 Hz, PM 23.4 deg,
-# GM -12.5 dB and a base-linear closed-loop pole at +53 rad/s, without a word.
+# A resonant plant on which a 600 Hz, 40 deg request is missed: the design lands at fc 289 Hz,
+# PM 23.4 deg, GM -12.5 dB with a base-linear closed-loop pole at +53 rad/s, and must say so.
 RESONANT = control.tf([9671145.0], [1.0, 175.93, 19344000.0, 0.0, 0.0])
 
 
@@ -102,8 +102,8 @@ def test_base_linear_instability_alone_is_caught():
 
 @pytest.mark.parametrize("fc_hz", [1e9, 1e-6])
 def test_crossover_far_from_the_plant_fails_fast_about_fc_hz(fc_hz, monkeypatch):
-    # refused before any describing-function work (the request used to run 52 s and then
-    # say "widen omega"): the SIDF is never evaluated
+    # refused before any describing-function work (the SIDF search over such a grid takes
+    # tens of seconds): the SIDF is never evaluated
     def no_sidf(*args, **kwargs):
         raise AssertionError("the SIDF was evaluated")
     monkeypatch.setattr(clegg.design, "sidf", no_sidf)

@@ -21,7 +21,7 @@ def test_chirp_data_recover_the_stage_plant():
     est = clegg.frf_estimate(u, y, fs, method="fft")
     m = (est.freqs_hz > 0.3) & (est.freqs_hz < 40)
     fit = clegg.fit_tf(est.freqs_hz[m], est.frf[m], 0, 2)
-    # 2 % in each coefficient (issue requirement); with 1 % output noise the fit lands within 0.1 %
+    # 2 % in each coefficient is required; with 1 % output noise the fit lands within 0.1 %
     np.testing.assert_allclose(fit.num, [3.038e4], rtol=0.02)
     np.testing.assert_allclose(fit.den, [1.0, 0.7413, 243.3], rtol=0.02)
     assert fit.rel_error < 0.05
@@ -29,8 +29,8 @@ def test_chirp_data_recover_the_stage_plant():
 
 def test_auto_method_takes_the_whole_record_for_a_chirp_that_ends_at_rest():
     # A short sweep through the stage's 2.5 Hz resonance (zeta = 0.024): Welch's 2 s Hann
-    # segments smear the peak (on the previous default the fit gave s^2 + 1.64 s + 247.8,
-    # fit error 32 %); the default now sees a record that starts and ends at rest.
+    # segments smear the peak (with method="welch" the fit gives s^2 + 1.64 s + 247.8, fit
+    # error 32 %); the default sees a record that starts and ends at rest.
     P = systems.stage_plant()
     fs = 1000.0
     t, u = clegg.chirp(fs, 20.0, 0.5, 50.0, tail=10.0)

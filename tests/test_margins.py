@@ -9,7 +9,7 @@ from clegg import systems
 from clegg.describing import expm_scaled
 from margins_reference import open_loop_scalar, reference_loop_margins
 
-# The issue's resonant plant (issue 9 item 8) with the controller its 600 Hz request gave:
+# A resonant plant with the controller design_cglp_pid gives for a 600 Hz request on it:
 # three gain crossovers and a phase crossover between them.
 RESONANT_PLANT = control.tf([9671145.0], [1.0, 175.93, 19344000.0, 0.0, 0.0])
 RESONANT_CONTROLLER = clegg.cglp_pid(4678801.839278949, 376.99111843077515, 2331.1906818339007, 6096.55419795527,
@@ -70,7 +70,7 @@ def test_batched_matrix_exponential_equals_scipy(el):
 
 def test_singular_theta_is_refused_by_condition_number():
     # 1 + gamma e^{-pi wr/w} with gamma = -1 cancels to 3e-14 at w = 1e14 wr: a 1x1 matrix
-    # whose determinant (3e-14) passed the old |det| < 1e-300 test
+    # whose determinant (3e-14) would pass a |det| < 1e-300 test
     el = clegg.gfore(1.0, -1.0)
     assert np.all(np.isfinite(clegg.theta(el, [1.0, 1e3])))
     with pytest.raises(ValueError, match=r"omega=\[1e\+14\].*singular.*condition number"):

@@ -171,6 +171,12 @@ def test_load_refuses_another_type_and_other_files(results, tmp_path):
                                                    "type": "os:system", "fields": {}}))
     with pytest.raises(ResultFileError, match="not a clegg type"):
         Result.load(tmp_path / "bad.json")
+    # save writes every field: a file without one is refused, naming it (a field with a default too)
+    head = json.loads(results["PseudoSensitivity"].save(tmp_path / "ps.json").read_text())
+    del head["fields"]["label"]
+    (tmp_path / "ps.json").write_text(json.dumps(head, allow_nan=True))
+    with pytest.raises(ResultFileError, match=r"ps.json: PseudoSensitivity field 'label' is missing$"):
+        clegg.PseudoSensitivity.load(tmp_path / "ps.json")
 
 
 @pytest.mark.parametrize("kind", sorted(TABULAR))
@@ -220,57 +226,6 @@ def test_sweep_plot_draws_one_curve_per_setting(results):
     assert [ln.get_label() for ln in lines] == ["gamma = 0", "gamma = 0.5"]
     np.testing.assert_array_equal(lines[1].get_ydata(), res.select(gamma=0.5).column("s_meas_db"))
     plt.close(fig)
-
-
-def _first_layout_simulation(sim, path):
-    """``sim`` as clegg 0.1's ``SimulationResult.save`` wrote it: .npz with a strict-JSON "meta" entry."""
-    from clegg.fileio import dumps_json
-    arrays = {k: v for k, v in vars(sim).items() if isinstance(v, np.ndarray)}
-    meta = {k: v for k, v in vars(sim).items() if not isinstance(v, np.ndarray)}
-    np.savez(path, **arrays, meta=np.array(dumps_json(meta)))
-    return path
-
-
-def _first_layout_monte_carlo(mc, path):
-    """``mc`` as the first ``MonteCarloResult.save`` wrote it: samples and a "meta" entry."""
-    meta = {"amplitude": mc.amplitude.tolist(), "seed": mc.seed, "percentiles": list(mc.percentiles),
-            "spec": mc.spec.to_dict(), "which": mc.which, "floor_db": [float(x) for x in mc.floor_db],
-            "settings": mc.settings, "label": mc.label, "per_sample": list(mc.samples.per_sample),
-            "per_point": list(mc.samples.per_point)}
-    arrays = {f"s_{k}": v for k, v in mc.samples.per_sample.items()}
-    arrays.update({f"p_{k}": v for k, v in mc.samples.per_point.items()})
-    np.savez(path, freqs_hz=mc.samples.freqs_hz, meta=np.array(json.dumps(meta, allow_nan=True)), **arrays)
-    return path
-
-
-def test_files_of_the_previous_layout_still_load(results, tmp_path):
-    """clegg 0.1 wrote SimulationResult as .npz with a "meta" entry and SweepResult as plain JSON."""
-    from clegg.fileio import dumps_exact
-    sim = results["SimulationResult"]
-    assert_same(sim, clegg.SimulationResult.load(_first_layout_simulation(sim, tmp_path / "old.npz")))
-    sw = results["SweepResult"]
-    (tmp_path / "old.json").write_text(dumps_exact({"rows": sw.rows, "grid": sw.grid,
-                                                    "freqs_hz": np.asarray(sw.freqs_hz).tolist()}))
-    assert clegg.SweepResult.load(tmp_path / "old.json").rows == sw.rows
-    mc = results["MonteCarloResult"]
-    back = clegg.MonteCarloResult.load(_first_layout_monte_carlo(mc, tmp_path / "old_mc.npz"))
-    np.testing.assert_array_equal(back.s_meas_pct_db, mc.s_meas_pct_db)
-    assert back.samples.rows() == mc.samples.rows()
-
-
-def test_a_previous_layout_file_of_another_type_is_named(results, tmp_path):
-    """A first-layout file loaded as another type is refused as that type's, as a current file is
-    (it was called a damaged file of the type asked for); ``Result.load`` reads either."""
-    from clegg.results import Result, ResultFileError
-    sim = _first_layout_simulation(results["SimulationResult"], tmp_path / "sim.npz")
-    mc = _first_layout_monte_carlo(results["MonteCarloResult"], tmp_path / "mc.npz")
-    for path, held, other in ((sim, "SimulationResult", clegg.MonteCarloResult),
-                              (mc, "MonteCarloResult", clegg.SimulationResult),
-                              (sim, "SimulationResult", clegg.LoopMargins)):
-        with pytest.raises(ResultFileError, match=rf"^{path}: holds a {held} \(first layout\), not a {other.__name__}$"):
-            other.load(path)
-    assert_same(results["SimulationResult"], Result.load(sim))
-    assert type(Result.load(mc)) is clegg.MonteCarloResult
 
 
 def test_simulation_result_as_python_control_time_response():

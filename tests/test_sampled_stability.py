@@ -147,7 +147,7 @@ def test_hbeta_on_a_sampled_loop_reports_the_sampled_stability():
         assert any("continuous-time certificate" in n for n in r.notes)
         assert r.to_dict()["sampled"]["fs"] == r.sampled.fs
     assert "continuous-time certificate" in str(r_fast) and "stable" in str(r_fast)
-    # the (controller, plant) form has no sampling rate and reports none
+    # the (plant, controller) form has no sampling rate and reports none
     assert clegg.hbeta(fast.plant, fast.controller).sampled is None
 
 

@@ -1,4 +1,4 @@
-"""Shaped reset: R resets when C_s * (R's input) crosses zero (issue 13 item 1)."""
+"""Shaped reset: R resets when C_s * (R's input) crosses zero."""
 import pickle
 
 import control
@@ -15,8 +15,8 @@ LEAD = control.tf([1 / (WC / 3), 1.0], [1 / (3 * WC), 1.0])        # +53 deg at 
 LEAD_LOW = control.tf([1 / 20, 1.0], [1 / 200, 1.0])                # +55 deg near 63 rad/s
 
 
-def _previous_realization(c):
-    """The realisation as built before shaping existed (states [pre; R; par; post], trigger = R's input)."""
+def _unshaped_realization(c):
+    """The realisation of an unshaped controller, written out (states [pre; R; par; post], trigger = R's input)."""
     Ap, Bp, Cp, Dp = c.pre_block.abcd()
     Ar, Br, Cr, Dr = c.reset.abcd()
     Aq, Bq, Cq, Dq = c.parallel_block.abcd()
@@ -46,9 +46,9 @@ UNSHAPED = [systems.mass_controller(), systems.stage_controller(),
 
 
 @pytest.mark.parametrize("c", UNSHAPED, ids=range(len(UNSHAPED)))
-def test_default_shaping_realization_is_bit_for_bit_the_previous_one(c):
+def test_default_shaping_realization_is_bit_for_bit_the_unshaped_one(c):
     assert not c.is_shaped
-    r, ref = c.realization(), _previous_realization(c)
+    r, ref = c.realization(), _unshaped_realization(c)
     for k, v in ref.items():
         assert np.array_equal(getattr(r, k), v), k
     assert r.n_reset == c.reset.reset_mask.sum()

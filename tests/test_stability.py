@@ -224,7 +224,7 @@ def test_bad_input():
         clegg.hbeta(control.tf([1.0, 1.0], [1.0, 2.0]), C)
     with pytest.raises(ValueError, match="one reset state"):
         clegg.theta_n_test(FIRST_ORDER, clegg.gsore(10.0, 0.5, 0.0))
-    with pytest.raises(TypeError, match="plant is required"):
+    with pytest.raises(TypeError, match="hbeta: missing a required argument: 'controller'"):
         clegg.hbeta(C)
     with pytest.raises(ValueError, match="tol"):
         clegg.hbeta(STAGE, C, tol=-1.0)
@@ -235,5 +235,5 @@ def test_bad_input():
             clegg.theta_n_test(STAGE, C, omega=bad)
     with pytest.raises(TypeError, match="omega"):
         clegg.theta_n_test(STAGE, C, omega="fast")
-    with pytest.raises(TypeError, match="plant is required"):
+    with pytest.raises(TypeError, match="theta_n_test: missing a required argument: 'controller'"):
         clegg.theta_n_test(C)

@@ -45,9 +45,9 @@ def fixed_record_db(loop, freqs, A, n):
     return 20 * np.log10(pk.stats[:, :n, 1].max(axis=1) / A)
 
 
-def test_the_issue_case_needs_a_subharmonic_steady_state():
-    """147.38 Hz, TR - 1 f_c: resets are skipped on some periods (1.75 per period), so the
-    3-period window of before gave 2.91 dB with converged=True; an independent simulator and a
+def test_skipped_resets_need_a_subharmonic_steady_state():
+    """147.38 Hz, TR - 1 f_c: resets are skipped on some periods (1.75 per period), so a
+    3-period window gives 2.91 dB and looks converged; an independent simulator and a
     200-period run give 6.61 dB."""
     loop = mass(time_regularization=clegg.TimeRegularization(RHO_942))
     ps = clegg.pseudo_sensitivity(loop, [147.38], 1e-3)

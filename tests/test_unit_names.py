@@ -1,8 +1,6 @@
-"""Names with units: ``Quantizer.full_scale`` (``range`` deprecated), ``Noise.std`` /
-``Noise.max_amplitude``, hold lengths in samples (``hold_samples``; ``hold`` deprecated), and the
-divergence constants named where they are used."""
+"""Names with units: ``Quantizer.full_scale``, ``Noise.std`` / ``Noise.max_amplitude``, hold
+lengths in samples (``hold_samples``), and the divergence constants named where they are used."""
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -11,30 +9,25 @@ import clegg
 from clegg import systems
 
 
-def test_quantizer_full_scale_and_the_deprecated_range():
+def test_quantizer_full_scale():
     q = clegg.Quantizer(full_scale=5000e-6, bits=9)
     assert q.q == 5000e-6 / 2**9 and q.full_scale == 5000e-6 and q.bits == 9
-    with pytest.warns(DeprecationWarning, match="full_scale"):
-        old = clegg.Quantizer(range=5000e-6, bits=9)
-    assert old == q                               # the same quantizer, field for field
-    with pytest.warns(DeprecationWarning, match="full_scale"):
-        assert old.range == 5000e-6
-    with pytest.raises(ValueError, match="full_scale or the deprecated range"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        clegg.Quantizer(full_scale=1.0, range=1.0, bits=3)
     with pytest.raises(ValueError, match="full_scale"):
         clegg.Quantizer(full_scale=-1.0, bits=3)
     with pytest.raises(ValueError, match="either q, or full_scale and bits"):
         clegg.Quantizer(q=1e-6, full_scale=1.0, bits=3)
-    # the positional order is unchanged: q, full scale, bits, mode
+    # the positional order: q, full scale, bits, mode
     assert clegg.Quantizer(None, 1.0, 2, "floor") == clegg.Quantizer(full_scale=1.0, bits=2, mode="floor")
 
 
-def test_loop_fingerprint_is_unchanged_by_the_new_name():
-    # the fingerprint keeps its key "range": folders of earlier sweeps stay valid
-    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
-                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)))
-    assert loop.fingerprint_parts()["sensor"]["range"] == 5000e-6
+def test_loop_fingerprint_names_the_full_scale():
+    # the fingerprint records the quantizer under the API's names: full_scale and bits
+    def loop(full_scale):
+        return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                          clegg.Sensor(clegg.Quantizer(full_scale=full_scale, bits=9)))
+    sensor = loop(5000e-6).fingerprint_parts()["sensor"]
+    assert (sensor["full_scale"], sensor["bits"], sensor["q"]) == (5000e-6, 9, 5000e-6 / 2**9)
+    assert loop(5000e-6).fingerprint() != loop(4000e-6).fingerprint()
 
 
 def test_noise_std_and_max_amplitude():
@@ -58,17 +51,12 @@ def test_noise_std_matches_the_kernel_noise():
         assert np.max(np.abs(n)) <= noise.max_amplitude
 
 
-def test_hold_in_samples_and_the_deprecated_hold(tmp_path):
+def test_hold_in_samples(tmp_path):
     loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), 10e3,
                       time_regularization=clegg.TimeRegularization.from_crossover(150.0, k=2.5))
     st = clegg.ControllerStepper(loop)
     assert st.hold_samples == loop.hold_samples == 13
-    with pytest.warns(DeprecationWarning, match="hold_samples"):
-        assert st.hold == 13
-    ex = clegg.export_c(loop, tmp_path)
-    assert ex.hold_samples == 13
-    with pytest.warns(DeprecationWarning, match="hold_samples"):
-        assert ex.hold == 13
+    assert clegg.export_c(loop, tmp_path).hold_samples == 13
 
 
 def test_divergence_threshold_is_named():

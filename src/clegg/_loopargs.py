@@ -1,25 +1,18 @@
-"""One argument shape for every analysis of a loop: a ``Loop``, or ``(plant, controller)``.
+"""One argument shape for every analysis of a loop: ``(plant, controller, ...)`` or ``(loop, ...)``.
 
 ``Loop(plant, controller, fs)`` and ``design_cglp_pid(plant, ...)`` take the plant first, so the
 analyses do too: ``loop_margins``, ``open_loop``, ``loop_grid``, ``hbeta``, ``theta_n_test``,
-``closed_loop_matrix`` and ``closed_loop_hosidf`` accept ``(loop, ...)`` or
-``(plant, controller, ...)``, the arguments after the loop in the same order either way. The
-order of earlier releases, ``(controller, plant)``, is recognised by type (a controller is a
-``ResetController`` or ``ResetElement``, a plant never is), still works, and warns with a
-``DeprecationWarning``.
+``closed_loop_matrix`` and ``closed_loop_hosidf`` take ``(plant, controller, ...)``, both
+required, or a ``clegg.Loop`` in place of the two, ``(loop, ...)``; the arguments after the
+controller are the same either way.
 """
 from __future__ import annotations
 
 import functools
 import inspect
-import warnings
 
 from .controller import ResetController
 from .elements import ResetElement
-
-
-def _is_controller(obj):
-    return isinstance(obj, (ResetController, ResetElement))
 
 
 def _is_block(obj):
@@ -28,16 +21,16 @@ def _is_block(obj):
     import control
 
     from .lti import LinearBlock
-    return _is_controller(obj) or isinstance(obj, (control.LTI, LinearBlock))
+    return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock))
 
 
 def loop_analysis(func):
-    """Decorate ``func(plant, controller=None, ..., *, loop=None)`` to take a ``Loop`` first.
+    """Decorate ``func(plant, controller, ..., *, loop=None)`` to take a ``Loop`` in place of the two.
 
-    The decorated function is called as ``func(loop, ...)``, ``func(plant, controller, ...)`` or
-    the deprecated ``func(controller, plant, ...)``; ``func`` always receives
-    ``(plant, controller, ...)``, and the ``Loop`` itself as ``loop=`` when it has that keyword
-    (hidden from the public signature).
+    The public signature is ``func``'s without ``loop``: ``plant`` and ``controller`` are
+    required. The decorated function is called as ``func(plant, controller, ...)`` or
+    ``func(loop, ...)`` (the arguments after the controller the same); ``func`` always receives
+    ``(plant, controller, ...)``, and the ``Loop`` itself as ``loop=`` when it has that keyword.
     """
     sig = inspect.signature(func)
     takes_loop = "loop" in sig.parameters
@@ -45,6 +38,8 @@ def loop_analysis(func):
     after = public.replace(parameters=[p for p in public.parameters.values()
                                        if p.name not in ("plant", "controller")])
     name = func.__name__
+    shape = str(after)[1:-1]
+    usage = f"{name}{public} or {name}(loop{', ' + shape if shape else ''})"
 
     @functools.wraps(func)
     def analysis(*args, **kwargs):
@@ -61,32 +56,17 @@ def loop_analysis(func):
             try:
                 after.bind(*rest, **kwargs)
             except TypeError as e:
-                shape = str(after)[1:-1]
                 raise TypeError(f"{name}: {name}(loop, ...) takes the arguments after the controller, "
                                 f"{name}(loop{', ' + shape if shape else ''}): {e}") from None
             bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
         else:
-            old_order = bool(args) and _is_controller(args[0]) and "plant" in kwargs and "controller" not in kwargs
-            if old_order:  # f(controller, plant=..., ...) of earlier releases
-                args, kwargs = args[1:], {**kwargs, "controller": args[0]}
             try:
                 bound = public.bind(*args, **kwargs)
             except TypeError as e:
-                raise TypeError(f"{name}: {e}") from None
-            plant, controller = bound.arguments.get("plant"), bound.arguments.get("controller")
-            if isinstance(controller, Loop):
+                raise TypeError(f"{name}: {e}: {usage}") from None
+            if isinstance(bound.arguments["controller"], Loop):
                 raise TypeError(f"{name}: a clegg.Loop goes first, alone: {name}(loop, ...), got "
-                                f"{name}({type(plant).__name__}, Loop, ...)")
-            if controller is None:
-                what = "plant" if _is_controller(plant) else "controller"
-                raise TypeError(f"{name}: {what} is required: {name}(plant, controller, ...) or {name}(loop, ...), "
-                                f"got only {'a ' if _is_controller(plant) else ''}{type(plant).__name__}")
-            if old_order or _is_controller(plant) and not _is_controller(controller):
-                warnings.warn(f"{name}(controller, plant) is deprecated: the plant goes first, as in "
-                              f"clegg.Loop(plant, controller, fs): {name}(plant, controller, ...) or {name}(loop, ...)",
-                              DeprecationWarning, stacklevel=2)
-                if not old_order:
-                    bound.arguments["plant"], bound.arguments["controller"] = controller, plant
+                                f"{name}({type(bound.arguments['plant']).__name__}, Loop, ...)")
         return func(*bound.args, **bound.kwargs, **({"loop": loop} if takes_loop else {}))
 
     analysis.__signature__ = public

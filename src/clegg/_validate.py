@@ -63,17 +63,6 @@ def workers(value):
     return count("workers", value)
 
 
-def deprecated_jobs(func, jobs, instead, *, stacklevel=3):
-    """The value of the deprecated ``jobs=`` of ``func`` (validated), with a DeprecationWarning
-    that says what to use ``instead``; None when it was not given. ``stacklevel`` is that of
-    ``func``'s caller seen from here (3: ``func`` calls this directly)."""
-    if jobs is None:
-        return None
-    import warnings
-    warnings.warn(f"{func}: jobs= is deprecated: use {instead}", DeprecationWarning, stacklevel=stacklevel)
-    return count("jobs", jobs)
-
-
 def boolean(name, value):
     """A real ``bool`` (``0``/``1`` and strings are refused)."""
     if not isinstance(value, (bool, np.bool_)):

@@ -67,7 +67,7 @@ def _cmd_run(args):
 
 def _cmd_check(args):
     from . import systems
-    from .describing import loop_margins
+    from .margins import loop_margins
     from .stability import hbeta
     if args.loop in ("mass", "stage"):  # the continuous-time loops of the paper
         target = (getattr(systems, f"{args.loop}_plant")(), getattr(systems, f"{args.loop}_controller")())
@@ -129,7 +129,6 @@ def build_parser():
     pp.add_argument("--out", default="results/paper", help="output folder (default: results/paper)")
     pp.add_argument("--quick", action="store_true", help="coarser grids, for a fast check")
     pp.add_argument("--threads", type=int, default=None, metavar="N", help="kernel threads (default: all cores)")
-    pp.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads
     pp.add_argument("--quiet", action="store_true", help="no progress output")
 
     pr = _command(sub, "run", _cmd_run, "run a study file (TOML) on your own system",
@@ -144,7 +143,6 @@ def build_parser():
                     help="kernel threads of a run in this process (default: all cores)")
     pr.add_argument("--workers", type=int, default=None, metavar="N",
                     help="run the chunks in N worker processes, one kernel thread each (default: this process)")
-    pr.add_argument("--jobs", type=int, default=None, help=argparse.SUPPRESS)  # deprecated: --threads/--workers
     pr.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the chunks on the Dask cluster of this scheduler (e.g. tcp://host:8786; needs "
                          "clegg[dask] here and on the workers); results are written here as locally")
@@ -172,32 +170,21 @@ def build_parser():
 
 
 def _counts(args):
-    """Check ``--threads``/``--workers`` and turn the deprecated ``--jobs`` into them (``clegg paper``:
-    threads; ``clegg run``: ``--jobs 1`` one thread, ``--jobs N`` N worker processes, as before)."""
-    for flag in ("threads", "workers", "jobs"):
+    """Check ``--threads``/``--workers`` (and ``--scheduler``) of ``clegg paper`` and ``clegg run``."""
+    for flag in ("threads", "workers"):
         v = getattr(args, flag, None)
         if v is not None and v < 1:
             raise UsageError(f"--{flag} must be >= 1, got {v}")
     if getattr(args, "scheduler", None) is not None:
         if not args.scheduler.strip():
             raise UsageError(f"--scheduler needs a scheduler address such as tcp://host:8786, got {args.scheduler!r}")
-        for flag in ("threads", "workers", "jobs"):
+        for flag in ("threads", "workers"):
             if getattr(args, flag) is not None:
                 raise UsageError(f"--{flag} and --scheduler: give one (the cluster's workers run the chunks, "
                                  "one kernel thread each)")
-    if getattr(args, "jobs", None) is None:
-        if getattr(args, "workers", None) and args.workers > 1 and args.threads is not None:
-            raise UsageError(f"--threads {args.threads} is for a run in this process; with --workers {args.workers} "
-                             "each worker runs one kernel thread: give one of the two")
-        return
-    new = "--threads" if not hasattr(args, "workers") else "--threads N (kernel threads) or --workers N (processes)"
-    if args.threads is not None or getattr(args, "workers", None) is not None:
-        raise UsageError(f"--jobs is deprecated and replaced by {new}: give only the new flags")
-    print(f"clegg: warning: --jobs is deprecated: use {new}", file=sys.stderr)
-    if not hasattr(args, "workers") or args.jobs == 1:
-        args.threads = args.jobs
-    else:
-        args.workers = args.jobs
+    if getattr(args, "workers", None) and args.workers > 1 and args.threads is not None:
+        raise UsageError(f"--threads {args.threads} is for a run in this process; with --workers {args.workers} "
+                         "each worker runs one kernel thread: give one of the two")
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):

@@ -486,21 +486,21 @@ def _loop_effects(loop, f):
 
 
 @loop_analysis
-def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, method="auto", check_orbit=True,
+def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto", check_orbit=True,
                        tol_db=TOL_DB, *, loop=None):
     """Closed-loop harmonics and the predicted pseudo-sensitivity ``S_inf`` of a reset loop.
 
+    Also ``closed_loop_hosidf(loop, freqs_hz, ...)``: a ``clegg.Loop`` in place of
+    ``plant, controller`` gives its continuous-time plant and controller and its time
+    regularization; what it cannot model is listed in ``ignored`` (see Warns).
+
     Parameters
     ----------
-    plant : linear block or Loop
+    plant : linear block
         Strictly proper for the orbit (``method="auto"`` or ``"orbit"``, and ``"hosidf"`` with
-        ``check_orbit``); or a ``Loop`` (then ``closed_loop_hosidf(loop, freqs_hz, ...)``: its
-        continuous-time plant and controller, its time regularization; what it cannot model is
-        listed in ``ignored``, see Warns).
+        ``check_orbit``).
     controller : ResetController or ResetElement
-        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included. Not with a
-        ``Loop``. ``closed_loop_hosidf(controller, plant, freqs_hz)`` (the order of earlier
-        releases) still works, with a ``DeprecationWarning``.
+        Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included.
     freqs_hz : array_like
         Input frequencies in Hz (any grid: each harmonic ``n`` is evaluated at ``n f``).
     n_harmonics : int
@@ -543,8 +543,6 @@ def closed_loop_hosidf(plant, controller=None, freqs_hz=None, n_harmonics=21, me
     >>> cl.crossings.tolist(), cl.valid.tolist(), cl.method_used.tolist()
     ([6, 2, 2], [False, True, True], ['hosidf', 'orbit', 'orbit'])
     """
-    if freqs_hz is None:
-        raise TypeError("closed_loop_hosidf: freqs_hz (Hz) is required")
     c = as_controller(controller)
     P = LinearBlock.of(plant, "plant")
     f = V.frequencies("freqs_hz", freqs_hz)

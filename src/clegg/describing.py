@@ -437,10 +437,3 @@ def describing_response(obj, omega=None, harmonics=(3, 5)):
         name = c.name
     return DescribingResponse(w, sidf(obj, w), bl, hs, name)
 
-
-def __getattr__(name):
-    # loop analysis moved to clegg.margins; keep ``from clegg.describing import loop_margins``
-    if name in ("LoopMargins", "loop_margins", "open_loop"):
-        from . import margins
-        return getattr(margins, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

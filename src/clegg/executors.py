@@ -121,30 +121,22 @@ def run_in_processes(work, chunks, finish, *, workers):
 IN_FLIGHT = 64
 
 
-def parallelism(func, threads=None, workers=None, executor=None, jobs=None):
+def parallelism(func, threads=None, workers=None, executor=None):
     """Validated ``(threads, workers, executor)`` of a run of independent chunks.
 
     ``threads``: kernel threads of a run in this process (default: all cores); ``workers``: that
     many worker processes (one kernel thread each; ``None``: this process, 1: this process with one
     kernel thread unless ``threads`` says otherwise); ``executor``: any
     ``concurrent.futures.Executor`` runs the chunks (one kernel thread each). One of the three
-    ways only. ``jobs`` is the deprecated count of earlier releases: ``jobs=1`` one thread in this
-    process, ``jobs=N > 1`` N worker processes.
+    ways only.
     """
     threads, workers = V.threads(threads), V.workers(workers)
-    old = V.deprecated_jobs(func, jobs, "threads= (kernel threads in this process) or workers= (processes)",
-                            stacklevel=4)  # the warning names the line that called func
-    if old is not None:
-        if threads is not None or workers is not None:
-            raise ValueError(f"{func}: give threads/workers or the deprecated jobs, not both (got jobs={jobs!r})")
-        threads, workers = (1, None) if old == 1 else (None, old)
     if executor is not None:
         if not isinstance(executor, Executor):
             raise TypeError(f"executor must be a concurrent.futures.Executor (e.g. dask.distributed.Client(...)"
                             f".get_executor()), got {type(executor).__name__}")
         if workers is not None or threads is not None:
-            given = (f"jobs={jobs!r}" if old is not None else f"workers={workers!r}" if workers is not None
-                     else f"threads={threads!r}")
+            given = f"workers={workers!r}" if workers is not None else f"threads={threads!r}"
             raise ValueError(f"{func}: give executor or {given.split('=')[0]}, not both (got {given} and an "
                              "executor, whose tasks run one kernel thread each)")
     if threads is not None and workers is not None and workers > 1:

@@ -363,7 +363,7 @@ class Loop:
 
     def margins(self, **kwargs):
         """SIDF-based loop margins (``clegg.loop_margins``), with the TR validity limit."""
-        from .describing import loop_margins
+        from .margins import loop_margins
         return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):
@@ -371,7 +371,7 @@ class Loop:
 
         Taken from the realization, not from how the loop was built: the plant's ``A, B, C, D``;
         every matrix of the controller realization (``A, B, C, D, A_rho`` and the trigger
-        ``Ct, Dt``); the sensor (quantizer step, range and bits, noise kind, level and seed); the
+        ``Ct, Dt``); the sensor (quantizer step, full scale and bits, noise kind, level and seed); the
         time-regularization hold (s, and in samples); ``fs``; the reset coordinates; the delay.
         Floats are kept exactly (``tolist`` round-trips them).
         """
@@ -382,7 +382,7 @@ class Loop:
         return {
             "plant": {"A": Ap.tolist(), "B": Bp.tolist(), "C": Cp.tolist(), "D": np.asarray(Dp).tolist()},
             "controller": {**mats, "n_reset": real.n_reset},
-            "sensor": {"q": self.sensor.q, "range": None if qz is None else qz.full_scale,
+            "sensor": {"q": self.sensor.q, "full_scale": None if qz is None else qz.full_scale,
                        "bits": None if qz is None else qz.bits,
                        "noise": None if nz is None else {"kind": nz.kind, "level": nz.level, "seed": nz.seed}},
             "time_regularization": {"rho": self.rho, "hold_samples": self.hold_samples},

@@ -97,16 +97,16 @@ class LoopMargins(TableResult):
 
 
 @loop_analysis
-def open_loop(plant, controller=None, omega=None):
+def open_loop(plant, controller, omega):
     """SIDF-based open loop ``L(j w) = C_DF(j w) P(j w)`` at ``omega`` (rad/s).
+
+    Also ``open_loop(loop, omega)``: a ``clegg.Loop`` in place of ``plant, controller``.
 
     Parameters
     ----------
-    plant : linear block or Loop
-        The plant, or a ``Loop`` (then ``open_loop(loop, omega)``).
+    plant : linear block
+        The plant.
     controller : ResetController or ResetElement
-        Not with a ``Loop``. ``open_loop(controller, plant, omega)`` (the order of earlier
-        releases) still works, with a ``DeprecationWarning``.
     omega : array_like
         Frequencies in rad/s, finite and > 0.
 
@@ -122,23 +122,27 @@ def open_loop(plant, controller=None, omega=None):
     >>> np.round(abs(L), 3)                          # 150 Hz is its crossover
     array([1.])
     """
-    if omega is None:
-        raise TypeError("open_loop: omega (rad/s) is required")
     w = V.frequencies("omega", omega)
     P = as_ss(plant, "plant")
     return sidf(controller, w) * freqresp(*abcd(P), w)
 
 
 @loop_analysis
-def loop_grid(plant, controller=None):
+def loop_grid(plant, controller):
     """Default analysis grid (rad/s) of a loop: from its poles, zeros and crossover.
 
-    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
+    Also ``loop_grid(loop)``: a ``clegg.Loop`` in place of ``plant, controller``.
 
     ``frequency_grid`` over the nonzero poles and zeros of the plant and the
     base-linear controller; when ``|L|`` is still above 1 at the top (or below 1 at
     the bottom) and falls (rises) there on its asymptote, the grid is extended two
     decades past the asymptotic crossover (at most ``MAX_EXTENSION_DECADES``).
+
+    Parameters
+    ----------
+    plant : linear block
+        The plant.
+    controller : ResetController or ResetElement
 
     Returns
     -------
@@ -215,16 +219,17 @@ def _peak(fun, w, i):
 
 
 @loop_analysis
-def loop_margins(plant, controller=None, omega=None, rho=None, *, loop=None):
+def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
     """Crossover, phase and gain margin of the SIDF-based open loop.
+
+    Also ``loop_margins(loop, omega=None, rho=None)``: a ``clegg.Loop`` in place of
+    ``plant, controller``, whose hold is then the default ``rho``.
 
     Parameters
     ----------
-    plant : linear block or Loop
-        The plant, or a ``Loop`` (then ``loop_margins(loop)``, with the loop's hold as ``rho``).
+    plant : linear block
+        The plant.
     controller : ResetController or ResetElement
-        Not with a ``Loop``. ``loop_margins(controller, plant)`` (the order of earlier releases)
-        still works, with a ``DeprecationWarning``.
     omega : array_like, optional
         Search grid in rad/s (default: ``loop_grid(plant, controller)``, derived from
         the loop's poles, zeros and crossover); each crossing found on it is refined

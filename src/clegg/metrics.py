@@ -7,8 +7,7 @@ Method notes: ``docs/notes/s-sigma.md`` (S_sigma and its steady state) and
 from __future__ import annotations
 
 import math
-import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
@@ -191,32 +190,16 @@ def amplitudes(amplitude, freqs_hz):
     return a
 
 
-_LEGACY = {"n_periods": "min_periods", "n_tau": "n_tau", "min_transient_periods": "min_transient_periods",
-           "rtol": "tol"}
-
-
-def steady_options(steady=None, **legacy):
-    """A ``SteadyState`` from ``steady`` and the deprecated keywords (``n_periods``, ``n_tau``,
-    ``min_transient_periods``, ``rtol``), which warn and map onto its fields."""
+def steady_options(steady=None):
+    """``steady``, a ``SteadyState``, or the default ``SteadyState()`` for ``None``."""
     opts = SteadyState() if steady is None else steady
     if not isinstance(opts, SteadyState):
         raise TypeError(f"steady must be a clegg.SteadyState, got {type(opts).__name__}")
-    given = {k: v for k, v in legacy.items() if v is not None}
-    if given:
-        warnings.warn(f"{', '.join(sorted(given))}: deprecated, use steady=clegg.SteadyState(...) "
-                      f"({', '.join(f'{k} -> {_LEGACY[k]}' for k in sorted(given))})", DeprecationWarning,
-                      stacklevel=3)
-        ch = {_LEGACY[k]: v for k, v in given.items()}
-        if "min_periods" in ch:
-            ch["min_periods"] = max(2, V.integer("n_periods", ch["min_periods"], low=2))
-            ch.setdefault("max_periods", max(opts.max_periods, ch["min_periods"]))
-        opts = replace(opts, **ch)
     return opts
 
 
 def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, label="",
-                       max_steps=DEFAULT_MAX_STEPS, progress=False, jobs=None, n_periods=None, n_tau=None,
-                       min_transient_periods=None, rtol=None):
+                       max_steps=DEFAULT_MAX_STEPS, progress=False):
     """Pseudo-sensitivity S_sigma of a loop on a frequency grid (sampled mode).
 
     Parameters
@@ -236,10 +219,6 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, 
         Refuse with an estimate when the worst case needs more loop-steps than this.
     progress : bool
         Show a progress bar (loop-steps; the total is the worst case).
-    jobs : int, optional
-        Deprecated: use ``threads``.
-    n_periods, n_tau, min_transient_periods, rtol
-        Deprecated: use ``steady``.
 
     Returns
     -------
@@ -261,15 +240,9 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, 
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     f = _check_freqs(loop, freqs_hz)
     A = amplitudes(amplitude, f)
-    opts = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
-                          rtol=rtol)
+    opts = steady_options(steady)
     V.boolean("progress", progress)
     threads = V.threads(threads)
-    old = V.deprecated_jobs("pseudo_sensitivity", jobs, "threads= (kernel threads)")
-    if old is not None:
-        if threads is not None:
-            raise ValueError(f"pseudo_sensitivity: give threads or the deprecated jobs, not both (got jobs={jobs!r})")
-        threads = old
     pts = [SigmaPoint(loop, float(x), float(a)) for x, a in zip(f, A)]
     bar = None
     if progress:

@@ -142,23 +142,17 @@ def _decode(v, arrays, path):
 
 def _build(cls, fields, path):
     """An instance of ``cls`` with exactly these field values (its ``__post_init__``, which only
-    normalises, runs again; a constructor with other arguments is bypassed). A field the file
-    does not hold takes its default (a file written before the field existed)."""
-    known = {f.name: f for f in dataclasses.fields(cls)}
+    normalises, runs again; a constructor with other arguments is bypassed). ``save`` writes
+    every field: a file without one is refused."""
+    known = [f.name for f in dataclasses.fields(cls)]
     unknown = set(fields) - set(known)
     if unknown:
         raise ResultFileError(f"{path}: {cls.__name__} has no field(s) {sorted(unknown)}")
     obj = object.__new__(cls)
-    for name, f in known.items():
-        if name in fields:
-            x = fields[name]
-        elif f.default is not dataclasses.MISSING:
-            x = f.default
-        elif f.default_factory is not dataclasses.MISSING:
-            x = f.default_factory()
-        else:
+    for name in known:
+        if name not in fields:
             raise ResultFileError(f"{path}: {cls.__name__} field {name!r} is missing")
-        object.__setattr__(obj, name, x)
+        object.__setattr__(obj, name, fields[name])
     if hasattr(obj, "__post_init__"):
         obj.__post_init__()
     return obj
@@ -291,7 +285,7 @@ class Result:
             path = _npz_path(path)
         head, arrays = _read(path)
         if head is None:
-            return cls._load_legacy(path)
+            raise ResultFileError(f"{path}: not a clegg result file")
         version = head.get("version", 0)
         if head.get("format") != FORMAT or not isinstance(version, int) or version > FORMAT_VERSION:
             raise ResultFileError(f"{path}: not a clegg result file of version <= {FORMAT_VERSION}")
@@ -308,49 +302,9 @@ class Result:
             raise ResultFileError(f"{path}: damaged {held.__name__} file ({type(exc).__name__}: "
                                   f"{str(exc).splitlines()[0] if str(exc) else 'unreadable entry'})") from None
 
-    #: With ``_from_legacy``: a key of the ``meta`` entry that only this type's first-layout files have.
-    _legacy_key = None
-
-    @classmethod
-    def _load_legacy(cls, path):
-        """A file of a first-release ``save``: an .npz of arrays beside a ``meta`` JSON entry, read by
-        the ``_from_legacy(meta, arrays)`` of the type that wrote it (recognised by its
-        ``_legacy_key``; a file of another type is refused as such), else of this class."""
-        if str(path).endswith(".npz"):
-            with np.load(path, allow_pickle=False) as z:
-                if "meta" in z.files:
-                    reader = cls
-                    try:
-                        meta, arrays = json.loads(str(z["meta"])), {k: z[k] for k in z.files if k != "meta"}
-                        held = _legacy_type(meta)
-                        if held is not None and not issubclass(held, cls):
-                            raise ResultFileError(f"{path}: holds a {held.__name__} (first layout), not a "
-                                                  f"{cls.__name__}")
-                        reader = held or cls
-                        if hasattr(reader, "_from_legacy"):
-                            return reader._from_legacy(meta, arrays)
-                    except (KeyError, TypeError, ValueError, IndexError) as exc:
-                        if isinstance(exc, ResultFileError):
-                            raise
-                        raise ResultFileError(f"{path}: damaged {reader.__name__} file of the first layout "
-                                              f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
-        raise ResultFileError(f"{path}: not a clegg result file")
-
-
-def _legacy_type(meta):
-    """The result type whose first-layout ``save`` wrote this ``meta`` entry (None: not known)."""
-    todo = list(Result.__subclasses__())
-    while todo:
-        c = todo.pop()
-        todo += c.__subclasses__()
-        key = c.__dict__.get("_legacy_key")
-        if key is not None and isinstance(meta, dict) and key in meta and "_from_legacy" in c.__dict__:
-            return c
-    return None
-
 
 def _read(path):
-    """``(header or None, arrays)`` of a saved result; ``None`` for a file of another layout."""
+    """``(header or None, arrays)`` of a saved result; ``None`` for a file that is not one."""
     try:
         with open(path, "rb") as fh:
             magic = fh.read(6)

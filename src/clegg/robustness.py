@@ -314,19 +314,6 @@ class MonteCarloResult(TableResult):
         from .plotting import plot_monte_carlo
         return plot_monte_carlo([self], ax=ax, **kwargs)
 
-    _legacy_key = "per_sample"
-
-    @classmethod
-    def _from_legacy(cls, meta, z):
-        """A file of the first ``MonteCarloResult.save`` layout (samples and a ``meta`` entry)."""
-        per_sample = {k: z[f"s_{k}"] for k in meta["per_sample"]}
-        per_point = {k: z[f"p_{k}"] for k in meta["per_point"]}
-        f = z["freqs_hz"]
-        spec = SpecMask(**meta["spec"]) if meta["spec"] else None
-        return cls.from_samples(SampleTable(f, per_sample, per_point), meta["amplitude"], meta["seed"],
-                                percentiles=meta["percentiles"], spec=spec, which=meta["which"],
-                                floor_db=meta["floor_db"], settings=meta["settings"], label=meta["label"])
-
 
 # ------------------------------------------------------------------ chunks of samples
 @dataclass(frozen=True)
@@ -411,7 +398,7 @@ def estimate_mc_steps(loop, uncertainty, freqs_hz, amplitude, n, seed=0, steady=
 
 def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None, which="meas",
                 percentiles=DEFAULT_PERCENTILES, out=None, resume=True, threads=None, workers=None, executor=None,
-                jobs=None, chunk=CHUNK,
+                chunk=CHUNK,
                 block=None, progress=True, steady=None, max_steps=DEFAULT_MAX_STEPS, label=""):
     """S_sigma of ``n`` random samples of an uncertain loop.
 
@@ -450,8 +437,6 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         Run the chunks there (e.g. ``dask.distributed.Client(address).get_executor()``; one kernel
         thread per task); results are gathered and written by this process only. One of
         ``threads``, ``workers`` and ``executor``.
-    jobs : int, optional
-        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
     chunk : int
         Samples per chunk (the unit shipped to a worker and stored), >= 1. Part of the folder's
         key, not of the results.
@@ -495,7 +480,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     if not pcts:
         raise ValueError("percentiles must not be empty")
     spec = SpecMask.of(spec)
-    threads, workers, executor = parallelism("monte_carlo", threads, workers, executor, jobs)
+    threads, workers, executor = parallelism("monte_carlo", threads, workers, executor)
     from concurrent.futures import ThreadPoolExecutor
     if executor is not None and not isinstance(executor, ThreadPoolExecutor) or workers is not None and workers > 1:
         _check_picklable(uncertainty, "an executor" if executor is not None else f"workers={workers}")

@@ -7,7 +7,6 @@ paper's systems).
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,9 +33,6 @@ class Quantizer:
     mode : {"round", "floor"}
         ``"round"``: ``Q floor(v/Q + 1/2)`` (the paper's quantizer, error within +-Q/2);
         ``"floor"``: ``Q floor(v/Q)``, a truncating encoder (error in [0, Q), mean Q/2).
-    range : float, optional
-        Deprecated name of ``full_scale`` (it shadowed a builtin and named no unit); warns with a
-        ``DeprecationWarning``. Will be removed after one release.
 
     Examples
     --------
@@ -49,14 +45,7 @@ class Quantizer:
     bits: int | None
     mode: str
 
-    def __init__(self, q=None, full_scale=None, bits=None, mode="round", *, range=None):
-        if range is not None:
-            warnings.warn("Quantizer(range=...) is deprecated: use Quantizer(full_scale=...), the measurement "
-                          "range in the plant output unit", DeprecationWarning, stacklevel=2)
-            if full_scale is not None:
-                raise ValueError(f"Quantizer: give full_scale or the deprecated range, not both "
-                                 f"(got full_scale={full_scale!r}, range={range!r})")
-            full_scale = range
+    def __init__(self, q=None, full_scale=None, bits=None, mode="round"):
         V.choice("mode", mode, set(QUANTIZER_MODES))
         if q is not None:
             if full_scale is not None or bits is not None:
@@ -72,12 +61,6 @@ class Quantizer:
             q = full_scale / 2.0**bits
         for k, v in (("q", q), ("full_scale", full_scale), ("bits", bits), ("mode", mode)):
             object.__setattr__(self, k, v)
-
-    @property
-    def range(self):
-        """Deprecated: ``full_scale``."""
-        warnings.warn("Quantizer.range is deprecated: use Quantizer.full_scale", DeprecationWarning, stacklevel=2)
-        return self.full_scale
 
     def __call__(self, v):
         return quantize(v, self.q, self.mode)

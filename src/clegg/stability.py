@@ -120,10 +120,16 @@ def _loop_parts(controller, plant):
 
 
 @loop_analysis
-def closed_loop_matrix(plant, controller=None):
+def closed_loop_matrix(plant, controller):
     """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
 
-    Takes ``(plant, controller)`` or a ``Loop`` (the deprecated ``(controller, plant)`` warns).
+    Also ``closed_loop_matrix(loop)``: a ``clegg.Loop`` in place of ``plant, controller``.
+
+    Parameters
+    ----------
+    plant : linear block
+        The plant.
+    controller : ResetController or ResetElement
 
     Returns
     -------
@@ -168,20 +174,20 @@ CONTINUOUS_NOTE = ("H_beta is a continuous-time certificate: it says nothing abo
 
 
 @loop_analysis
-def hbeta(plant, controller=None, *, solver="CLARABEL", tol=1e-9, loop=None):
+def hbeta(plant, controller, *, solver="CLARABEL", tol=1e-9, loop=None):
     """H_beta quadratic-stability test of a reset loop, with a re-checked certificate.
+
+    Also ``hbeta(loop, solver=..., tol=...)``: a ``clegg.Loop`` in place of ``plant, controller``
+    supplies its own plant and controller, adds the time-regularization note and the stability
+    of its *sampled* base-linear loop (``Loop.sampled_stability``: ZOH plant, Tustin controller,
+    delay): H_beta is a continuous-time certificate, so a loop whose sampled base-linear loop is
+    unstable is "not certified" whatever the LMI says.
 
     Parameters
     ----------
-    plant : linear block or Loop
-        Strictly proper SISO plant, or a ``Loop``: it supplies its own plant and controller, adds
-        the time-regularization note and the stability of its *sampled* base-linear loop
-        (``Loop.sampled_stability``: ZOH plant, Tustin controller, delay): H_beta is a
-        continuous-time certificate, so a loop whose sampled base-linear loop is unstable is
-        "not certified" whatever the LMI says.
+    plant : linear block
+        Strictly proper SISO plant.
     controller : ResetController or ResetElement
-        Not with a ``Loop``. ``hbeta(controller, plant)`` (the order of earlier releases) still
-        works, with a ``DeprecationWarning``.
     solver : str
         cvxpy solver tried first ("CLARABEL"); "SCS" is the fallback (also for a solver cvxpy knows but
         that is not installed). A name cvxpy does not know raises ``ValueError``.
@@ -337,13 +343,17 @@ class ThetaNResult(TableResult):
 
 
 @loop_analysis
-def theta_n_test(plant, controller=None, omega=None):
+def theta_n_test(plant, controller, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
+
+    Also ``theta_n_test(loop, omega=None)``: a ``clegg.Loop`` in place of ``plant, controller``
+    gives its continuous-time plant and controller.
 
     Parameters
     ----------
-    plant, controller : as for ``hbeta`` (a ``Loop`` gives its continuous-time plant and controller;
-        then ``theta_n_test(loop, omega)``).
+    plant : linear block
+        Strictly proper SISO plant.
+    controller : ResetController or ResetElement
     omega : array_like, optional
         Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
         closed-loop pole magnitude).

@@ -14,7 +14,7 @@ Settings a grid may vary (``apply_setting``):
                 crossover); ``0`` means no time regularization
 ``rho``         TR hold in s (``0``: none)
 ``q``           quantization step (``0``: none)
-``bits``        quantizer bits over the loop's quantizer range (or ``range``)
+``bits``        quantizer bits over the loop's quantizer ``full_scale``
 ``noise_level`` noise std (gaussian) or max amplitude (uniform)
 ``noise_seed``  noise seed
 ``plant_gain``  multiplies the plant
@@ -192,17 +192,6 @@ class SweepResult(TableResult):
         return SweepResult([r for r in self.rows if all(r.get(k) == v for k, v in settings.items())],
                            self.grid, self.freqs_hz)
 
-    @classmethod
-    def _load_legacy(cls, path):
-        """A table of clegg 0.1's ``save`` (plain JSON ``{"rows", "grid", "freqs_hz"}``)."""
-        import json
-        from pathlib import Path
-        try:
-            d = json.loads(Path(path).read_text())
-            return cls(d["rows"], d["grid"], np.array(d["freqs_hz"], float))
-        except (UnicodeDecodeError, ValueError, KeyError, TypeError):
-            return super()._load_legacy(path)
-
     def plot(self, ax=None, title=None, true_error=False):
         """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure."""
         from .plotting import plot_sweep
@@ -251,9 +240,8 @@ def _manifest(loop, grid, freqs, amplitude, fc_hz, options):
 
 
 def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=None, workers=None, executor=None,
-          progress=True, jobs=None,
-          block=8, fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS, n_periods=None, n_tau=None, min_transient_periods=None,
-          rtol=None):
+          progress=True,
+          block=8, fc_hz=None, steady=None, max_steps=DEFAULT_MAX_STEPS):
     """S_sigma over a grid of loop settings times frequency.
 
     Parameters
@@ -279,8 +267,6 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
         Run the settings there instead (one chunk per task, one kernel thread each), e.g. a Dask
         cluster's ``dask.distributed.Client(address).get_executor()``; results come back to this
         process, which alone writes ``out``. One of ``threads``, ``workers`` and ``executor``.
-    jobs : int, optional
-        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
     progress : bool
         Show a progress bar (points done, time left).
     block : int
@@ -291,8 +277,6 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
         Work budget in loop-steps of each kernel batch; a batch whose worst case exceeds it is
         refused before it runs, with the estimate (not part of the manifest: it does not change
         results).
-    n_periods, n_tau, min_transient_periods, rtol
-        Deprecated: use ``steady``.
     fc_hz : float, optional
         Design crossover in Hz that a ``k`` setting refers to (``rho = 1/(2 k fc_hz)``); default:
         the SIDF crossover of ``loop`` (a paper's table may state another, e.g. the mass
@@ -319,12 +303,11 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     lists, combos = expand_grid(grid)
     f = _check_freqs(loop, freqs_hz)
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    threads, workers, executor = parallelism("sweep", threads, workers, executor, jobs)
+    threads, workers, executor = parallelism("sweep", threads, workers, executor)
     block = V.integer("block", block, low=1)
     V.boolean("resume", resume)
     V.boolean("progress", progress)
-    steady = steady_options(steady, n_periods=n_periods, n_tau=n_tau, min_transient_periods=min_transient_periods,
-                            rtol=rtol)
+    steady = steady_options(steady)
     options = {"steady": steady, "max_steps": max_steps}
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)

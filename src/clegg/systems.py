@@ -16,7 +16,7 @@ MASS = {
     "plant": {"num": [1.0], "den": [1.0, 0.0, 0.0]},
     "controller": {"K": 6.0954e5, "wi": 94.0, "wd": 530.0, "wt": 1.68e3, "wr_alpha": 160.0,
                    "wr": 172.0, "wf": 9.42e3, "gamma": 0.5},
-    "range_m": 5000e-6, "bits": 9, "fs": 10e3,
+    "full_scale_m": 5000e-6, "bits": 9, "fs": 10e3,
 }
 
 #: Precision positioning stage of the paper (Table II); ``wc`` its design crossover in rad/s

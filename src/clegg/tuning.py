@@ -115,7 +115,7 @@ class TRTuning(TableResult):
 
 def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0.5, band_excess_db=3.0,
                              gains=None, fc_hz=None, threads=None, workers=None, executor=None, progress=False, out=None,
-                             uncertainty=None, n=64, seed=0, percentile=95.0, jobs=None):
+                             uncertainty=None, n=64, seed=0, percentile=95.0):
     """Run the paper's k study on ``loop`` and recommend a safety factor.
 
     Parameters
@@ -149,8 +149,6 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         Where the sweep and the Monte Carlo chunks run, as for ``sweep``: kernel threads in this
         process (default: all cores), that many worker processes, or any
         ``concurrent.futures.Executor``; one of the three.
-    jobs : int, optional
-        Deprecated: ``jobs=1`` is ``threads=1``, ``jobs=N > 1`` is ``workers=N``.
 
     Returns
     -------
@@ -181,7 +179,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
     A = V.real_scalar("amplitude", amplitude, positive=True)
-    threads, workers, executor = parallelism("tune_time_regularization", threads, workers, executor, jobs)
+    threads, workers, executor = parallelism("tune_time_regularization", threads, workers, executor)
     n = V.integer("n", n, low=1)  # checked with or without an uncertainty: a typo is never ignored
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import re
 import string
-import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -90,13 +89,6 @@ class CExport:
     ops: OpCount
     ops_no_reset: OpCount
     loop: dict
-
-    @property
-    def hold(self):
-        """Deprecated: ``hold_samples``."""
-        warnings.warn("CExport.hold is deprecated: use hold_samples (the hold in samples; the loop's rho is in s)",
-                      DeprecationWarning, stacklevel=2)
-        return self.hold_samples
 
     def summary(self):
         """Lines for the command line: files and the cost of one step."""

@@ -8,7 +8,6 @@ loop's discretized controller (``clegg.simulation.pack.loop_arrays``), so that f
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,13 +122,6 @@ class ControllerStepper:
     def hold_samples(self):
         """Time-regularization hold in samples: a reset needs more samples than this since the last."""
         return self._params[-1]
-
-    @property
-    def hold(self):
-        """Deprecated: ``hold_samples``."""
-        warnings.warn("ControllerStepper.hold is deprecated: use hold_samples (the hold in samples; "
-                      "loop.rho is the hold in s)", DeprecationWarning, stacklevel=2)
-        return self.hold_samples
 
     @property
     def delay(self):

@@ -65,15 +65,6 @@ class SimulationResult(TableResult):
 
     _columns = {"t": "t", "r": "r", "y": "y", "y_meas": "y_meas", "u": "u", "e_meas": "e_meas", "e_true": "e_true"}
 
-    _legacy_key = "diverged_at"
-
-    @classmethod
-    def _from_legacy(cls, meta, arrays):
-        """A file of clegg 0.1's ``save`` (its arrays and a ``meta`` JSON entry)."""
-        for k in ("diverged_at", "diverged_value"):  # strict JSON stored NaN as null
-            meta[k] = np.nan if meta[k] is None else meta[k]
-        return cls(**arrays, **meta)
-
     def to_timeresponse(self):
         """The run as python-control's ``TimeResponseData``.
 

@@ -50,8 +50,8 @@ def _sensor(s):
     q = None
     if "q" in s:
         q = Quantizer(q=s["q"])
-    elif "range" in s:
-        q = Quantizer(full_scale=s["range"], bits=s["bits"])
+    elif "full_scale" in s:
+        q = Quantizer(full_scale=s["full_scale"], bits=s["bits"])
     noise = Noise(s["noise"], s["noise_level"], s["seed"]) if "noise" in s else None
     return Sensor(q, noise)
 

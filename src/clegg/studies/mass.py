@@ -22,7 +22,7 @@ from ..plotting import plot_pseudo_sensitivity
 def mass_loops():
     """The paper's mass loop with an ideal and with its 9-bit sensor."""
     plant, ctrl = systems.mass_plant(), systems.mass_controller()
-    q = Quantizer(full_scale=systems.MASS["range_m"], bits=systems.MASS["bits"])
+    q = Quantizer(full_scale=systems.MASS["full_scale_m"], bits=systems.MASS["bits"])
     ideal = Loop(plant, ctrl, systems.MASS["fs"])
     return ideal, ideal.with_(sensor=Sensor(q))
 

@@ -3,7 +3,7 @@ table (``KEYS``). The checks, the error messages and the reference table of the 
 (``reference_table()``, or ``python -m clegg.studies.schema``) are all derived from it.
 
 Why a table and not a schema library: the file is small (six sections, ~40 keys, a few rules
-between keys such as "q, or range and bits"), the messages must have one exact shape
+between keys such as "q, or full_scale and bits"), the messages must have one exact shape
 (``section.key: what is wrong, got VALUE (allowed ...)``, with the nearest valid key for a
 misspelling) and the same rows must print as documentation; a plain table does all three without
 a runtime dependency, and a key is added by adding one row.
@@ -136,9 +136,9 @@ KEYS = (
         "with shaping_num"),
     # sensor
     Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
-    Key("sensor", "range", "number", "plant output unit", "measurement range; q = range / 2**bits", "with bits",
-        low=0, open_low=True),
-    Key("sensor", "bits", "integer", "", "quantizer bits", "with range", low=1, high=64),
+    Key("sensor", "full_scale", "number", "plant output unit", "measurement range (full scale); "
+        "q = full_scale / 2**bits", "with bits", low=0, open_low=True),
+    Key("sensor", "bits", "integer", "", "quantizer bits", "with full_scale", low=1, high=64),
     Key("sensor", "noise", "string", "", "sensor noise", choices=("gaussian", "uniform")),
     Key("sensor", "noise_level", "number", "plant output unit", "std (gaussian) or max amplitude (uniform)",
         "with noise", low=0),
@@ -329,9 +329,9 @@ def _check_plant(d):
 
 
 def _check_sensor(d):
-    if "q" in d and ("range" in d or "bits" in d):
-        raise StudyFileError("sensor.q: give q, or range and bits, not both")
-    _require_together("sensor", d, ("range", "bits"))
+    if "q" in d and ("full_scale" in d or "bits" in d):
+        raise StudyFileError("sensor.q: give q, or full_scale and bits, not both")
+    _require_together("sensor", d, ("full_scale", "bits"))
     for k in ("noise_level", "seed"):
         if k in d and "noise" not in d:
             raise StudyFileError(f"sensor.{k}: needs sensor.noise (\"gaussian\" or \"uniform\")")

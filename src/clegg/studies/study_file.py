@@ -18,7 +18,7 @@
     gamma = 0.0
     # or: type = "design", fc_hz = 150.0, pm_deg = 40.0, gamma = 0.0, and optionally
     #     cglp_share, a, wr, wf, wi_factor, wf_factor, order (see clegg.design_cglp_pid)
-    [sensor]                # q, or range + bits; optional noise
+    [sensor]                # q, or full_scale + bits; optional noise
     q = 10e-9
     noise = "uniform"       # or "gaussian"
     noise_level = 700e-9
