@@ -185,7 +185,7 @@ def test_report_renders_in_headless_chromium(paper, tmp_path):
 
 
 def test_report_sets_the_frequency_domain_prediction_beside_simulation(paper):
-    """Issue 13: S_inf from the frequency domain over the simulated S_sigma, ideal and quantized:
+    """S_inf from the frequency domain over the simulated S_sigma, ideal and quantized:
     it is valid somewhere on both loops, and under quantization the simulated S_sigma rises far
     (> 10 dB) above anything the prediction shows -- the degradation the paper is about."""
     import json
