@@ -403,7 +403,7 @@ class Loop:
 
     def margins(self, **kwargs):
         """SIDF-based loop margins (``clegg.loop_margins``), with the TR validity limit."""
-        from .describing import loop_margins
+        from .margins import loop_margins
         return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):

@@ -50,8 +50,8 @@ def _sensor(s):
     q = None
     if "q" in s:
         q = Quantizer(q=s["q"], mode=s.get("mode", "round"))
-    elif "range" in s:
-        q = Quantizer(full_scale=s["range"], bits=s["bits"], mode=s.get("mode", "round"))
+    elif "full_scale" in s:
+        q = Quantizer(full_scale=s["full_scale"], bits=s["bits"], mode=s.get("mode", "round"))
     noise = Noise(s["noise"], s["noise_level"], s["seed"]) if "noise" in s else None
     return Sensor(q, noise)
 

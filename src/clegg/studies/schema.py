@@ -3,7 +3,7 @@ table (``KEYS``). The checks, the error messages and the reference table of the 
 (``reference_table()``, or ``python -m clegg.studies.schema``) are all derived from it.
 
 Why a table and not a schema library: the file is small (six sections, ~40 keys, a few rules
-between keys such as "q, or range and bits"), the messages must have one exact shape
+between keys such as "q, or full_scale and bits"), the messages must have one exact shape
 (``section.key: what is wrong, got VALUE (allowed ...)``, with the nearest valid key for a
 misspelling) and the same rows must print as documentation; a plain table does all three without
 a runtime dependency, and a key is added by adding one row.
@@ -136,9 +136,9 @@ KEYS = (
         "with shaping_num"),
     # sensor
     Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
-    Key("sensor", "range", "number", "plant output unit", "measurement range; q = range / 2**bits", "with bits",
-        low=0, open_low=True),
-    Key("sensor", "bits", "integer", "", "quantizer bits", "with range", low=1, high=64),
+    Key("sensor", "full_scale", "number", "plant output unit", "measurement range (full scale); "
+        "q = full_scale / 2**bits", "with bits", low=0, open_low=True),
+    Key("sensor", "bits", "integer", "", "quantizer bits", "with full_scale", low=1, high=64),
     Key("sensor", "mode", "string", "", "quantizer: rounding q floor(v/q + 1/2) (the paper's) or truncating "
         "q floor(v/q)", default="round", choices=("round", "floor")),
     Key("sensor", "noise", "string", "", "sensor noise", choices=("gaussian", "uniform")),
@@ -331,11 +331,11 @@ def _check_plant(d):
 
 
 def _check_sensor(d):
-    if "q" in d and ("range" in d or "bits" in d):
-        raise StudyFileError("sensor.q: give q, or range and bits, not both")
-    _require_together("sensor", d, ("range", "bits"))
-    if "mode" in d and not {"q", "range"} & set(d):
-        raise StudyFileError("sensor.mode: needs a quantizer (sensor.q, or sensor.range and sensor.bits)")
+    if "q" in d and ("full_scale" in d or "bits" in d):
+        raise StudyFileError("sensor.q: give q, or full_scale and bits, not both")
+    _require_together("sensor", d, ("full_scale", "bits"))
+    if "mode" in d and not {"q", "full_scale"} & set(d):
+        raise StudyFileError("sensor.mode: needs a quantizer (sensor.q, or sensor.full_scale and sensor.bits)")
     for k in ("noise_level", "seed"):
         if k in d and "noise" not in d:
             raise StudyFileError(f"sensor.{k}: needs sensor.noise (\"gaussian\" or \"uniform\")")
@@ -406,7 +406,7 @@ def validate(d):
         raise _bad(_keys_of("controller")["shaping_den"], out["controller"]["shaping_den"], " with a nonzero entry")
     out["sensor"] = _section(d.get("sensor", {}), "sensor")
     _check_sensor(d.get("sensor", {}))  # on the keys the user wrote, not the defaults
-    if "mode" in out["sensor"] and not {"q", "range"} & set(out["sensor"]):
+    if "mode" in out["sensor"] and not {"q", "full_scale"} & set(out["sensor"]):
         out["sensor"].pop("mode")  # the mode's default belongs to a quantizer (validate stays idempotent)
     if "noise" not in out["sensor"]:
         out["sensor"].pop("seed", None)  # the seed's default belongs to a noise (validate stays idempotent)
