@@ -538,6 +538,9 @@ API = [
 def test_api_case(call, exc, match):
     if exc is None:  # a valid call of an accepted shape: it must run
         call()
+    elif issubclass(exc, Warning):  # accepted, with a warning that says what it does
+        with pytest.warns(exc, match=match):
+            call()
     else:
         with pytest.raises(exc, match=match):
             call()

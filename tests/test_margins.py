@@ -248,14 +248,13 @@ def test_margins_survive_save_and_load(tmp_path):
         assert (back.gm, back.w_gm, back.encirclements, back.rhp_poles) == (m.gm, m.w_gm, 0, 0)
     d = m.to_dict()
     assert d["gms_db"] == pytest.approx(list(m.gms_db)) and d["nyquist_stable"] is True
-    # a file saved before the phase crossovers were all reported does not claim a Nyquist count
+    # a file without the Nyquist count is refused, naming the field, rather than read as stable
     import json
     old = json.loads((tmp_path / "m.json").read_text())
-    for name in ("phase_crossovers", "gms", "encirclements", "rhp_poles"):
-        del old["fields"][name]
+    del old["fields"]["encirclements"]
     (tmp_path / "old.json").write_text(json.dumps(old))
-    back = clegg.LoopMargins.load(tmp_path / "old.json")
-    assert back.nyquist_stable is None and back.gms.size == 0 and back.gm == m.gm
+    with pytest.raises(clegg.ResultFileError, match="encirclements"):
+        clegg.LoopMargins.load(tmp_path / "old.json")
 
 
 def test_loop_plot_marks_every_margin():

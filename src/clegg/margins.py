@@ -85,9 +85,8 @@ class LoopMargins(TableResult):
     encirclements : int
         Counter-clockwise encirclements of ``-1`` by ``L`` over the whole Nyquist contour
         (negative frequencies and the detour around poles at ``s = 0`` included), counted from
-        the phase crossovers with ``|L| > 1``; ``None`` in a file saved before it was counted
-        (as are ``rhp_poles`` and ``nyquist_stable``; ``phase_crossovers`` and ``gms`` are then
-        empty and ``gm`` is the gain margin above ``wc``).
+        the phase crossovers with ``|L| > 1``; ``None`` where not counted (then ``rhp_poles``
+        and ``nyquist_stable`` are ``None`` too).
     rhp_poles : int
         Open-loop poles with positive real part (plant and the controller's linear dynamics).
 
@@ -138,7 +137,7 @@ class LoopMargins(TableResult):
     @property
     def nyquist_stable(self):
         """Whether the Nyquist criterion on the SIDF loop predicts a stable closed loop (``None``:
-        not counted, a file saved before the count existed)."""
+        not counted)."""
         if self.encirclements is None or self.rhp_poles is None:
             return None
         return self.encirclements == self.rhp_poles

@@ -10,6 +10,7 @@ writes the expressions, the comments and the operation count into it.
 from __future__ import annotations
 
 import re
+import warnings
 import string
 from dataclasses import dataclass
 from importlib import resources
