@@ -247,3 +247,34 @@ def theta_n_spread_deg(A, Cy, omega):
                         np.broadcast_to(b0[:, None], (len(omega), n, 1)))[:, :, 0]
     th = np.sort(np.mod(np.degrees(np.arctan2((X[:, -1]).real, (X @ Cy[0]).real)), 360.0))
     return float(360.0 - np.max(np.diff(np.concatenate([th, [th[0] + 360.0]]))))
+
+
+def fixed_ratio_certificate(A, Cy, n_p, A_rho_r, b):
+    """An H_beta certificate with ``beta / p_rho = b`` fixed (one reset state, ``p_rho = 1``), or None.
+
+    KYP for ``H_b = c_b (sI - A)^-1 B_0``, ``c_b = [b C_p, 0, 1]``: ``P B_0 = c_b^T``, ``P > 0``,
+    ``A^T P + P A < 0``. Solved by Clarabel (cvxpy) in real modal coordinates ``x = M z`` whose columns
+    are scaled so that ``|M^-1 B_0| = |c_b M|`` entry by entry (a closed-loop mode that ``B_0`` barely
+    excites no longer needs a huge entry of ``P``), maximising the common margin ``t <= 1``; ``P`` is
+    returned in the coordinates of ``A`` for ``verify_certificate``. Needs a diagonalisable ``A``."""
+    import cvxpy as cp
+    n = A.shape[0]
+    b0 = np.zeros((n, 1))
+    b0[-1] = 1.0
+    c = b * np.concatenate([Cy[0, :n_p], np.zeros(n - n_p)]) + b0[:, 0]
+    lam, V = np.linalg.eig(A)
+    _, M = scipy.linalg.cdf2rdf(lam, V)
+    Bt, Ct = np.linalg.solve(M, b0)[:, 0], c @ M
+    d = np.sqrt(np.abs(Bt) / np.abs(Ct))
+    d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
+    M = M * d[None, :]
+    At = np.linalg.solve(M, A @ M) / np.max(np.abs(lam))
+    Bt, Ct = np.linalg.solve(M, b0), (c @ M)[None]
+    Pv, t = cp.Variable((n, n), symmetric=True), cp.Variable()
+    cons = [Pv >> t * np.eye(n), At.T @ Pv + Pv @ At << -t * np.eye(n), Pv @ Bt == Ct.T, t <= 1.0]
+    cp.Problem(cp.Maximize(t), cons).solve(solver="CLARABEL")
+    if Pv.value is None:
+        return None
+    Mi = np.linalg.inv(M)
+    P = Mi.T @ (0.5 * (Pv.value + Pv.value.T)) @ Mi
+    return 0.5 * (P + P.T)

@@ -8,7 +8,8 @@ import pytest
 
 import clegg
 from clegg import systems
-from oracles import closed_loop_ss, diagonal_spr_margins, theta_n_spread_deg, verify_certificate
+from oracles import (closed_loop_ss, diagonal_spr_margins, fixed_ratio_certificate, theta_n_spread_deg,
+                     verify_certificate)
 
 FIRST_ORDER = control.ss(control.tf([1.0], [1.0, 1.0]))
 STAGE = control.ss(systems.stage_plant())
@@ -381,3 +382,190 @@ def test_theta_n_high_frequency_condition_bounds_beta():
         r = clegg.hbeta(P, C, solver=solver)
         assert r.certified, str(r)
         assert th.beta_range[0] < r.beta.item() / r.P_rho.item() < th.beta_range[1]
+
+
+# ---------------------------------------------------------------- theta_N: the exact check in frequency
+def _lead_before_reset(lead, wr):
+    """A GFORE with corner ``wr`` (rad/s) behind ``lead`` (C_pre), on 1/s^2."""
+    return clegg.ResetController(clegg.gfore(wr), pre=lead), DOUBLE_INTEGRATOR
+
+
+LEAD_BEFORE_RESET = {
+    # name: (controller, plant, w_g): with C_post = 1 and P = 1/s^2, G_1 = G_2 / s^2, so N(w) = Re G_1(jw) (1, -w^2)
+    # vanishes where Re G_1 changes sign, w_g (rad/s, located here by bisection on python-control's loop)
+    "lead (3s+1)/(s/3+1), corner 3 rad/s": _lead_before_reset(LEAD, 3.0),
+    "lead (2s+1)/(s/20+1), corner 10 rad/s": _lead_before_reset(control.tf([2.0, 1.0], [1.0 / 20.0, 1.0]), 10.0),
+}
+
+
+def _re_g(C, P, w):
+    """``(Re G_1(jw), Re G_2(jw))`` from python-control's closed loop and a plain complex solve."""
+    sys, _, _ = closed_loop_ss(C, P)
+    n = sys.A.shape[0]
+    w = np.atleast_1d(np.asarray(w, float))
+    b0 = np.zeros((w.size, n, 1))
+    b0[:, -1] = 1.0
+    x = np.linalg.solve(1j * w.reshape(-1, 1, 1) * np.eye(n) - sys.A, b0)[:, :, 0]
+    return (x @ sys.C[0]).real, x[:, -1].real
+
+
+@pytest.mark.parametrize("name", list(LEAD_BEFORE_RESET))
+def test_theta_n_refuses_a_loop_whose_re_h_beta_dips_between_grid_points(name):
+    """A lead before a GFORE on 1/s^2: ``G_2 = s^2 G_1``, so ``Re H_beta(jw) = (b - w^2) Re G_1(jw)``, and
+    ``Re G_1`` changes sign at some w_g: ``Re H_beta > 0`` on both sides of w_g needs ``b >= w_g^2`` and
+    ``b <= w_g^2``, and ``b = w_g^2`` leaves a double zero. No certificate exists (H_beta also has the zeros
+    ``+-j sqrt(b)``). The grid alone allows a thin range of b (the dips of Re H_beta, ~1e-6 deep, fall
+    between grid points); the exact check finds w_g and refuses. The LMI is infeasible (Clarabel)."""
+    C, P = LEAD_BEFORE_RESET[name]
+    sys, _, _ = closed_loop_ss(C, P)
+    w = _grid(sys.A)
+    g1, g2 = _re_g(C, P, w)
+    # the structure, independently: G_2(jw) = -w^2 G_1(jw) (real parts; round-off ~1e-12 of the terms)
+    np.testing.assert_allclose(g2, -w**2 * g1, rtol=1e-7, atol=1e-12 * np.max(np.abs(g2)))
+    # Re G_1 changes sign once, at w_g (bisection on the independent loop)
+    sign_changes = np.flatnonzero(np.sign(g1[:-1]) != np.sign(g1[1:]))
+    assert sign_changes.size == 1
+    lo, hi = w[sign_changes[0]], w[sign_changes[0] + 1]
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if np.sign(_re_g(C, P, mid)[0][0]) == np.sign(g1[0]) else (lo, mid)
+    w_g = np.sqrt(lo * hi)
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "not certified" and th.failed_condition == "frequency", th.reason
+    assert np.isnan(th.beta) and len(th.beta_tried) >= 1 and "vanish" in th.reason
+    # the b tried passes on the whole grid (what the grid alone would certify) ...
+    b = th.beta_tried[0]
+    assert th.beta_range[0] < b < th.beta_range[1] and th.spread_deg < 180
+    assert np.min(b * g1 + g2) > 0
+    # ... but Re H_beta < 0 between w_g and sqrt(b), off the grid; the check names w_g (bisection: 1e-9)
+    between = np.geomspace(min(w_g, np.sqrt(b)), max(w_g, np.sqrt(b)), 9)[1:-1]
+    assert np.all(b * _re_g(C, P, between)[0] + _re_g(C, P, between)[1] < 0)
+    assert any(abs(x - w_g) < 1e-9 * w_g for x in th.crossing_omega), (th.crossing_omega, w_g)
+    r = clegg.hbeta(P, C)
+    assert r.verdict == "not certified" and r.reason == "LMI infeasible", str(r)
+
+
+def _fixed_ratio_margins(C, P, b):
+    """Margins (``verify_certificate``) of the LMI certificate with beta/p_rho = b fixed (tests/oracles.py)."""
+    sys, n_r, Arr = closed_loop_ss(C, P)
+    Pc = fixed_ratio_certificate(sys.A, sys.C, P.nstates, Arr, b)
+    assert Pc is not None
+    return verify_certificate(sys.A, sys.C, P.nstates, n_r, Arr, Pc, np.array([[b]]))
+
+
+def _coarse(C, P, m):
+    A = closed_loop_ss(C, P)[0].A
+    wn = np.max(np.abs(np.linalg.eigvals(A)))
+    return np.geomspace(1e-3 * wn, 10.0 * wn, m)
+
+
+def test_theta_n_cuts_a_coarse_grid_down_to_a_certificate():
+    """The stage on a 3-point grid: the grid allows b that fail the exact check; their crossings join the
+    grid and the third b passes. The certificate it names is one: the LMI with beta/p_rho fixed to it is
+    feasible, verified from scratch (margins measured 1.1e-4 (P) and 1.4e-3 (Lyapunov), Jacobi-scaled; the
+    check asks 1e-6, round-off is ~1e-12)."""
+    C, P = systems.stage_controller(), STAGE
+    th = clegg.theta_n_test(P, C, omega=_coarse(C, P, 3))
+    assert th.verdict == "certified" and len(th.beta_tried) > 1 and len(th.crossing_omega) > 0, th.reason
+    assert th.beta == th.beta_tried[-1] and th.beta_range[0] < th.beta < th.beta_range[1]
+    assert "checked exactly" in th.reason and "failed the check" in th.reason
+    # the first b tried dips below 0 at a crossing the check reported (python-control's loop)
+    g1, g2 = _re_g(C, P, np.geomspace(1.0, 1e5, 20001))
+    assert np.min(th.beta_tried[0] * g1 + g2) < 0 < np.min(th.beta * g1 + g2)
+    m = _fixed_ratio_margins(C, P, th.beta)
+    assert m["P"] > 1e-6 and m["lyapunov"] > 1e-6 and m["equality"] < 1e-9, m
+    full = clegg.theta_n_test(P, C)
+    assert full.beta_range[0] < th.beta < full.beta_range[1]
+
+
+def test_theta_n_cuts_a_coarse_grid_down_to_no_beta():
+    """The mass loop (theta_N spreads over 180 deg on the full grid) on 5 points: the spread there is
+    below 180 deg (computed here), so the grid alone allows some b; the exact check of one adds the
+    frequencies where Re H_beta <= 0, and then no b is left."""
+    C, P = systems.mass_controller(), MASS
+    w = _coarse(C, P, 5)
+    assert theta_n_spread_deg(closed_loop_ss(C, P)[0].A, closed_loop_ss(C, P)[0].C, w) < 180
+    th = clegg.theta_n_test(P, C, omega=w)
+    assert th.verdict == "not certified" and th.failed_condition == "frequency", th.reason
+    assert len(th.beta_tried) >= 1 and len(th.crossing_omega) > 0 and not th.beta_range[0] < th.beta_range[1]
+    g1, g2 = _re_g(C, P, np.asarray(th.crossing_omega))
+    assert np.all(th.beta_tried[0] * g1 + g2 <= 1e-9 * (abs(th.beta_tried[0] * g1) + abs(g2)))
+
+
+def test_theta_n_undecided_when_the_rounds_run_out(monkeypatch):
+    """With one round, the 3-point stage grid's first b fails the check and nothing rules out the others."""
+    monkeypatch.setattr(clegg.stability, "THETA_N_ROUNDS", 1)
+    C, P = systems.stage_controller(), STAGE
+    th = clegg.theta_n_test(P, C, omega=_coarse(C, P, 3))
+    assert th.verdict == "undecided" and th.failed_condition == "frequency" and np.isnan(th.beta), th.reason
+    assert len(th.beta_tried) == 1 and th.beta_range[0] < th.beta_range[1] and "undecided" in th.reason
+
+
+def _random_loop(rng):
+    """A GFORE loop with a lead before R, after it, or a proportional part beside it, on a first-order,
+    integrating, double-integrating or second-order plant; corners within 1.5 decades of 1 rad/s (a lead
+    pole two decades above the loop leaves a closed-loop pole beside it that B_0 barely excites, where
+    hbeta's LMI is ill-conditioned: test_theta_n_certificate_where_a_pole_nearly_cancels)."""
+    kind = rng.integers(4)
+    p = 10 ** rng.uniform(-0.5, 0.5)
+    P = [control.tf([1.0], [1.0, p]), control.tf([1.0], [1.0, p, 0.0]), control.tf([1.0], [1.0, 0.0, 0.0]),
+         control.tf([p * p], [1.0, 2 * rng.uniform(0.1, 1.0) * p, p * p])][kind]
+    R = clegg.gfore(10 ** rng.uniform(-0.5, 1.0), float(rng.choice([0.0, 0.5, -0.5])))
+    wz = 10 ** rng.uniform(-0.5, 0.5)
+    lead = control.tf([1 / wz, 1.0], [1 / (wz * 10 ** rng.uniform(0.5, 1.5)), 1.0])
+    gain = 10 ** rng.uniform(-0.5, 1.0)
+    where = rng.integers(3)
+    C = clegg.ResetController(R, pre=lead if where == 0 else 1.0, post=gain * (lead if where == 1 else 1.0),
+                              parallel=0.0 if where != 2 else 10 ** rng.uniform(-1, 0))
+    return C, control.ss(P)
+
+
+def _random_loops(seed, count):
+    rng = np.random.default_rng(seed)
+    loops = [_random_loop(rng) for _ in range(count)]
+    return [L for L in loops if np.max(np.linalg.eigvals(closed_loop_ss(*L)[0].A).real) < 0]
+
+
+RANDOM_LOOPS = _random_loops(5, 60)  # 47 with a Hurwitz base-linear loop
+
+
+@pytest.mark.parametrize("i", range(len(RANDOM_LOOPS)))
+def test_theta_n_never_claims_more_than_the_lmi(i):
+    """Seeded random loops: where theta_N certifies, its beta is a certificate (the LMI with beta/p_rho fixed
+    to it, solved in modal coordinates and verified from scratch) and hbeta certifies (Clarabel); where it
+    does not, hbeta does not either. Measured: 43 certified (oracle margins >= 1.0e-6, Jacobi-scaled; round-off
+    ~1e-12; P >= 4.1e-5), 4 not certified, all 4 by the exact check (the grid alone allowed a b, and theta_N
+    without the check certified them)."""
+    C, P = RANDOM_LOOPS[i]
+    th = clegg.theta_n_test(P, C)
+    r = clegg.hbeta(P, C)
+    if th.verdict == "certified":
+        m = _fixed_ratio_margins(C, P, th.beta)
+        assert m["P"] > 1e-7 and m["lyapunov"] > 1e-7 and m["equality"] < 1e-9, m
+        assert r.certified, str(r)
+    else:
+        assert th.verdict == "not certified", th.reason
+        assert r.verdict != "certified", str(r)
+
+
+def test_random_loops_exercise_the_exact_check():
+    """The table above is not vacuous: it has both verdicts, and loops that the grid alone would certify."""
+    verdicts = [clegg.theta_n_test(P, C) for C, P in RANDOM_LOOPS]
+    assert len(RANDOM_LOOPS) >= 40
+    assert sum(t.verdict == "certified" for t in verdicts) >= 30
+    assert sum(t.verdict == "not certified" and len(t.beta_tried) > 0 for t in verdicts) >= 3
+
+
+def test_theta_n_certificate_where_a_pole_nearly_cancels():
+    """A lead pole at 240 rad/s before a GFORE at 0.12 rad/s: a closed-loop pole at -240.0017 sits beside
+    H_beta's zero at -240 (the lead's pole), so B_0 barely excites that mode. theta_N certifies, and its beta
+    is a certificate: the LMI with beta/p_rho fixed to it, solved in modal coordinates scaled to that mode,
+    verified from scratch (margins measured 1.9e-4 (P) and 2.1e-7 (Lyapunov), Jacobi-scaled). hbeta's own
+    solve (balanced coordinates, Clarabel and SCS) reports "LMI infeasible" here (measured), a limit of its
+    conditioning, not asserted."""
+    C = clegg.ResetController(clegg.gfore(0.12, -0.5), pre=control.tf([1 / 1.2, 1.0], [1 / 240.0, 1.0]), post=4.0)
+    P = control.ss(control.tf([1.0], [1.0, 1.2, 0.23]))
+    th = clegg.theta_n_test(P, C)
+    assert th.verdict == "certified" and th.beta_tried == (th.beta,), th.reason
+    m = _fixed_ratio_margins(C, P, th.beta)
+    assert m["P"] > 2e-5 and m["lyapunov"] > 2e-8 and m["equality"] < 1e-9, m

@@ -24,7 +24,7 @@ from . import _validate as V
 from ._loopargs import loop_analysis
 from .controller import as_controller
 from .loop import SampledStability, base_linear_closed_loop
-from .lti import abcd, as_ss, freqresp
+from .lti import abcd, as_ss
 from .results import Result, TableResult
 
 VERDICTS = ("certified", "not certified", "undecided")
@@ -393,37 +393,58 @@ class ThetaNResult(TableResult):
     ``= beta G_1 + p_rho G_2`` is strictly positive real for some ``beta`` and ``p_rho > 0``
     iff, with ``b = beta / p_rho``,
 
-    * ``b Re G_1(jw) + Re G_2(jw) > 0`` at every frequency: every ``N(w)`` lies in one open
-      half-plane whose normal ``(b, 1)`` has a positive second component (the spread of
-      theta_N is below 180 deg), checked on the grid ``omega``; and
+    * ``b Re G_1(jw) + Re G_2(jw) > 0`` at every frequency ``w >= 0``: every ``N(w)`` lies in one
+      open half-plane whose normal ``(b, 1)`` has a positive second component (the spread of
+      theta_N is below 180 deg); and
     * ``lim w^2 Re H_beta(jw) > 0`` as ``w -> inf``. H_beta has relative degree 1 for every
       ``beta`` (its first Markov parameter is ``C_0 B_0 = p_rho``), so the limit is
       ``-C_0 A_cl B_0 = p_rho (a b + c)`` with ``a = -C_p A_cl B_0``, ``c = -A_cl[r, r]``,
       computed from the realisation, not sampled. It is also necessary for the LMI:
       ``C_0 A_cl B_0 = B_0^T P A_cl B_0 = B_0^T (A_cl^T P + P A_cl) B_0 / 2 < 0``.
 
+    The grid ``omega`` (and ``w = 0``, exactly) gives the interval of ``b`` that the first condition
+    allows there; a ``b`` inside it is then checked at *every* frequency: the real zeros of
+    ``Re H_beta(jw)`` are the negative real zeros ``mu = -w^2`` of the pencil
+    ``[[A^2 - mu I, B_0], [C_b A, 0]]``, and ``Re H_beta`` is evaluated between them. Where the check
+    finds ``Re H_beta(jw) <= 0`` those frequencies join the grid and ``b`` is chosen again (at most
+    ``THETA_N_ROUNDS`` times). Only a ``b`` that passes the check is a certificate.
+
     Attributes
     ----------
     verdict : {"certified", "not certified", "undecided"}
+        "undecided" when ``THETA_N_ROUNDS`` values of ``b`` all failed the exact check but the
+        frequencies found did not rule out every ``b``.
     omega : ndarray
         The grid in rad/s.
     theta_n_deg : ndarray
         theta_N on the grid, deg.
     spread_deg : float
         Angular spread of theta_N on the grid, deg.
+    beta : float
+        The ``b = beta / p_rho`` the certificate is for: ``H_beta`` with this ``beta`` and
+        ``p_rho = 1`` has ``Re H_beta(jw) > 0`` at every ``w >= 0``, checked exactly, and meets the
+        high-frequency condition. ``nan`` unless the verdict is "certified".
     beta_range : tuple of float
-        Interval of ``b = beta / p_rho`` that meets both conditions (empty, ``lo >= hi`` or nan,
-        unless the verdict is "certified").
+        The interval of ``b`` that the grid, the frequencies added by the exact check and the
+        high-frequency condition allow (a necessary condition; empty, ``lo >= hi``, or nan when
+        no ``b`` is left). It contains ``beta`` when certified.
     reason : str
         The verdict's reason, naming the condition that fails and its numbers.
     failed_condition : {"", "frequency", "high frequency", "hurwitz", "shaped"}
-        "" when certified; "frequency": no ``b`` gives ``Re H_beta(jw) > 0`` on the grid;
-        "high frequency": some ``b`` does, but none of them gives ``lim w^2 Re H_beta(jw) > 0``;
-        "hurwitz": the base-linear loop is not Hurwitz; "shaped": a shaped reset, not attempted.
+        "" when certified; "frequency": no ``b`` gives ``Re H_beta(jw) > 0`` at every frequency (on
+        the grid, or at the frequencies the exact check found: ``crossing_omega``);
+        "high frequency": some ``b`` does on the grid, but none of them gives
+        ``lim w^2 Re H_beta(jw) > 0``; "hurwitz": the base-linear loop is not Hurwitz; "shaped": a
+        shaped reset, not attempted.
     hf_beta_range : tuple of float
         The interval of ``b`` with ``lim w^2 Re H_beta(jw) > 0`` (``(nan, nan)`` if there is none).
     hf_coefficients : tuple of float
         ``(a, c)``: ``lim w^2 Re H_beta(jw) = p_rho (a b + c)``.
+    beta_tried : tuple of float
+        The values of ``b`` checked exactly, in order (the last is ``beta`` when certified).
+    crossing_omega : tuple of float
+        Frequencies in rad/s (``0`` for DC) where the exact check found ``Re H_beta(jw)`` crossing
+        or touching 0 for a ``b`` of ``beta_tried``; empty when the first ``b`` passes.
     """
 
     verdict: str
@@ -435,6 +456,9 @@ class ThetaNResult(TableResult):
     failed_condition: str = ""
     hf_beta_range: tuple = (np.nan, np.nan)
     hf_coefficients: tuple = (np.nan, np.nan)
+    beta: float = np.nan
+    beta_tried: tuple = ()
+    crossing_omega: tuple = ()
 
     _columns = {"omega": "omega", "theta_n_deg": "theta_n_deg"}
 
@@ -443,12 +467,27 @@ class ThetaNResult(TableResult):
         return plot_theta_n(self, **kwargs)
 
     def to_dict(self):
-        return {"verdict": self.verdict, "spread_deg": self.spread_deg, "beta_range": list(self.beta_range),
-                "reason": self.reason, "failed_condition": self.failed_condition,
-                "hf_beta_range": list(self.hf_beta_range), "hf_coefficients": list(self.hf_coefficients)}
+        return {"verdict": self.verdict, "spread_deg": self.spread_deg, "beta": self.beta,
+                "beta_range": list(self.beta_range), "reason": self.reason, "failed_condition": self.failed_condition,
+                "hf_beta_range": list(self.hf_beta_range), "hf_coefficients": list(self.hf_coefficients),
+                "beta_tried": list(self.beta_tried), "crossing_omega": list(self.crossing_omega)}
 
     def __str__(self):
         return f"theta_N: {self.verdict} ({self.reason})"
+
+
+#: At most this many values of ``b = beta / p_rho`` are checked exactly by ``theta_n_test``.
+THETA_N_ROUNDS = 12
+#: A zero ``mu = s^2`` with ``|Im mu| <= THETA_N_REAL |mu|`` is taken as a candidate real zero (two
+#: nearly equal real zeros leave QZ as a complex pair about ``sqrt(eps)`` apart); candidates are then
+#: decided by evaluating ``Re H_beta``, so a generous bound only costs evaluations.
+THETA_N_REAL = 1e-6
+#: ``Re H_beta(jw) = C_b y``, ``y = Re (jwI - A)^-1 B_0``, at most this fraction of ``||C_b||_1 ||y||_inf``
+#: counts as 0 (the resolution of the exact check, balanced time-normalised coordinates): far above the
+#: round-off of ``y``, ~1e-15 of ``||y||``, and far below the margins of certified loops.
+THETA_N_FLOOR = 1e-9
+#: Frequencies added between two consecutive zeros of ``Re H_beta`` where it is negative.
+THETA_N_DIP_POINTS = 16
 
 
 def _high_frequency_limit(A, Cp_full, B0):
@@ -470,6 +509,106 @@ def _high_frequency_limit(A, Cp_full, B0):
     return a, c
 
 
+def _b_interval(g1, g2):
+    """``(lo, hi, ok)``: ``b g1 + g2 > 0`` at every row iff ``ok`` and ``lo < b < hi``."""
+    zero = np.abs(g1) <= THETA_N_ZERO * np.hypot(g1, g2)
+    pos, neg = ~zero & (g1 > 0), ~zero & (g1 < 0)
+    lo = float(np.max(-g2[pos] / g1[pos], initial=-np.inf))
+    hi = float(np.min(-g2[neg] / g1[neg], initial=np.inf))
+    return lo, hi, bool(np.all(g2[zero] > 0))
+
+
+def _pick_b(lo, hi):
+    """The ``b`` in ``(lo, hi)`` whose normal ``(b, 1)`` bisects the angles of the normals allowed:
+    ``atan2(1, b)`` halfway between ``atan2(1, hi)`` and ``atan2(1, lo)``, so that every ``N(w)`` of the
+    grid is as far from the boundary of the half-plane as the interval allows (finite also when
+    ``lo`` or ``hi`` is infinite)."""
+    phi = 0.5 * (np.arctan2(1.0, hi) + np.arctan2(1.0, lo))
+    b = float(np.cos(phi) / np.sin(phi))
+    return b if lo < b < hi else 0.5 * (lo + hi)
+
+
+def _re_x(As, B0, nu):
+    """``Re (j nu I - As)^-1 B_0 = -As (nu^2 I + As^2)^-1 B_0``, one row per ``nu``: real arithmetic,
+    accurate also where the real part is far below ``|x|`` (high frequency, ~``nu^-2`` against ``nu^-1``)."""
+    n = As.shape[0]
+    M = nu[:, None, None] ** 2 * np.eye(n)[None] + (As @ As)[None]
+    z = np.linalg.solve(M, np.broadcast_to(B0, (nu.size, n, 1)))[:, :, 0]
+    return -z @ As.T
+
+
+def _real_zeros_s2(As, c, B0):
+    """Zeros ``mu = s^2`` of the numerator of ``Re H(j w) = c Re (jwI - As)^-1 B_0`` at ``mu = -w^2``.
+
+    ``Re H(jw) = -c As (w^2 I + As^2)^-1 B_0 = c As (mu I - As^2)^-1 B_0``, the transfer function of the
+    order-n system ``(As^2, B_0, c As)`` at ``mu``, so ``Re H(jw) = det(Z(mu)) / det(As^2 - mu I)`` with
+    the Rosenbrock pencil ``Z(mu) = [[As^2 - mu I, B_0], [c As, 0]]``, and ``det(As^2 + w^2 I) =
+    |det(jwI - As)|^2 > 0`` for a Hurwitz ``As``. The zeros are the finite generalized eigenvalues of
+    ``Z`` (real QZ: a simple real zero stays exactly real, so a sign change of ``Re H`` cannot leave the
+    axis through round-off); ``c As B_0 != 0`` (the high-frequency condition) leaves exactly one
+    infinite eigenvalue, dropped. Returns complex ``mu``."""
+    n = As.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = As @ As
+    M[:n, n] = B0[:, 0]
+    M[n, :n] = c @ As
+    N = np.zeros_like(M)
+    N[:n, :n] = np.eye(n)
+    alpha, beta = scipy.linalg.eig(M, N, right=False, homogeneous_eigvals=True)
+    keep = np.ones(n + 1, bool)
+    keep[np.argmin(np.abs(beta) / np.maximum(np.abs(alpha), np.finfo(float).tiny))] = False
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = alpha[keep] / beta[keep]
+    return mu[np.isfinite(mu)]
+
+
+def _exact_check(As, cs, B0, b):
+    """Is ``Re H_b(j nu) > 0`` at every ``nu >= 0`` (time-normalised, ``H_b = (b cs + e_r)(sI - As)^-1 B_0``)?
+
+    ``Re H_b`` keeps its sign between consecutive real zeros (``_real_zeros_s2``), so it is evaluated at
+    ``nu = 0``, at each candidate zero, between consecutive ones (geometric midpoints), below the first
+    and beyond the last. Returns ``(ok, bad, cuts, vanish)``: ``bad`` the candidate zeros (and 0) where
+    ``Re H_b`` counts as 0 (at most ``THETA_N_FLOOR`` of ``||c||_1 ||y||_inf``); ``cuts`` the frequencies
+    for the grid: the bad points and ``THETA_N_DIP_POINTS`` points across every interval where ``Re H_b``
+    is negative; ``vanish`` the bad frequencies where ``Re G_1`` and ``Re G_2`` both count as 0 (no ``b``
+    helps there)."""
+    c = b * cs + B0[:, 0]
+    mu = _real_zeros_s2(As, c, B0)
+    cand = mu[(mu.real < 0) & (np.abs(mu.imag) <= THETA_N_REAL * np.abs(mu))]
+    nu = np.unique(np.sqrt(-cand.real))
+    if nu.size:
+        between = np.concatenate([[0.1 * nu[0]], np.sqrt(nu[:-1] * nu[1:]), [10.0 * nu[-1]]])
+        spans = np.column_stack([np.concatenate([[1e-3 * nu[0]], nu]), np.concatenate([nu, [1e3 * nu[-1]]])])
+    else:
+        between, spans = np.array([1.0]), np.array([[1e-3, 1e3]])
+    points = np.concatenate([[0.0], nu])
+    y = _re_x(As, B0, np.concatenate([points, between]))
+    v, scale = y @ c, np.sum(np.abs(c)) * np.max(np.abs(y), axis=1)
+    low = v <= THETA_N_FLOOR * scale
+    bad_pt, bad_between = low[:points.size], low[points.size:]
+    if not low.any():
+        return True, np.array([]), np.array([]), np.array([])
+    cuts = [points[bad_pt]] + [np.geomspace(lo, hi, THETA_N_DIP_POINTS + 2)[1:-1] for lo, hi in spans[bad_between]]
+    yb = y[:points.size][bad_pt]
+    ymax = np.max(np.abs(yb), axis=1)
+    vanish = (np.abs(yb @ cs) <= THETA_N_FLOOR * np.sum(np.abs(cs)) * ymax) & (np.abs(yb[:, -1]) <= THETA_N_FLOOR * ymax)
+    return False, points[bad_pt], np.concatenate(cuts), points[bad_pt][vanish]
+
+
+def _cut_rows(As, cs, B0, nu, b):
+    """Constraint rows ``(g1, g2)`` (time-normalised: ``wn`` times those of the grid, same ``b``) at the
+    frequencies ``nu`` the exact check added, ``g2`` lowered by ``THETA_N_FLOOR`` of the terms of
+    ``Re H_b`` there: what the check counts as 0 is excluded, so each round excludes the ``b`` it tried."""
+    y = _re_x(As, B0, nu)
+    g1, g2 = y @ cs, y[:, -1]
+    return g1, g2 - THETA_N_FLOOR * (abs(b) * np.sum(np.abs(cs)) + 1.0) * np.max(np.abs(y), axis=1)
+
+
+def _fmt_omega(w, k=6):
+    s = ", ".join(f"{x:.6g}" for x in w[:k])
+    return s + (f", ... ({len(w)} in all)" if len(w) > k else "")
+
+
 @loop_analysis
 def theta_n_test(plant, controller=None, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
@@ -485,17 +624,25 @@ def theta_n_test(plant, controller=None, omega=None):
     Returns
     -------
     ThetaNResult
-        "certified" if some ``b = beta / p_rho`` gives ``Re H_beta(jw) > 0`` at every grid frequency
-        and ``lim w^2 Re H_beta(jw) > 0`` (from the realisation's Markov parameters, not sampled);
-        ``failed_condition`` and ``reason`` say which fails.
+        "certified" if a ``b = beta / p_rho`` (``beta``) allowed by the grid gives ``Re H_beta(jw) > 0``
+        at every ``w >= 0``, checked exactly from the real zeros of ``Re H_beta`` (not sampled), and
+        ``lim w^2 Re H_beta(jw) > 0`` (from the realisation's Markov parameters); ``failed_condition``
+        and ``reason`` say which fails.
+
+    Notes
+    -----
+    The grid decides which ``b`` may work, the exact check whether one does: frequencies where a
+    ``b`` fails it (``Re H_beta`` dipping below 0 between grid points) are added to the grid and
+    ``b`` is chosen again, at most ``THETA_N_ROUNDS`` times. The check runs on the balanced,
+    time-normalised realisation and resolves ``Re H_beta`` to ``THETA_N_FLOOR`` of its terms.
 
     Examples
     --------
     >>> import clegg
     >>> from clegg import systems
     >>> res = clegg.theta_n_test(systems.stage_plant(), systems.stage_controller())
-    >>> res.verdict, res.spread_deg < 180
-    ('certified', True)
+    >>> res.verdict, res.spread_deg < 180, res.beta_range[0] < res.beta < res.beta_range[1]
+    ('certified', True, True)
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)
@@ -516,20 +663,11 @@ def theta_n_test(plant, controller=None, omega=None):
     B0 = np.zeros((n, 1))
     B0[-1, 0] = 1.0
     Cp_full = np.hstack([Cp, np.zeros((1, n - npl))])
-    g1 = freqresp(A, B0, Cp_full, np.zeros((1, 1)), w).real
-    g2 = freqresp(A, B0, B0.T, np.zeros((1, 1)), w).real
+    # G_1 and G_2 share (jwI - A)^-1 B_0: one solve per frequency (what lti.freqresp computes)
+    x = np.linalg.solve(1j * w[:, None, None] * np.eye(n)[None] - A[None], np.broadcast_to(B0, (w.size, n, 1)))
+    g1 = (Cp_full[None] @ x)[:, 0, 0].real
+    g2 = x[:, -1, 0].real
     th = np.degrees(np.arctan2(g2, g1))
-    # admissible b = beta/p_rho: b g1 + g2 > 0 at every frequency
-    lo, hi = -np.inf, np.inf
-    ok = True
-    for a, c in zip(g1, g2):
-        scale = np.hypot(a, c)
-        if abs(a) <= THETA_N_ZERO * scale:
-            ok &= c > 0
-        elif a > 0:
-            lo = max(lo, -c / a)
-        else:
-            hi = min(hi, -c / a)
     # spread of the angles (on the circle): 360 minus the largest gap
     s = np.sort(np.mod(th, 360.0))
     gaps = np.diff(np.concatenate([s, [s[0] + 360.0]]))
@@ -542,26 +680,68 @@ def theta_n_test(plant, controller=None, omega=None):
         hf = (-np.inf, -hc / ha)
     else:
         hf = (-np.inf, np.inf) if hc > 0 else (np.nan, np.nan)
-    grid_ok = ok and lo < hi
-    rng = (max(lo, hf[0]), min(hi, hf[1])) if not np.isnan(hf[0]) else (np.nan, np.nan)
-    feasible = bool(grid_ok and rng[0] < rng[1])
     limit = f"w^2 Re H_beta(jw) -> p_rho ({ha:.4g} beta/p_rho + {hc:.4g})"
-    if ha == 0 and hc == 0:
-        hf_text = ("w^2 Re H_beta(jw) -> 0 for every beta (C_p A_cl B_0 = 0 and A_cl[r, r] = 0), so H_beta is "
-                   "not strictly positive real")
-    elif ha == 0:
-        hf_text = f"w^2 Re H_beta(jw) -> {hc:.4g} p_rho <= 0 for every beta"
+    # the exact check works on the balanced, time-normalised realisation (zeros are invariant to it)
+    sc = _scaling(A, 1)
+    As = A * sc[None, :] / sc[:, None] / wn
+    cs = Cp_full[0] * sc
+    # admissible b = beta/p_rho on the grid and at w = 0 (exactly: the real formula at nu = 0)
+    y0 = _re_x(As, B0, np.zeros(1))
+    rows1, rows2 = [g1, y0 @ cs], [g2, y0[:, -1]]
+    tried, crossings, vanish = [], [], np.array([])
+    verdict, failed, beta = "not certified", "frequency", np.nan
+    for k in range(THETA_N_ROUNDS):
+        glo, ghi, ok = _b_interval(np.concatenate(rows1), np.concatenate(rows2))
+        grid_ok = ok and glo < ghi
+        rng = (max(glo, hf[0]), min(ghi, hf[1])) if not np.isnan(hf[0]) else (np.nan, np.nan)
+        if not (grid_ok and rng[0] < rng[1]):
+            break
+        b = _pick_b(*rng)
+        tried.append(b)
+        passed, bad, cuts, vanish = _exact_check(As, cs, B0, b)
+        if passed:
+            verdict, failed, beta = "certified", "", b
+            break
+        crossings.extend((bad * wn).tolist())
+        if vanish.size:
+            break
+        c1, c2 = _cut_rows(As, cs, B0, cuts, b)
+        rows1.append(c1)
+        rows2.append(c2)
     else:
-        hf_text = f"{limit} > 0 needs beta/p_rho {'>' if ha > 0 else '<'} {-hc / ha:.4g}"
-    if feasible:
-        failed = ""
-        reason = f"beta/p_rho in ({rng[0]:.4g}, {rng[1]:.4g}): Re H_beta(jw) > 0 on the grid and {limit} > 0"
+        verdict = "undecided"
+    crossing = tuple(sorted(set(crossings)))
+    at = f"w = {_fmt_omega(crossing)} rad/s"
+    tried_text = ", ".join(f"{x:.6g}" for x in tried)
+    if verdict == "certified":
+        reason = (f"Re H_beta(jw) > 0 at every w >= 0 for beta/p_rho = {beta:.6g}, checked exactly (real zeros of "
+                  f"Re H_beta), and {limit} > 0; the grid{' and the frequencies the check added' if len(tried) > 1 else ''} "
+                  f"allow beta/p_rho in ({rng[0]:.4g}, {rng[1]:.4g})")
+        if len(tried) > 1:
+            reason += f" (beta/p_rho = {', '.join(f'{x:.6g}' for x in tried[:-1])} failed the check at {at})"
+    elif verdict == "undecided":
+        reason = (f"the exact check found Re H_beta(jw) <= 0 for each of the {len(tried)} values of beta/p_rho tried "
+                  f"({tried_text}), at {at}, and the frequencies found leave beta/p_rho in "
+                  f"({rng[0]:.4g}, {rng[1]:.4g}) undecided")
+    elif vanish.size:
+        reason = (f"Re G_1 and Re G_2 both vanish at w = {_fmt_omega(vanish * wn)} rad/s (N(w) = 0 there, to "
+                  f"{THETA_N_FLOOR:.0e} of its terms), so Re H_beta(jw) = 0 there for every beta; the exact check of "
+                  f"beta/p_rho = {tried_text} found Re H_beta(jw) <= 0 at {at}")
+    elif tried:
+        reason = (f"no beta makes Re H_beta(jw) > 0 at every frequency: the grid allowed beta/p_rho in a range, but the "
+                  f"exact check of beta/p_rho = {tried_text} found Re H_beta(jw) <= 0 at {at}, and with those "
+                  f"frequencies no beta/p_rho is left (theta_N spreads {spread:.1f} deg on the grid)")
     elif not grid_ok:
-        failed = "frequency"
         reason = f"no beta makes Re H_beta(jw) > 0 on the grid (theta_N spreads {spread:.1f} deg)"
     else:
         failed = "high frequency"
-        reason = (f"Re H_beta(jw) > 0 on the grid for beta/p_rho in ({lo:.4g}, {hi:.4g}) (theta_N spreads "
+        if ha == 0 and hc == 0:
+            hf_text = ("w^2 Re H_beta(jw) -> 0 for every beta (C_p A_cl B_0 = 0 and A_cl[r, r] = 0), so H_beta is "
+                       "not strictly positive real")
+        elif ha == 0:
+            hf_text = f"w^2 Re H_beta(jw) -> {hc:.4g} p_rho <= 0 for every beta"
+        else:
+            hf_text = f"{limit} > 0 needs beta/p_rho {'>' if ha > 0 else '<'} {-hc / ha:.4g}"
+        reason = (f"Re H_beta(jw) > 0 on the grid for beta/p_rho in ({glo:.4g}, {ghi:.4g}) (theta_N spreads "
                   f"{spread:.1f} deg), but {hf_text}")
-    return ThetaNResult("certified" if feasible else "not certified", w, th, spread, rng, reason, failed, hf,
-                        (ha, hc))
+    return ThetaNResult(verdict, w, th, spread, rng, reason, failed, hf, (ha, hc), beta, tuple(tried), crossing)
