@@ -27,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+import llvmlite.binding as llvm
 import numba
 import numpy as np
 
@@ -160,6 +161,24 @@ def single_loop(repeat):
     return n, {k: v[0] for k, v in res.items()}
 
 
+#: The vector features that decide how the lane kernel compiles, as LLVM names them.
+VECTOR_FEATURES = ("avx", "avx2", "fma", "avx512f", "avx512vl", "prefer-256-bit")
+
+
+def cpu_vector_features():
+    """The CPU numba compiles for and its vector features, as numba and llvmlite see them:
+    ``NUMBA_CPU_NAME`` / ``NUMBA_CPU_FEATURES`` if set, else LLVM's host CPU. Returns
+    ``(cpu name, {feature: bool}, the features string if overridden)``."""
+    name = numba.config.CPU_NAME or llvm.get_host_cpu_name()
+    override = numba.config.CPU_FEATURES
+    if override:
+        flags = {f[1:]: f[0] == "+" for f in override.split(",") if f[:1] in "+-" and len(f) > 1}
+    else:
+        host = llvm.get_host_cpu_features()
+        flags = {f: bool(host.get(f, False)) for f in VECTOR_FEATURES}
+    return name, {f: flags.get(f, False) for f in VECTOR_FEATURES}, override or None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -178,11 +197,15 @@ def main(argv=None):
     }
     n_single, single = single_loop(args.repeat)
     load1 = os.getloadavg()
+    cpu, feats, override = cpu_vector_features()
     out = {"threads": numba.config.NUMBA_NUM_THREADS, "numba": numba.__version__,
-           "cpu": numba.config.CPU_NAME or "host", "load_average_before": load0, "load_average_after": load1,
+           "cpu": cpu, "cpu_features": feats, "cpu_features_override": override,
+           "load_average_before": load0, "load_average_after": load1,
            "batched": {}, "single_loop": {}}
+    shown = " ".join(f"{'+' if on else '-'}{f}" for f, on in feats.items())
     lines = [f"machine: {os.cpu_count()} cores, {numba.config.NUMBA_NUM_THREADS} kernel threads, numba "
-             f"{numba.__version__}; load average {load0[0]:.1f} before, {load1[0]:.1f} after", "",
+             f"{numba.__version__}; load average {load0[0]:.1f} before, {load1[0]:.1f} after",
+             f"CPU as numba compiles for it: {cpu}, {shown}" + (" (NUMBA_CPU_FEATURES)" if override else ""), "",
              "loop-steps per second: wall clock end to end | kernel calls only | per CPU-second of this process "
              "(kernel calls)"]
     for name, (steps, t) in work.items():
