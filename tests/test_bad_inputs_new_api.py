@@ -529,6 +529,8 @@ API = [
     ("fs lowered under the hold warns", lambda: _stage().with_(time_regularization=clegg.TimeRegularization(1e-3),
                                                                fs=100.0),
      clegg.TimeRegularizationWarning, r"rho = 0.001 s .*fs = 100 Hz.*0 samples"),
+    ("Loop.with_ unknown field", lambda: _stage().with_(fss=1.0), TypeError,
+     r"Loop.with_: unknown field 'fss' \(fields: plant, controller, fs, "),
     ("tune k whose hold is 0 samples", tune(k_grid=[2.5, 100.0], fc_hz=150.0), ValueError,
      r"k_grid: k = 100 give rho .*a hold of 0 samples.*k must be <= fs / \(2 fc_hz\) = 33.33"),
 ]

@@ -321,3 +321,22 @@ def test_what_a_loop_has_and_the_prediction_ignores_is_said():
     assert len(cl.ignored) == 4 and cl.to_dict()["ignored"] == list(cl.ignored)
     # the prediction itself is the continuous ideal loop's
     np.testing.assert_array_equal(cl.s_z, clegg.closed_loop_hosidf(P, C, [150.0], 9).s_z)
+
+
+# A base-linear loop that is not stable (the stage with 30 times its gain: python-control gives
+# closed-loop poles with Re > 0): the two-reset orbit is no steady state, so no point is valid,
+# whichever method; with "auto" the HOSIDF formulas answer. The jump equations are singular at
+# 10 Hz there, which must not stop the call.
+UNSTABLE_ROWS = ["auto", "orbit", "hosidf"]
+
+
+@pytest.mark.parametrize("method", UNSTABLE_ROWS)
+def test_unstable_base_linear_loop_is_not_valid_anywhere(method):
+    c, P = systems.stage_controller(), 30 * systems.stage_plant()
+    r = c.realization()
+    poles = control.feedback(P * control.ss(r.A, r.B, r.C, r.D), 1).poles()
+    assert np.max(poles.real) > 0                        # the oracle: the base-linear loop is unstable
+    cl = clegg.closed_loop_hosidf(P, c, [10.0, 150.0], method=method)
+    assert not cl.valid.any()
+    assert np.all(np.isnan(cl.error_db))
+    assert cl.method_used.tolist() == (["orbit"] * 2 if method == "orbit" else ["hosidf"] * 2)

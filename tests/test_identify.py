@@ -283,3 +283,43 @@ def test_bad_identification_data():
         clegg.frf_estimate(u, y, fs, method="h2")
     with pytest.raises(ValueError, match="max_rel_error"):
         clegg.fit_tf([1.0, 2.0, 3.0, 4.0], [1, 1, 1, 1], 0, 1, max_rel_error=0.0)
+
+
+def _noise_record(scale=1.0):
+    u = scale * np.random.default_rng(0).standard_normal(4000)
+    return u, 2.0 * u                                    # y = 2 u: a pure gain
+
+
+# Arguments of frf_estimate / excitation_kind that are refused (or warned about) with a message
+# naming the argument, the value and what is allowed.
+BAD_FRF_ROWS = [
+    ("nperseg 0", dict(nperseg=0), ValueError, "nperseg must be >= 16, got 0"),
+    ("band_hz a string", dict(band_hz="1-10"), TypeError, r"band_hz must be a band \(lo, hi\) in Hz"),
+    ("band_hz a number", dict(band_hz=10.0), ValueError, "band_hz must be a 1-D array"),
+    ("band_hz three entries", dict(band_hz=(1.0, 2.0, 3.0)), ValueError, "band_hz must have 2 entries, got 3"),
+    ("band_hz reversed", dict(band_hz=(100.0, 1.0)), ValueError, r"band_hz must be \(lo, hi\) in Hz with lo < hi"),
+    ("band_hz NaN", dict(band_hz=(np.nan, 10.0)), ValueError, r"band_hz must be finite and >= 0, got \[nan\]"),
+    ("min_coherence 2", dict(band_hz=(1.0, 10.0), min_coherence=2.0), ValueError, "min_coherence must be <= 1.0"),
+    ("min_coherence NaN", dict(min_coherence=np.nan), ValueError, "min_coherence must be a finite number"),
+    ("min_coherence a string", dict(min_coherence="0.8"), TypeError, "min_coherence must be a real number"),
+    ("band_hz beyond the estimate", dict(band_hz=(600.0, 900.0)), clegg.IdentificationWarning,
+     r"band_hz = 600-900 Hz holds no frequency of the estimate .*0-500 Hz"),
+    ("u whose square underflows", dict(scale=1e-300), ValueError, r"u is too small .*max \|u\| = .*e-300"),
+]
+
+
+@pytest.mark.parametrize("kw, exc, match", [r[1:] for r in BAD_FRF_ROWS], ids=[r[0] for r in BAD_FRF_ROWS])
+def test_bad_frf_arguments(kw, exc, match):
+    kw = dict(kw)
+    scale = kw.pop("scale", 1.0)
+    u, y = _noise_record(scale)
+    if issubclass(exc, Warning):
+        with pytest.warns(exc, match=match):
+            est = clegg.frf_estimate(u, y, 1000.0, **kw)
+        np.testing.assert_allclose(est.frf[1:], 2.0, rtol=1e-9)   # y = 2 u exactly: H1 = 2 to round-off
+    else:
+        with pytest.raises(exc, match=match):
+            clegg.frf_estimate(u, y, 1000.0, **kw)
+        if scale != 1.0:                                 # excitation_kind refuses it the same way
+            with pytest.raises(exc, match=match):
+                clegg.excitation_kind(u, 1000.0)

@@ -278,3 +278,24 @@ def test_loop_plot_marks_every_margin():
     text = " ".join(t.get_text() for ax in fig.axes for t in ax.texts)
     assert "GM = -17.4 dB at 38.95 rad/s (binding); +20.1 dB at 1154 rad/s" in text
     matplotlib.pyplot.close(fig)
+
+
+# Grids a caller may pass: each row's margins must equal those on the sorted grid without repeats
+# (the same evaluations, so equal to round-off; the refinement goes to 1e-13 relative, 1e-9 is
+# far above it and far below a wrong crossover).
+GRID_ROWS = [
+    ("repeated", np.r_[np.logspace(1, 4, 300), np.logspace(1, 4, 300)]),
+    ("descending and repeated", np.r_[np.logspace(4, 1, 300), 942.5, 942.5]),
+]
+
+
+@pytest.mark.parametrize("name, omega", GRID_ROWS, ids=[r[0] for r in GRID_ROWS])
+def test_margins_on_a_grid_with_repeats_equal_those_without(name, omega):
+    C, P = LOOPS["stage"]
+    got = clegg.loop_margins(P, C, omega)
+    ref = clegg.loop_margins(P, C, np.unique(omega))
+    assert np.all(np.diff(got.omega) > 0)
+    np.testing.assert_allclose(got.crossovers, ref.crossovers, rtol=1e-9)
+    np.testing.assert_allclose(got.gms, ref.gms, rtol=1e-9)
+    assert got.encirclements == ref.encirclements == 0
+    assert abs(got.fc_hz - 150.0) < 0.1                  # the stage's design crossover (149.99 Hz)

@@ -371,10 +371,15 @@ def _orbit(c, P, w, ns, rho=0.0):
     E = expm_scaled(A, h)                                   # one batched exponential, all w
     X = np.linalg.solve(1j * w[:, None, None] * eye - A[None], np.broadcast_to(B.astype(complex), (w.size, n, 1)))
     X = X[..., 0]                                           # base-linear x_bl = Im(X e^{jwt})
+    finite = np.all(np.isfinite(E), axis=(1, 2))            # an unstable loop over a long half period
+    E = np.where(finite[:, None, None], E, 0.0)
     IJE = eye + J @ E
     smin = np.linalg.svd(IJE, compute_uv=False)[:, -1]
-    ok = (1.0 + np.linalg.norm(J @ E, 2, axis=(1, 2))) / smin <= MAX_CONDITION
-    Mm = np.linalg.solve(IJE, np.broadcast_to(eye - J, E.shape))
+    with np.errstate(divide="ignore"):
+        ok = finite & ((1.0 + np.linalg.norm(J @ E, 2, axis=(1, 2))) / smin <= MAX_CONDITION)
+    # the jump equations are solved where they are well-conditioned; elsewhere (singular, e.g. an
+    # unstable base-linear loop) the point is not ok and its numbers are those of E = 0
+    Mm = np.linalg.solve(np.where(ok[:, None, None], IJE, eye), np.broadcast_to(eye - J, E.shape))
     G = eye + E @ Mm
     Ct, Dt = rows["t"]
     a = (Ct @ G @ X.real[..., None])[:, 0, 0] + Dt

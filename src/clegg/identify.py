@@ -133,8 +133,7 @@ def excitation_kind(u, fs):
     u = _signal("u", u)
     if u.size < 256:
         raise ValueError(f"u is too short to classify: {u.size} samples, need >= 256")
-    if np.std(u) == 0:
-        raise ValueError("u is constant: it excites nothing")
+    _check_excites(u)
     per = _period(u)
     if per is not None:
         P, rho = per
@@ -232,6 +231,16 @@ def _signal(name, x):
     return V.array(name, x, scalar=False, what="samples of a 1-D signal")
 
 
+def _check_excites(u):
+    """Refuse a constant ``u``, and one too small to square in floating point (its power
+    underflows to 0: every spectral estimate would be 0/0)."""
+    if np.ptp(u) == 0:
+        raise ValueError("u is constant: it excites nothing")
+    if not np.std(u) > 0:
+        raise ValueError(f"u is too small for a spectral estimate: max |u| = {np.max(np.abs(u)):.3g}, whose "
+                         "square underflows; scale u (and y) up")
+
+
 def _excited(f, U2):
     """Mask of the frequencies ``U2 = |U(f)|^2`` excites (``EXCITED_LEVEL``, ``EXCITED_SPAN``)."""
     n = f.size
@@ -300,8 +309,11 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     nperseg : int, optional
         Welch segment length (default: a quarter of the record, as a power of 2).
     band_hz : (lo, hi), optional
-        Band of interest in Hz: warns (``IdentificationWarning``) when the coherence there
-        falls below ``min_coherence``.
+        Band of interest in Hz, ``0 <= lo < hi``: warns (``IdentificationWarning``) when the
+        coherence there falls below ``min_coherence``, or when no frequency of the estimate
+        lies in it.
+    min_coherence : float
+        Coherence threshold for ``band_hz``, in [0, 1].
     method : {"auto", "welch", "fft", "periodic"}
         ``"welch"``: H1 = P_uy / P_uu averaged over Hann-windowed segments (stationary random
         noise); its segments smear lightly damped resonances narrower than their resolution.
@@ -331,7 +343,8 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     Warns
     -----
     IdentificationWarning
-        The coherence in ``band_hz`` falls below ``min_coherence``, or the last period of the
+        The coherence in ``band_hz`` falls below ``min_coherence`` (or ``band_hz`` holds no
+        frequency of the estimate), or the last period of the
         output of a periodic record differs from the one before by more than ``PERIODIC_SETTLED``
         = 10 % of its RMS (a transient is left: record more periods).
 
@@ -355,11 +368,16 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
         raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
     if u.size < 256:
         raise ValueError(f"u and y are too short for a spectral estimate: {u.size} samples, need >= 256")
-    if np.std(u) == 0:
-        raise ValueError("u is constant: it excites nothing")
+    _check_excites(u)
     V.choice("method", method, {"auto", "welch", "fft", "periodic"})
-    nper = nperseg or 2 ** int(np.log2(u.size // 4))
+    nper = 2 ** int(np.log2(u.size // 4)) if nperseg is None else nperseg
     nper = V.integer("nperseg", nper, low=16, high=u.size)
+    min_coherence = V.real_scalar("min_coherence", min_coherence, low=0.0, high=1.0)
+    if band_hz is not None:
+        lo, hi = V.array("band_hz", band_hz, nonnegative=True, scalar=False, size=2,
+                         what="a band (lo, hi) in Hz").tolist()
+        if not lo < hi:
+            raise ValueError(f"band_hz must be (lo, hi) in Hz with lo < hi, got {band_hz!r}")
     kind, detail = excitation_kind(u, fs)
     starts, ends = _starts_at_rest(y), _ends_at_rest(u, y)
     if method == "auto":
@@ -404,9 +422,11 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
                           f"its RMS (> {100 * PERIODIC_SETTLED:g} %): a transient is left in the estimate; record "
                           "more periods", IdentificationWarning, stacklevel=2)
     if band_hz is not None:
-        lo, hi = band_hz
         m = (f >= lo) & (f <= hi)
-        if m.any() and np.min(coh[m]) < min_coherence:
+        if not m.any():
+            warnings.warn(f"band_hz = {lo:g}-{hi:g} Hz holds no frequency of the estimate ({f.size} frequencies, "
+                          f"{f[0]:g}-{f[-1]:g} Hz): its coherence is not checked", IdentificationWarning, stacklevel=2)
+        elif np.min(coh[m]) < min_coherence:
             warnings.warn(f"coherence falls to {np.min(coh[m]):.2f} in {lo:g}-{hi:g} Hz (< {min_coherence:g}): "
                           "the FRF is unreliable there", IdentificationWarning, stacklevel=2)
     return FRFEstimate(f, H, coh, fs, method, kind, reason)

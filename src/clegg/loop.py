@@ -326,7 +326,11 @@ class Loop:
         return hold_samples(self.rho, self.fs)
 
     def with_(self, **changes):
-        """Copy with some fields replaced (``dataclasses.replace``)."""
+        """Copy with some fields replaced (``dataclasses.replace``; an unknown name is refused)."""
+        names = [f.name for f in fields(self) if f.init]
+        unknown = [k for k in changes if k not in names]
+        if unknown:
+            raise TypeError(f"Loop.with_: unknown field {unknown[0]!r} (fields: {', '.join(names)})")
         return replace(self, **changes)
 
     def closed_loop_matrices(self):

@@ -291,8 +291,8 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
         The plant.
     controller : ResetController or ResetElement
     omega : array_like, optional
-        Search grid in rad/s (default: ``loop_grid(plant, controller)``, derived from
-        the loop's poles, zeros and crossover); each crossing found on it is refined
+        Search grid in rad/s, any order, repeats dropped (default: ``loop_grid(plant, controller)``,
+        derived from the loop's poles, zeros and crossover); each crossing found on it is refined
         to ~1e-13 relative.
     rho : float, optional
         Time-regularization hold in s; recorded as ``w_df_max = pi/rho``.
@@ -313,7 +313,7 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
         rho = loop.rho
     C = as_controller(controller)
     P = as_ss(plant, "plant")
-    w = loop_grid(P, C) if omega is None else np.sort(V.frequencies("omega", omega))
+    w = loop_grid(P, C) if omega is None else np.unique(V.frequencies("omega", omega))  # sorted, no repeats
     L = open_loop(P, C, w)
 
     def ol(x):
