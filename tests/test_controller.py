@@ -1,5 +1,6 @@
 import dataclasses
 import pickle
+import re
 
 import control
 import numpy as np
@@ -69,3 +70,27 @@ def test_scaled_and_with_gamma_keep_behaviour():
     G = C.with_gamma(0.2)
     assert G.reset.params["gamma"] == 0.2 and G.post_block is C.post_block
     assert C.reset.params["gamma"] == 0.5
+
+
+# Fields given to ResetController (or its with_) that are refused, naming the field.
+BAD_FIELD_ROWS = [
+    ("params a number", dict(params=3), "params must be a dict of the factory's parameters, got 3 (int)"),
+    ("name a number", dict(name=3), "name must be a string, got 3 (int)"),
+]
+
+
+@pytest.mark.parametrize("change, match", [r[1:] for r in BAD_FIELD_ROWS], ids=[r[0] for r in BAD_FIELD_ROWS])
+def test_with_refuses_a_bad_field(change, match):
+    with pytest.raises(TypeError, match=re.escape(match)):
+        systems.stage_controller().with_(**change)
+
+
+def test_with_reset_records_the_new_elements_parameters():
+    # the CgLp-PID's params hold its CgLp's (wr_alpha, wr, wf, gamma): a new CgLp replaces them, the
+    # PID's stay; the oracle is the element's own record and its jump map
+    C = systems.stage_controller()
+    new = clegg.cglp(600.0, 700.0, 9000.0, 0.7)
+    got = C.with_(reset=new)
+    assert got.params == {**{k: C.params[k] for k in ("K", "wi", "wd", "wt", "order")}, **new.params}
+    assert got.params["gamma"] == got.reset.A_rho[0, 0] == 0.7
+    assert C.with_(reset=new, params={"x": 1.0}).params == {"x": 1.0}   # params given: taken as given

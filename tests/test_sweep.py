@@ -61,7 +61,9 @@ def test_plant_gain_and_gamma_settings(loop):
 
 
 @pytest.mark.parametrize("grid, arg", [({"K": [1]}, "grid key"), ({"k": []}, "grid"), ([], "grid"),
-                                       ({"k": [-1]}, "k")])
+                                       ({"k": [-1]}, "k"),
+                                       ({"noise_level": [-1.0]}, "noise_level must be >= 0, got -1.0"),
+                                       ({"noise_seed": [1.5]}, "noise_seed must be an integer, got 1.5")])
 def test_bad_grids(loop, grid, arg):
     with pytest.raises((ValueError, TypeError), match=arg):
         sweep(loop, grid, [10.0], 1e-3, progress=False)

@@ -11,6 +11,8 @@ a phase-lead ``C_s`` gives a "shaped reset".
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from dataclasses import dataclass, fields
 
 import control
@@ -103,6 +105,11 @@ class ResetController:
     def __init__(self, reset, pre=1.0, parallel=0.0, post=1.0, name=None, params=None, shaping=1.0):
         if not isinstance(reset, ResetElement):
             raise TypeError(f"reset must be a ResetElement (e.g. clegg.gfore(...)), got {type(reset).__name__}")
+        if name is not None and not isinstance(name, str):
+            raise TypeError(f"name must be a string, got {name!r} ({type(name).__name__})")
+        if params is not None and not isinstance(params, Mapping):
+            raise TypeError(f"params must be a dict of the factory's parameters, got {params!r} "
+                            f"({type(params).__name__})")
         fields = {"reset": reset, "pre_block": LinearBlock.of(pre, "pre"),
                   "parallel_block": LinearBlock.of(parallel, "parallel"), "post_block": LinearBlock.of(post, "post"),
                   "name": name or f"{reset.name} controller", "params": dict(params or {}),
@@ -203,6 +210,11 @@ class ResetController:
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise TypeError(f"ResetController.with_: unknown field {unknown[0]!r} (fields: {', '.join(kw)})")
+        if "reset" in changes and "params" not in changes and isinstance(changes["reset"], ResetElement):
+            # the factory parameters that came from the old reset element describe the new one
+            old = self.reset.params
+            if any(k in old for k in self.params):
+                kw["params"] = {**{k: v for k, v in self.params.items() if k not in old}, **changes["reset"].params}
         kw.update(changes)
         return ResetController(**{self._INIT_ARGS[k]: v for k, v in kw.items()})
 

@@ -437,8 +437,9 @@ def _obstacles(P, wc, near=False):
         zs = rhp[mirrored]
         tau = float(np.sum(2 * (1 / zs).real))
         lag = sum(2 * _rhp_lag_deg(z, wc) for z in zs)
-        out.append(("delay", f"a delay of {1e3 * tau:.4g} ms (an all-pass factor, {zs.size} RHP zeros mirrored by "
-                             f"poles) costs {lag:.1f} deg at {wc / hz:.4g} Hz", None))
+        zeros_ = f"{zs.size} RHP zeros" if zs.size > 1 else "an RHP zero"
+        out.append(("delay", f"a delay of {1e3 * tau:.4g} ms (an all-pass factor, {zeros_} mirrored by "
+                             f"{'poles' if zs.size > 1 else 'a pole'}) costs {lag:.1f} deg at {wc / hz:.4g} Hz", None))
     for z in rhp[~mirrored]:
         if z.imag < 0:
             continue
