@@ -81,9 +81,10 @@ def _cmd_check(args):
     name = args.loop
     m = loop_margins(*target)
     hb = hbeta(*target)
+    gm = (f"gain margin {m.gm_db:.2f} dB at {m.w_gm:.2f} rad/s (of {m.gms.size} phase crossovers, the one nearest "
+          "0 dB)" if m.gms.size else "no phase crossover (gain margin infinite)")
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
-          f"gain margin {m.gm_db:.2f} dB at {m.w_gm:.2f} rad/s (of {m.gms.size} phase crossovers, the one nearest "
-          f"0 dB), peak |S_DF| {20 * math.log10(m.ms):.2f} dB"
+          f"{gm}, peak |S_DF| {20 * math.log10(m.ms):.2f} dB"
           + ("; UNSTABLE by the Nyquist criterion on the SIDF loop" if m.nyquist_stable is False else ""))
     print(hb)
     # exit 1 where the loop is known to be unstable; "not certified" alone is not a failure
@@ -107,7 +108,7 @@ def _cmd_export(args):
                          "--k (0: no time regularization)")
     if args.k is not None and not (math.isfinite(args.k) and args.k >= 0):
         raise UsageError(f"--k must be a finite number >= 0 (0: no time regularization), got {args.k:g}")
-    k = ks[0] if args.k is None else args.k
+    k = ks[0] if args.k is None else (0.0 if args.k == 0 else args.k)  # --k -0 is k = 0
     if k not in ks:  # the export is of a loop the study simulated, checked and reported
         raise UsageError(f"--k {k:g}: {args.study} studies tr_k = {[float(x) for x in ks]} only; export one of them, "
                          f"or add {k:g} to study.tr_k and run the study")

@@ -101,7 +101,7 @@ class HBetaResult(Result):
         m = ", ".join(f"{k}={v:.3g}" for k, v in self.margins.items())
         out = f"H_beta: {self.verdict} ({self.reason}{'; ' + m if m else ''})"
         if self.sampled is not None and self.sampled.stable:
-            out += f"; continuous-time certificate, {self.sampled}"
+            out += f"; {'continuous-time certificate, ' if self.certified else ''}{self.sampled}"
         return out
 
 
