@@ -323,3 +323,16 @@ def test_bad_frf_arguments(kw, exc, match):
         if scale != 1.0:                                 # excitation_kind refuses it the same way
             with pytest.raises(exc, match=match):
                 clegg.excitation_kind(u, 1000.0)
+
+
+# Records whose Welch estimate is coarse: the reason states the resolution, which must be the
+# spacing of the frequencies returned (scipy's grid, fs / nperseg).
+WELCH_REASON_ROWS = [("300 samples", 300, None), ("4000 samples", 4000, None), ("nperseg 32", 4000, 32)]
+
+
+@pytest.mark.parametrize("n, nperseg", [r[1:] for r in WELCH_REASON_ROWS], ids=[r[0] for r in WELCH_REASON_ROWS])
+def test_welch_reason_states_its_resolution(n, nperseg):
+    u = np.random.default_rng(0).standard_normal(n)
+    est = clegg.frf_estimate(u, 2.0 * u, 1000.0, nperseg=nperseg, method="welch")
+    df = est.freqs_hz[1] - est.freqs_hz[0]
+    assert f"resolution {df:.4g} Hz" in est.method_reason, est.method_reason

@@ -74,6 +74,9 @@ ARRAY = [
     ("many bad entries", [-1.0] * 5, {"positive": True}, ValueError, r"\(at index 0, 1, 2, \.\.\.\)"),
     ("2-D index", [[1.0, np.nan]], {"ndim": 2}, ValueError, r"\(at index \(0, 1\)\)"),
     ("complex NaN with complex_ok", [complex(np.nan, 1.0)], {"complex_ok": True}, ValueError, "x must be finite"),
+    ("masked entries", np.ma.masked_array([1.0, 2.0], mask=[0, 1]), {}, TypeError,
+     r"x must be real numbers .*got a masked array with 1 masked entries"),
+    ("masked array, nothing masked", np.ma.masked_array([1.0, 2.0]), {}, None, [1.0, 2.0]),
 ]
 
 

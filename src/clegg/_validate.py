@@ -96,7 +96,7 @@ def array(name, value, *, positive=False, nonnegative=False, finite=True, low=No
     """Return ``value`` as a float ndarray (complex with ``complex_ok``) after checking every entry.
 
     The one check of array arguments. Refused, with ``TypeError``: strings, ``None``, dicts, sets;
-    booleans (``[True]`` is not 1 Hz); complex values (their imaginary part would be dropped) unless
+    booleans (``[True]`` is not 1 Hz); masked arrays with masked entries; complex values (their imaginary part would be dropped) unless
     ``complex_ok``; strings, ``None`` or other objects among the entries; ragged nesting. Refused
     with ``ValueError``: the wrong number of dimensions (``ndim``; ``None``: any), fewer than
     ``min_size`` entries (``1``: not empty), not exactly ``size`` entries, NaN or +-inf (unless
@@ -110,6 +110,9 @@ def array(name, value, *, positive=False, nonnegative=False, finite=True, low=No
     dims = "an array" if ndim is None else f"a {ndim}-D array" + (" or a number" if scalar else "")
     if value is None or isinstance(value, (str, bytes, dict, set, frozenset)):
         raise TypeError(f"{name} must be {what} ({dims}), got {_short(value)} ({type(value).__name__})")
+    if np.ma.isMaskedArray(value) and np.ma.count_masked(value):  # asarray would use the masked entries
+        raise TypeError(f"{name} must be {what} ({dims}), got a masked array with {np.ma.count_masked(value)} "
+                        "masked entries (fill them, value.filled(...), or drop them, value.compressed())")
     try:
         a = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged nesting, objects numpy cannot hold

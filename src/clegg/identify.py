@@ -398,6 +398,7 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     _, Puy = scipy.signal.csd(u, y, fs=fs, nperseg=nper)
     f_w, coh = scipy.signal.coherence(u, y, fs=fs, nperseg=nper)
     if method == "welch":
+        reason += f" (half-overlapping segments of {nper} samples: resolution {fs / nper:.4g} Hz)"
         with np.errstate(divide="ignore", invalid="ignore"):
             H = Puy / Puu
     elif method == "fft":
