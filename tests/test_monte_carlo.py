@@ -330,3 +330,60 @@ def test_progress_bar_counts_samples_and_starts_at_the_resumed_ones(stage, tmp_p
     (tmp_path / "chunk_00001.json").unlink()
     clegg.monte_carlo(stage, unc, [300.0], 30e-6, n=5, chunk=2, out=tmp_path, progress=True)
     assert [(b.total, b.initial, b.count, b.closed) for b in bars] == [(5, 0, 5, True), (5, 3, 5, True)]
+
+
+# ------------------------------------------------------------------ a plant factory for any plant form
+def stage_with_mode(values):
+    """A plant factory of the tests: the stage's plant times a second-order mode at ``f_res_hz``
+    (damping ``zeta``), a fourth-order plant that is none of the recognised forms."""
+    w = 2 * np.pi * values["f_res_hz"]
+    return systems.stage_plant() * control.tf([w * w], [1.0, 2 * values["zeta"] * w, w * w])
+
+
+def test_a_plant_factory_builds_every_sample_of_a_plant_of_any_form():
+    nominal = stage_with_mode({"f_res_hz": 2000.0, "zeta": 0.3})
+    loop = clegg.Loop(nominal, systems.stage_controller(), 10e3)
+    unc = clegg.Uncertainty(plant=stage_with_mode, params={"f_res_hz": D.normal(2000.0, 200.0),
+                                                           "zeta": D.uniform(0.2, 0.4)},
+                            gain=D.uniform(0.9, 1.1))
+    f = np.array([20.0, 150.0])
+    mc = clegg.monte_carlo(loop, unc, f, 30e-6, n=3, seed=2, progress=False)
+    ps = mc.samples.per_sample
+    assert len(set(ps["f_res_hz"])) == 3 and np.all((ps["zeta"] >= 0.2) & (ps["zeta"] <= 0.4))
+    # oracle: each sample's loop rebuilt by hand from its drawn values, run by pseudo_sensitivity.
+    # The same kernel on the same coefficients: only summation order could differ, hence 1e-9.
+    for i in range(3):
+        p = ps["gain"][i] * stage_with_mode({"f_res_hz": ps["f_res_hz"][i], "zeta": ps["zeta"][i]})
+        ref = clegg.pseudo_sensitivity(loop.with_(plant=p), f, 30e-6)
+        np.testing.assert_allclose(mc.samples.per_point["s_meas_db"][i], ref.s_meas_db, rtol=1e-9)
+
+
+@pytest.mark.parametrize("unc, exc, match", [
+    # the factory reads a parameter that has no distribution
+    (lambda: clegg.Uncertainty(plant=stage_with_mode, params={"f_res_hz": D.normal(2000.0, 200.0)}),
+     ValueError, r"uncertainty.plant\(.*\) failed: it reads 'zeta', which is not among the drawn values \(f_res_hz\)"),
+    # the factory returns something that is not a plant
+    (lambda: clegg.Uncertainty(plant=lambda v: "plant", params={"f_res_hz": D.fixed(2000.0)}),
+     TypeError, r"uncertainty.plant\(\{'f_res_hz': 2000.0\}\) must return a plant: .*got str"),
+    # the factory raises
+    (lambda: clegg.Uncertainty(plant=lambda v: 1 / 0, params={"f_res_hz": D.fixed(2000.0)}),
+     ValueError, r"uncertainty.plant\(.*\) failed: division by zero"),
+])
+def test_bad_plant_factories_are_refused_before_any_work(unc, exc, match):
+    loop = clegg.Loop(stage_with_mode({"f_res_hz": 2000.0, "zeta": 0.3}), systems.stage_controller(), 10e3)
+    with pytest.raises(exc, match=match):
+        clegg.monte_carlo(loop, unc(), [20.0], 30e-6, n=2, progress=False)
+
+
+def test_plant_parameters_of_an_unrecognised_form_point_to_the_factory():
+    loop = clegg.Loop(stage_with_mode({"f_res_hz": 2000.0, "zeta": 0.3}), systems.stage_controller(), 10e3)
+    with pytest.raises(ValueError, match=r"uncertainty.resonance_hz: the plant is not of a recognised form .*"
+                                         r"Uncertainty\(plant=f, params=\{'f_res_hz'.*examples/own_plant.py"):
+        clegg.monte_carlo(loop, clegg.Uncertainty(resonance_hz=D.normal(2000.0, 200.0)), [20.0], 30e-6, n=2,
+                          progress=False)
+    # with a factory, the recognised forms' names are refused with the way out (not a loop of advice)
+    with pytest.raises(ValueError, match=r"'resonance_hz' is a parameter of the recognised plant forms; give "
+                                         r"the factory's parameter a name of its own"):
+        clegg.Uncertainty(plant=stage_with_mode, params={"resonance_hz": D.normal(2000.0, 200.0)})
+    with pytest.raises(ValueError, match=r"with plant= .* in params= under names of their own"):
+        clegg.Uncertainty(plant=stage_with_mode, resonance_hz=D.normal(2000.0, 200.0))

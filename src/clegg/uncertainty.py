@@ -202,10 +202,27 @@ class Uncertainty:
     noise_kind : {"gaussian", "uniform"}, optional
         Noise of a loop that has none, when ``noise_level`` is uncertain (default gaussian).
     plant : callable, optional
-        ``plant(values) -> plant`` for plants outside the recognised forms; ``values`` holds the
-        drawn ``params`` (and the built-in ones). Must be picklable to run in worker processes.
+        A plant factory ``plant(values) -> plant`` for plants outside the recognised forms;
+        ``values`` is a dict holding the drawn ``params`` by name (and the drawn built-in ones).
+        ``gain`` still multiplies its result. Must be picklable (a module-level function) to run
+        in worker processes; a lambda is fine in this process.
     params : dict, optional
-        Distributions of the callable's own parameters (names other than the built-in ones).
+        Distributions of the factory's own parameters, by names of their own (not the built-in
+        ones: ``mass``, ``resonance_hz`` and ``damping`` belong to the recognised forms).
+
+    Examples
+    --------
+    A plant of any form, with its own uncertain parameters (``examples/own_plant.py``):
+
+    >>> import math, control, clegg
+    >>> def two_mass(values):            # resonance in Hz, load position per force
+    ...     w = 2 * math.pi * values["f_res_hz"]
+    ...     return control.tf([w * w], [1.0, 2 * values["zeta"] * w, w * w, 0.0, 0.0])
+    >>> D = clegg.Distribution
+    >>> unc = clegg.Uncertainty(plant=two_mass, params={"f_res_hz": D.normal(300.0, 15.0),
+    ...                                                 "zeta": D.uniform(0.01, 0.04)})
+    >>> sorted(unc.distributions())
+    ['f_res_hz', 'zeta']
     """
 
     gain: Distribution | None = None
@@ -235,6 +252,9 @@ class Uncertainty:
             raise TypeError(f"uncertainty.params must be a dict name -> Distribution, got {ps!r}") from None
         out = []
         for k, v in items:
+            if k in PLANT_PARAMS:
+                raise ValueError(f"uncertainty.params: {k!r} is a parameter of the recognised plant forms; give "
+                                 f"the factory's parameter a name of its own (e.g. {k + '_f'!r})")
             if k in BUILTIN or k == "noise_seed":
                 raise ValueError(f"uncertainty.params: {k!r} is a built-in parameter; give it as {k}=")
             out.append((k, _dist(f"params.{k}", v)))
@@ -242,8 +262,9 @@ class Uncertainty:
             raise ValueError(f"uncertainty.params ({', '.join(k for k, _ in out)}) need plant= (a callable "
                              "values -> plant that uses them)")
         if self.plant is not None and any(getattr(self, p) is not None for p in PLANT_PARAMS):
-            raise ValueError("uncertainty: with plant= the callable defines the plant; give mass, resonance_hz "
-                             "and damping as params= of the callable")
+            raise ValueError("uncertainty: with plant= the callable defines the plant; mass, resonance_hz and "
+                             "damping belong to the recognised plant forms: give the callable's parameters in "
+                             "params= under names of their own (e.g. params={'f_res_hz': ...})")
         object.__setattr__(self, "params", tuple(out))
 
     def distributions(self):
@@ -357,7 +378,10 @@ class Nominal:
         if wanted and unc.plant is None:
             if form is None:
                 raise ValueError(f"uncertainty.{wanted[0]}: the plant is not of a recognised form (1/(m s^2) or "
-                                 "1/(m s^2 + c s + k), times a gain); give plant= (a callable values -> plant)")
+                                 "1/(m s^2 + c s + k), times a gain); give a plant factory and its parameters "
+                                 "under names of their own: Uncertainty(plant=f, params={'f_res_hz': "
+                                 "Distribution.normal(300, 15)}) with f(values) -> plant reading "
+                                 "values['f_res_hz'] (examples/own_plant.py)")
             if form.kind == "mass" and wanted != ["mass"]:
                 other = [p for p in wanted if p != "mass"][0]
                 raise ValueError(f"uncertainty.{other}: the plant 1/(m s^2) has no resonance or damping; only gain "
@@ -441,6 +465,9 @@ def sample_loop(unc, nominal, values, factors):
     if unc.plant is not None:
         try:
             plant = unc.plant(dict(values))
+        except KeyError as exc:  # the factory reads a value that is not drawn
+            raise ValueError(f"uncertainty.plant({values}) failed: it reads {exc}, which is not among the drawn "
+                             f"values ({', '.join(values)}); give its distribution in params=") from exc
         except Exception as exc:  # the user's function: say whose it is
             raise ValueError(f"uncertainty.plant({values}) failed: {exc}") from exc
         from .lti import LinearBlock
