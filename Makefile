@@ -24,6 +24,7 @@ quick: $(STAMP)
 
 paper: $(STAMP)
 	$(BIN)/clegg paper --out $(OUT)
+	@echo "the report is in the folder above; run clegg from the venv: . $(VENV)/bin/activate (or $(BIN)/clegg, $(BIN)/python)"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
