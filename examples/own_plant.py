@@ -5,7 +5,7 @@ The plant is a two-mass stage (motor mass, flexible coupling, load; position mea
 load) with its resonance at 300 Hz, read by a 10 nm encoder at 20 kHz. Replace ``make_plant``
 and the numbers below with your own. Run it from the repository root:
 
-    python examples/own_plant.py            # about a minute on two cores
+    python examples/own_plant.py            # ~20 s on two cores (longer the first time: numba compiles)
     python examples/own_plant.py --quick    # smaller grids, for a smoke test
 
 It writes into ``results/own_plant/``: ``step.png``, ``s_sigma.png``, ``tune_tr.png``,
