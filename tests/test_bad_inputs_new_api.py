@@ -608,10 +608,10 @@ RESULT_FILES = [
         t, '{"format": "clegg-result", "version": 1, "type": "clegg.nothere:X", "fields": {}}')),
      ResultFileError, r"r.json: holds 'clegg.nothere:X'"),
     ("load JSON with a damaged field", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 1, "type": "clegg.margins:LoopMargins", "fields": {"wc": {"a": 1,'
+        t, '{"format": "clegg-result", "version": 1, "type": "clegg.analysis.margins:LoopMargins", "fields": {"wc": {"a": 1,'
            ' "b": 2}}}')), ResultFileError, "r.json"),
     ("load JSON version 99", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 99, "type": "clegg.margins:LoopMargins", "fields": {}}')),
+        t, '{"format": "clegg-result", "version": 99, "type": "clegg.analysis.margins:LoopMargins", "fields": {}}')),
      ResultFileError, "version <= 1"),
     ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
      "r.json: not a clegg result file"),

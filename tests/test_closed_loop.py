@@ -12,7 +12,7 @@ import pytest
 
 import clegg
 from clegg import systems
-from clegg.closed_loop import _orbit, series_crossings
+from clegg.analysis.closed_loop import _orbit, series_crossings
 from clegg.lti import LinearBlock
 
 STAGE = (systems.stage_controller(), systems.stage_plant())

@@ -6,7 +6,7 @@ import scipy.optimize
 
 import clegg
 from clegg import systems
-from clegg.describing import expm_scaled
+from clegg.analysis.describing import expm_scaled
 from margins_reference import open_loop_scalar, reference_loop_margins
 
 # A resonant plant with the controller design_cglp_pid gives for a 600 Hz request on it:

@@ -100,8 +100,8 @@ def test_band_law_fit_is_reported_and_near_the_library_constants(paper):
     out, _ = paper
     law = json.loads((out / "summary.json").read_text())["band_law"]
     assert law["n_edges"][0] >= 2 and law["n_edges"][1] >= 2
-    assert 1 / 1.6 < law["c_low"] / clegg.bands.BAND_LOW_Q < 1.6
-    assert 1 / 1.6 < law["c_high"] / clegg.bands.BAND_HIGH_Q < 1.6
+    assert 1 / 1.6 < law["c_low"] / clegg.analysis.bands.BAND_LOW_Q < 1.6
+    assert 1 / 1.6 < law["c_high"] / clegg.analysis.bands.BAND_HIGH_Q < 1.6
 
 
 def test_floors_equal_q_over_a(paper):

@@ -7,7 +7,7 @@ import pytest
 
 import clegg
 from clegg import systems
-from clegg.describing import element_harmonics
+from clegg.analysis.describing import element_harmonics
 from test_describing import check_against_triggered_orbit
 
 WC = 942.5

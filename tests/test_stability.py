@@ -221,7 +221,7 @@ def test_certificate_survives_round_off_far_above_the_solvers(monkeypatch, solve
     or BLAS changes the solver's answer by ~1e-9 of it): the stage is still certified, because the
     certificate is solved for in coordinates where its margins are ~1e-3 of ||P||. Without the
     re-solve (margins ~2e-6 of ||P||) the same disturbance leaves it undecided: the test can fail."""
-    real = clegg.stability._solve_lmi
+    real = clegg.analysis.stability._solve_lmi
     rng = np.random.default_rng(7)
 
     def disturbed(*args, **kwargs):
@@ -232,13 +232,13 @@ def test_certificate_survives_round_off_far_above_the_solvers(monkeypatch, solve
             P = P + 3e-5 * np.linalg.norm(P, 2) * E / np.linalg.norm(E, 2)
         return status, P, b
 
-    monkeypatch.setattr(clegg.stability, "_solve_lmi", disturbed)
+    monkeypatch.setattr(clegg.analysis.stability, "_solve_lmi", disturbed)
     C = systems.stage_controller()
     r = clegg.hbeta(STAGE, C, solver=solver)
     assert r.certified and r.solver == solver, str(r)
     assert r.margins["max_eig_lyap"] < -5e-4 and len([n for n in r.notes if "again in the coordinates" in n]) == 1
     _check_certificate(r, C, STAGE)
-    monkeypatch.setattr(clegg.stability, "REFINE_SPREAD", np.inf)  # no re-solve
+    monkeypatch.setattr(clegg.analysis.stability, "REFINE_SPREAD", np.inf)  # no re-solve
     r = clegg.hbeta(STAGE, C, solver=solver)
     assert r.verdict == "undecided" and "fails the re-check" in r.reason, str(r)
 
@@ -494,7 +494,7 @@ def test_theta_n_cuts_a_coarse_grid_down_to_no_beta():
 
 def test_theta_n_undecided_when_the_rounds_run_out(monkeypatch):
     """With one round, the 3-point stage grid's first b fails the check and nothing rules out the others."""
-    monkeypatch.setattr(clegg.stability, "THETA_N_ROUNDS", 1)
+    monkeypatch.setattr(clegg.analysis.stability, "THETA_N_ROUNDS", 1)
     C, P = systems.stage_controller(), STAGE
     th = clegg.theta_n_test(P, C, omega=_coarse(C, P, 3))
     assert th.verdict == "undecided" and th.failed_condition == "frequency" and np.isnan(th.beta), th.reason

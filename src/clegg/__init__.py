@@ -2,11 +2,11 @@
 sampled-data simulation under quantization and time regularization."""
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from .bands import DegradedBand, degraded_band, measured_degraded_band
-from .closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_loop_hosidf
+from .analysis.bands import DegradedBand, degraded_band, measured_degraded_band
+from .analysis.closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_loop_hosidf
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
-from .describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
-from .margins import LoopMargins, loop_grid, loop_margins, open_loop
+from .analysis.describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
+from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
 from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
@@ -14,7 +14,7 @@ from .loop import Loop, SampledStability, TimeRegularization, TimeRegularization
 from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
-from .stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
+from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .sweeps import SweepResult, sweep
 from .tuning import RobustTRChoice, TRTuning, tune_time_regularization
 from .uncertainty import Distribution, Uncertainty

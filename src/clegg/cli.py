@@ -68,8 +68,8 @@ def _cmd_run(args):
 
 def _cmd_check(args):
     from . import systems
-    from .margins import loop_margins
-    from .stability import hbeta
+    from .analysis.margins import loop_margins
+    from .analysis.stability import hbeta
     if args.loop in ("mass", "stage"):  # the continuous-time loops of the paper
         target = (getattr(systems, f"{args.loop}_plant")(), getattr(systems, f"{args.loop}_controller")())
     else:  # a study's loop as it runs: its hold and its sampled base-linear loop are checked too

@@ -9,7 +9,7 @@ import numpy as np
 from . import _validate as V
 from ._describe import describe_fields
 from .controller import ResetController, as_controller
-from .describing import df_validity
+from .analysis.describing import df_validity
 from .discretize import COORDINATES, tustin_controller, zoh
 from .lti import abcd, as_ss
 from .results import Result
@@ -403,7 +403,7 @@ class Loop:
 
     def margins(self, **kwargs):
         """SIDF-based loop margins (``clegg.loop_margins``), with the TR validity limit."""
-        from .margins import loop_margins
+        from .analysis.margins import loop_margins
         return loop_margins(self.plant, self.controller, rho=self.rho if self.rho > 0 else None, **kwargs)
 
     def fingerprint_parts(self):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bands import BAND_EXCESS_DB, BAND_HIGH_Q, BAND_LOW_Q, degraded_band, measured_degraded_band
-from ..margins import open_loop
+from ..analysis.bands import BAND_EXCESS_DB, BAND_HIGH_Q, BAND_LOW_Q, degraded_band, measured_degraded_band
+from ..analysis.margins import open_loop
 from .common import save_study
 from .figures import plot_band_law
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from .. import systems
-from ..describing import describing_response
-from ..margins import loop_margins
-from ..stability import hbeta
+from ..analysis.describing import describing_response
+from ..analysis.margins import loop_margins
+from ..analysis.stability import hbeta
 from .common import claim, save_study
 from ..fileio import write_json
 

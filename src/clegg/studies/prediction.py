@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import systems
-from ..closed_loop import closed_loop_hosidf
+from ..analysis.closed_loop import closed_loop_hosidf
 from ..loop import Loop
 from ..metrics import pseudo_sensitivity
 from ..sensor import Quantizer, Sensor

@@ -34,7 +34,7 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
     cluster's) runs the chunks of both instead of this process (``threads`` kernel threads) or
     ``workers`` worker processes.
     """
-    from ..stability import hbeta
+    from ..analysis.stability import hbeta
     from ..sweeps import sweep
     stage = Stages(quiet)
     d = load(path)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import systems
-from ..bands import degraded_band, measured_degraded_band
+from ..analysis.bands import degraded_band, measured_degraded_band
 from ..loop import Loop, TimeRegularization
 from ..metrics import error_cpsd, pseudo_sensitivity
 from ..plotting import plot_cpsd

@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as V
+from .. import _validate as V
 from ._loopargs import loop_analysis
-from .controller import as_controller
+from ..controller import as_controller
 from .describing import df_validity, sidf
-from .lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
-from .results import TableResult
+from ..lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
+from ..results import TableResult
 
 #: Crossings are refined until their bracket is narrower than this in ``log w``
 #: (relative frequency error ~1e-13), or after ``ROOT_MAX_ITER`` batched evaluations.
@@ -143,7 +143,7 @@ class LoopMargins(TableResult):
         return self.encirclements == self.rhp_poles
 
     def plot(self, **kwargs):
-        from .plotting import plot_loop
+        from ..plotting import plot_loop
         return plot_loop(self, **kwargs)
 
     def to_dict(self):

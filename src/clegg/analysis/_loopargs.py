@@ -11,8 +11,8 @@ from __future__ import annotations
 import functools
 import inspect
 
-from .controller import ResetController
-from .elements import ResetElement
+from ..controller import ResetController
+from ..elements import ResetElement
 
 
 def _is_block(obj):
@@ -20,7 +20,7 @@ def _is_block(obj):
     argument that follows the loop."""
     import control
 
-    from .lti import LinearBlock
+    from ..lti import LinearBlock
     return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock))
 
 
@@ -43,7 +43,7 @@ def loop_analysis(func):
 
     @functools.wraps(func)
     def analysis(*args, **kwargs):
-        from .loop import Loop
+        from ..loop import Loop
         if "loop" in kwargs:
             raise TypeError(f"{name}: pass the loop first, {name}(loop, ...), not as loop=")
         loop = None

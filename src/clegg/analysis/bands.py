@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as V
-from .lti import abcd, as_ss, freqresp
-from .results import TableResult
+from .. import _validate as V
+from ..lti import abcd, as_ss, freqresp
+from ..results import TableResult
 
 #: Excess of the quantized S_sigma over ``max(ideal, floor)`` (dB) that marks a degraded
 #: frequency: twice the 1.5 dB spread of per-period maxima of a quantized loop that is not
@@ -78,7 +78,7 @@ class DegradedBand(TableResult):
 
     def plot(self, ax=None, title=None):
         """``level`` over frequency (Hz) with the band's intervals shaded; returns the figure."""
-        from .plotting import plot_degraded_band
+        from ..plotting import plot_degraded_band
         return plot_degraded_band(self, ax=ax, title=title)
 
     def main(self):
@@ -163,7 +163,7 @@ def _sorted_grid(name, freqs_hz):
 
 def _sensitivity(sensitivity, f, basis):
     """``|S(j 2 pi f)|`` from a Loop, a callable f_hz -> S or an array on ``f``."""
-    from .loop import Loop
+    from ..loop import Loop
     if isinstance(sensitivity, Loop):
         w = 2 * np.pi * f
         if basis == "sidf":
@@ -231,8 +231,8 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     >>> round(band.lower_hz, 1), round(band.upper_hz, 1)
     (6.2, 30.8)
     """
-    from .loop import Loop
-    from .metrics import amplitudes
+    from ..loop import Loop
+    from ..metrics import amplitudes
     V.choice("basis", basis, set(_BASES))
     c_low = V.real_scalar("c_low", c_low, positive=True)
     c_high = V.real_scalar("c_high", c_high, positive=True)

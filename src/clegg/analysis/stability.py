@@ -20,12 +20,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg
 
-from . import _validate as V
+from .. import _validate as V
 from ._loopargs import loop_analysis
-from .controller import as_controller
-from .loop import SampledStability, base_linear_closed_loop
-from .lti import abcd, as_ss
-from .results import Result, TableResult
+from ..controller import as_controller
+from ..loop import SampledStability, base_linear_closed_loop
+from ..lti import abcd, as_ss
+from ..results import Result, TableResult
 
 VERDICTS = ("certified", "not certified", "undecided")
 TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
@@ -469,7 +469,7 @@ class ThetaNResult(TableResult):
     _columns = {"omega": "omega", "theta_n_deg": "theta_n_deg"}
 
     def plot(self, **kwargs):
-        from .plotting import plot_theta_n
+        from ..plotting import plot_theta_n
         return plot_theta_n(self, **kwargs)
 
     def to_dict(self):

@@ -53,13 +53,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from . import _validate as V
+from .. import _validate as V
 from ._loopargs import loop_analysis
-from .controller import as_controller
+from ..controller import as_controller
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
-from .loop import base_linear_closed_loop
-from .lti import MODAL_CONDITION, LinearBlock, freqresp_modal
-from .results import TableResult
+from ..loop import base_linear_closed_loop
+from ..lti import MODAL_CONDITION, LinearBlock, freqresp_modal
+from ..results import TableResult
 
 METHODS = ("auto", "hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is
@@ -198,7 +198,7 @@ class ClosedLoopHOSIDF(TableResult):
     def plot(self, pseudo_sensitivity=None, **kwargs):
         """S_inf and ``|S_z1|`` over frequency (Hz) with the points that are not valid marked;
         optionally beside one or more time-domain ``PseudoSensitivity`` results."""
-        from .plotting import plot_closed_loop_hosidf
+        from ..plotting import plot_closed_loop_hosidf
         return plot_closed_loop_hosidf(self, pseudo_sensitivity, **kwargs)
 
 

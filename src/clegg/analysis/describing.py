@@ -25,11 +25,11 @@ import control
 import numpy as np
 import scipy.linalg
 
-from . import _validate as V
-from .controller import ResetController, as_controller
-from .elements import ResetElement
-from .lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
-from .results import TableResult
+from .. import _validate as V
+from ..controller import ResetController, as_controller
+from ..elements import ResetElement
+from ..lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
+from ..results import TableResult
 
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
@@ -388,7 +388,7 @@ class DescribingResponse(TableResult):
         return {**super()._column_arrays(), **{f"h{n}": np.asarray(h) for n, h in self.hosidf.items()}}
 
     def plot(self, **kwargs):
-        from .plotting import plot_describing
+        from ..plotting import plot_describing
         return plot_describing(self, **kwargs)
 
     def to_dict(self):
