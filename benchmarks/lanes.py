@@ -33,7 +33,7 @@ import numpy as np
 
 import clegg
 from clegg import systems
-from clegg.metrics import SigmaPoint, s_sigma_points
+from clegg.simulation.metrics import SigmaPoint, s_sigma_points
 from clegg.simulation import batch, lanes, scalar
 from clegg.simulation.pack import Packed, loop_arrays
 

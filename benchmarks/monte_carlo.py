@@ -52,7 +52,7 @@ def cluster(n_workers):
 def kernels(k, repeat=2):
     """Lane kernel against scalar kernel on the Monte Carlo workload (one S_sigma driver call)."""
     from lanes import measure, same  # benchmarks/lanes.py
-    from clegg.metrics import s_sigma_points
+    from clegg.simulation.metrics import s_sigma_points
     from clegg.robustness import mc_points
     loop, opt = build(load(STUDY))
     mo = opt["uncertainty"]

@@ -243,9 +243,9 @@ def test_a_diverging_sweep_is_the_same_with_and_without_lanes():
     """An unstable loop (gain x 30) in the S_sigma driver: diverged points, their reasons and
     n_steps identical through both kernels."""
     loop = clegg.Loop(30 * systems.mass_plant(), systems.mass_controller(), 10e3)
-    pts = [clegg.metrics.SigmaPoint(loop, float(x), 1e-3) for x in np.geomspace(10, 500, 20)]
-    a = clegg.metrics.s_sigma_points(pts, lanes=True)
-    b = clegg.metrics.s_sigma_points(pts, lanes=False)
+    pts = [clegg.simulation.metrics.SigmaPoint(loop, float(x), 1e-3) for x in np.geomspace(10, 500, 20)]
+    a = clegg.simulation.metrics.s_sigma_points(pts, lanes=True)
+    b = clegg.simulation.metrics.s_sigma_points(pts, lanes=False)
     assert a["diverged"].all()
     for k in a:
         if isinstance(a[k], np.ndarray):

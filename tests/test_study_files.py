@@ -121,7 +121,7 @@ def test_diverged_points_fail_the_run_and_are_counted(tmp_path, capsys):
 def test_many_settings_are_drawn_as_a_heat_map(tmp_path):
     import numpy as np
     from clegg.studies.plot import MAX_CURVES, plot_study
-    from clegg.metrics import PseudoSensitivity
+    from clegg.simulation.metrics import PseudoSensitivity
     f = np.array([1.0, 10.0, 100.0])
     ks = [0.5 * i for i in range(MAX_CURVES + 3)]
     curves = [PseudoSensitivity(f, 1.0, np.full(3, 0.1 + k), np.full(3, 0.1), np.full(3, 2.0), np.ones(3, bool),

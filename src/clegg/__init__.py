@@ -11,7 +11,7 @@ from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
 from .loop import Loop, SampledStability, TimeRegularization, TimeRegularizationWarning, hold_samples, rho_for
-from .metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
+from .simulation.metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test

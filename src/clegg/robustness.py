@@ -25,7 +25,7 @@ import numpy as np
 from . import _validate as V
 from .executors import parallelism, run_stored
 from .loop import Loop
-from .metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
+from .simulation.metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
 from .results import TableResult, _pandas
 from .simulation import ConvergenceWarning, DivergenceWarning
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points

@@ -42,7 +42,7 @@ from ._describe import with_fields
 from .executors import parallelism, run_stored
 from .fileio import write_csv
 from .loop import Loop, TimeRegularization, rho_for
-from .metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
+from .simulation.metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
 from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from .sensor import Noise, Quantizer
 from .simulation import DivergenceWarning

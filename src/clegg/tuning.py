@@ -8,7 +8,7 @@ import numpy as np
 
 from . import _validate as V
 from .loop import Loop, hold_samples, rho_for
-from .metrics import pseudo_sensitivity
+from .simulation.metrics import pseudo_sensitivity
 from .executors import parallelism
 from .sensor import Sensor
 from .results import Result, TableResult

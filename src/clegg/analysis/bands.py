@@ -232,7 +232,7 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     (6.2, 30.8)
     """
     from ..loop import Loop
-    from ..metrics import amplitudes
+    from ..simulation.metrics import amplitudes
     V.choice("basis", basis, set(_BASES))
     c_low = V.real_scalar("c_low", c_low, positive=True)
     c_high = V.real_scalar("c_high", c_high, positive=True)

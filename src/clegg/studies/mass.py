@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import systems
 from ..loop import Loop, TimeRegularization
-from ..metrics import pseudo_sensitivity
+from ..simulation.metrics import pseudo_sensitivity
 from ..sensor import Quantizer, Sensor
 from ..simulation import simulate
 from .amplitude import BUMP_DB, CLAIM_OMEGAS, CLAIM_TEXT, judge

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..metrics import PseudoSensitivity
+from ..simulation.metrics import PseudoSensitivity
 
 #: Beyond this many curves one axes is unreadable (and slow to draw): a heat map is drawn instead.
 MAX_CURVES = 8

@@ -12,7 +12,7 @@ import numpy as np
 from .. import systems
 from ..analysis.closed_loop import closed_loop_hosidf
 from ..loop import Loop
-from ..metrics import pseudo_sensitivity
+from ..simulation.metrics import pseudo_sensitivity
 from ..sensor import Quantizer, Sensor
 from .common import save_study
 

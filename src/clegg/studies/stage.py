@@ -15,7 +15,7 @@ import numpy as np
 from .. import systems
 from ..analysis.bands import degraded_band, measured_degraded_band
 from ..loop import Loop, TimeRegularization
-from ..metrics import error_cpsd, pseudo_sensitivity
+from ..simulation.metrics import error_cpsd, pseudo_sensitivity
 from ..plotting import plot_cpsd
 from ..sensor import Quantizer, Sensor, uniform_noise, white_noise
 from .common import claim, ps_rows, save_study

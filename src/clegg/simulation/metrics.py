@@ -12,14 +12,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal
 
-from . import _validate as V
-from .loop import Loop
-from .simulation import DEFAULT_MAX_BYTES, simulate
-from .simulation.batch import trace_bytes
-from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
-from .simulation.steady import SteadyState
-from .results import TableResult
-from .sensor import quantizer_step
+from .. import _validate as V
+from ..loop import Loop
+from . import DEFAULT_MAX_BYTES, simulate
+from .batch import trace_bytes
+from .sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
+from .steady import SteadyState
+from ..results import TableResult
+from ..sensor import quantizer_step
 
 
 @dataclass(frozen=True)
@@ -133,7 +133,7 @@ class PseudoSensitivity(TableResult):
                     self.converged, self.diverged, self.n_periods, self.reasons, self.floor_db))]
 
     def plot(self, ax=None, **kwargs):
-        from .plotting import plot_pseudo_sensitivity
+        from ..plotting import plot_pseudo_sensitivity
         return plot_pseudo_sensitivity([self], ax=ax, **kwargs)
 
 
@@ -283,7 +283,7 @@ class CumulativePSD(TableResult):
 
     def plot(self, ax=None, **kwargs):
         """The cumulative PSD over frequency (Hz); returns the figure."""
-        from .plotting import plot_cpsd
+        from ..plotting import plot_cpsd
         return plot_cpsd([self], ax=ax, **kwargs)
 
     def to_dict(self):
