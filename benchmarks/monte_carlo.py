@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import clegg
-from clegg.robustness import CHUNK, estimate_mc_steps
+from clegg.scale.robustness import CHUNK, estimate_mc_steps
 from clegg.studies.study_file import build, load
 
 HERE = Path(__file__).parent
@@ -53,7 +53,7 @@ def kernels(k, repeat=2):
     """Lane kernel against scalar kernel on the Monte Carlo workload (one S_sigma driver call)."""
     from lanes import measure, same  # benchmarks/lanes.py
     from clegg.simulation.metrics import s_sigma_points
-    from clegg.robustness import mc_points
+    from clegg.scale.robustness import mc_points
     loop, opt = build(load(STUDY))
     mo = opt["uncertainty"]
     pts = mc_points(loop, mo["uncertainty"], opt["freqs_hz"], opt["amplitude"], k, mo["seed"])
@@ -78,7 +78,7 @@ def kernels(k, repeat=2):
 
 
 def throughput(n):
-    from clegg.cluster import warm_workers
+    from clegg.scale.cluster import warm_workers
     loop, opt = build(load(STUDY))
     mo = opt["uncertainty"]
     args = dict(n=n, seed=mo["seed"], progress=False)

@@ -177,13 +177,13 @@ API = [
 
 @pytest.mark.parametrize("kwargs, exc, match", [c[1:] for c in API], ids=[c[0] for c in API])
 def test_sweep_argument_case(kwargs, exc, match):
-    from clegg.sweeps import sweep
+    from clegg.scale.sweeps import sweep
     kwargs = {"grid": {"q": [0.0]}, "progress": False, **kwargs}
     with pytest.raises(exc, match=match):
         sweep(_loop(), freqs_hz=[5.0], amplitude=1e-3, **kwargs)
 
 
 def test_sweep_generator_grid_values_are_read_once():
-    from clegg.sweeps import sweep
+    from clegg.scale.sweeps import sweep
     res = sweep(_loop(), {"q": (q for q in [0.0, 1e-5])}, [5.0], 1e-3, progress=False)
     assert len(res) == 2 and res.grid == {"q": [0.0, 1e-5]}

@@ -218,19 +218,19 @@ API = [
     ("tune n = 0 without uncertainty", tune(n=0), ValueError, "n must be >= 1, got 0"),
     ("tune percentile without uncertainty", tune(percentile=-5), ValueError, "percentile must be >= 0"),
     ("tune seed 'x' without uncertainty", tune(seed="x"), TypeError, "seed must be an integer"),
-    ("tune threads with executor", tune(threads=2, executor=clegg.executors.Executor()), ValueError,
+    ("tune threads with executor", tune(threads=2, executor=clegg.scale.executors.Executor()), ValueError,
      "give executor or threads, not both"),
     # ------------------------------------------------ parallelism on each entry point
     ("ps threads = 0", ps(threads=0), ValueError, "threads must be >= 1, got 0"),
     ("ps threads = 1.0", ps(threads=1.0), TypeError, "threads must be an integer"),
     ("ps workers", ps(workers=2), TypeError, "workers"),
     ("sweep executor a string", sweep(executor="dask"), TypeError, "executor must be a concurrent.futures.Executor"),
-    ("sweep threads with executor", sweep(threads=1, executor=clegg.executors.Executor()), ValueError,
+    ("sweep threads with executor", sweep(threads=1, executor=clegg.scale.executors.Executor()), ValueError,
      "give executor or threads, not both"),
     ("mc threads = 0", mc(threads=0), ValueError, "threads must be >= 1"),
     ("mc workers = '2'", mc(workers="2"), TypeError, "workers must be an integer"),
     ("mc threads and workers", mc(threads=2, workers=2), ValueError, "threads=2 is for a run in this process"),
-    ("mc workers with executor", mc(workers=2, executor=clegg.executors.Executor()), ValueError,
+    ("mc workers with executor", mc(workers=2, executor=clegg.scale.executors.Executor()), ValueError,
      "give executor or workers, not both"),
     ("tune workers = 0", tune(workers=0), ValueError, "workers must be >= 1"),
     # ------------------------------------------------ Dask
@@ -805,8 +805,8 @@ CLI = [
 
 @pytest.mark.parametrize("make, code, needles", [c[1:] for c in CLI], ids=[c[0] for c in CLI])
 def test_cli_case(tmp_path, capsys, monkeypatch, make, code, needles):
-    import clegg.cluster
-    monkeypatch.setattr(clegg.cluster, "CONNECT_TIMEOUT_S", 2)  # nothing listens there: fail fast
+    import clegg.scale.cluster
+    monkeypatch.setattr(clegg.scale.cluster, "CONNECT_TIMEOUT_S", 2)  # nothing listens there: fail fast
     _answers(capsys, [a.replace("OUT", str(tmp_path / "build")) for a in make(tmp_path)], code, needles)
 
 
@@ -838,9 +838,9 @@ class _ClientOfWorkersWithoutClegg:
 
 
 def test_dask_workers_without_clegg_give_one_cluster_error_line(monkeypatch):
-    import clegg.cluster
-    monkeypatch.setattr(clegg.cluster, "_require_dask", lambda: _ClientOfWorkersWithoutClegg)
-    monkeypatch.setattr(clegg.cluster, "_check_address", lambda address: None)
+    import clegg.scale.cluster
+    monkeypatch.setattr(clegg.scale.cluster, "_require_dask", lambda: _ClientOfWorkersWithoutClegg)
+    monkeypatch.setattr(clegg.scale.cluster, "_check_address", lambda address: None)
     with pytest.raises(clegg.ClusterError) as info:
         with clegg.dask_executor("tcp://10.0.0.1:8786", timeout=1):
             pass
@@ -855,7 +855,7 @@ def test_worker_process_that_dies_names_the_main_guard():
     """A worker that dies (here by ``os._exit``; in a script without its ``__main__`` guard, by the
     re-import of the script under the spawn start method) is a ``WorkerError`` naming the guard."""
     import os
-    from clegg.executors import START_METHOD, WorkerError, run_in_processes
+    from clegg.scale.executors import START_METHOD, WorkerError, run_in_processes
     assert START_METHOD == "spawn"
     with pytest.raises(WorkerError, match=r'workers=2: a worker process died .* the \'spawn\' method, .*'
                                           r'`if __name__ == "__main__":`') as info:

@@ -35,7 +35,7 @@ F = np.array([2.0, 30.0, 300.0])
 
 
 def test_warm_workers_and_version_check(cluster, stage):
-    from clegg.cluster import warm_workers
+    from clegg.scale.cluster import warm_workers
     _, client = cluster
     assert warm_workers(client, stage) == 2
 
@@ -95,7 +95,7 @@ def test_a_worker_killed_mid_run_loses_and_doubles_nothing_and_the_run_resumes(c
     out = tmp_path / "mc"
     local = clegg.monte_carlo(stage, UNC, F, 30e-6, n=12, chunk=1, progress=False)
     finished = []
-    import clegg.store as st
+    import clegg.scale.store as st
     real_save = st.ChunkStore.save
     monkeypatch.setattr(st.ChunkStore, "save", lambda self, i, rows: finished.append(i) or real_save(self, i, rows))
     killer = KillAWorker(client)

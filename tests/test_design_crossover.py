@@ -6,7 +6,7 @@ import pytest
 import clegg
 from clegg import systems
 from clegg.plotting import unwrapped_phase_deg
-from clegg.sweeps import sweep
+from clegg.scale.sweeps import sweep
 
 FC_TABLE = systems.MASS["wc"] / (2 * np.pi)
 

@@ -8,7 +8,7 @@ import pytest
 
 import clegg
 from clegg import systems
-from clegg.executors import run_in_executor
+from clegg.scale.executors import run_in_executor
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ import clegg
 from clegg import systems
 from clegg._describe import with_fields
 from clegg.cli import main
-from clegg.sweeps import SETTINGS, apply_setting, sweep
+from clegg.scale.sweeps import SETTINGS, apply_setting, sweep
 
 STAGE_TOML = open("examples/stage.toml").read()
 
@@ -143,7 +143,7 @@ def test_a_setting_keeps_every_field_it_does_not_set(name):
     (clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2), noise_seed="fixed"), ("plant",)),
 ], ids=["q", "noise_level", "gain"])
 def test_a_monte_carlo_sample_keeps_every_field_it_does_not_draw(unc, sets):
-    from clegg.uncertainty import Nominal, draw, sample_loop
+    from clegg.scale.uncertainty import Nominal, draw, sample_loop
     nominal = Nominal.of(BASE, unc)
     loop = sample_loop(unc, nominal, *draw(unc, nominal, 7, 3))
     old, new = leaves(BASE.fingerprint_parts()), leaves(loop.fingerprint_parts())

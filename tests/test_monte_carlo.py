@@ -12,8 +12,8 @@ import scipy.stats
 import clegg
 from clegg import systems
 from clegg.lti import abcd
-from clegg.robustness import SampleTable
-from clegg.uncertainty import Nominal, draw, plant_form, sample_loop
+from clegg.scale.robustness import SampleTable
+from clegg.scale.uncertainty import Nominal, draw, plant_form, sample_loop
 
 D = clegg.Distribution
 
@@ -197,7 +197,7 @@ def test_resume_reruns_only_missing_chunks_and_refuses_another_run(stage, tmp_pa
     files = sorted(tmp_path.glob("chunk_*.json"))
     assert len(files) == 3
     files[1].unlink()
-    import clegg.robustness as rb
+    import clegg.scale.robustness as rb
     calls = []
     real = rb.run_mc_chunks
     monkeypatch.setattr(rb, "run_mc_chunks", lambda ch, threads=None: calls.append([c.index for c in ch]) or real(ch, threads))
@@ -285,11 +285,11 @@ def test_sample_table_columns():
 def test_the_whole_run_is_checked_against_the_budget_before_it_runs(stage, monkeypatch):
     f = np.array([2.0, 50.0])
     unc = clegg.Uncertainty(gain=D.uniform(0.9, 1.1))
-    from clegg.robustness import estimate_mc_steps, mc_points
+    from clegg.scale.robustness import estimate_mc_steps, mc_points
     first, worst = estimate_mc_steps(stage, unc, f, 30e-6, 40, probe=40)
     exact = clegg.simulation.sinusoid.estimate_steps(mc_points(stage, unc, f, 30e-6, 40))
     assert (first, worst) == exact
-    import clegg.robustness as rb
+    import clegg.scale.robustness as rb
     monkeypatch.setattr(rb, "run_mc_chunks", lambda *a, **k: pytest.fail("ran despite the budget"))
     with pytest.raises(ValueError, match=r"max_steps: .* more than max_steps = 1e\+06"):
         clegg.monte_carlo(stage, unc, f, 30e-6, n=40, max_steps=1e6, progress=False)

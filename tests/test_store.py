@@ -10,8 +10,8 @@ import pytest
 import clegg
 from clegg import systems
 from clegg.cli import main
-from clegg.store import ResultStoreWarning
-from clegg.sweeps import sweep
+from clegg.scale.store import ResultStoreWarning
+from clegg.scale.sweeps import sweep
 from study_texts import study
 
 GRID = {"q": [0.0, 1e-5, 2e-5]}

@@ -54,7 +54,7 @@ def test_clegg_run_writes_the_monte_carlo_tables_and_figure(run):
     assert summary["monte_carlo"]["standard reset"]["n"] == 5
     # the same as the library called directly on the study's loop
     from clegg.studies.study_file import build, load
-    from clegg.sweeps import apply_setting
+    from clegg.scale.sweeps import apply_setting
     loop, opt = build(load(f))
     mo = opt["uncertainty"]
     direct = clegg.monte_carlo(apply_setting(loop, "k", 2.5), mo["uncertainty"], opt["freqs_hz"], opt["amplitude"],
@@ -99,8 +99,8 @@ def test_scheduler_runs_the_study_on_a_dask_cluster(run, tmp_path):
 
 def test_scheduler_mistakes_are_one_line_exit_2(run, tmp_path, capsys, monkeypatch):
     f, _ = run
-    import clegg.cluster
-    monkeypatch.setattr(clegg.cluster, "CONNECT_TIMEOUT_S", 1)
+    import clegg.scale.cluster
+    monkeypatch.setattr(clegg.scale.cluster, "CONNECT_TIMEOUT_S", 1)
     assert main(["run", str(f), "--out", str(tmp_path / "x"), "--quiet", "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cannot connect" in err, err

@@ -5,7 +5,7 @@ import pytest
 
 import clegg
 from clegg import systems
-from clegg.sweeps import apply_setting, sweep
+from clegg.scale.sweeps import apply_setting, sweep
 
 
 @pytest.fixture
@@ -36,7 +36,7 @@ def test_sweep_resumes_without_recomputing(loop, tmp_path, monkeypatch):
     assert len(files) == 3
     files[1].unlink()  # as if interrupted before the second setting finished
     calls = []
-    import clegg.sweeps as sw
+    import clegg.scale.sweeps as sw
     real = sw.run_chunks
     monkeypatch.setattr(sw, "run_chunks", lambda chunks, threads=None: calls.append(len(chunks)) or real(chunks, threads))
     again = sweep(loop, grid, f, 1e-3, out=tmp_path, progress=False, block=1)
@@ -144,7 +144,7 @@ def test_a_sweep_is_refused_as_a_whole_before_it_runs(loop, monkeypatch):
     """5,000 tr_k values: the whole sweep's worst case is estimated (not one block of 8 at a
     time) and refused with the estimate before any kernel runs."""
     import time
-    import clegg.sweeps as sw
+    import clegg.scale.sweeps as sw
     calls = []
     monkeypatch.setattr(sw, "run_chunks", lambda *a, **k: calls.append(1))
     t0 = time.perf_counter()

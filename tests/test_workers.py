@@ -12,7 +12,7 @@ import warnings
 
 import pytest
 
-from clegg.store import ResultStoreWarning
+from clegg.scale.store import ResultStoreWarning
 from study_texts import study
 
 STUDY = study("mass", tr_k="[%s]" % ", ".join(f"{0.5 + 0.01 * i:.2f}" for i in range(300)))
@@ -82,7 +82,7 @@ def test_sigterm_and_sigint_stop_the_run_and_leave_it_resumable(tmp_path, sig, m
     for f in done:
         json.loads(f.read_text())
     # resuming sees the same sweep and no damaged file; stop it at its first kernel call
-    import clegg.sweeps as sw
+    import clegg.scale.sweeps as sw
 
     class Stop(Exception):
         pass

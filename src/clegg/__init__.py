@@ -15,14 +15,14 @@ from .simulation.metrics import (CumulativePSD, PseudoSensitivity, cumulative_ps
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
-from .sweeps import SweepResult, sweep
+from .scale.sweeps import SweepResult, sweep
 from .tuning import RobustTRChoice, TRTuning, tune_time_regularization
-from .uncertainty import Distribution, Uncertainty
-from .robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
+from .scale.uncertainty import Distribution, Uncertainty
+from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
 from .simulation.steady import SteadyState
 from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
-from .cluster import ClusterError, dask_executor, warm_workers
+from .scale.cluster import ClusterError, dask_executor, warm_workers
 from .results import ResultFileError
 
 try:

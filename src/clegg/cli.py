@@ -44,7 +44,7 @@ def _cmd_run(args):
         out, summary = run_study(args.study, out, resume=args.resume, threads=args.threads, workers=args.workers,
                                  quiet=args.quiet, out_flag="--out")
     else:
-        from .cluster import dask_executor
+        from .scale.cluster import dask_executor
         from .studies.study_file import build, load
         loop, _ = build(load(args.study))  # a bad study file is reported before connecting
         with dask_executor(args.scheduler, loop) as ex:
@@ -99,7 +99,7 @@ def _cmd_check(args):
 def _cmd_export(args):
     from .export import export_c
     from .studies.study_file import build, load
-    from .sweeps import apply_setting
+    from .scale.sweeps import apply_setting
     loop, opt = build(load(args.study))
     ks = sorted(set(opt["tr_k"]))
     if args.k is None and len(ks) > 1:

@@ -9,10 +9,10 @@ import numpy as np
 from . import _validate as V
 from .loop import Loop, hold_samples, rho_for
 from .simulation.metrics import pseudo_sensitivity
-from .executors import parallelism
+from .scale.executors import parallelism
 from .sensor import Sensor
 from .results import Result, TableResult
-from .sweeps import apply_setting, sweep
+from .scale.sweeps import apply_setting, sweep
 
 __all__ = ["rho_for", "tune_time_regularization", "TRTuning", "RobustTRChoice"]
 
@@ -192,7 +192,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
     if uncertainty is not None:  # checked before the nominal sweep runs
-        from .uncertainty import Nominal
+        from .scale.uncertainty import Nominal
         Nominal.of(nominal, uncertainty)
     res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, threads=threads, workers=workers,
                 executor=executor, progress=progress, out=out, fc_hz=fc_hz)
@@ -231,7 +231,7 @@ def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed,
     """Monte Carlo runs for no TR and each k over the same samples, and the choice they give."""
     from pathlib import Path
 
-    from .robustness import monte_carlo
+    from .scale.robustness import monte_carlo
     runs = []
     for k in [0.0, *ks]:
         sub = None if out is None else Path(out) / f"mc_k_{k:g}"

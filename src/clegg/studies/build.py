@@ -121,8 +121,8 @@ _UNCERTAIN = ("gain", "mass", "resonance_hz", "damping", "q", "noise_level", "no
 def _uncertainty(u, loop):
     """The Monte Carlo options of an ``[uncertainty]`` section: ``uncertainty`` (checked against the
     loop's plant form and sensor), ``n``, ``seed``, ``chunk`` and ``spec`` (a SpecMask or None)."""
-    from ..robustness import SpecMask
-    from ..uncertainty import Nominal, Uncertainty
+    from ..scale.robustness import SpecMask
+    from ..scale.uncertainty import Nominal, Uncertainty
     try:
         unc = Uncertainty.from_dict({k: u[k] for k in _UNCERTAIN if k in u})
         Nominal.of(loop, unc)

@@ -3,9 +3,9 @@ into ``OUT/monte_carlo/k_<k>/`` (resumable), with the percentile-band figure and
 from __future__ import annotations
 
 from ..fileio import write_csv
-from ..robustness import estimate_mc_steps, monte_carlo, remaining_samples
+from ..scale.robustness import estimate_mc_steps, monte_carlo, remaining_samples
 from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND
-from ..sweeps import apply_setting
+from ..scale.sweeps import apply_setting
 from .plot import k_label
 from .schema import StudyFileError
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import ensure_folder, remove_stale_temps
-from ..store import StoreMismatch
+from ..scale.store import StoreMismatch
 from .build import build, margins
 from ..progress import Stages
 from ..simulation import DivergenceWarning
@@ -35,7 +35,7 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
     ``workers`` worker processes.
     """
     from ..analysis.stability import hbeta
-    from ..sweeps import sweep
+    from ..scale.sweeps import sweep
     stage = Stages(quiet)
     d = load(path)
     loop, opt = build(d)

@@ -21,7 +21,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..uncertainty import KINDS as DISTRIBUTIONS
+from ..scale.uncertainty import KINDS as DISTRIBUTIONS
 
 
 class StudyFileError(ValueError):
@@ -283,7 +283,7 @@ def _check_distribution(key, v):
             raise StudyFileError(f"{key.path}.{name}: must be a number, got {_show(v[name])}")
     if not isinstance(v.get("relative", False), bool):
         raise StudyFileError(f"{key.path}.relative: must be true or false, got {_show(v['relative'])}")
-    from ..uncertainty import Distribution
+    from ..scale.uncertainty import Distribution
     try:
         Distribution.from_dict(v, key.path)
     except ValueError as exc:

@@ -1,7 +1,7 @@
 """Monte Carlo robustness: S_sigma over a spread of plants and sensors (``clegg.Uncertainty``).
 
 ``monte_carlo`` draws ``n`` samples (each reproducible from ``(seed, sample index)``, see
-``clegg.uncertainty``), simulates each sample's loop at every frequency with the S_sigma driver
+``clegg.scale.uncertainty``), simulates each sample's loop at every frequency with the S_sigma driver
 and returns a ``MonteCarloResult``: per-frequency percentiles of S_sigma and of the resets per
 period, the fraction of samples that violate a spec mask, the diverged and non-converged
 fractions, and every sample as a tidy table.
@@ -9,7 +9,7 @@ fractions, and every sample as a tidy table.
 Samples run in chunks of ``chunk`` consecutive samples, in this process (the kernel's threads),
 in worker processes (``workers``) or on any ``concurrent.futures.Executor`` (``executor``, e.g. a
 Dask cluster); results are gathered here, and with ``out`` every finished chunk is stored (a
-``clegg.store.ChunkStore``), so an interrupted run resumes. A sample's numbers depend only on
+``clegg.scale.store.ChunkStore``), so an interrupted run resumes. A sample's numbers depend only on
 the loop, the uncertainty, ``seed`` and its index: the table is identical whatever ``workers``,
 ``executor``, ``block`` or resumption.
 """
@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as V
+from .. import _validate as V
 from .executors import parallelism, run_stored
-from .loop import Loop
-from .simulation.metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
-from .results import TableResult, _pandas
-from .simulation import ConvergenceWarning, DivergenceWarning
-from .simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
+from ..loop import Loop
+from ..simulation.metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
+from ..results import TableResult, _pandas
+from ..simulation import ConvergenceWarning, DivergenceWarning
+from ..simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
 from .store import ChunkStore
 from .sweeps import point_fields
 from .uncertainty import Nominal, Uncertainty, draw, sample_loop
@@ -302,7 +302,7 @@ class MonteCarloResult(TableResult):
 
     def plot(self, ax=None, **kwargs):
         """Median line, the band between the lowest and highest percentile, the spec mask."""
-        from .plotting import plot_monte_carlo
+        from ..plotting import plot_monte_carlo
         return plot_monte_carlo([self], ax=ax, **kwargs)
 
 
@@ -426,7 +426,7 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
         The nominal loop (its controller, time regularization and sampling are kept).
     uncertainty : Uncertainty
         Distributions of plant gain, mass, resonance, damping, quantizer step, noise level (or a
-        callable plant); see ``clegg.uncertainty``.
+        callable plant); see ``clegg.scale.uncertainty``.
     freqs_hz : array_like
         Reference frequencies in Hz, below ``fs/2``.
     amplitude : float, array_like or callable

@@ -23,7 +23,7 @@ import threading
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from . import _validate as V
+from .. import _validate as V
 
 #: How often a worker checks that its parent is alive where the OS cannot tell it (s).
 PARENT_POLL_S = 0.25

@@ -2,8 +2,8 @@
 picklable chunks, written incrementally to a folder so that an interrupted sweep
 resumes where it stopped.
 
-This module expands grids and builds the tables; ``clegg.executors`` runs the chunks
-(in-process, in worker processes or on any ``concurrent.futures`` executor) and ``clegg.store``
+This module expands grids and builds the tables; ``clegg.scale.executors`` runs the chunks
+(in-process, in worker processes or on any ``concurrent.futures`` executor) and ``clegg.scale.store``
 keeps the finished ones on disk.
 
 Settings a grid may vary (``apply_setting``, the registry ``SETTINGS``):
@@ -37,16 +37,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _validate as V
-from ._describe import with_fields
+from .. import _validate as V
+from .._describe import with_fields
 from .executors import parallelism, run_stored
-from .fileio import write_csv
-from .loop import Loop, TimeRegularization, rho_for
-from .simulation.metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
-from .simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
-from .sensor import Noise, Quantizer
-from .simulation import DivergenceWarning
-from .results import TableResult
+from ..fileio import write_csv
+from ..loop import Loop, TimeRegularization, rho_for
+from ..simulation.metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
+from ..simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
+from ..sensor import Noise, Quantizer
+from ..simulation import DivergenceWarning
+from ..results import TableResult
 from .store import ChunkStore
 
 
@@ -285,7 +285,7 @@ class SweepResult(TableResult):
 
     def plot(self, ax=None, title=None, true_error=False):
         """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure."""
-        from .plotting import plot_sweep
+        from ..plotting import plot_sweep
         return plot_sweep(self, ax=ax, title=title, true_error=true_error)
 
     def to_csv(self, path):
@@ -383,7 +383,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     loop : Loop
         The nominal loop.
     grid : dict
-        Setting name -> list of values (names in ``clegg.sweeps.SETTINGS``); the
+        Setting name -> list of values (names in ``clegg.scale.sweeps.SETTINGS``); the
         sweep runs their Cartesian product.
     freqs_hz : array_like
         Reference frequencies in Hz.

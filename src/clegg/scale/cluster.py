@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 
-from . import _validate as V
+from .. import _validate as V
 
 #: Seconds to wait for the scheduler when connecting.
 CONNECT_TIMEOUT_S = 20
@@ -37,8 +37,8 @@ def warm_kernel(loop):
     """Compile (or load) the S_sigma kernel for ``loop``'s orders in this process: one short point."""
     import numba
 
-    from .simulation.sinusoid import SigmaPoint, s_sigma_points
-    from .simulation.steady import SteadyState
+    from ..simulation.sinusoid import SigmaPoint, s_sigma_points
+    from ..simulation.steady import SteadyState
     numba.set_num_threads(1)
     quick = SteadyState(n_tau=0.0, min_transient_periods=0, min_periods=2, window=1, min_periods_stochastic=2,
                         max_periods=4)
@@ -47,7 +47,7 @@ def warm_kernel(loop):
 
 
 def _check_loop(loop):
-    from .loop import Loop
+    from ..loop import Loop
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
 
@@ -136,7 +136,7 @@ def dask_executor(address, loop=None, timeout=None):
     ...     print(exc)
     --scheduler 'tcp://127.0.0.1:9': cannot connect (...)
     """
-    from . import __version__
+    from .. import __version__
     if not isinstance(address, str) or not address.strip():
         raise TypeError(f"address must be a scheduler address such as 'tcp://host:8786', got {address!r}")
     if loop is not None:

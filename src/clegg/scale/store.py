@@ -15,7 +15,7 @@ import json
 import warnings
 from pathlib import Path
 
-from .fileio import atomic_write, dumps_exact, dumps_json, ensure_folder, remove_stale_temps
+from ..fileio import atomic_write, dumps_exact, dumps_json, ensure_folder, remove_stale_temps
 
 
 class ResultStoreWarning(UserWarning):

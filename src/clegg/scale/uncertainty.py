@@ -52,10 +52,10 @@ from dataclasses import dataclass, field, replace
 import control
 import numpy as np
 
-from . import _validate as V
-from .loop import Loop
-from .lti import abcd
-from .sensor import Noise, Quantizer
+from .. import _validate as V
+from ..loop import Loop
+from ..lti import abcd
+from ..sensor import Noise, Quantizer
 
 #: Parameters with a built-in meaning: name -> (lowest value, value allowed at the bound).
 BUILTIN = {"gain": (0.0, False), "mass": (0.0, False), "resonance_hz": (0.0, False), "damping": (0.0, True),
@@ -443,7 +443,7 @@ def sample_loop(unc, nominal, values, factors):
             plant = unc.plant(dict(values))
         except Exception as exc:  # the user's function: say whose it is
             raise ValueError(f"uncertainty.plant({values}) failed: {exc}") from exc
-        from .lti import LinearBlock
+        from ..lti import LinearBlock
         try:
             LinearBlock.of(plant, "plant")
         except (TypeError, ValueError) as exc:
