@@ -6,7 +6,7 @@ import scipy.optimize
 
 import clegg
 from clegg import systems
-from clegg.design import cglp_unity_gain_wr_alpha
+from clegg.design.cglp_pid import cglp_unity_gain_wr_alpha
 from oracles import periodic_harmonics, triggered_harmonics
 
 # A resonant plant on which a 600 Hz, 40 deg request is missed: the design lands at fc 289 Hz,
@@ -117,7 +117,7 @@ def test_crossover_far_from_the_plant_fails_fast_about_fc_hz(fc_hz, monkeypatch)
     # tens of seconds): the SIDF is never evaluated
     def no_sidf(*args, **kwargs):
         raise AssertionError("the SIDF was evaluated")
-    monkeypatch.setattr(clegg.design, "sidf", no_sidf)
+    monkeypatch.setattr(clegg.design.cglp_pid, "sidf", no_sidf)
     with pytest.raises(ValueError, match=r"fc_hz = .* decades (above|below) the plant's dynamics") as exc:
         clegg.design_cglp_pid(systems.stage_plant(), fc_hz, 40.0)
     assert "omega" not in str(exc.value)
@@ -206,7 +206,7 @@ def test_plant_with_phase_to_spare_is_told_it_needs_lag():
 
 def test_lead_is_counted_from_the_continuous_phase():
     # a 2 ms delay on a mass at 150 Hz: the plant's phase is -180 - 108 = -288 deg, not +72 deg
-    from clegg.design import _plant_phase_deg
+    from clegg.design.cglp_pid import _plant_phase_deg
     ph = _plant_phase_deg(clegg.lti.as_ss(_PADE / _s ** 2), [_W150])[0]
     pade_lag = np.degrees(np.angle(complex(_PADE(1j * _W150))))        # wrapped: -108 deg
     assert ph == pytest.approx(-180.0 + pade_lag, abs=1e-9) and ph < -270
@@ -218,13 +218,13 @@ def test_gamma_minus_one_designs_where_a_unit_gain_cglp_exists():
     # most atan(wc/wr) - atan(wc/wf) with (1 + (wc/wr)^2)/(1 + 0.01) = (pi^2/8)^2: 30.53 deg for
     # wf = 10 wc, at wr = 1.3643 wc. clegg's (wr_alpha searched down to wr/1e3, not 0) is 30.50
     # at wr = 1.3643 wc; 0.1 deg and 1e-4 cover the window's end.
-    from clegg.design import cglp_max_lead_deg
+    from clegg.design.cglp_pid import cglp_max_lead_deg
     wc = _W150
     x = np.sqrt((np.pi ** 2 / 8) ** 2 * 1.01 - 1)
     bound = np.degrees(np.arctan(x) - np.arctan(0.1))
     assert cglp_max_lead_deg(wc, 10 * wc, -1.0) == pytest.approx(bound, abs=0.1)
     assert cglp_max_lead_deg(wc, 10 * wc, -1.0) < bound
-    assert clegg.design._wr_lowest(wc, 10 * wc, -1.0) == pytest.approx(wc / x, rel=1e-4)
+    assert clegg.design.cglp_pid._wr_lowest(wc, 10 * wc, -1.0) == pytest.approx(wc / x, rel=1e-4)
     # a share within that bound designs and meets its request; the SIDF crossover and margin from
     # the controller's time-domain periodic orbit (not clegg.sidf) agree to the oracle's 1e-9
     plant = systems.stage_plant()

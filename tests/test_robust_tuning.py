@@ -64,8 +64,8 @@ def test_robust_tuning_arguments():
     ({"uncertainty": "gain 10 %"}, "uncertainty must be a clegg.Uncertainty"),
 ])
 def test_robust_tuning_arguments_are_checked_before_the_nominal_sweep(monkeypatch, kwargs, match):
-    import clegg.tuning
-    monkeypatch.setattr(clegg.tuning, "sweep", lambda *a, **k: pytest.fail("the nominal sweep ran"))
+    import clegg.design.tuning
+    monkeypatch.setattr(clegg.design.tuning, "sweep", lambda *a, **k: pytest.fail("the nominal sweep ran"))
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3)
     kw = {"uncertainty": clegg.Uncertainty(gain=clegg.Distribution.uniform(0.9, 1.1)), **kwargs}
     with pytest.raises((ValueError, TypeError), match=match):

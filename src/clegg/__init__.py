@@ -7,16 +7,16 @@ from .analysis.closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_lo
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .analysis.describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
 from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
-from .design import DesignError, DesignResult, DesignWarning, design_cglp_pid
+from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
-from .identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
+from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
 from .loop import Loop, SampledStability, TimeRegularization, TimeRegularizationWarning, hold_samples, rho_for
 from .simulation.metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
 from .scale.sweeps import SweepResult, sweep
-from .tuning import RobustTRChoice, TRTuning, tune_time_regularization
+from .design.tuning import RobustTRChoice, TRTuning, tune_time_regularization
 from .scale.uncertainty import Distribution, Uncertainty
 from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
 from .simulation.steady import SteadyState

@@ -38,7 +38,7 @@ def _controller(c, plant):
         if typ == "cglp_pid":
             return cglp_pid(*(c[k] for k in CGLP_KEYS), order=c["order"])
         if typ == "design":
-            from ..design import design_cglp_pid
+            from ..design.cglp_pid import design_cglp_pid
             opts = {k: c[k] for k in DESIGN_OPTIONS if k in c}
             return design_cglp_pid(plant, c["fc_hz"], c.get("pm_deg"), c.get("gamma", 0.0), **opts).controller
         return ResetController(ResetElement(c["A"], c["B"], c["C"], c["D"], c["A_rho"], "user"))

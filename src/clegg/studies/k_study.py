@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tuning import tune_time_regularization
+from ..design.tuning import tune_time_regularization
 from .common import claim, mm, save_study
 from .figures import plot_k_studies
 

@@ -10,8 +10,8 @@ import control
 import numpy as np
 import scipy.signal
 
-from . import _validate as V
-from .results import Result, TableResult
+from .. import _validate as V
+from ..results import Result, TableResult
 
 
 class IdentificationWarning(UserWarning):
@@ -224,7 +224,7 @@ class FRFEstimate(TableResult):
         return control.frd(self.frf[m], 2 * np.pi * self.freqs_hz[m])
 
     def plot(self, model=None, **kwargs):
-        from .plotting import plot_frf
+        from ..plotting import plot_frf
         return plot_frf(self, model, **kwargs)
 
 

@@ -6,13 +6,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as V
-from .loop import Loop, hold_samples, rho_for
-from .simulation.metrics import pseudo_sensitivity
-from .scale.executors import parallelism
-from .sensor import Sensor
-from .results import Result, TableResult
-from .scale.sweeps import apply_setting, sweep
+from .. import _validate as V
+from ..loop import Loop, hold_samples, rho_for
+from ..simulation.metrics import pseudo_sensitivity
+from ..scale.executors import parallelism
+from ..sensor import Sensor
+from ..results import Result, TableResult
+from ..scale.sweeps import apply_setting, sweep
 
 __all__ = ["rho_for", "tune_time_regularization", "TRTuning", "RobustTRChoice"]
 
@@ -109,7 +109,7 @@ class TRTuning(TableResult):
                 "robustness": self.robustness, "robust": None if self.robust is None else self.robust.to_dict()}
 
     def plot(self, **kwargs):
-        from .plotting import plot_tr_tuning
+        from ..plotting import plot_tr_tuning
         return plot_tr_tuning(self, **kwargs)
 
 
@@ -192,7 +192,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     seed = V.integer("seed", seed, low=0, high=2**63 - 1)
     percentile = V.real_scalar("percentile", percentile, low=0.0, high=100.0)
     if uncertainty is not None:  # checked before the nominal sweep runs
-        from .scale.uncertainty import Nominal
+        from ..scale.uncertainty import Nominal
         Nominal.of(nominal, uncertainty)
     res = sweep(nominal, {"plant_gain": gl, "k": [0.0] + ks.tolist()}, freqs_hz, A, threads=threads, workers=workers,
                 executor=executor, progress=progress, out=out, fc_hz=fc_hz)
@@ -231,7 +231,7 @@ def _robust_choice(nominal, unc, ks, f, A, fc, band, tol, k_nominal, *, n, seed,
     """Monte Carlo runs for no TR and each k over the same samples, and the choice they give."""
     from pathlib import Path
 
-    from .scale.robustness import monte_carlo
+    from ..scale.robustness import monte_carlo
     runs = []
     for k in [0.0, *ks]:
         sub = None if out is None else Path(out) / f"mc_k_{k:g}"
