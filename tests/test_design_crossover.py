@@ -28,7 +28,7 @@ def test_sweep_k_uses_the_given_crossover(ideal):
     given = sweep(ideal, {"k": [2.5]}, f, 1e-3, fc_hz=FC_TABLE, progress=False)
     default = sweep(ideal, {"k": [2.5]}, f, 1e-3, progress=False)
     assert given.rows[0]["rho"] == clegg.rho_for(FC_TABLE, 2.5)
-    assert default.rows[0]["rho"] == clegg.rho_for(ideal.margins().fc_hz, 2.5)
+    assert default.rows[0]["rho"] == clegg.rho_for(clegg.loop_margins(ideal).fc_hz, 2.5)
     direct = clegg.pseudo_sensitivity(
         ideal.with_(time_regularization=clegg.TimeRegularization.from_crossover(FC_TABLE, 2.5)), f, 1e-3)
     np.testing.assert_array_equal(given.column("s_meas_db"), direct.s_meas_db)

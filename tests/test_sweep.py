@@ -18,7 +18,7 @@ def test_sweep_table_matches_direct_computation(loop):
     f = np.array([2.0, 10.0, 150.0])
     res = sweep(loop, {"k": [0, 2.5], "bits": [9, 10]}, f, 1e-3, progress=False)
     assert len(res) == 2 * 2 * 3
-    fc = loop.margins().fc_hz
+    fc = clegg.loop_margins(loop).fc_hz
     direct = clegg.pseudo_sensitivity(
         loop.with_(time_regularization=clegg.TimeRegularization.from_crossover(fc, 2.5),
                    sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=10))), f, 1e-3)

@@ -1,16 +1,16 @@
 """clegg: reset control systems with describing functions, H_beta stability and
 sampled-data simulation under quantization and time regularization."""
-from importlib.metadata import PackageNotFoundError, version as _version
-
+from ._version import __version__
 from .analysis.bands import DegradedBand, degraded_band, measured_degraded_band
 from .analysis.closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_loop_hosidf
 from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
-from .analysis.describing import DescribingResponse, describing_response, df_validity, hosidf, sidf, sidf_frd, theta
+from .analysis.describing import DescribingResponse, describing_response, hosidf, sidf, sidf_frd, theta
 from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
 from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
 from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
-from .loop import Loop, SampledStability, TimeRegularization, TimeRegularizationWarning, hold_samples, rho_for
+from .loop import Loop, SampledStability
+from .timereg import TimeRegularization, TimeRegularizationWarning, df_validity, hold_samples, rho_for
 from .simulation.metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
                       quantization_floor_db)
 from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
@@ -24,11 +24,6 @@ from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, S
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
 from .scale.cluster import ClusterError, dask_executor, warm_workers
 from .results import ResultFileError
-
-try:
-    __version__ = _version("clegg")
-except PackageNotFoundError:  # pragma: no cover
-    __version__ = "0.0.0"
 
 __all__ = [
     "ResetElement", "clegg_integrator", "gfore", "gsore", "pi_ci", "cglp", "cglp2",

@@ -41,8 +41,7 @@ def describe_value(v):
         return [describe_value(x) for x in v]
     import control
     if isinstance(v, control.StateSpace):
-        from .lti import abcd
-        return dict(zip("ABCD", (m.tolist() for m in abcd(v))))
+        return {k: np.asarray(getattr(v, k), dtype=float).tolist() for k in "ABCD"}
     raise TypeError(f"describe: no plain-data form for a {type(v).__name__}")
 
 

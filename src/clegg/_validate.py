@@ -197,6 +197,36 @@ def frequencies(name, value, *, allow_zero=False):
     return array(name, value, positive=not allow_zero, nonnegative=allow_zero, what="frequencies")
 
 
+def frequencies_below_nyquist(name, value, fs):
+    """``frequencies(name, value)``, each also below the Nyquist frequency ``fs / 2`` (Hz)."""
+    f = frequencies(name, value)
+    if np.any(f >= fs / 2):
+        raise ValueError(f"{name} must be below the Nyquist frequency fs/2 = {fs / 2:g} Hz, "
+                         f"got {f[f >= fs / 2][:3].tolist()}")
+    return f
+
+
+def amplitudes(amplitude, freqs_hz):
+    """Reference amplitude per frequency from a number, an array (one per frequency) or a
+    callable ``f_hz -> A``; every value finite and > 0."""
+    f = np.asarray(freqs_hz, float)
+    if callable(amplitude):
+        values = []
+        for x in f:
+            try:
+                values.append(real_scalar(f"amplitude({float(x):g})", amplitude(float(x)), positive=True))
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"amplitude: the callable must map a frequency in Hz to a number > 0 ({exc})") \
+                    from None
+        return np.array(values)
+    if np.ndim(amplitude) == 0 and not isinstance(amplitude, np.ndarray):
+        return np.full(f.size, real_scalar("amplitude", amplitude, positive=True))
+    a = array("amplitude", amplitude, positive=True, scalar=False, what="amplitudes (one per frequency)")
+    if a.shape != f.shape:
+        raise ValueError(f"amplitude must have one value per frequency ({f.size}), got shape {a.shape}")
+    return a
+
+
 def reals(name, value, *, what="numbers", **checks):
     """A list of floats from a sequence (list, tuple, 1-D array, generator) of real numbers, checked
     as one ``array(name, ..., **checks)``; a single number or a string is refused, an empty sequence

@@ -14,7 +14,7 @@ import threading
 import warnings
 from pathlib import Path
 
-from . import __version__
+from ._version import __version__
 
 
 class UsageError(Exception):

@@ -327,7 +327,7 @@ def _read(path):
     return (head if isinstance(head, dict) and head.get("format") == FORMAT else None), {}
 
 
-def _pandas():
+def import_pandas():
     try:
         import pandas
     except ImportError:
@@ -361,7 +361,7 @@ class TableResult(Result):
         ImportError
             When pandas is not installed (``pip install 'clegg[pandas]'``).
         """
-        pd = _pandas()
+        pd = import_pandas()
         rows = getattr(self, "rows", None)
         if callable(rows):
             rows = rows()

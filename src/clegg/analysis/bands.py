@@ -30,6 +30,7 @@ import numpy as np
 from .. import _validate as V
 from ..lti import abcd, as_ss, freqresp
 from ..results import TableResult
+from .margins import loop_margins, open_loop
 
 #: Excess of the quantized S_sigma over ``max(ideal, floor)`` (dB) that marks a degraded
 #: frequency: twice the 1.5 dB spread of per-period maxima of a quantized loop that is not
@@ -167,7 +168,6 @@ def _sensitivity(sensitivity, f, basis):
     if isinstance(sensitivity, Loop):
         w = 2 * np.pi * f
         if basis == "sidf":
-            from .margins import open_loop
             L = open_loop(sensitivity.plant, sensitivity.controller, w)
         else:
             L = freqresp(*abcd(sensitivity.controller.base_linear()), w) * freqresp(*abcd(as_ss(sensitivity.plant)), w)
@@ -232,7 +232,6 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     (6.2, 30.8)
     """
     from ..loop import Loop
-    from ..simulation.metrics import amplitudes
     V.choice("basis", basis, set(_BASES))
     c_low = V.real_scalar("c_low", c_low, positive=True)
     c_high = V.real_scalar("c_high", c_high, positive=True)
@@ -249,12 +248,12 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     if freqs_hz is None:
         if not is_loop:
             raise ValueError("freqs_hz: give the frequency grid (only a Loop has a default)")
-        fc = sensitivity.with_(time_regularization=None).margins().fc_hz
+        fc = loop_margins(sensitivity.with_(time_regularization=None)).fc_hz
         f = np.logspace(np.log10(fc) - 4, np.log10(min(sensitivity.fs / 2 * 0.999, 10 * fc)), 2000)
     else:
         f = _sorted_grid("freqs_hz", freqs_hz)
     s = _sensitivity(sensitivity, f, basis)
-    level = s * amplitudes(amplitude, f) / q
+    level = s * V.amplitudes(amplitude, f) / q
     lv = np.log(level)
     iv, brk = _intervals(f, np.minimum(lv - np.log(c_low), np.log(c_high) - lv))
     return DegradedBand(iv, brk, f, level, "predicted",

@@ -347,27 +347,6 @@ def sidf_frd(obj, omega, n=1):
     return control.frd(hosidf(obj, w, n), w)
 
 
-def df_validity(rho):
-    """Highest input frequency (rad/s) at which the SIDF holds under time regularization.
-
-    ``w_DFmax = pi / rho`` (paper eq. 8): above it the hold time exceeds half a
-    period and resets are missed. ``rho`` in s; ``rho = 0`` gives ``inf``.
-
-    Returns
-    -------
-    float
-        ``pi / rho`` in rad/s.
-
-    Examples
-    --------
-    >>> import clegg
-    >>> round(clegg.df_validity(1e-3), 1), clegg.df_validity(0.0)
-    (3141.6, inf)
-    """
-    rho = V.real_scalar("rho", rho, nonnegative=True)
-    return np.inf if rho == 0 else np.pi / rho
-
-
 @dataclass(frozen=True)
 class DescribingResponse(TableResult):
     """SIDF, base-linear response and HOSIDFs of an element or controller on a grid.

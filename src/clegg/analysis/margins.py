@@ -22,7 +22,8 @@ import numpy as np
 from .. import _validate as V
 from ._loopargs import loop_analysis
 from ..controller import as_controller
-from .describing import df_validity, sidf
+from ..timereg import df_validity
+from .describing import sidf
 from ..lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
 from ..results import TableResult
 

@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as V
-from ..loop import Loop, hold_samples, rho_for
+from ..loop import Loop
+from ..analysis.margins import loop_margins
+from ..timereg import hold_samples, rho_for
 from ..simulation.metrics import pseudo_sensitivity
 from ..scale.executors import parallelism
 from ..sensor import Sensor
@@ -180,7 +182,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     nominal = loop.with_(time_regularization=None)
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
-    fc = nominal.margins().fc_hz if fc_hz is None else fc_hz
+    fc = loop_margins(nominal).fc_hz if fc_hz is None else fc_hz
     idle = [float(k) for k in ks if hold_samples(rho_for(fc, k), loop.fs) == 0]
     if idle:  # TR asked for by name, that cannot act: a refusal, not a row equal to the no-TR one
         raise ValueError(f"k_grid: k = {', '.join(f'{k:g}' for k in idle)} give rho = 1/(2 k fc_hz) shorter than one "

@@ -272,7 +272,7 @@ def render(loop, name="reset_ctrl", precision="double"):
     Returns ``(header text, source text, info)``, ``info`` the fields of ``CExport`` other than
     the paths. See ``export_c``.
     """
-    from .. import __version__
+    from .._version import __version__
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     name = _check_name(name)

@@ -29,8 +29,9 @@ def _require_dask():
 
 
 def _worker_version():
-    import clegg
-    return clegg.__version__
+    """clegg's version on a worker (run there: importing this module imports the whole package)."""
+    from .._version import __version__
+    return __version__
 
 
 def warm_kernel(loop):
@@ -136,7 +137,7 @@ def dask_executor(address, loop=None, timeout=None):
     ...     print(exc)
     --scheduler 'tcp://127.0.0.1:9': cannot connect (...)
     """
-    from .. import __version__
+    from .._version import __version__
     if not isinstance(address, str) or not address.strip():
         raise TypeError(f"address must be a scheduler address such as 'tcp://host:8786', got {address!r}")
     if loop is not None:

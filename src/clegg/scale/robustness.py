@@ -25,8 +25,8 @@ import numpy as np
 from .. import _validate as V
 from .executors import parallelism, run_stored
 from ..loop import Loop
-from ..simulation.metrics import _check_freqs, amplitudes, quantization_floor_db, steady_options
-from ..results import TableResult, _pandas
+from ..simulation.metrics import quantization_floor_db, steady_options
+from ..results import TableResult, import_pandas
 from ..simulation import ConvergenceWarning, DivergenceWarning
 from ..simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
 from .store import ChunkStore
@@ -156,7 +156,7 @@ class SampleTable(TableResult):
 
     def to_pandas(self):
         """The tidy table as a ``pandas.DataFrame`` (needs pandas)."""
-        return _pandas().DataFrame({k: self.column(k) for k in self.columns()})
+        return import_pandas().DataFrame({k: self.column(k) for k in self.columns()})
 
     def to_dict(self):
         return {"freqs_hz": self.freqs_hz.tolist(), "per_sample": {k: v.tolist() for k, v in self.per_sample.items()},
@@ -387,8 +387,8 @@ def remaining_samples(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, chun
     if out is None or not resume or not (Path(out) / ChunkStore.MANIFEST).exists():
         return n
     chunk = V.integer("chunk", chunk, low=1)
-    f = _check_freqs(loop, freqs_hz)
-    A = amplitudes(amplitude, f)
+    f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, loop.fs)
+    A = V.amplitudes(amplitude, f)
     done = _mc_store(out, loop, uncertainty, n, seed, chunk, f, A, steady_options(steady), resume).read()
     return n - sum(min(chunk, n - i * chunk) for i in done)
 
@@ -397,8 +397,8 @@ def mc_points(loop, uncertainty, freqs_hz, amplitude, n, seed=0):
     """The S_sigma points of the first ``n`` samples (for ``estimate_steps``): the loops are built
     as the run builds them."""
     nominal = Nominal.of(loop, uncertainty)
-    f = _check_freqs(loop, freqs_hz)
-    A = amplitudes(amplitude, f)
+    f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, loop.fs)
+    A = V.amplitudes(amplitude, f)
     pts = []
     for i in range(n):
         lp = sample_loop(uncertainty, nominal, *draw(uncertainty, nominal, seed, i))
@@ -489,8 +489,8 @@ def monte_carlo(loop, uncertainty, freqs_hz, amplitude, *, n, seed=0, spec=None,
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     nominal = Nominal.of(loop, uncertainty)
-    f = _check_freqs(loop, freqs_hz)
-    A = amplitudes(amplitude, f)
+    f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, loop.fs)
+    A = V.amplitudes(amplitude, f)
     n = V.integer("n", n, low=1)
     if n * f.size > V.real_scalar("max_steps", max_steps, positive=True):  # each point needs >= 1 step
         raise ValueError(f"n = {n} samples at {f.size} frequencies are more points than max_steps = {max_steps:.3g} "

@@ -41,8 +41,10 @@ from .. import _validate as V
 from .._describe import with_fields
 from .executors import parallelism, run_stored
 from ..fileio import write_csv
-from ..loop import Loop, TimeRegularization, rho_for
-from ..simulation.metrics import SigmaPoint, _check_freqs, quantization_floor_db, s_sigma_points, steady_options
+from ..loop import Loop
+from ..analysis.margins import loop_margins
+from ..timereg import TimeRegularization, rho_for
+from ..simulation.metrics import SigmaPoint, quantization_floor_db, s_sigma_points, steady_options
 from ..simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
 from ..sensor import Noise, Quantizer
 from ..simulation import DivergenceWarning
@@ -61,7 +63,7 @@ def _set_k(loop, value, fc_hz):
     k = V.real_scalar("k", value, nonnegative=True)
     if k == 0:
         return _with_hold(loop, 0.0)
-    fc = fc_hz if fc_hz is not None else loop.margins().fc_hz
+    fc = fc_hz if fc_hz is not None else loop_margins(loop).fc_hz
     return _with_hold(loop, rho_for(fc, k))
 
 
@@ -436,7 +438,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     g = expand_grid(grid)
     lists = g.lists
-    f = _check_freqs(loop, freqs_hz)
+    f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, loop.fs)
     A = V.real_scalar("amplitude", amplitude, positive=True)
     threads, workers, executor = parallelism("sweep", threads, workers, executor)
     block = V.integer("block", block, low=1)
@@ -447,7 +449,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     options = {"steady": steady, "max_steps": max_steps}
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
-    fc = (fc_hz if fc_hz is not None else loop.margins().fc_hz) if "k" in lists else None
+    fc = (fc_hz if fc_hz is not None else loop_margins(loop).fc_hz) if "k" in lists else None
     for name, vals in lists.items():  # every value is checked before anything runs
         for v in vals:
             apply_setting(loop, name, v, fc)

@@ -49,8 +49,8 @@ from numba import njit
 from numba.extending import overload
 
 from . import pack as K
-from .products import _compile, _is_tuple, affine, dot
-from .scalar import _flush_period
+from .products import compile_source, is_tuple, affine, dot
+from .scalar import flush_period
 from .step import (NOISE_NONE, SINE_RESYNC, controller_update, noise, quantize_sel, reset_map, reset_test, rng_from_int,
                    sine_resync, sine_rotate)
 
@@ -112,23 +112,23 @@ def store_lanes(buf, off, i, x):
 
 @overload(load_lanes, inline="always")
 def _ov_load_lanes(buf, off, i, like):
-    if _is_tuple(like):
+    if is_tuple(like):
         items = "".join(f"buf[off + {j * LANES} + i], " for j in range(len(like)))
-        return _compile(f"def impl(buf, off, i, like):\n    return ({items})\n")
+        return compile_source(f"def impl(buf, off, i, like):\n    return ({items})\n")
 
 
 @overload(load_lanes_square, inline="always")
 def _ov_load_lanes_square(buf, off, i, like):
-    if _is_tuple(like):
+    if is_tuple(like):
         items = "".join(f"buf[off + {j * LANES} + i], " for j in range(len(like) ** 2))
-        return _compile(f"def impl(buf, off, i, like):\n    return ({items})\n")
+        return compile_source(f"def impl(buf, off, i, like):\n    return ({items})\n")
 
 
 @overload(store_lanes, inline="always")
 def _ov_store_lanes(buf, off, i, x):
-    if _is_tuple(x):
+    if is_tuple(x):
         body = "".join(f"    buf[off + {j * LANES} + i] = x[{j}]\n" for j in range(len(x)))
-        return _compile("def impl(buf, off, i, x):\n" + (body or "    pass\n"))
+        return compile_source("def impl(buf, off, i, x):\n" + (body or "    pass\n"))
 
 
 # ----------------------------------------------------------------------------- lane bookkeeping
@@ -167,7 +167,7 @@ def diverges(y, u, thresh):
 def _end_of_run(stats, b, k, fT, rec0, cur_p, cur_e, cur_em, cur_res, diverged):
     """The scalar kernel's last act: a period is complete when the next sample starts another."""
     if stats.shape[1] > 0 and (diverged or period(k, fT, rec0) != cur_p):
-        _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+        flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
 
 
 @njit(cache=True)
@@ -198,7 +198,7 @@ def _start_period(W, WI, i, stats, k, npl, nc):
     rec0 = WI[K.I_REC_FROM * LANES + i]
     p = period(k, fT, rec0)
     if p != WI[(_NI + K.J_CUR_P) * LANES + i]:
-        _flush_period(stats, WI[H_B * LANES + i], WI[(_NI + K.J_CUR_P) * LANES + i],
+        flush_period(stats, WI[H_B * LANES + i], WI[(_NI + K.J_CUR_P) * LANES + i],
                       W[(SS + K.S_CUR_E) * LANES + i], W[(SS + K.S_CUR_EM) * LANES + i],
                       WI[(_NI + K.J_CUR_RES) * LANES + i])
         WI[(_NI + K.J_CUR_P) * LANES + i] = p

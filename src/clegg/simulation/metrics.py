@@ -159,35 +159,6 @@ def quantization_floor_db(q, amplitude):
     return np.full(a.shape, -np.inf) if q == 0 else 20 * np.log10(q / a)
 
 
-def _check_freqs(loop, freqs_hz):
-    f = V.frequencies("freqs_hz", freqs_hz)
-    if np.any(f >= loop.fs / 2):
-        raise ValueError(f"freqs_hz must be below the Nyquist frequency fs/2 = {loop.fs / 2:g} Hz, "
-                         f"got {f[f >= loop.fs / 2][:3].tolist()}")
-    return f
-
-
-def amplitudes(amplitude, freqs_hz):
-    """Reference amplitude per frequency from a number, an array (one per frequency) or a
-    callable ``f_hz -> A``; every value finite and > 0."""
-    f = np.asarray(freqs_hz, float)
-    if callable(amplitude):
-        values = []
-        for x in f:
-            try:
-                values.append(V.real_scalar(f"amplitude({float(x):g})", amplitude(float(x)), positive=True))
-            except (TypeError, ValueError) as exc:
-                raise type(exc)(f"amplitude: the callable must map a frequency in Hz to a number > 0 ({exc})") \
-                    from None
-        return np.array(values)
-    if np.ndim(amplitude) == 0 and not isinstance(amplitude, np.ndarray):
-        return np.full(f.size, V.real_scalar("amplitude", amplitude, positive=True))
-    a = V.array("amplitude", amplitude, positive=True, scalar=False, what="amplitudes (one per frequency)")
-    if a.shape != f.shape:
-        raise ValueError(f"amplitude must have one value per frequency ({f.size}), got shape {a.shape}")
-    return a
-
-
 def steady_options(steady=None):
     """``steady``, a ``SteadyState``, or the default ``SteadyState()`` for ``None``."""
     opts = SteadyState() if steady is None else steady
@@ -236,8 +207,8 @@ def pseudo_sensitivity(loop, freqs_hz, amplitude, *, steady=None, threads=None, 
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
-    f = _check_freqs(loop, freqs_hz)
-    A = amplitudes(amplitude, f)
+    f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, loop.fs)
+    A = V.amplitudes(amplitude, f)
     V.string("label", label)
     opts = steady_options(steady)
     V.boolean("progress", progress)

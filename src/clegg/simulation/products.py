@@ -23,11 +23,11 @@ from numba import njit, types
 from numba.extending import overload
 
 
-def _is_tuple(t):
+def is_tuple(t):
     return isinstance(t, (types.UniTuple, types.Tuple))
 
 
-def _compile(src):
+def compile_source(src):
     ns = {}
     exec(src, ns)  # noqa: S102 -- the source is built here from integers only
     return ns["impl"]
@@ -121,8 +121,8 @@ def _store_array(row, off, x):
 
 @overload(load, inline="always")
 def _ov_load(row, off, like):
-    if _is_tuple(like):
-        return _compile(_tuple_src("row, off, like", [f"row[off + {i}]" for i in range(len(like))]))
+    if is_tuple(like):
+        return compile_source(_tuple_src("row, off, like", [f"row[off + {i}]" for i in range(len(like))]))
 
     def impl(row, off, like):
         return row[off:off + like.shape[0]].copy()
@@ -131,9 +131,9 @@ def _ov_load(row, off, like):
 
 @overload(load_square, inline="always")
 def _ov_load_square(row, off, like):
-    if _is_tuple(like):
+    if is_tuple(like):
         n = len(like)
-        return _compile(_tuple_src("row, off, like", [f"row[off + {i}]" for i in range(n * n)]))
+        return compile_source(_tuple_src("row, off, like", [f"row[off + {i}]" for i in range(n * n)]))
 
     def impl(row, off, like):
         n = like.shape[0]
@@ -143,9 +143,9 @@ def _ov_load_square(row, off, like):
 
 @overload(store, inline="always")
 def _ov_store(row, off, x):
-    if _is_tuple(x):
+    if is_tuple(x):
         body = "".join(f"    row[off + {i}] = x[{i}]\n" for i in range(len(x)))
-        return _compile("def impl(row, off, x):\n" + (body or "    pass\n"))
+        return compile_source("def impl(row, off, x):\n" + (body or "    pass\n"))
 
     def impl(row, off, x):
         _store_array(row, off, x)
@@ -154,9 +154,9 @@ def _ov_store(row, off, x):
 
 @overload(dot, inline="always")
 def _ov_dot(c, x):
-    if _is_tuple(x):
+    if is_tuple(x):
         n = len(x)
-        return _compile("def impl(c, x):\n    return " + (" + ".join(f"c[{j}] * x[{j}]" for j in range(n)) or "0.0")
+        return compile_source("def impl(c, x):\n    return " + (" + ".join(f"c[{j}] * x[{j}]" for j in range(n)) or "0.0")
                         + "\n")
 
     def impl(c, x):
@@ -166,8 +166,8 @@ def _ov_dot(c, x):
 
 @overload(dot_acc, inline="always")
 def _ov_dot_acc(acc, c, x):
-    if _is_tuple(x):
-        return _compile("def impl(acc, c, x):\n    return acc" + "".join(f" + c[{j}] * x[{j}]" for j in range(len(x)))
+    if is_tuple(x):
+        return compile_source("def impl(acc, c, x):\n    return acc" + "".join(f" + c[{j}] * x[{j}]" for j in range(len(x)))
                         + "\n")
 
     def impl(acc, c, x):
@@ -177,10 +177,10 @@ def _ov_dot_acc(acc, c, x):
 
 @overload(affine, inline="always")
 def _ov_affine(M, v, x, inp):
-    if _is_tuple(x):
+    if is_tuple(x):
         n = len(x)
         rows = [f"v[{i}] * inp" + "".join(f" + M[{i * n + j}] * x[{j}]" for j in range(n)) for i in range(n)]
-        return _compile(_tuple_src("M, v, x, inp", rows))
+        return compile_source(_tuple_src("M, v, x, inp", rows))
 
     def impl(M, v, x, inp):
         return _affine_arrays(M, v, x, inp)
@@ -189,8 +189,8 @@ def _ov_affine(M, v, x, inp):
 
 @overload(select, inline="always")
 def _ov_select(c, a, b):
-    if _is_tuple(a):
-        return _compile(_tuple_src("c, a, b", [f"a[{i}] if c else b[{i}]" for i in range(len(a))]))
+    if is_tuple(a):
+        return compile_source(_tuple_src("c, a, b", [f"a[{i}] if c else b[{i}]" for i in range(len(a))]))
 
     def impl(c, a, b):
         return a.copy() if c else b.copy()

@@ -19,7 +19,7 @@ from .step import NOISE_NONE, controller_step, noise, plant_step, quantize, rng_
 
 
 @njit(cache=True, inline="always")
-def _flush_period(stats, b, p, cur_e, cur_em, cur_res):
+def flush_period(stats, b, p, cur_e, cur_em, cur_res):
     if 0 <= p < stats.shape[1]:
         stats[b, p, K.ST_E_TRUE] = cur_e
         stats[b, p, K.ST_E_MEAS] = cur_em
@@ -123,7 +123,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
         if n_rec > 0:
             p = int(np.floor(fT * k)) - rec0
             if p != cur_p:
-                _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+                flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
                 cur_p = p
                 cur_e = 0.0
                 cur_em = 0.0
@@ -145,7 +145,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
         k += 1
     # a period is complete when the next sample starts another one
     if n_rec > 0 and (diverged or int(np.floor(fT * k)) - rec0 != cur_p):
-        _flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
+        flush_period(stats, b, cur_p, cur_e, cur_em, cur_res)
     # ---------------------------------------------------------------- save the state
     store(st, 0, xp)
     store(st, npl, x)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..loop import TimeRegularization
+from ..timereg import TimeRegularization
 from ..simulation.metrics import pseudo_sensitivity
 from ..simulation.sinusoid import SigmaPoint, s_sigma_points, warn_about
 from .common import claim, db, mm, range_text, runs, save_study

@@ -9,10 +9,11 @@ import control
 import numpy as np
 
 from ..controller import ResetController, cglp_pid
+from ..analysis.margins import loop_margins
 from ..elements import ResetElement
 from ..loop import Loop
 from ..sensor import Noise, Quantizer, Sensor
-from .schema import StudyFileError, _show
+from .schema import StudyFileError, show_value
 
 CGLP_KEYS = ("K", "wi", "wd", "wt", "wr_alpha", "wr", "wf", "gamma")
 DESIGN_OPTIONS = ("cglp_share", "a", "wr", "wf", "wi_factor", "wf_factor", "order")
@@ -111,7 +112,7 @@ def _check_points(loop, st):
         raise StudyFileError(
             f"study.freqs_hz: {n} frequencies x {len(st['tr_k'])} tr_k need at least {least:.3g} loop-steps (about "
             f"{least / NOMINAL_STEPS_PER_SECOND / 60:.3g} min at {NOMINAL_STEPS_PER_SECOND:.2g} loop-steps/s), more "
-            f"than study.max_steps = {max_steps:.3g}; use fewer points or raise max_steps, got {_show(st['freqs_hz'])}")
+            f"than study.max_steps = {max_steps:.3g}; use fewer points or raise max_steps, got {show_value(st['freqs_hz'])}")
 
 
 #: ``[uncertainty]`` keys that are distributions or noise options of ``clegg.Uncertainty``.
@@ -137,7 +138,7 @@ def margins(loop, study=None):
     """SIDF margins of a study's loop. A loop without a crossover is a study-file mistake: the
     message names the controller's gain key (``controller.K`` for a CgLp-PID)."""
     try:
-        return loop.margins()
+        return loop_margins(loop)
     except ValueError as exc:
         msg = _first_line(exc).replace("loop_margins: ", "").replace("; widen omega", "")
         c = (study or {}).get("controller", {})

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import systems
-from ..loop import Loop, TimeRegularization
+from ..loop import Loop
+from ..timereg import TimeRegularization
 from ..simulation.metrics import pseudo_sensitivity
 from ..sensor import Quantizer, Sensor
 from ..simulation import simulate

@@ -8,7 +8,7 @@ import math
 import re
 from pathlib import Path
 
-from .. import __version__
+from .._version import __version__
 from ..fileio import atomic_write
 
 _CSS = """body{font-family:sans-serif;max-width:1280px;margin:auto;padding:1em;line-height:1.35}

@@ -3,6 +3,7 @@ into ``OUT/monte_carlo/k_<k>/`` (resumable), with the percentile-band figure and
 from __future__ import annotations
 
 from ..fileio import write_csv
+from ..analysis.margins import loop_margins
 from ..scale.robustness import estimate_mc_steps, monte_carlo, remaining_samples
 from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND
 from ..scale.sweeps import apply_setting
@@ -11,7 +12,7 @@ from .schema import StudyFileError
 
 
 def _tr_fc(loop, opt):
-    return opt.get("tr_fc_hz") or (loop.margins().fc_hz if any(opt["tr_k"]) else None)
+    return opt.get("tr_fc_hz") or (loop_margins(loop).fc_hz if any(opt["tr_k"]) else None)
 
 
 def check_budget(loop, opt, out, resume):

@@ -1,7 +1,7 @@
 """Files of a study run: the table, the settings that re-run it, and the summary."""
 from __future__ import annotations
 
-from .. import __version__
+from .._version import __version__
 from ..fileio import write_json
 
 

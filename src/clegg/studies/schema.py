@@ -191,7 +191,7 @@ REQUIRED_SECTIONS = ("plant", "controller", "simulation", "study")
 _TOP = ("name",) + SECTIONS
 
 
-def _show(v, limit=60):
+def show_value(v, limit=60):
     """A value as the user wrote it (TOML/JSON spelling), shortened."""
     try:
         s = json.dumps(v, ensure_ascii=False, allow_nan=True)
@@ -219,7 +219,7 @@ def _is_num(v):
 
 
 def _bad(key, v, extra=""):
-    return StudyFileError(f"{key.path}: must be {key.allowed()}{extra}, got {_show(v)}")
+    return StudyFileError(f"{key.path}: must be {key.allowed()}{extra}, got {show_value(v)}")
 
 
 def _check_number(key, v):
@@ -247,7 +247,7 @@ def check_value(key, v):
             try:
                 _check_number(key, x)
             except StudyFileError:
-                raise _bad(key, v, f" (entry {_show(x)} is not)") from None
+                raise _bad(key, v, f" (entry {show_value(x)} is not)") from None
         return v
     if key.kind == "matrix":
         rows = [[v]] if _is_num(v) else v
@@ -280,9 +280,9 @@ def _check_distribution(key, v):
         if name not in v:
             raise StudyFileError(f"{key.path}.{name}: missing (a {v['dist']} distribution takes {', '.join(want)})")
         if not _is_num(v[name]) or not math.isfinite(v[name]):
-            raise StudyFileError(f"{key.path}.{name}: must be a number, got {_show(v[name])}")
+            raise StudyFileError(f"{key.path}.{name}: must be a number, got {show_value(v[name])}")
     if not isinstance(v.get("relative", False), bool):
-        raise StudyFileError(f"{key.path}.relative: must be true or false, got {_show(v['relative'])}")
+        raise StudyFileError(f"{key.path}.relative: must be true or false, got {show_value(v['relative'])}")
     from ..scale.uncertainty import Distribution
     try:
         Distribution.from_dict(v, key.path)
@@ -317,7 +317,7 @@ def _check_plant(d):
             raise _bad(keys["den"], d["den"], " with a nonzero entry")
         if len(d["num"]) >= len(d["den"]):
             raise StudyFileError(f"plant.num: the plant must be strictly proper (fewer num than den "
-                                 f"coefficients), got num {_show(d['num'])} and den {_show(d['den'])}")
+                                 f"coefficients), got num {show_value(d['num'])} and den {show_value(d['den'])}")
     elif any(k in d for k in ("A", "B", "C")):
         _require_together("plant", d, ("A", "B", "C"))
         n, m = _shape(keys["A"], d["A"])
@@ -346,7 +346,7 @@ def _check_sensor(d):
 def _section(d, sec, ctype=None):
     """Check the keys of one section (unknown keys, kinds, ranges); fill defaults."""
     if not isinstance(d, dict):
-        raise StudyFileError(f"{sec}: must be a table ([{sec}]), got {_show(d)}")
+        raise StudyFileError(f"{sec}: must be a table ([{sec}]), got {show_value(d)}")
     keys = _keys_of(sec, ctype)
     out = {}
     for name, v in d.items():
@@ -377,7 +377,7 @@ def validate(d):
         The first problem, as ``section.key: what is wrong, got VALUE``.
     """
     if not isinstance(d, dict):
-        raise StudyFileError(f"study: the file must hold a table of sections, got {_show(d)}")
+        raise StudyFileError(f"study: the file must hold a table of sections, got {show_value(d)}")
     for name in d:
         if name not in _TOP:
             raise _unknown("", name, list(_TOP), "section")
@@ -401,7 +401,7 @@ def validate(d):
         if ctype == "design" and a in c and b in c:
             raise StudyFileError(f"controller.{b}: controller.{a} and controller.{b} both set "
                                  + ("the CgLp lead pole wf" if a == "wf" else "the split of the lead between D and "
-                                    "the CgLp") + f"; give one of them (got {a} = {_show(c[a])}, {b} = {_show(c[b])})")
+                                    "the CgLp") + f"; give one of them (got {a} = {show_value(c[a])}, {b} = {show_value(c[b])})")
     if "shaping_den" in out["controller"] and all(x == 0 for x in out["controller"]["shaping_den"]):
         raise _bad(_keys_of("controller")["shaping_den"], out["controller"]["shaping_den"], " with a nonzero entry")
     out["sensor"] = _section(d.get("sensor", {}), "sensor")
@@ -415,20 +415,20 @@ def validate(d):
     ks = out["study"]["tr_k"]
     for i, k in enumerate(ks):
         if k in ks[:i]:
-            raise StudyFileError(f"study.tr_k: {_show(k)} is given twice (each k once), got {_show(ks)}")
+            raise StudyFileError(f"study.tr_k: {show_value(k)} is given twice (each k once), got {show_value(ks)}")
     fr, fs = out["study"]["freqs_hz"], out["simulation"]["fs"]
     if fr[1] >= fs / 2:
         raise StudyFileError(f"study.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
-                             f"(simulation.fs = {fs:g}), got {_show(fr)}")
+                             f"(simulation.fs = {fs:g}), got {show_value(fr)}")
     if out["study"].get("tr_fc_hz", 0) >= fs / 2:
         raise StudyFileError(f"study.tr_fc_hz: the design crossover must be below fs/2 = {fs / 2:g} Hz "
-                             f"(simulation.fs = {fs:g}), got {_show(out['study']['tr_fc_hz'])}")
+                             f"(simulation.fs = {fs:g}), got {show_value(out['study']['tr_fc_hz'])}")
     if "uncertainty" in d:
         u = out["uncertainty"] = _section(d["uncertainty"], "uncertainty")
         _require_together("uncertainty", u, ("spec_freqs_hz", "spec_max_db"))
         if "noise_kind" in u and "noise" in out["sensor"]:
-            raise StudyFileError(f"uncertainty.noise_kind: sensor.noise = {_show(out['sensor']['noise'])} and "
-                                 f"uncertainty.noise_kind = {_show(u['noise_kind'])} both set the kind of the noise; "
+            raise StudyFileError(f"uncertainty.noise_kind: sensor.noise = {show_value(out['sensor']['noise'])} and "
+                                 f"uncertainty.noise_kind = {show_value(u['noise_kind'])} both set the kind of the noise; "
                                  "noise_kind is for a sensor without noise: give one of them")
         if "spec_freqs_hz" in u:
             sf, sm = u["spec_freqs_hz"], u["spec_max_db"]
@@ -436,7 +436,7 @@ def validate(d):
                 raise StudyFileError(f"uncertainty.spec_max_db: one bound per frequency of spec_freqs_hz "
                                      f"({len(sf)}), got {len(sm)}")
             if any(b <= a for a, b in zip(sf, sf[1:])):
-                raise StudyFileError(f"uncertainty.spec_freqs_hz: must be increasing, got {_show(sf)}")
+                raise StudyFileError(f"uncertainty.spec_freqs_hz: must be increasing, got {show_value(sf)}")
     return out
 
 
@@ -488,7 +488,7 @@ def reference_table():
         req = {"": "", "yes": "yes"}.get(k.required, k.required)
         if k.required in CONTROLLER_TYPES:
             req = f"for {k.required}"
-        default = "" if k.default is None else _show(k.default)
+        default = "" if k.default is None else show_value(k.default)
         lines.append(f"| `{k.path}` | {k.kind} | {k.unit} | {k.allowed().replace('|', '/')} | {default} | "
                      f"{req} | {k.doc}{scope} |")
     return "\n".join(lines)

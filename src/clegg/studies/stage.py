@@ -14,7 +14,8 @@ import numpy as np
 
 from .. import systems
 from ..analysis.bands import degraded_band, measured_degraded_band
-from ..loop import Loop, TimeRegularization
+from ..loop import Loop
+from ..timereg import TimeRegularization
 from ..simulation.metrics import error_cpsd, pseudo_sensitivity
 from ..plotting import plot_cpsd
 from ..sensor import Quantizer, Sensor, uniform_noise, white_noise
