@@ -37,7 +37,7 @@ import numpy as np
 
 import clegg
 from clegg.scale.robustness import CHUNK, estimate_mc_steps
-from clegg.studies.study_file import build, load
+from clegg.studyfile.study_file import build, load
 
 HERE = Path(__file__).parent
 STUDY = HERE.parent / "examples" / "stage_robust.toml"

@@ -39,8 +39,8 @@ html_title = "clegg"
 
 
 def _generate(app):
-    """Pages generated from the code: the study-file reference from ``clegg.studies.schema``."""
-    from clegg.studies.schema import reference_table
+    """Pages generated from the code: the study-file reference from ``clegg.studyfile.schema``."""
+    from clegg.studyfile.schema import reference_table
 
     out = HERE / "generated"
     out.mkdir(exist_ok=True)

@@ -100,7 +100,7 @@ def test_study_file_case(tmp_path, capsys, make, code, needles):
 
 
 def test_byte_order_mark_is_accepted(tmp_path):
-    from clegg.studies.study_file import load
+    from clegg.studyfile.study_file import load
     p = tmp_path / "bom.toml"
     p.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
     assert load(p)["simulation"]["fs"] == 10000.0

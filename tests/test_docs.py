@@ -27,7 +27,7 @@ def test_docs_build_without_warnings(tmp_path):
     missing = [n for n in clegg.__all__ if f'id="clegg.{n}"' not in api]
     assert not missing, f"exported but not in the API reference: {missing}"
     keys = (tmp_path / "html" / "study-files.html").read_text()
-    from clegg.studies.schema import KEYS
+    from clegg.studyfile.schema import KEYS
     assert all(k.path in keys for k in KEYS)
 
 
@@ -38,7 +38,7 @@ def test_every_note_is_in_the_toctree():
 
 
 def test_study_file_example_in_the_docs_is_valid():
-    from clegg.studies.schema import validate
+    from clegg.studyfile.schema import validate
     text = (DOCS / "study-files.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     d = validate(tomllib.loads(block))

@@ -196,7 +196,7 @@ def test_cli_export(tmp_path, capsys):
     assert (tmp_path / "mass_ctrl.h").is_file() and (tmp_path / "mass_ctrl.c").is_file()
     # the study's TR setting is what clegg run simulated: rho = 1/(2 k f_c), f_c the study's tr_fc_hz
     # (149.92 Hz, Table I's wc; the SIDF loop crosses at 171.2 Hz, which would give another hold)
-    _, opt = clegg.studies.study_file.build(clegg.studies.study_file.load("examples/mass.toml"))
+    _, opt = clegg.studyfile.study_file.build(clegg.studyfile.study_file.load("examples/mass.toml"))
     rho = 1 / (2 * 2.5 * opt["tr_fc_hz"])
     assert clegg.hold_samples(rho, 10e3) != clegg.hold_samples(1 / (2 * 2.5 * 171.2), 10e3)
     assert f"hold = {clegg.hold_samples(rho, 10e3)} samples" in (tmp_path / "mass_ctrl.h").read_text()

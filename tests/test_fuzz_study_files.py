@@ -13,7 +13,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from clegg.cli import main
-from clegg.studies.schema import SECTIONS
+from clegg.studyfile.schema import SECTIONS
 from study_texts import study
 
 BASE = tomllib.loads(study(freqs="[20.0, 200.0, 2]", name="fuzz"))

@@ -384,7 +384,7 @@ def test_export_refuses_an_unstable_sampled_loop_unless_asked(tmp_path, capsys):
 
 def test_settings_json_records_the_whole_loop(tmp_path):
     """A truncating quantizer in a study file is in the run's settings.json and its sweep's key."""
-    from clegg.studies.study_file import run_study
+    from clegg.studyfile.study_file import run_study
     p = stage_file(tmp_path, **{"q = 80e-9": 'q = 80e-9\nmode = "floor"', "tr_k = [0, 2.5, 1.0]": "tr_k = [0]"})
     out, _ = run_study(p, tmp_path / "o", quiet=True)
     s = json.loads((out / "settings.json").read_text())

@@ -7,7 +7,7 @@ import pytest
 
 import clegg
 from clegg.cli import main
-from clegg.studies.amplitude import choose_amplitude, judge
+from clegg.paper.amplitude import choose_amplitude, judge
 
 # the paper's studies (claims 1-7, --quick) behind every test here: a long study, run by `make test`
 pytestmark = pytest.mark.slow

@@ -10,7 +10,7 @@ GOOD = (EXAMPLES / "stage.toml").read_text()
 
 
 def test_examples_build():
-    from clegg.studies.study_file import build, load
+    from clegg.studyfile.study_file import build, load
     for f in EXAMPLES.glob("*.toml"):
         loop, opt = build(load(f))
         assert opt["amplitude"] > 0 and loop.fs == 10000.0
@@ -91,7 +91,7 @@ def test_example_scripts_run(tmp_path, monkeypatch):
 
 def test_readme_reference_table_is_generated_from_the_schema():
     import re
-    from clegg.studies.schema import reference_table
+    from clegg.studyfile.schema import reference_table
     text = (Path(__file__).parent.parent / "README.md").read_text()
     m = re.search(r"<!-- study-file reference: start -->\n(.*?)\n<!-- study-file reference: end -->", text, re.S)
     assert m, "README has no study-file reference table"
@@ -120,7 +120,7 @@ def test_diverged_points_fail_the_run_and_are_counted(tmp_path, capsys):
 
 def test_many_settings_are_drawn_as_a_heat_map(tmp_path):
     import numpy as np
-    from clegg.studies.plot import MAX_CURVES, plot_study
+    from clegg.studyfile.plot import MAX_CURVES, plot_study
     from clegg.simulation.metrics import PseudoSensitivity
     f = np.array([1.0, 10.0, 100.0])
     ks = [0.5 * i for i in range(MAX_CURVES + 3)]
@@ -133,8 +133,8 @@ def test_many_settings_are_drawn_as_a_heat_map(tmp_path):
 
 def test_validation_is_idempotent():
     # a run's settings.json holds the validated study: validating it again changes nothing
-    from clegg.studies.schema import validate
-    from clegg.studies.study_file import load
+    from clegg.studyfile.schema import validate
+    from clegg.studyfile.study_file import load
     for f in EXAMPLES.glob("*.toml"):
         d = load(f)
         assert validate(d) == d, f.name
@@ -144,7 +144,7 @@ def test_shaped_reset_in_a_study_file(tmp_path):
     """[controller] shaping_num/shaping_den give the trigger filter C_s (shaped reset)."""
     import control
     import numpy as np
-    from clegg.studies.study_file import build, load
+    from clegg.studyfile.study_file import build, load
     f = tmp_path / "shaped.toml"
     f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [0.01, 1.0]\nshaping_den = [0.001, 1.0]"))
     loop, _ = build(load(f))

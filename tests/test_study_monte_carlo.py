@@ -53,7 +53,7 @@ def test_clegg_run_writes_the_monte_carlo_tables_and_figure(run):
     assert set(summary["monte_carlo"]) == {"standard reset", "TR - 2.5 fc"}
     assert summary["monte_carlo"]["standard reset"]["n"] == 5
     # the same as the library called directly on the study's loop
-    from clegg.studies.study_file import build, load
+    from clegg.studyfile.study_file import build, load
     from clegg.scale.sweeps import apply_setting
     loop, opt = build(load(f))
     mo = opt["uncertainty"]
@@ -126,7 +126,7 @@ def test_scheduler_mistakes_are_one_line_exit_2(run, tmp_path, capsys, monkeypat
     ('[uncertainty]\nn = 4\nnoise_seed = "random"\n', "uncertainty.noise_seed"),
 ])
 def test_uncertainty_section_checks(tmp_path, capsys, section, key):
-    from clegg.studies.study_file import StudyFileError, build, load
+    from clegg.studyfile.study_file import StudyFileError, build, load
     f = _write(tmp_path, study("stage") + section)
     if key is None:
         build(load(f))
@@ -136,7 +136,7 @@ def test_uncertainty_section_checks(tmp_path, capsys, section, key):
 
 
 def test_mass_plant_has_no_resonance_to_vary(tmp_path):
-    from clegg.studies.study_file import StudyFileError, build, load
+    from clegg.studyfile.study_file import StudyFileError, build, load
     f = _write(tmp_path, study("mass") + '[uncertainty]\nn = 4\nresonance_hz = {dist = "uniform", low = 1, high = 2}\n')
     with pytest.raises(StudyFileError, match="uncertainty.resonance_hz: the plant 1/\\(m s\\^2\\) has no resonance"):
         build(load(f))

@@ -90,7 +90,7 @@ def test_sigterm_and_sigint_stop_the_run_and_leave_it_resumable(tmp_path, sig, m
     def first_call(chunks, threads=None):
         raise Stop(len(chunks))
     monkeypatch.setattr(sw, "run_chunks", first_call)
-    from clegg.studies.study_file import run_study
+    from clegg.studyfile.study_file import run_study
     with warnings.catch_warnings():
         warnings.simplefilter("error", ResultStoreWarning)
         with pytest.raises(Stop):

@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _cmd_paper(args):
     from .fileio import ensure_folder
-    from .studies.paper import run_paper
+    from .paper.run import run_paper
     out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, threads=args.threads, quiet=args.quiet)
     print(out)
     return 0
@@ -38,14 +38,14 @@ def _cmd_paper(args):
 
 def _cmd_run(args):
     # a StudyFileError is a ValueError: main() reports it as one line, exit code 2
-    from .studies.study_file import run_study
+    from .studyfile.study_file import run_study
     out = args.out or f"results/{Path(args.study).stem}"
     if args.scheduler is None:
         out, summary = run_study(args.study, out, resume=args.resume, threads=args.threads, workers=args.workers,
                                  quiet=args.quiet, out_flag="--out")
     else:
         from .scale.cluster import dask_executor
-        from .studies.study_file import build, load
+        from .studyfile.study_file import build, load
         loop, _ = build(load(args.study))  # a bad study file is reported before connecting
         with dask_executor(args.scheduler, loop) as ex:
             out, summary = run_study(args.study, out, resume=args.resume, quiet=args.quiet, out_flag="--out",
@@ -73,7 +73,7 @@ def _cmd_check(args):
     if args.loop in ("mass", "stage"):  # the continuous-time loops of the paper
         target = (getattr(systems, f"{args.loop}_plant")(), getattr(systems, f"{args.loop}_controller")())
     else:  # a study's loop as it runs: its hold and its sampled base-linear loop are checked too
-        from .studies.study_file import build, load, margins
+        from .studyfile.study_file import build, load, margins
         study = load(args.loop)
         loop, _ = build(study)
         margins(loop, study)
@@ -98,7 +98,7 @@ def _cmd_check(args):
 
 def _cmd_export(args):
     from .export import export_c
-    from .studies.study_file import build, load
+    from .studyfile.study_file import build, load
     from .scale.sweeps import apply_setting
     loop, opt = build(load(args.study))
     ks = sorted(set(opt["tr_k"]))

@@ -30,7 +30,7 @@ def run_study(path, out, resume=False, threads=None, workers=None, quiet=False, 
 
     The study file is checked before the folder is made; ``out_flag`` is how messages name the
     folder (the command line says ``--out``). With an ``[uncertainty]`` section a Monte Carlo run
-    of each ``tr_k`` follows the sweep (``clegg.studies.robust``). ``executor`` (e.g. a Dask
+    of each ``tr_k`` follows the sweep (``clegg.studyfile.robust``). ``executor`` (e.g. a Dask
     cluster's) runs the chunks of both instead of this process (``threads`` kernel threads) or
     ``workers`` worker processes.
     """

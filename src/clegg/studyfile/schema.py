@@ -1,6 +1,6 @@
 """Study-file schema: every section and key of a study file, its type, unit and range, in one
 table (``KEYS``). The checks, the error messages and the reference table of the README
-(``reference_table()``, or ``python -m clegg.studies.schema``) are all derived from it.
+(``reference_table()``, or ``python -m clegg.studyfile.schema``) are all derived from it.
 
 Why a table and not a schema library: the file is small (six sections, ~40 keys, a few rules
 between keys such as "q, or full_scale and bits"), the messages must have one exact shape

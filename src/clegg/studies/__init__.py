@@ -1,1 +1,0 @@
-"""The paper's studies, each a small declarative recipe."""
