@@ -607,12 +607,15 @@ RESULT_FILES = [
     ("load JSON of a missing clegg type", load("LoopMargins", lambda t: _rewritten(
         t, '{"format": "clegg-result", "version": 1, "type": "clegg.nothere:X", "fields": {}}')),
      ResultFileError, r"r.json: holds 'clegg.nothere:X'"),
+    ("load JSON of an unknown type name", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 2, "type": "NoSuchResult", "fields": {}}')),
+     ResultFileError, r"r.json: holds 'NoSuchResult', which is not a clegg result type"),
     ("load JSON with a damaged field", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 1, "type": "clegg.analysis.margins:LoopMargins", "fields": {"wc": {"a": 1,'
+        t, '{"format": "clegg-result", "version": 2, "type": "LoopMargins", "fields": {"wc": {"a": 1,'
            ' "b": 2}}}')), ResultFileError, "r.json"),
     ("load JSON version 99", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 99, "type": "clegg.analysis.margins:LoopMargins", "fields": {}}')),
-     ResultFileError, "version <= 1"),
+        t, '{"format": "clegg-result", "version": 99, "type": "LoopMargins", "fields": {}}')),
+     ResultFileError, "version <= 2"),
     ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
      "r.json: not a clegg result file"),
     ("load a path a number", lambda t: (lambda: clegg.LoopMargins.load(3)), TypeError, "path must be a path"),

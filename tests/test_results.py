@@ -179,6 +179,69 @@ def test_load_refuses_another_type_and_other_files(results, tmp_path):
         clegg.PseudoSensitivity.load(tmp_path / "ps.json")
 
 
+def _dataclass_names(value):
+    """Every ``"__dataclass__"`` name in a saved header, nested ones included."""
+    if isinstance(value, dict):
+        own = [value["__dataclass__"]] if "__dataclass__" in value else []
+        return own + [n for v in value.values() for n in _dataclass_names(v)]
+    if isinstance(value, list):
+        return [n for v in value for n in _dataclass_names(v)]
+    return []
+
+
+@pytest.mark.parametrize("kind", ["MonteCarloResult", "SweepResult", "LoopMargins"])
+def test_a_saved_file_names_classes_not_modules(results, kind, tmp_path):
+    """The header names each type, nested ones too, by its class name alone: no module path."""
+    head = json.loads(results[kind].save(tmp_path / "r.json").read_text())
+    names = [head["type"]] + _dataclass_names(head["fields"])
+    assert head["type"] == kind and head["version"] == 2
+    assert all("." not in n and ":" not in n for n in names), names
+    assert "clegg." not in json.dumps(head)
+
+
+def test_a_saved_file_survives_moving_its_class(results, tmp_path, monkeypatch):
+    """Moving a result type to another module (here: its ``__module__`` changed after saving, and
+    the old module no longer holding it) keeps the file readable."""
+    res = results["LoopMargins"]
+    path = res.save(tmp_path / "m.npz")
+    old = sys.modules[clegg.LoopMargins.__module__]
+    monkeypatch.setattr(clegg.LoopMargins, "__module__", "clegg.elsewhere.moved")
+    monkeypatch.delattr(old, "LoopMargins")
+    monkeypatch.setitem(sys.modules, "clegg.elsewhere.moved", type(sys)("clegg.elsewhere.moved"))
+    monkeypatch.setattr(sys.modules["clegg.elsewhere.moved"], "LoopMargins", clegg.LoopMargins, raising=False)
+    assert_same(res, clegg.LoopMargins.load(path), "LoopMargins")
+
+
+def test_a_version_1_file_is_read_by_its_class_name(results, tmp_path):
+    """Version 1 named a type ``"module:Class"``; a module path that no longer exists still loads."""
+    res = results["LoopMargins"]
+    head = json.loads(res.save(tmp_path / "m.json").read_text())
+    head.update(version=1, type="clegg.margins:LoopMargins")
+    (tmp_path / "m.json").write_text(json.dumps(head, allow_nan=True))
+    assert_same(res, clegg.LoopMargins.load(tmp_path / "m.json"), "LoopMargins")
+
+
+def test_no_two_saved_types_share_a_name():
+    """The registry is keyed on class names: every dataclass of the package has its own."""
+    import importlib
+    import pkgutil
+
+    from clegg.results import saved_types
+    for m in pkgutil.walk_packages(clegg.__path__, "clegg."):
+        importlib.import_module(m.name)
+    registry = saved_types()
+    assert "LoopMargins" in registry and "ResetController" in registry
+    assert {k: v for k, v in registry.items() if len(v) > 1} == {}
+
+
+def test_saving_a_foreign_dataclass_is_refused(tmp_path):
+    @dataclasses.dataclass(frozen=True)
+    class Foreign(Result):
+        x: float = 1.0
+    with pytest.raises(TypeError, match="cannot save a .*Foreign"):
+        Foreign().save(tmp_path / "f.json")
+
+
 @pytest.mark.parametrize("kind", sorted(TABULAR))
 def test_to_pandas(results, kind):
     res = results[kind]

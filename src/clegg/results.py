@@ -11,7 +11,8 @@ formats chosen by the file's suffix:
 
 Both are exact: ``load`` gives back the same numbers bit for bit (floats are written with
 ``repr``, NaN and infinities included), the same dtypes and shapes, tuples as tuples. The file
-names the type it holds; ``load`` only rebuilds dataclasses of the ``clegg`` package and refuses
+names the type it holds by its class name, never its module (``saved_types``), so a type moved to
+another module still loads; ``load`` only rebuilds dataclasses of the ``clegg`` package and refuses
 a file holding another type. Files are written atomically (``clegg.fileio.atomic_path``).
 """
 from __future__ import annotations
@@ -27,8 +28,9 @@ import numpy as np
 from .fileio import atomic_path, atomic_write
 
 FORMAT = "clegg-result"
-#: Version of the file layout; ``load`` reads this version and refuses newer ones.
-FORMAT_VERSION = 1
+#: Version of the file layout; ``load`` reads this version and the older ones and refuses newer ones.
+#: Version 2 names types by class name (``"LoopMargins"``); version 1 named them ``"module:Class"``.
+FORMAT_VERSION = 2
 _META = "__clegg_result__"
 
 
@@ -37,24 +39,47 @@ class ResultFileError(ValueError):
 
 
 # ----------------------------------------------------------------------------- encoding
+def saved_types():
+    """The registry of the types a result file may hold: ``{class name: set of classes}`` of
+    every dataclass of the ``clegg`` package in a loaded module.
+
+    A file names each type by its class name only (never its module), so moving a type to
+    another module keeps every saved file readable; two clegg dataclasses with one name would be
+    ambiguous, and ``save`` refuses them (``tests/test_results.py`` checks there are none).
+    ``import clegg`` loads every module of the public API, so each of its types is here.
+    """
+    import sys
+    registry = {}
+    for name, module in list(sys.modules.items()):
+        if module is None or not (name == "clegg" or name.startswith("clegg.")):
+            continue
+        for obj in list(vars(module).values()):
+            if (isinstance(obj, type) and dataclasses.is_dataclass(obj)
+                    and str(getattr(obj, "__module__", "")).split(".")[0] == "clegg"):
+                registry.setdefault(obj.__qualname__, set()).add(obj)
+    return registry
+
+
 def _type_name(cls):
-    return f"{cls.__module__}:{cls.__qualname__}"
+    """The name a file holds for ``cls``: its class name, which must name it alone."""
+    found = saved_types().get(cls.__qualname__, set())
+    if found != {cls}:
+        why = "not a clegg type" if not found or cls not in found else "two clegg types have that name"
+        raise TypeError(f"cannot save a {cls.__qualname__} ({why})")
+    return cls.__qualname__
 
 
 def _resolve(name, path):
-    import importlib
-    module, _, qual = str(name).partition(":")
-    if module != "clegg" and not module.startswith("clegg."):
+    """The class a file's type name stands for; a version-1 file's ``"module:Class"`` is read by
+    its class name."""
+    name = str(name)
+    module, sep, qual = name.partition(":")
+    if sep and module != "clegg" and not module.startswith("clegg."):
         raise ResultFileError(f"{path}: holds {name!r}, not a clegg type")
-    try:
-        obj = importlib.import_module(module)
-    except ImportError:
-        obj = None
-    for part in qual.split("."):
-        obj = getattr(obj, part, None)
-    if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
+    found = saved_types().get(qual if sep else name, set())
+    if len(found) != 1:
         raise ResultFileError(f"{path}: holds {name!r}, which is not a clegg result type")
-    return obj
+    return next(iter(found))
 
 
 class _Encoder:
