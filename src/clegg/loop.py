@@ -212,7 +212,7 @@ class Loop:
 
     @property
     def hold_samples(self):
-        """The hold in samples (``clegg.loop.hold_samples``): a reset needs more samples than this
+        """The hold in samples (``clegg.timereg.hold_samples``): a reset needs more samples than this
         since the last one. Every sampled mode uses this one integer."""
         return hold_samples(self.rho, self.fs)
 
