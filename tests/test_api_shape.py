@@ -113,7 +113,7 @@ def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkey
 def test_executor_with_threads_or_workers_is_refused():
     from concurrent.futures import ThreadPoolExecutor
 
-    from clegg import executors
+    from clegg.scale import executors
     with ThreadPoolExecutor(1) as ex:
         with pytest.raises(ValueError, match=r"^sweep: give executor or threads, not both \(got threads=2 and"):
             executors.parallelism("sweep", executor=ex, threads=2)
