@@ -93,8 +93,8 @@ def test_wrong_shapes_say_what_is_expected(call, match):
 
 
 @pytest.mark.parametrize("module, call", [
-    ("sweeps", lambda **kw: clegg.sweep(LOOP, {"k": [0.0]}, [150.0], 30e-6, progress=False, **kw)),
-    ("robustness", lambda **kw: clegg.monte_carlo(LOOP, clegg.Uncertainty(gain=clegg.Distribution.fixed(1.0)),
+    ("scale.sweeps", lambda **kw: clegg.sweep(LOOP, {"k": [0.0]}, [150.0], 30e-6, progress=False, **kw)),
+    ("scale.robustness", lambda **kw: clegg.monte_carlo(LOOP, clegg.Uncertainty(gain=clegg.Distribution.fixed(1.0)),
                                                   [150.0], 30e-6, n=2, progress=False, **kw)),
 ], ids=["sweep", "monte_carlo"])
 def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkeypatch):
