@@ -353,6 +353,8 @@ def _read(path):
 
 
 def import_pandas():
+    """The ``pandas`` module, or an ``ImportError`` saying how to install it (the ``clegg[pandas]``
+    extra); every ``to_pandas`` calls it."""
     try:
         import pandas
     except ImportError:

@@ -24,10 +24,14 @@ from numba.extending import overload
 
 
 def is_tuple(t):
+    """True for a numba tuple type (homogeneous or not): how the generated products tell a
+    tuple of matrix entries from an array."""
     return isinstance(t, (types.UniTuple, types.Tuple))
 
 
 def compile_source(src):
+    """The function ``impl`` defined by the Python source ``src`` (built from integers by the
+    generators of this module and of ``lanes``)."""
     ns = {}
     exec(src, ns)  # noqa: S102 -- the source is built here from integers only
     return ns["impl"]

@@ -20,6 +20,8 @@ from .step import NOISE_NONE, controller_step, noise, plant_step, quantize, rng_
 
 @njit(cache=True, inline="always")
 def flush_period(stats, b, p, cur_e, cur_em, cur_res):
+    """Write the finished period ``p`` of loop ``b`` into ``stats`` (``pack.ST_*`` columns); a
+    period beyond the buffer's capacity is dropped. The scalar and the lane kernels both use it."""
     if 0 <= p < stats.shape[1]:
         stats[b, p, K.ST_E_TRUE] = cur_e
         stats[b, p, K.ST_E_MEAS] = cur_em
