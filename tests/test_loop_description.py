@@ -16,7 +16,7 @@ import clegg
 from clegg import systems
 from clegg._describe import with_fields
 from clegg.cli import main
-from clegg.sweeps import SETTINGS, apply_setting, sweep
+from clegg.scale.sweeps import SETTINGS, apply_setting, sweep
 
 STAGE_TOML = open("examples/stage.toml").read()
 
@@ -143,7 +143,7 @@ def test_a_setting_keeps_every_field_it_does_not_set(name):
     (clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2), noise_seed="fixed"), ("plant",)),
 ], ids=["q", "noise_level", "gain"])
 def test_a_monte_carlo_sample_keeps_every_field_it_does_not_draw(unc, sets):
-    from clegg.uncertainty import Nominal, draw, sample_loop
+    from clegg.scale.uncertainty import Nominal, draw, sample_loop
     nominal = Nominal.of(BASE, unc)
     loop = sample_loop(unc, nominal, *draw(unc, nominal, 7, 3))
     old, new = leaves(BASE.fingerprint_parts()), leaves(loop.fingerprint_parts())
@@ -384,7 +384,7 @@ def test_export_refuses_an_unstable_sampled_loop_unless_asked(tmp_path, capsys):
 
 def test_settings_json_records_the_whole_loop(tmp_path):
     """A truncating quantizer in a study file is in the run's settings.json and its sweep's key."""
-    from clegg.studies.study_file import run_study
+    from clegg.studyfile.study_file import run_study
     p = stage_file(tmp_path, **{"q = 80e-9": 'q = 80e-9\nmode = "floor"', "tr_k = [0, 2.5, 1.0]": "tr_k = [0]"})
     out, _ = run_study(p, tmp_path / "o", quiet=True)
     s = json.loads((out / "settings.json").read_text())

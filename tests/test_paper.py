@@ -7,7 +7,7 @@ import pytest
 
 import clegg
 from clegg.cli import main
-from clegg.studies.amplitude import choose_amplitude, judge
+from clegg.paper.amplitude import choose_amplitude, judge
 
 # the paper's studies (claims 1-7, --quick) behind every test here: a long study, run by `make test`
 pytestmark = pytest.mark.slow
@@ -100,8 +100,8 @@ def test_band_law_fit_is_reported_and_near_the_library_constants(paper):
     out, _ = paper
     law = json.loads((out / "summary.json").read_text())["band_law"]
     assert law["n_edges"][0] >= 2 and law["n_edges"][1] >= 2
-    assert 1 / 1.6 < law["c_low"] / clegg.bands.BAND_LOW_Q < 1.6
-    assert 1 / 1.6 < law["c_high"] / clegg.bands.BAND_HIGH_Q < 1.6
+    assert 1 / 1.6 < law["c_low"] / clegg.analysis.bands.BAND_LOW_Q < 1.6
+    assert 1 / 1.6 < law["c_high"] / clegg.analysis.bands.BAND_HIGH_Q < 1.6
 
 
 def test_floors_equal_q_over_a(paper):

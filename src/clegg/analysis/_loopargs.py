@@ -1,0 +1,73 @@
+"""One argument shape for every analysis of a loop: ``(plant, controller, ...)`` or ``(loop, ...)``.
+
+``Loop(plant, controller, fs)`` and ``design_cglp_pid(plant, ...)`` take the plant first, so the
+analyses do too: ``loop_margins``, ``open_loop``, ``loop_grid``, ``hbeta``, ``theta_n_test``,
+``closed_loop_matrix`` and ``closed_loop_hosidf`` take ``(plant, controller, ...)``, both
+required, or a ``clegg.Loop`` in place of the two, ``(loop, ...)``; the arguments after the
+controller are the same either way.
+"""
+from __future__ import annotations
+
+import functools
+import inspect
+
+from ..controller import ResetController
+from ..elements import ResetElement
+
+
+def _is_block(obj):
+    """A controller or a linear system object (python-control LTI, clegg LinearBlock): never an
+    argument that follows the loop."""
+    import control
+
+    from ..lti import LinearBlock
+    return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock))
+
+
+def loop_analysis(func):
+    """Decorate ``func(plant, controller, ..., *, loop=None)`` to take a ``Loop`` in place of the two.
+
+    The public signature is ``func``'s without ``loop``: ``plant`` and ``controller`` are
+    required. The decorated function is called as ``func(plant, controller, ...)`` or
+    ``func(loop, ...)`` (the arguments after the controller the same); ``func`` always receives
+    ``(plant, controller, ...)``, and the ``Loop`` itself as ``loop=`` when it has that keyword.
+    """
+    sig = inspect.signature(func)
+    takes_loop = "loop" in sig.parameters
+    public = sig.replace(parameters=[p for p in sig.parameters.values() if p.name != "loop"])
+    after = public.replace(parameters=[p for p in public.parameters.values()
+                                       if p.name not in ("plant", "controller")])
+    name = func.__name__
+    shape = str(after)[1:-1]
+    usage = f"{name}{public} or {name}(loop{', ' + shape if shape else ''})"
+
+    @functools.wraps(func)
+    def analysis(*args, **kwargs):
+        from ..loop import Loop
+        if "loop" in kwargs:
+            raise TypeError(f"{name}: pass the loop first, {name}(loop, ...), not as loop=")
+        loop = None
+        if args and isinstance(args[0], Loop):
+            loop, rest = args[0], args[1:]
+            block = bool(rest) and _is_block(rest[0])
+            if block or "plant" in kwargs or "controller" in kwargs:
+                raise TypeError(f"{name}: plant and controller must not be given with a clegg.Loop (the loop has "
+                                f"its own), got {type(rest[0]).__name__ if block else 'a keyword'} beside it")
+            try:
+                after.bind(*rest, **kwargs)
+            except TypeError as e:
+                raise TypeError(f"{name}: {name}(loop, ...) takes the arguments after the controller, "
+                                f"{name}(loop{', ' + shape if shape else ''}): {e}") from None
+            bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
+        else:
+            try:
+                bound = public.bind(*args, **kwargs)
+            except TypeError as e:
+                raise TypeError(f"{name}: {e}: {usage}") from None
+            if isinstance(bound.arguments["controller"], Loop):
+                raise TypeError(f"{name}: a clegg.Loop goes first, alone: {name}(loop, ...), got "
+                                f"{name}({type(bound.arguments['plant']).__name__}, Loop, ...)")
+        return func(*bound.args, **bound.kwargs, **({"loop": loop} if takes_loop else {}))
+
+    analysis.__signature__ = public
+    return analysis
