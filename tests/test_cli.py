@@ -70,7 +70,7 @@ PRINT_ROWS = [
 def test_check_and_export_print_what_is_known(tmp_path, capsys, argv, code, needles, absents):
     path = _first_order_study(tmp_path)
     # the oracle for the first row: the API finds no phase crossover and no continuous certificate
-    from clegg.studies.study_file import build, load
+    from clegg.studyfile.study_file import build, load
     loop, _ = build(load(path))
     assert clegg.loop_margins(loop).gms.size == 0
     assert not clegg.hbeta(loop.plant, loop.controller).certified
