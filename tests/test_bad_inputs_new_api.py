@@ -602,12 +602,12 @@ RESULT_FILES = [
     ("load an empty file", load("LoopMargins", lambda t: _rewritten(t, "")), ResultFileError,
      "r.json: neither an .npz nor a JSON file"),
     ("load JSON without a type", load("LoopMargins", lambda t: _rewritten(t, '{"format": "clegg-result"}')),
-     ResultFileError, r"r.json: .*(type|fields)"),
+     ResultFileError, r"r.json: .*(type|fields|version)"),
     ("load JSON of a foreign type", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 1, "type": "os:system", "fields": {}}')),
-     ResultFileError, "not a clegg type"),
+        t, '{"format": "clegg-result", "version": 2, "type": "os:system", "fields": {}}')),
+     ResultFileError, "not a clegg result type"),
     ("load JSON of a missing clegg type", load("LoopMargins", lambda t: _rewritten(
-        t, '{"format": "clegg-result", "version": 1, "type": "clegg.nothere:X", "fields": {}}')),
+        t, '{"format": "clegg-result", "version": 2, "type": "clegg.nothere:X", "fields": {}}')),
      ResultFileError, r"r.json: holds 'clegg.nothere:X'"),
     ("load JSON of an unknown type name", load("LoopMargins", lambda t: _rewritten(
         t, '{"format": "clegg-result", "version": 2, "type": "NoSuchResult", "fields": {}}')),
@@ -617,7 +617,7 @@ RESULT_FILES = [
            ' "b": 2}}}')), ResultFileError, "r.json"),
     ("load JSON version 99", load("LoopMargins", lambda t: _rewritten(
         t, '{"format": "clegg-result", "version": 99, "type": "LoopMargins", "fields": {}}')),
-     ResultFileError, "version <= 2"),
+     ResultFileError, "of version 2"),
     ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
      "r.json: not a clegg result file"),
     ("load a path a number", lambda t: (lambda: clegg.LoopMargins.load(3)), TypeError, "path must be a path"),

@@ -167,9 +167,9 @@ def test_load_refuses_another_type_and_other_files(results, tmp_path):
     (tmp_path / "x.json").write_text('{"a": 1}')
     with pytest.raises(ResultFileError, match="not a clegg result"):
         clegg.LoopMargins.load(tmp_path / "x.json")
-    (tmp_path / "bad.json").write_text(json.dumps({"format": "clegg-result", "version": 1,
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "clegg-result", "version": 2,
                                                    "type": "os:system", "fields": {}}))
-    with pytest.raises(ResultFileError, match="not a clegg type"):
+    with pytest.raises(ResultFileError, match="not a clegg result type"):
         Result.load(tmp_path / "bad.json")
     # save writes every field: a file without one is refused, naming it (a field with a default too)
     head = json.loads(results["PseudoSensitivity"].save(tmp_path / "ps.json").read_text())
@@ -212,13 +212,14 @@ def test_a_saved_file_survives_moving_its_class(results, tmp_path, monkeypatch):
     assert_same(res, clegg.LoopMargins.load(path), "LoopMargins")
 
 
-def test_a_version_1_file_is_read_by_its_class_name(results, tmp_path):
-    """Version 1 named a type ``"module:Class"``; a module path that no longer exists still loads."""
+def test_a_file_naming_a_module_path_is_refused(results, tmp_path):
+    """Types are named by class name only: a ``"module:Class"`` name is no clegg type."""
     res = results["LoopMargins"]
     head = json.loads(res.save(tmp_path / "m.json").read_text())
-    head.update(version=1, type="clegg.margins:LoopMargins")
+    head.update(type="clegg.margins:LoopMargins")
     (tmp_path / "m.json").write_text(json.dumps(head, allow_nan=True))
-    assert_same(res, clegg.LoopMargins.load(tmp_path / "m.json"), "LoopMargins")
+    with pytest.raises(clegg.ResultFileError, match="not a clegg result type"):
+        clegg.LoopMargins.load(tmp_path / "m.json")
 
 
 def test_no_two_saved_types_share_a_name():

@@ -28,8 +28,8 @@ import numpy as np
 from .fileio import atomic_path, atomic_write
 
 FORMAT = "clegg-result"
-#: Version of the file layout; ``load`` reads this version and the older ones and refuses newer ones.
-#: Version 2 names types by class name (``"LoopMargins"``); version 1 named them ``"module:Class"``.
+#: Version of the file layout; ``load`` reads this version only. Types are named by class name
+#: (``"LoopMargins"``), never by module path, so moving a module keeps every saved file readable.
 FORMAT_VERSION = 2
 _META = "__clegg_result__"
 
@@ -70,15 +70,10 @@ def _type_name(cls):
 
 
 def _resolve(name, path):
-    """The class a file's type name stands for; a version-1 file's ``"module:Class"`` is read by
-    its class name."""
-    name = str(name)
-    module, sep, qual = name.partition(":")
-    if sep and module != "clegg" and not module.startswith("clegg."):
-        raise ResultFileError(f"{path}: holds {name!r}, not a clegg type")
-    found = saved_types().get(qual if sep else name, set())
+    """The class a file's type name stands for."""
+    found = saved_types().get(str(name), set())
     if len(found) != 1:
-        raise ResultFileError(f"{path}: holds {name!r}, which is not a clegg result type")
+        raise ResultFileError(f"{path}: holds {str(name)!r}, which is not a clegg result type")
     return next(iter(found))
 
 
@@ -312,8 +307,8 @@ class Result:
         if head is None:
             raise ResultFileError(f"{path}: not a clegg result file")
         version = head.get("version", 0)
-        if head.get("format") != FORMAT or not isinstance(version, int) or version > FORMAT_VERSION:
-            raise ResultFileError(f"{path}: not a clegg result file of version <= {FORMAT_VERSION}")
+        if head.get("format") != FORMAT or not isinstance(version, int) or version != FORMAT_VERSION:
+            raise ResultFileError(f"{path}: not a clegg result file of version {FORMAT_VERSION}")
         if not isinstance(head.get("type"), str) or not isinstance(head.get("fields"), dict):
             raise ResultFileError(f"{path}: damaged clegg result file (no 'type' or 'fields' entry)")
         held = _resolve(head["type"], path)
