@@ -1,14 +1,15 @@
 # Quick start: `make paper` and `make test`. Both create .venv on first use.
 # `make test` runs the whole suite (what CI runs); `make quick` (or a plain `pytest`) leaves out
 # the long studies marked `slow`. `make docs` builds the method notes and the API reference into
-# docs/_build/html (warnings are errors; the test suite builds them too).
+# docs/_build/html (warnings are errors; the test suite builds them too). `make lint` runs ruff
+# with the rules in pyproject.toml; CI runs it before the tests.
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.clegg-installed
 OUT    ?= results/paper
 
-.PHONY: test quick paper bench docs clean
+.PHONY: test quick lint paper bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +22,9 @@ test: $(STAMP)
 
 quick: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 paper: $(STAMP)
 	$(BIN)/clegg paper --out $(OUT)

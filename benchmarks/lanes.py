@@ -33,8 +33,8 @@ import numpy as np
 
 import clegg
 from clegg import systems
-from clegg.simulation.metrics import SigmaPoint, s_sigma_points
 from clegg.simulation import batch, lanes, scalar
+from clegg.simulation.metrics import SigmaPoint, s_sigma_points
 from clegg.simulation.pack import Packed, loop_arrays
 
 

@@ -33,8 +33,6 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 import clegg
 from clegg.scale.robustness import CHUNK, estimate_mc_steps
 from clegg.studyfile.study_file import build, load
@@ -52,8 +50,9 @@ def cluster(n_workers):
 def kernels(k, repeat=2):
     """Lane kernel against scalar kernel on the Monte Carlo workload (one S_sigma driver call)."""
     from lanes import measure, same  # benchmarks/lanes.py
-    from clegg.simulation.metrics import s_sigma_points
+
     from clegg.scale.robustness import mc_points
+    from clegg.simulation.metrics import s_sigma_points
     loop, opt = build(load(STUDY))
     mo = opt["uncertainty"]
     pts = mc_points(loop, mo["uncertainty"], opt["freqs_hz"], opt["amplitude"], k, mo["seed"])

@@ -21,8 +21,8 @@ import numpy as np
 
 import clegg
 from clegg import systems
-from clegg.simulation.metrics import SigmaPoint, s_sigma_points
 from clegg.simulation import batch, lanes, scalar
+from clegg.simulation.metrics import SigmaPoint, s_sigma_points
 from clegg.simulation.reference import reference_simulate
 
 

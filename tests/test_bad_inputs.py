@@ -5,13 +5,13 @@ adding a case is adding a row. The study-file rows run ``clegg run`` on a small 
 edited by the row.
 """
 
-import pytest
-
 import os
 from pathlib import Path
 
-from clegg.cli import main
+import pytest
 from study_texts import study
+
+from clegg.cli import main
 
 BASE = study()
 

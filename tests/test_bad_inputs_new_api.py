@@ -13,12 +13,12 @@ at one frequency.
 import control
 import numpy as np
 import pytest
+from study_texts import study
 
 import clegg
 from clegg import Distribution, Uncertainty, systems
 from clegg.cli import main
 from clegg.results import ResultFileError
-from study_texts import study
 
 #: An address where nothing listens (port 1), and a short connection timeout (s).
 NOWHERE = "tcp://127.0.0.1:1"
@@ -860,6 +860,7 @@ def test_worker_process_that_dies_names_the_main_guard():
     """A worker that dies (here by ``os._exit``; in a script without its ``__main__`` guard, by the
     re-import of the script under the spawn start method) is a ``WorkerError`` naming the guard."""
     import os
+
     from clegg.scale.executors import START_METHOD, WorkerError, run_in_processes
     assert START_METHOD == "spawn"
     with pytest.raises(WorkerError, match=r'workers=2: a worker process died .* the \'spawn\' method, .*'

@@ -1,10 +1,11 @@
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from oracles import periodic_harmonics, triggered_harmonics
 
 import clegg
-from oracles import periodic_harmonics, triggered_harmonics
 
 # Oracle tolerance: the time-domain Fourier integrals are evaluated exactly on an
 # exactly propagated orbit (one balanced block matrix exponential per harmonic);

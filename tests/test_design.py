@@ -1,13 +1,12 @@
 import control
 import numpy as np
 import pytest
-
 import scipy.optimize
+from oracles import periodic_harmonics, triggered_harmonics
 
 import clegg
 from clegg import systems
 from clegg.design.cglp_pid import cglp_unity_gain_wr_alpha
-from oracles import periodic_harmonics, triggered_harmonics
 
 # A resonant plant on which a 600 Hz, 40 deg request is missed: the design lands at fc 289 Hz,
 # PM 23.4 deg, GM -12.5 dB with a base-linear closed-loop pole at +53 rad/s, and must say so.

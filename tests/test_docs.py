@@ -10,7 +10,6 @@ import sys
 import tomllib
 from pathlib import Path
 
-
 ROOT = Path(__file__).parent.parent
 DOCS = ROOT / "docs"
 

@@ -9,8 +9,8 @@ import doctest
 import importlib
 import inspect
 import pkgutil
-import warnings
 import re
+import warnings
 from pathlib import Path
 
 import matplotlib

@@ -8,12 +8,12 @@ import subprocess
 
 import numpy as np
 import pytest
+from export_cases import other_loop, paper_loop, run
 
 import clegg
 from clegg.cli import main
 from clegg.export import build, c99
 from clegg.simulation.pack import loop_arrays
-from export_cases import other_loop, paper_loop, run
 
 try:
     CC, NO_CC = build.find_compiler(), ""

@@ -10,11 +10,12 @@ import os
 import tomllib
 
 import tomli_w
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from study_texts import study
 
 from clegg.cli import main
 from clegg.studyfile.schema import SECTIONS
-from study_texts import study
 
 BASE = tomllib.loads(study(freqs="[20.0, 200.0, 2]", name="fuzz"))
 BASE["study"]["max_steps"] = 3e8  # a budget: no generated file may start hours of work (a few s at most)

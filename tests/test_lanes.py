@@ -9,14 +9,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_kernel import random_loop
 
 import clegg
 from clegg import systems
 from clegg.simulation import batch, lanes, step
 from clegg.simulation import pack as K
 from clegg.simulation.pack import Layout, Packed, loop_arrays
-from test_kernel import random_loop
 
 
 def bits(*values):

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
+from margins_reference import open_loop_scalar, reference_loop_margins
 
 import clegg
 from clegg import systems
 from clegg.analysis.describing import expm_scaled
-from margins_reference import open_loop_scalar, reference_loop_margins
 
 # A resonant plant with the controller design_cglp_pid gives for a 600 Hz request on it:
 # three gain crossovers and a phase crossover between them.

@@ -302,7 +302,7 @@ def test_percentile_lookup_and_single_percentile_plot(stage):
                            percentiles=(95, 5, 95), progress=False)
     assert mc.percentiles == (5.0, 95.0)
     with pytest.raises(ValueError, match=r"p must be one of the percentiles of this result \[5.0, 95.0\], got 50"):
-        mc.median_db
+        _ = mc.median_db
     one = clegg.MonteCarloResult.from_samples(mc.samples, mc.amplitude, mc.seed, percentiles=(95,))
     labels = [t.get_text() for t in one.plot().axes[0].get_legend().get_texts()]
     assert labels[0].endswith("95 % (n = 2)") and not any("-" in t and "%" in t for t in labels[1:])

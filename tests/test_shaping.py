@@ -4,11 +4,11 @@ import pickle
 import control
 import numpy as np
 import pytest
+from test_describing import check_against_triggered_orbit
 
 import clegg
 from clegg import systems
 from clegg.analysis.describing import element_harmonics
-from test_describing import check_against_triggered_orbit
 
 WC = 942.5
 LEAD = control.tf([1 / (WC / 3), 1.0], [1 / (3 * WC), 1.0])        # +53 deg at the stage's crossover

@@ -1,4 +1,3 @@
-import warnings
 
 import control
 import numpy as np

@@ -5,11 +5,16 @@ import control
 import cvxpy as cp
 import numpy as np
 import pytest
+from oracles import (
+    closed_loop_ss,
+    diagonal_spr_margins,
+    fixed_ratio_certificate,
+    theta_n_spread_deg,
+    verify_certificate,
+)
 
 import clegg
 from clegg import systems
-from oracles import (closed_loop_ss, diagonal_spr_margins, fixed_ratio_certificate, theta_n_spread_deg,
-                     verify_certificate)
 
 FIRST_ORDER = control.ss(control.tf([1.0], [1.0, 1.0]))
 STAGE = control.ss(systems.stage_plant())

@@ -3,9 +3,9 @@ batched kernel itself (clegg.simulate); fed a run's e_meas it must give that run
 (np.array_equal, no tolerance: both call clegg.simulation.step.controller_step in the same order)."""
 import numpy as np
 import pytest
+from export_cases import other_loop, paper_loop, run
 
 import clegg
-from export_cases import other_loop, paper_loop, run
 
 
 @pytest.mark.parametrize("system", ["mass", "stage"])

@@ -6,13 +6,13 @@ import sys
 import textwrap
 
 import pytest
+from study_texts import study
 
 import clegg
 from clegg import systems
 from clegg.cli import main
 from clegg.scale.store import ResultStoreWarning
 from clegg.scale.sweeps import sweep
-from study_texts import study
 
 GRID = {"q": [0.0, 1e-5, 2e-5]}
 FREQS = [5.0, 50.0]

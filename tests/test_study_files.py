@@ -91,6 +91,7 @@ def test_example_scripts_run(tmp_path, monkeypatch):
 
 def test_readme_reference_table_is_generated_from_the_schema():
     import re
+
     from clegg.studyfile.schema import reference_table
     text = (Path(__file__).parent.parent / "README.md").read_text()
     m = re.search(r"<!-- study-file reference: start -->\n(.*?)\n<!-- study-file reference: end -->", text, re.S)
@@ -120,8 +121,9 @@ def test_diverged_points_fail_the_run_and_are_counted(tmp_path, capsys):
 
 def test_many_settings_are_drawn_as_a_heat_map(tmp_path):
     import numpy as np
-    from clegg.studyfile.plot import MAX_CURVES, plot_study
+
     from clegg.simulation.metrics import PseudoSensitivity
+    from clegg.studyfile.plot import MAX_CURVES, plot_study
     f = np.array([1.0, 10.0, 100.0])
     ks = [0.5 * i for i in range(MAX_CURVES + 3)]
     curves = [PseudoSensitivity(f, 1.0, np.full(3, 0.1 + k), np.full(3, 0.1), np.full(3, 2.0), np.ones(3, bool),
@@ -144,6 +146,7 @@ def test_shaped_reset_in_a_study_file(tmp_path):
     """[controller] shaping_num/shaping_den give the trigger filter C_s (shaped reset)."""
     import control
     import numpy as np
+
     from clegg.studyfile.study_file import build, load
     f = tmp_path / "shaped.toml"
     f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [0.01, 1.0]\nshaping_den = [0.001, 1.0]"))

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from study_texts import study
 
 import clegg
 from clegg.cli import main
-from study_texts import study
 
 UNC = """[uncertainty]
 n = 5
@@ -53,8 +53,8 @@ def test_clegg_run_writes_the_monte_carlo_tables_and_figure(run):
     assert set(summary["monte_carlo"]) == {"standard reset", "TR - 2.5 fc"}
     assert summary["monte_carlo"]["standard reset"]["n"] == 5
     # the same as the library called directly on the study's loop
-    from clegg.studyfile.study_file import build, load
     from clegg.scale.sweeps import apply_setting
+    from clegg.studyfile.study_file import build, load
     loop, opt = build(load(f))
     mo = opt["uncertainty"]
     direct = clegg.monte_carlo(apply_setting(loop, "k", 2.5), mo["uncertainty"], opt["freqs_hz"], opt["amplitude"],

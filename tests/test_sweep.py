@@ -1,4 +1,3 @@
-import json
 
 import numpy as np
 import pytest
@@ -146,6 +145,7 @@ def test_a_sweep_is_refused_as_a_whole_before_it_runs(loop, monkeypatch):
     """5,000 tr_k values: the whole sweep's worst case is estimated (not one block of 8 at a
     time) and refused with the estimate before any kernel runs."""
     import time
+
     import clegg.scale.sweeps as sw
     calls = []
     monkeypatch.setattr(sw, "run_chunks", lambda *a, **k: calls.append(1))

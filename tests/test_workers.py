@@ -11,9 +11,9 @@ import time
 import warnings
 
 import pytest
+from study_texts import study
 
 from clegg.scale.store import ResultStoreWarning
-from study_texts import study
 
 STUDY = study("mass", tr_k="[%s]" % ", ".join(f"{0.5 + 0.01 * i:.2f}" for i in range(300)))
 

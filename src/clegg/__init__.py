@@ -1,29 +1,42 @@
 """clegg: reset control systems with describing functions, H_beta stability and
 sampled-data simulation under quantization and time regularization."""
-from ._version import __version__
+from ._version import __version__ as __version__
 from .analysis.bands import DegradedBand, degraded_band, measured_degraded_band
 from .analysis.closed_loop import ClosedLoopHOSIDF, PredictionWarning, closed_loop_hosidf
-from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
 from .analysis.describing import DescribingResponse, describing_response, hosidf, sidf, sidf_frd, theta
 from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
-from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
-from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
-from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
-from .loop import Loop, SampledStability
-from .timereg import TimeRegularization, TimeRegularizationWarning, df_validity, hold_samples, rho_for
-from .simulation.metrics import (CumulativePSD, PseudoSensitivity, cumulative_psd, error_cpsd, pseudo_sensitivity,
-                      quantization_floor_db)
-from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
 from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
-from .scale.sweeps import SweepResult, sweep
+from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, pid
+from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
+from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
 from .design.tuning import RobustTRChoice, TRTuning, tune_time_regularization
-from .scale.uncertainty import Distribution, Uncertainty
-from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
-from .simulation.steady import SteadyState
-from .simulation import ConvergenceWarning, DivergenceWarning, OpenLoopResult, SimulationResult, simulate, simulate_open_loop
+from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
 from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
-from .scale.cluster import ClusterError, dask_executor, warm_workers
+from .loop import Loop, SampledStability
 from .results import ResultFileError
+from .scale.cluster import ClusterError, dask_executor, warm_workers
+from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
+from .scale.sweeps import SweepResult, sweep
+from .scale.uncertainty import Distribution, Uncertainty
+from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
+from .simulation import (
+                      ConvergenceWarning,
+                      DivergenceWarning,
+                      OpenLoopResult,
+                      SimulationResult,
+                      simulate,
+                      simulate_open_loop,
+)
+from .simulation.metrics import (
+                      CumulativePSD,
+                      PseudoSensitivity,
+                      cumulative_psd,
+                      error_cpsd,
+                      pseudo_sensitivity,
+                      quantization_floor_db,
+)
+from .simulation.steady import SteadyState
+from .timereg import TimeRegularization, TimeRegularizationWarning, df_validity, hold_samples, rho_for
 
 __all__ = [
     "ResetElement", "clegg_integrator", "gfore", "gsore", "pi_ci", "cglp", "cglp2",

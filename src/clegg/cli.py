@@ -99,8 +99,8 @@ def _cmd_check(args):
 
 def _cmd_export(args):
     from .export import export_c
-    from .studyfile.study_file import build, load
     from .scale.sweeps import apply_setting
+    from .studyfile.study_file import build, load
     loop, opt = build(load(args.study))
     ks = sorted(set(opt["tr_k"]))
     if args.k is None and len(ks) > 1:

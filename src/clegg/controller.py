@@ -12,7 +12,6 @@ a phase-lead ``C_s`` gives a "shaped reset".
 from __future__ import annotations
 
 from collections.abc import Mapping
-
 from dataclasses import dataclass, fields
 
 import control

@@ -369,6 +369,7 @@ def plot_frf(est, model=None, title=None):
 def save(fig, path_stem):
     """Save a figure as PNG and SVG; returns the two paths."""
     from pathlib import Path
+
     import matplotlib.pyplot as plt
     p = Path(path_stem)
     p.parent.mkdir(parents=True, exist_ok=True)

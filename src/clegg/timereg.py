@@ -9,6 +9,7 @@ import numpy as np
 from . import _validate as V
 from ._describe import describe_fields
 
+
 @dataclass(frozen=True)
 class TimeRegularization:
     """Hold ``rho`` (s): a reset may happen only when more than ``rho`` has passed

@@ -54,12 +54,12 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validate as V
-from ._loopargs import loop_analysis
 from ..controller import as_controller
-from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 from ..loop import base_linear_closed_loop
 from ..lti import MODAL_CONDITION, LinearBlock, freqresp_modal
 from ..results import TableResult
+from ._loopargs import loop_analysis
+from .describing import MAX_CONDITION, element_harmonics, expm_scaled
 
 METHODS = ("auto", "hosidf", "orbit")
 #: Samples per period of the reconstructed signals, per harmonic: the max of |e| is

@@ -23,14 +23,12 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-import scipy.linalg
 
 from .. import _validate as V
-from ..controller import ResetController, as_controller
+from ..controller import as_controller
 from ..elements import ResetElement
 from ..lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
 from ..results import TableResult
-
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
 #: ``I + T`` that is inverted (``Del_rho``, ``Lam``). It measures both a nearly singular

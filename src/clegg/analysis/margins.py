@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as V
-from ._loopargs import loop_analysis
 from ..controller import as_controller
-from ..timereg import df_validity
-from .describing import sidf
 from ..lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
 from ..results import TableResult
+from ..timereg import df_validity
+from ._loopargs import loop_analysis
+from .describing import sidf
 
 #: Crossings are refined until their bracket is narrower than this in ``log w``
 #: (relative frequency error ~1e-13), or after ``ROOT_MAX_ITER`` batched evaluations.

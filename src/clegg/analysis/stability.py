@@ -21,11 +21,11 @@ import numpy as np
 import scipy.linalg
 
 from .. import _validate as V
-from ._loopargs import loop_analysis
 from ..controller import as_controller
 from ..loop import SampledStability, base_linear_closed_loop
 from ..lti import abcd, as_ss
 from ..results import Result, TableResult
+from ._loopargs import loop_analysis
 
 VERDICTS = ("certified", "not certified", "undecided")
 TR_NOTE = ("time regularization only removes resets, so the certificate also holds with it "
@@ -700,7 +700,7 @@ def theta_n_test(plant, controller, omega=None):
     rows1, rows2 = [g1, y0 @ cs], [g2, y0[:, -1]]
     tried, crossings, vanish = [], [], np.array([])
     verdict, failed, beta = "not certified", "frequency", np.nan
-    for k in range(THETA_N_ROUNDS):
+    for _ in range(THETA_N_ROUNDS):
         glo, ghi, ok = _b_interval(np.concatenate(rows1), np.concatenate(rows2))
         grid_ok = ok and glo < ghi
         rng = (max(glo, hf[0]), min(ghi, hf[1])) if not np.isnan(hf[0]) else (np.nan, np.nan)

@@ -19,23 +19,22 @@ with ``on_miss="warn"``, is returned with ``met=False``, its ``problems`` and a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import threading
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 
 from .. import _validate as V
-from ..controller import cglp_pid
 from ..analysis.describing import sidf
+from ..analysis.margins import loop_margins
+from ..analysis.stability import closed_loop_matrix
+from ..controller import cglp_pid
 from ..elements import cglp
 from ..lti import INFINITE_ZERO, ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp, frequency_grid
-from ..analysis.margins import loop_margins
 from ..results import Result
-from ..analysis.stability import closed_loop_matrix
 
 #: The achieved crossover (the lowest frequency where |L| = 1) must be within this
 #: relative distance of the requested one. The recipe sets |L(j wc)| = 1 exactly, so a

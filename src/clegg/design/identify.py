@@ -502,7 +502,7 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
     Vd = np.vander(p, npo, increasing=True)              # a0 .. a_{n-1}; a_n = 1
     d_prev = np.ones(f.size, complex)
     coef_prev = None
-    for it in range(1, n_iter + 1):
+    for it in range(1, n_iter + 1):  # noqa: B007 (the iteration count is returned)
         s = w / np.abs(d_prev)
         # b(p) - H a(p) = H p^n
         M = np.hstack([Vn, -H[:, None] * Vd]) * s[:, None]

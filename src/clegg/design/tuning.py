@@ -7,14 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as V
-from ..loop import Loop
 from ..analysis.margins import loop_margins
-from ..timereg import hold_samples, rho_for
-from ..simulation.metrics import pseudo_sensitivity
-from ..scale.executors import parallelism
-from ..sensor import Sensor
+from ..loop import Loop
 from ..results import Result, TableResult
+from ..scale.executors import parallelism
 from ..scale.sweeps import apply_setting, sweep
+from ..sensor import Sensor
+from ..simulation.metrics import pseudo_sensitivity
+from ..timereg import hold_samples, rho_for
 
 __all__ = ["rho_for", "tune_time_regularization", "TRTuning", "RobustTRChoice"]
 

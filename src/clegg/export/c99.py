@@ -10,8 +10,8 @@ writes the expressions, the comments and the operation count into it.
 from __future__ import annotations
 
 import re
-import warnings
 import string
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..timereg import TimeRegularization
 from ..simulation.metrics import pseudo_sensitivity
 from ..simulation.sinusoid import SigmaPoint, s_sigma_points, warn_about
+from ..timereg import TimeRegularization
 from .common import claim, db, mm, range_text, runs, save_study
 from .figures import plot_sigma_map
 

@@ -2,15 +2,14 @@
 the table claims (stage: 150 Hz, 40 deg; mass: wc = 942 rad/s)."""
 from __future__ import annotations
 
-
 import numpy as np
 
 from .. import systems
 from ..analysis.describing import describing_response
 from ..analysis.margins import loop_margins
 from ..analysis.stability import hbeta
-from .common import claim, save_study
 from ..fileio import write_json
+from .common import claim, save_study
 
 
 def study_controllers(out, quick):

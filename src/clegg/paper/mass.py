@@ -9,15 +9,15 @@ import numpy as np
 
 from .. import systems
 from ..loop import Loop
-from ..timereg import TimeRegularization
-from ..simulation.metrics import pseudo_sensitivity
+from ..plotting import plot_pseudo_sensitivity
 from ..sensor import Quantizer, Sensor
 from ..simulation import simulate
+from ..simulation.metrics import pseudo_sensitivity
+from ..timereg import TimeRegularization
 from .amplitude import BUMP_DB, CLAIM_OMEGAS, CLAIM_TEXT, judge
 from .common import claim, mm, ps_rows, range_text, save_study
 from .figures import FIGSIZE, plot_tr_effects
 from .k_study import PEAK_TOL_DB, near_hold_limits
-from ..plotting import plot_pseudo_sensitivity
 
 
 def mass_loops():

@@ -12,8 +12,8 @@ import numpy as np
 from .. import systems
 from ..analysis.closed_loop import closed_loop_hosidf
 from ..loop import Loop
-from ..simulation.metrics import pseudo_sensitivity
 from ..sensor import Quantizer, Sensor
+from ..simulation.metrics import pseudo_sensitivity
 from .common import save_study
 
 
@@ -57,7 +57,8 @@ def study_prediction(out, quick, threads, mass_loop, mass_amplitude):
         gap = float(np.nanmax(quant.s_meas_db - orbit.s_inf_db))
         values[key] = {"orbit_max_err_db": e_orbit, "orbit_valid_points": n_orbit, "hosidf_max_err_db": e_hos,
                        "hosidf_valid_points": n_hos, "quantized_gap_db": gap, "amplitude_m": A, "q_m": q}
-        fmt = lambda e, k: "no valid point" if e is None else f"within {e:.2f} dB at {k} valid points"
+        def fmt(e, k):
+            return "no valid point" if e is None else f"within {e:.2f} dB at {k} valid points"
         measured.append(f"{key}: exact orbit {fmt(e_orbit, n_orbit)}, closed-loop HOSIDF {fmt(e_hos, n_hos)} of the "
                         f"simulated ideal S_sigma; quantized S_sigma up to {gap:.1f} dB above the prediction")
         studies.append(save_study(out, f"prediction_{key}", fig, rows, {"loop": base.describe(), "amplitude": A, "q": q},

@@ -14,10 +14,10 @@ import time
 import warnings
 from pathlib import Path
 
+from ..fileio import write_json
 from ..simulation import ConvergenceWarning, DivergenceWarning
 from . import amplitude, band_law, controllers, k_study, mass, prediction, stage
 from .report import write_report
-from ..fileio import write_json
 
 #: How the report's mass-system amplitude is chosen (``amplitude.choose_amplitude``).
 CRITERION = ("chosen where the most of claims 1a, 1b, 1c and 3 hold, in the middle (log A) of the longest "

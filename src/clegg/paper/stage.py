@@ -15,10 +15,10 @@ import numpy as np
 from .. import systems
 from ..analysis.bands import degraded_band, measured_degraded_band
 from ..loop import Loop
-from ..timereg import TimeRegularization
-from ..simulation.metrics import error_cpsd, pseudo_sensitivity
 from ..plotting import plot_cpsd
 from ..sensor import Quantizer, Sensor, uniform_noise, white_noise
+from ..simulation.metrics import error_cpsd, pseudo_sensitivity
+from ..timereg import TimeRegularization
 from .common import claim, ps_rows, save_study
 from .figures import plot_stage_bands
 

@@ -17,18 +17,18 @@ from __future__ import annotations
 
 import numbers
 import warnings
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .. import _validate as V
-from .executors import parallelism, run_stored
 from ..loop import Loop
-from ..simulation.metrics import quantization_floor_db, steady_options
 from ..results import TableResult, import_pandas
 from ..simulation import ConvergenceWarning, DivergenceWarning
+from ..simulation.metrics import quantization_floor_db, steady_options
 from ..simulation.sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, refuse_budget, s_sigma_points
+from .executors import parallelism, run_stored
 from .store import ChunkStore
 from .sweeps import point_fields
 from .uncertainty import Nominal, Uncertainty, draw, sample_loop

@@ -39,16 +39,16 @@ import numpy as np
 
 from .. import _validate as V
 from .._describe import with_fields
-from .executors import parallelism, run_stored
+from ..analysis.margins import loop_margins
 from ..fileio import write_csv
 from ..loop import Loop
-from ..analysis.margins import loop_margins
-from ..timereg import TimeRegularization, rho_for
-from ..simulation.metrics import SigmaPoint, quantization_floor_db, s_sigma_points, steady_options
-from ..simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
+from ..results import TableResult
 from ..sensor import Noise, Quantizer
 from ..simulation import DivergenceWarning
-from ..results import TableResult
+from ..simulation.metrics import SigmaPoint, quantization_floor_db, s_sigma_points, steady_options
+from ..simulation.sinusoid import DEFAULT_MAX_STEPS, estimate_steps, refuse_budget
+from ..timereg import TimeRegularization, rho_for
+from .executors import parallelism, run_stored
 from .store import ChunkStore
 
 

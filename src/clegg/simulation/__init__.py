@@ -12,8 +12,8 @@ import numpy as np
 
 from .. import _validate as V
 from ..controller import as_controller
-from ..lti import abcd
 from ..loop import Loop
+from ..lti import abcd
 from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid

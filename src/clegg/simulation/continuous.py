@@ -14,7 +14,6 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-
 #: The grid must be uniform to this relative tolerance (one exponential serves every step).
 GRID_RTOL = 1e-9
 #: Default tolerance of a located zero crossing, as a fraction of the step.
@@ -46,7 +45,7 @@ def propagate_hybrid(A, B, Ct, Dt, J, t, w, rho=0.0, thresh=np.inf, xtol=None):
     reset_times : array of reset instants (s)
     div : (index, norm) of the first grid point over ``thresh``, or None
     """
-    n, m = A.shape[0], B.shape[1]
+    n = A.shape[0]
     N = t.size
     h = float(t[1] - t[0])
     if not np.allclose(np.diff(t), h, rtol=GRID_RTOL, atol=0):
@@ -83,7 +82,7 @@ def propagate_hybrid(A, B, Ct, Dt, J, t, w, rho=0.0, thresh=np.inf, xtol=None):
                 z = z_end
                 break
 
-            def f(tau, z0=z0, w0=w0):
+            def f(tau, z0=z0, w0=w0, slope=slope):
                 zz = (scipy.linalg.expm(M * tau) @ np.concatenate([z0, w0, slope]))[:n]
                 return trig(zz, w0 + slope * tau)
 

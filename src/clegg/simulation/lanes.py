@@ -49,10 +49,20 @@ from numba import njit
 from numba.extending import overload
 
 from . import pack as K
-from .products import compile_source, is_tuple, affine, dot
+from .products import affine, compile_source, dot, is_tuple
 from .scalar import flush_period
-from .step import (NOISE_NONE, SINE_RESYNC, controller_update, noise, quantize_sel, reset_map, reset_test, rng_from_int,
-                   sine_resync, sine_rotate)
+from .step import (
+    NOISE_NONE,
+    SINE_RESYNC,
+    controller_update,
+    noise,
+    quantize_sel,
+    reset_map,
+    reset_test,
+    rng_from_int,
+    sine_resync,
+    sine_rotate,
+)
 
 #: Loops per thread advanced together (a literal for LLVM: 16 vectorises, with 256-bit vectors
 #: by default on AVX-512 machines too; 8 would be unrolled before the vectoriser runs).

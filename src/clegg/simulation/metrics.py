@@ -14,12 +14,12 @@ import scipy.signal
 
 from .. import _validate as V
 from ..loop import Loop
+from ..results import TableResult
+from ..sensor import quantizer_step
 from . import DEFAULT_MAX_BYTES, simulate
 from .batch import trace_bytes
 from .sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .steady import SteadyState
-from ..results import TableResult
-from ..sensor import quantizer_step
 
 
 @dataclass(frozen=True)

@@ -260,8 +260,11 @@ class Packed:
         IP = np.zeros((nb, N_IPARAM), np.int64)
         S = np.zeros((nb, L.n_state))
         IS = np.zeros((nb, N_ISTATE), np.int64)
-        vec = lambda x, default: np.full(nb, default, float) if x is None else np.asarray(x, float).reshape(nb)
-        ivec = lambda x, default: np.full(nb, default, np.int64) if x is None else np.asarray(x, np.int64).reshape(nb)
+        def vec(x, default, dtype=float):
+            return np.full(nb, default, dtype) if x is None else np.asarray(x, dtype).reshape(nb)
+
+        def ivec(x, default):
+            return vec(x, default, np.int64)
         P[:, F_AMP] = vec(amp, 0.0)
         P[:, F_FT] = vec(fT, 0.0)
         P[:, F_THRESH] = vec(thresh, OVERFLOW_BOUND)

@@ -203,12 +203,12 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
     start = np.zeros(n, np.int64)
     done = np.zeros(n, bool)
     while not done.all():
-        for idx, pk, arrs in runs:
+        for idx, pk, _ in runs:
             live = np.flatnonzero(~done[idx])
             if live.size:
                 batch.advance(pk, live, first_sample_of_period(rec_from[idx][live] + target[idx][live], fT[idx][live]),
                               threads=threads, generic=generic, progress=progress, lanes=lanes)
-        for idx, pk, arrs in runs:
+        for idx, pk, _ in runs:
             for j, i in enumerate(idx):
                 if done[i]:
                     continue
@@ -242,7 +242,7 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
                 res["reason"][i] = am.reason or at.reason
                 res["n_periods"][i] = m - am.start
                 res["period"][i] = am.period
-    for idx, pk, arrs in runs:
+    for idx, pk, _ in runs:
         res["n_steps"][idx] = pk.k
     for i in np.flatnonzero(~res["base_linear_stable"]):
         note = (f"sampled base-linear loop unstable (largest |z| = {prepared[id(points[i].loop)].rho_max:.6g}): "

@@ -23,7 +23,6 @@ import numpy as np
 
 from .. import _validate as V
 
-
 #: Largest period count of ``SteadyState`` (the per-point record of period maxima is
 #: ``3 * max_periods`` floats, 24 MB at this bound).
 MAX_PERIODS = 10**6

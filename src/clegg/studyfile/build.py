@@ -8,8 +8,8 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from ..controller import ResetController, cglp_pid
 from ..analysis.margins import loop_margins
+from ..controller import ResetController, cglp_pid
 from ..elements import ResetElement
 from ..loop import Loop
 from ..sensor import Noise, Quantizer, Sensor

@@ -2,11 +2,11 @@
 into ``OUT/monte_carlo/k_<k>/`` (resumable), with the percentile-band figure and two tables."""
 from __future__ import annotations
 
-from ..fileio import write_csv
 from ..analysis.margins import loop_margins
+from ..fileio import write_csv
 from ..scale.robustness import estimate_mc_steps, monte_carlo, remaining_samples
-from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND
 from ..scale.sweeps import apply_setting
+from ..simulation.sinusoid import DEFAULT_MAX_STEPS, NOMINAL_STEPS_PER_SECOND
 from .plot import k_label
 from .schema import StudyFileError
 

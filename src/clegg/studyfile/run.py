@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import ensure_folder, remove_stale_temps
-from ..scale.store import StoreMismatch
-from .build import build, margins
 from ..progress import Stages
+from ..scale.store import StoreMismatch
 from ..simulation import DivergenceWarning
+from .build import build, margins
 from .plot import MAX_CURVES, curves_from_sweep, plot_study
 from .save import save_run
 from .schema import StudyFileError, load
