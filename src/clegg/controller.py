@@ -31,6 +31,22 @@ class ControllerRealization:
     ``n x n`` jump map (identity on the non-resetting states). The reset trigger
     is ``Ct x + Dt e``; R's input (the output of ``C_pre``) is ``Cv x + Dv e``
     (the same as the trigger unless the reset is shaped).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        Closed state-space of the whole controller from the error ``e`` to the control
+        ``u``: ``n x n``, ``n x 1``, ``1 x n``, ``1 x 1``.
+    A_rho : ndarray
+        Jump map ``x+ = A_rho x`` applied at a reset, ``n x n``.
+    Ct, Dt : ndarray
+        Reset trigger ``Ct x + Dt e`` (``1 x n``, ``1 x 1``); a reset happens when it
+        crosses zero.
+    n_reset : int
+        Number of resetting states (the last ``n_reset`` of the state vector).
+    Cv, Dv : ndarray, optional
+        R's input ``Cv x + Dv e`` (``1 x n``, ``1 x 1``); ``ResetController.realization``
+        always sets them.
     """
 
     A: np.ndarray
@@ -218,23 +234,63 @@ class ResetController:
         return ResetController(**{self._INIT_ARGS[k]: v for k, v in kw.items()})
 
     def with_reset(self, reset):
-        """Copy with another reset element (same linear parts)."""
+        """Copy with another reset element (same linear parts).
+
+        Parameters
+        ----------
+        reset : ResetElement
+            The new reset element R.
+
+        Returns
+        -------
+        ResetController
+        """
         return self.with_(reset=reset)
 
     def with_shaping(self, shaping):
-        """Copy with the reset-shaping filter ``C_s`` replaced (same R and linear parts)."""
+        """Copy with the reset-shaping filter ``C_s`` replaced (same R and linear parts).
+
+        Parameters
+        ----------
+        shaping : linear block
+            New ``C_s``, in any form ``ResetController(shaping=...)`` accepts.
+
+        Returns
+        -------
+        ResetController
+        """
         return self.with_(shaping_block=LinearBlock.of(shaping, "shaping"))
 
     def with_gamma(self, gamma):
         """Copy with the reset coefficient of R replaced by ``gamma`` (and ``params["gamma"]``, when
-        the factory recorded one)."""
+        the factory recorded one).
+
+        Parameters
+        ----------
+        gamma : float
+            New reset coefficient of R, in [-1, 1].
+
+        Returns
+        -------
+        ResetController
+        """
         reset = self.reset.with_gamma(gamma)
         params = dict(self.params, gamma=reset.params["gamma"]) if "gamma" in self.params else self.params
         return self.with_(reset=reset, params=params)
 
     def scaled(self, gain):
         """Copy with the output multiplied by ``gain``; ``params["K"]`` (a CgLp-PID's gain) is
-        multiplied too, or, without a ``K``, ``params["gain"]`` records the factor."""
+        multiplied too, or, without a ``K``, ``params["gain"]`` records the factor.
+
+        Parameters
+        ----------
+        gain : float
+            Factor applied to the output (to ``post``), dimensionless.
+
+        Returns
+        -------
+        ResetController
+        """
         g = V.real_scalar("gain", gain)
         p = dict(self.params)
         if "K" in p:
@@ -289,6 +345,18 @@ def cglp_pid(K, wi, wd, wt, wr_alpha, wr, wf, gamma, order="cglp-first", shaping
 
     Parameters
     ----------
+    K : float
+        Gain of the PID part.
+    wi : float
+        PID integrator corner, rad/s, >= 0 (0: no integral action).
+    wd, wt : float
+        PID lead zero and pole, rad/s, > 0.
+    wr_alpha : float
+        Corner of the CgLp's resetting GFORE, rad/s, > 0.
+    wr, wf : float
+        Zero and pole of the CgLp's linear lead, rad/s, > 0.
+    gamma : float
+        Reset coefficient of the GFORE state, in [-1, 1].
     order : {"cglp-first", "pid-first"}
         ``"cglp-first"`` (default) puts the CgLp first so that its reset is
         triggered by the loop error; ``"pid-first"`` puts the PID in ``pre``.

@@ -34,6 +34,9 @@ class ResetElement:
         reset; the jump of the resetting states may only depend on resetting states.
     name : str, optional
         Label used in plots and reports.
+    params : dict, optional
+        Parameters of the factory that built the element (e.g. ``{"wr": ..., "gamma": ...}``,
+        frequencies in rad/s), recorded in settings and ``repr``.
 
     Examples
     --------
@@ -103,7 +106,18 @@ class ResetElement:
         return describe_fields(self)
 
     def with_gamma(self, gamma):
-        """Copy with the resetting states' reset coefficient replaced by ``gamma``."""
+        """Copy with the resetting states' reset coefficient replaced by ``gamma``.
+
+        Parameters
+        ----------
+        gamma : float
+            New reset coefficient, in [-1, 1]; the resetting block of ``A_rho`` becomes
+            ``gamma I`` and ``params["gamma"]`` is set.
+
+        Returns
+        -------
+        ResetElement
+        """
         g = V.gamma(gamma)
         A_rho = np.array(self.A_rho)
         m = self.reset_mask
@@ -284,6 +298,19 @@ def cglp2(wr_alpha, beta_r, wr, wf, gamma=0.0):
     The lead is ``(s^2/wr^2 + 2 beta_r s/wr + 1) / (s^2/wf^2 + 2 s/wf + 1)``;
     the two GSORE states reset with ``gamma``, the lead states do not.
     Frequencies in rad/s.
+
+    Parameters
+    ----------
+    wr_alpha : float
+        Corner frequency of the resetting GSORE, rad/s, > 0.
+    beta_r : float
+        Damping ratio of the GSORE and of the lead's numerator, > 0.
+    wr : float
+        Corner of the lead's numerator (zeros), rad/s, > 0.
+    wf : float
+        Corner of the lead's critically damped denominator (poles), rad/s, > 0.
+    gamma : float
+        Reset coefficient of both GSORE states, in [-1, 1].
 
     Returns
     -------

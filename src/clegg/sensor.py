@@ -193,6 +193,13 @@ class Noise:
 def white_noise(sigma, seed=0):
     """White Gaussian sensor noise with standard deviation ``sigma`` (plant output unit).
 
+    Parameters
+    ----------
+    sigma : float
+        Standard deviation, in the plant output's unit (e.g. m), >= 0.
+    seed : int
+        Seed, >= 0; the same seed gives the same sequence in every run and batch.
+
     Returns
     -------
     Noise
@@ -209,6 +216,13 @@ def white_noise(sigma, seed=0):
 def uniform_noise(max_amplitude, seed=0):
     """White uniform sensor noise on ``[-max_amplitude, max_amplitude]`` (plant output unit).
 
+    Parameters
+    ----------
+    max_amplitude : float
+        Half-width of the uniform distribution, in the plant output's unit (e.g. m), >= 0.
+    seed : int
+        Seed, >= 0; the same seed gives the same sequence in every run and batch.
+
     Returns
     -------
     Noise
@@ -224,7 +238,15 @@ def uniform_noise(max_amplitude, seed=0):
 
 @dataclass(frozen=True)
 class Sensor:
-    """Position sensor: optional quantizer and optional noise, ``y_m = q(y + n)``."""
+    """Position sensor: optional quantizer and optional noise, ``y_m = q(y + n)``.
+
+    Parameters
+    ----------
+    quantizer : Quantizer, optional
+        Quantizer ``q`` of the measured output; ``None``: no quantization.
+    noise : Noise, optional
+        Additive noise ``n`` before the quantizer; ``None``: no noise.
+    """
 
     quantizer: Quantizer | None = None
     noise: Noise | None = None

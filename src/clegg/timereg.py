@@ -13,7 +13,13 @@ from ._describe import describe_fields
 @dataclass(frozen=True)
 class TimeRegularization:
     """Hold ``rho`` (s): a reset may happen only when more than ``rho`` has passed
-    since the last one (paper eq. 7). Crossings inside the hold are skipped."""
+    since the last one (paper eq. 7). Crossings inside the hold are skipped.
+
+    Parameters
+    ----------
+    rho : float
+        Hold time in s, >= 0 (0: no regularization).
+    """
 
     rho: float
 
@@ -26,7 +32,19 @@ class TimeRegularization:
 
     @classmethod
     def from_crossover(cls, fc_hz, k=2.5):
-        """Tuning rule ``rho = 1/(2 k f_c)`` (paper eq. 10), ``fc_hz`` in Hz."""
+        """Tuning rule ``rho = 1/(2 k f_c)`` (paper eq. 10), ``fc_hz`` in Hz.
+
+        Parameters
+        ----------
+        fc_hz : float
+            Design crossover in Hz, > 0.
+        k : float
+            Safety factor, > 0 (5/2 recommended).
+
+        Returns
+        -------
+        TimeRegularization
+        """
         return cls(rho_for(fc_hz, k))
 
     @property
@@ -124,6 +142,11 @@ def df_validity(rho):
 
     ``w_DFmax = pi / rho`` (paper eq. 8): above it the hold time exceeds half a
     period and resets are missed. ``rho`` in s; ``rho = 0`` gives ``inf``.
+
+    Parameters
+    ----------
+    rho : float
+        Time-regularization hold in s, >= 0.
 
     Returns
     -------

@@ -78,7 +78,19 @@ class DegradedBand(TableResult):
     _columns = {"freq_hz": "freqs_hz", "level": "level"}
 
     def plot(self, ax=None, title=None):
-        """``level`` over frequency (Hz) with the band's intervals shaded; returns the figure."""
+        """``level`` over frequency (Hz) with the band's intervals shaded; returns the figure.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        title : str, optional
+            Plot title.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_degraded_band
         return plot_degraded_band(self, ax=ax, title=title)
 

@@ -130,6 +130,8 @@ class ClosedLoopHOSIDF(TableResult):
     ignored : tuple of str
         What of a ``Loop`` the prediction leaves out (quantization, noise, delay, sampling,
         time regularization beyond the half period); empty for ``(plant, controller)``.
+    name : str
+        Name of the controller.
     """
 
     freqs_hz: np.ndarray
@@ -174,7 +176,20 @@ class ClosedLoopHOSIDF(TableResult):
         return self.s_z[:, 0]
 
     def harmonic(self, n, of="z"):
-        """``S_zn`` (``of="z"``) or ``S_yn`` (``of="y"``) for one ``n`` (complex array)."""
+        """``S_zn`` (``of="z"``) or ``S_yn`` (``of="y"``) for one ``n`` (complex array).
+
+        Parameters
+        ----------
+        n : int
+            Harmonic number, >= 1 and at most ``harmonics[-1]``; even ``n`` give zeros.
+        of : {"z", "y"}
+            ``"z"``: the error's ``S_zn``; ``"y"``: the reset input's ``S_yn``.
+
+        Returns
+        -------
+        ndarray of complex
+            One value per ``freqs_hz``.
+        """
         n = V.integer("n", n, low=1)
         V.choice("of", of, {"z", "y"})
         if n > self.harmonics[-1]:
@@ -197,7 +212,19 @@ class ClosedLoopHOSIDF(TableResult):
 
     def plot(self, pseudo_sensitivity=None, **kwargs):
         """S_inf and ``|S_z1|`` over frequency (Hz) with the points that are not valid marked;
-        optionally beside one or more time-domain ``PseudoSensitivity`` results."""
+        optionally beside one or more time-domain ``PseudoSensitivity`` results.
+
+        Parameters
+        ----------
+        pseudo_sensitivity : PseudoSensitivity or list of them, optional
+            Time-domain results to draw beside it (measured-error S_sigma).
+        **kwargs
+            ``ax`` (matplotlib Axes to draw on; default a new figure) and ``title`` (str).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_closed_loop_hosidf
         return plot_closed_loop_hosidf(self, pseudo_sensitivity, **kwargs)
 

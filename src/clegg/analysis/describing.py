@@ -350,6 +350,19 @@ class DescribingResponse(TableResult):
     """SIDF, base-linear response and HOSIDFs of an element or controller on a grid.
 
     ``omega`` in rad/s; ``hosidf`` maps harmonic number to its complex response.
+
+    Attributes
+    ----------
+    omega : ndarray
+        Frequency grid in rad/s.
+    sidf : ndarray of complex
+        Sinusoidal-input describing function on ``omega``.
+    base_linear : ndarray of complex
+        Frequency response of the base-linear system (``A_rho = I``) on ``omega``.
+    hosidf : dict of int to ndarray of complex
+        Higher-order SIDF per odd harmonic number ``n`` (e.g. ``{3: ..., 5: ...}``).
+    name : str
+        Name of the element or controller.
     """
 
     omega: np.ndarray

@@ -101,6 +101,24 @@ class DesignResult(Result):
     crossover and phase margin; ``phase_split_deg`` the lead given by D and CgLp at wc;
     ``closed_loop_poles`` the poles (rad/s) of the base-linear closed loop; ``met``
     whether the request is met and ``problems`` what is not, one sentence each.
+
+    Attributes
+    ----------
+    controller : ResetController
+        The designed CgLp-PID.
+    params : dict
+        Its parameters ``K``, ``wi``, ``wd``, ``wt``, ``wr_alpha``, ``wr``, ``wf`` (rad/s),
+        ``gamma`` and ``order`` (the arguments of ``clegg.cglp_pid``).
+    requested : dict
+        The request: ``fc_hz`` (Hz), ``pm_deg`` (deg), ``gamma``, the split and the factors.
+    margins : LoopMargins
+        Margins achieved by the SIDF-based loop.
+    phase_split_deg : dict
+        Phase lead at wc in deg given by ``"D"`` and by ``"CgLp"``.
+    closed_loop_poles : ndarray of complex
+        Poles of the base-linear closed loop, rad/s.
+    problems : tuple of str
+        What of the request is not met, one sentence each; empty when ``met``.
     """
 
     controller: object
@@ -161,6 +179,8 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
         ``wi = wc / wi_factor``.
     wf_factor : float, optional
         ``wf = wf_factor * wc`` (default 10); or give ``wf`` itself (not both).
+    wf : float, optional
+        CgLp lead pole in rad/s, > 0, in place of ``wf_factor`` (not both).
     order : {"cglp-first", "pid-first"}
     on_miss : {"raise", "warn"}
         What to do with a design that misses its request. It misses when its SIDF

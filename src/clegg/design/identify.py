@@ -205,6 +205,23 @@ class FRFEstimate(TableResult):
     ``method`` is the estimator used (``"welch"``, ``"fft"`` or ``"periodic"``; what ``"auto"``
     chose), ``excitation`` what the input is (``"periodic"``, ``"sweep"`` or ``"random"``, see
     ``excitation_kind``) and ``method_reason`` why that estimator, in words.
+
+    Attributes
+    ----------
+    freqs_hz : ndarray
+        Frequencies in Hz.
+    frf : ndarray of complex
+        Estimated frequency response ``y/u``.
+    coherence : ndarray
+        Magnitude-squared coherence, in [0, 1].
+    fs : float
+        Sample rate of the signals in Hz.
+    method : {"welch", "fft", "periodic"}
+        Estimator used.
+    excitation : str
+        Kind of input: ``"periodic"``, ``"sweep"`` or ``"random"``.
+    method_reason : str
+        Why that estimator, in words.
     """
 
     freqs_hz: np.ndarray
@@ -223,6 +240,20 @@ class FRFEstimate(TableResult):
         return control.frd(self.frf[m], 2 * np.pi * self.freqs_hz[m])
 
     def plot(self, model=None, **kwargs):
+        """Magnitude (dB), phase (deg) and coherence over frequency (Hz); returns the figure.
+
+        Parameters
+        ----------
+        model : control.LTI, optional
+            Model drawn over the estimate (e.g. ``fit_tf(...).tf``); it is evaluated at
+            ``s = 2j pi freqs_hz``.
+        **kwargs
+            ``title`` (str).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_frf
         return plot_frf(self, model, **kwargs)
 
@@ -435,7 +466,19 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
 
 @dataclass(frozen=True)
 class TFFit(Result):
-    """Fitted model and its relative fit error on the data used."""
+    """Fitted model and its relative fit error on the data used.
+
+    Attributes
+    ----------
+    tf : control.TransferFunction
+        The model ``num/den`` in s (rad/s).
+    num, den : ndarray
+        Coefficients in descending powers of s; ``den`` monic.
+    rel_error : float
+        Relative fit error ``||w (model - frf)|| / ||w frf||``.
+    iterations : int
+        Sanathanan-Koerner iterations done.
+    """
 
     tf: control.TransferFunction
     num: np.ndarray
@@ -461,6 +504,10 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
         Above this relative fit error ``||w (model - frf)|| / ||w frf||`` the fit warns
         (``IdentificationWarning``): the model does not describe the data (wrong
         orders, a smeared estimate, a band without excitation). Default 0.1.
+    n_iter : int
+        Most Sanathanan-Koerner iterations, >= 1.
+    tol : float
+        Stop when the coefficients change by at most ``tol`` relative (2-norm), >= 0.
 
     Returns
     -------

@@ -33,12 +33,15 @@ class RobustTRChoice(Result):
     Attributes
     ----------
     percentile, n, seed : the statistic and the samples (drawn from ``(seed, index)``).
-    k : the safety factors tried; ``peak_pct_db`` the percentile curve's peak per k,
-        ``peak_pct_no_tr_db`` without TR (``inf`` when more samples diverged than the percentile
-        leaves out); ``lf_improvement_pct_db`` its mean reduction over the band per k.
+    k : the safety factors tried.
+    peak_pct_db : the percentile curve's peak (dB) per k (``inf`` when more samples diverged
+        than the percentile leaves out).
+    peak_pct_no_tr_db : the same peak (dB) without TR.
+    lf_improvement_pct_db : the percentile curve's mean reduction (dB) over the band per k.
     admissible : per k, whether the percentile peak holds.
     recommended_k : the robust choice (None if no k is admissible).
-    nominal_k : the nominal rule's choice; ``differ`` whether the two differ, ``note`` how.
+    nominal_k : the nominal rule's choice; ``differ`` whether the two differ.
+    note : the two choices compared, one sentence.
     diverged_fraction : per k (and ``no_tr``) the fraction of samples that diverged.
     runs : the Monte Carlo results, the no-TR run first.
     """
@@ -77,11 +80,15 @@ class TRTuning(TableResult):
     ----------
     k, rho : safety factors and the holds they give (s), from the design crossover ``fc_hz`` (Hz;
         the nominal SIDF crossover unless one was given).
-    peak_db : S_sigma peak (dB) per k; ``peak_no_tr_db`` without time regularization.
+    fc_hz : the design crossover in Hz of the tuning rule.
+    peak_db : S_sigma peak (dB) per k.
+    peak_no_tr_db : S_sigma peak (dB) without time regularization.
+    band_hz : ``(low, high)`` in Hz of the band where quantization degrades the loop (None: none).
     lf_improvement_db : mean S_sigma reduction (dB) over ``band_hz``, the band where
         quantization raises S_sigma by more than ``band_excess_db`` above max(ideal, floor).
     recommended_k : smallest k (longest hold) whose peak stays within ``peak_tol_db`` of
         the loop without TR; ``None`` if no k does.
+    peak_tol_db : the ``peak_tol_db`` used (dB).
     robustness : one row per plant gain: the peaks with and without TR at the
         recommended k (rho kept at its nominal value), and whether the peak still holds.
     table : the whole sweep (SweepResult), one row per (gain, k, frequency).
@@ -150,6 +157,14 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
         Also choose k over this spread (``RobustTRChoice``): ``n`` samples drawn from ``seed``, the
         same samples for every k (rho kept at its nominal value), judged on their ``percentile``-th
         percentile S_sigma curve.
+    n : int
+        Monte Carlo samples per k with ``uncertainty`` (ignored without it).
+    seed : int
+        Seed of the samples with ``uncertainty``.
+    percentile : float
+        Percentile (in [0, 100]) of S_sigma on which the k are judged with ``uncertainty``.
+    progress : bool
+        Show a progress bar.
     threads, workers, executor
         Where the sweep and the Monte Carlo chunks run, as for ``sweep``: kernel threads in this
         process (default: all cores), that many worker processes, or any

@@ -40,7 +40,17 @@ STEP_COMPARES = 7
 @dataclass(frozen=True)
 class OpCount:
     """Arithmetic of one controller step: floating-point multiplies and adds (subtractions
-    included; sign flips not counted), and comparisons (floating-point and integer)."""
+    included; sign flips not counted), and comparisons (floating-point and integer).
+
+    Attributes
+    ----------
+    multiplies : int
+        Floating-point multiplications.
+    adds : int
+        Floating-point additions and subtractions.
+    compares : int
+        Comparisons, floating-point and integer.
+    """
 
     multiplies: int
     adds: int

@@ -47,7 +47,15 @@ DEFAULT_PERCENTILES = (5.0, 50.0, 95.0)
 class SpecMask:
     """An upper bound on S_sigma: ``max_db`` (dB) at ``freqs_hz`` (Hz), linear in dB over log f
     between its points; no bound outside ``[freqs_hz[0], freqs_hz[-1]]``. One point: a flat bound
-    at every frequency."""
+    at every frequency.
+
+    Parameters
+    ----------
+    freqs_hz : sequence of float
+        Corner frequencies of the mask in Hz, > 0 and increasing.
+    max_db : sequence of float
+        Bound on S_sigma in dB at each of ``freqs_hz``.
+    """
 
     freqs_hz: tuple
     max_db: tuple
@@ -64,7 +72,18 @@ class SpecMask:
 
     @classmethod
     def of(cls, spec):
-        """A ``SpecMask`` from itself, a number (flat bound, dB) or a pair ``(freqs_hz, max_db)``."""
+        """A ``SpecMask`` from itself, a number (flat bound, dB) or a pair ``(freqs_hz, max_db)``.
+
+        Parameters
+        ----------
+        spec : SpecMask, float, pair of sequences or None
+            A mask (returned as is), a flat bound in dB, or ``(freqs_hz, max_db)`` (Hz, dB).
+            ``None`` gives ``None`` (no mask).
+
+        Returns
+        -------
+        SpecMask or None
+        """
         if spec is None or isinstance(spec, SpecMask):
             return spec
         if isinstance(spec, (numbers.Number, np.generic)):
@@ -79,7 +98,18 @@ class SpecMask:
         return cls(_entries(f), _entries(m))
 
     def at(self, freqs_hz):
-        """The bound (dB) at each frequency (Hz, > 0); NaN where the mask says nothing."""
+        """The bound (dB) at each frequency (Hz, > 0); NaN where the mask says nothing.
+
+        Parameters
+        ----------
+        freqs_hz : array_like
+            Frequencies in Hz, > 0.
+
+        Returns
+        -------
+        ndarray
+            Bound in dB per frequency.
+        """
         f = V.frequencies("freqs_hz", freqs_hz)
         fm, mm = np.array(self.freqs_hz), np.array(self.max_db)
         if fm.size == 1:
@@ -113,6 +143,16 @@ class SampleTable(TableResult):
 
     ``rows()`` gives it tidy (one dict per sample and frequency, sample-major), ``to_pandas()``
     as a pandas DataFrame (pandas is optional and imported only there).
+
+    Parameters
+    ----------
+    freqs_hz : ndarray
+        Reference frequencies in Hz, ``(n_freqs,)``.
+    per_sample : dict of str to ndarray
+        Per-sample columns, each ``(n,)``: ``sample`` (index) and the drawn values.
+    per_point : dict of str to ndarray
+        Per-point columns, each ``(n, n_freqs)``: ``s_meas_db``, ``s_true_db`` (dB),
+        ``resets_per_period``, ``converged``, ``diverged``, ``reason``, ...
     """
 
     freqs_hz: np.ndarray
@@ -121,7 +161,19 @@ class SampleTable(TableResult):
 
     @classmethod
     def from_records(cls, freqs_hz, records):
-        """From per-sample records (``{"sample": i, <values>, "points": {column: [one per frequency]}}``)."""
+        """From per-sample records (``{"sample": i, <values>, "points": {column: [one per frequency]}}``).
+
+        Parameters
+        ----------
+        freqs_hz : array_like
+            Reference frequencies in Hz.
+        records : sequence of dict
+            One record per sample, in that form; a value a record lacks is NaN.
+
+        Returns
+        -------
+        SampleTable
+        """
         names = list(dict.fromkeys(k for r in records for k in r if k != "points"))
         per_sample = {k: np.array([r.get(k, np.nan) for r in records]) for k in names}
         cols = list(records[0]["points"]) if records else []
@@ -136,7 +188,22 @@ class SampleTable(TableResult):
         return self.n * self.freqs_hz.size
 
     def column(self, name):
-        """One column as a tidy (flat, sample-major) array of ``len(self)`` values."""
+        """One column as a tidy (flat, sample-major) array of ``len(self)`` values.
+
+        Parameters
+        ----------
+        name : str
+            ``"freq_hz"`` (Hz), a per-sample or a per-point column (``columns()``).
+
+        Returns
+        -------
+        ndarray
+
+        Raises
+        ------
+        KeyError
+            For a name that is not a column.
+        """
         nf = self.freqs_hz.size
         if name == "freq_hz":
             return np.tile(self.freqs_hz, self.n)
@@ -182,7 +249,8 @@ class MonteCarloResult(TableResult):
 
     Attributes
     ----------
-    freqs_hz : frequencies in Hz; ``amplitude`` the reference amplitude per frequency.
+    freqs_hz : frequencies in Hz.
+    amplitude : the reference amplitude per frequency (plant output unit).
     n, seed : samples and the seed they were drawn with.
     percentiles : the percentiles reported (default 5, 50, 95).
     s_meas_pct_db, s_true_pct_db : (n_percentiles, n_freqs) S_sigma percentiles in dB on the
@@ -194,12 +262,16 @@ class MonteCarloResult(TableResult):
     diverged_fraction : samples with a diverged point (their loop is unstable or its envelope grows).
     nonconverged_fraction : samples, not diverged, with a point whose steady state was not established.
     diverged_by_freq, nonconverged_by_freq : the same per frequency.
-    spec : the ``SpecMask`` checked (or None); ``spec_db`` its bound per frequency (NaN: none).
+    spec : the ``SpecMask`` checked (or None).
+    spec_db : its bound per frequency in dB (NaN: none); None without a mask.
     violation_fraction : samples above the mask at any frequency (``which`` error), diverged samples
-        included; None without a mask. ``violation_by_freq``: the same per frequency.
+        included; None without a mask.
+    violation_by_freq : the same per frequency; None without a mask.
     floor_db : quantization floor ``20 log10(Q/A)`` of the nominal loop.
     samples : SampleTable, every sample.
     settings : the nominal loop, the uncertainty, the steady-state options (plain data).
+    which : {"meas", "true"}, the error the mask and ``median_db`` refer to (measured or true).
+    label : name of the result in plots and legends.
     """
 
     freqs_hz: np.ndarray
@@ -227,7 +299,34 @@ class MonteCarloResult(TableResult):
     @classmethod
     def from_samples(cls, samples, amplitude, seed, *, percentiles=DEFAULT_PERCENTILES, spec=None, which="meas",
                      floor_db=None, settings=None, label=""):
-        """Summarise a ``SampleTable`` (what ``monte_carlo`` and ``load`` do)."""
+        """Summarise a ``SampleTable`` (what ``monte_carlo`` and ``load`` do).
+
+        Parameters
+        ----------
+        samples : SampleTable
+            Every sample; its per-point columns need ``s_meas_db``, ``s_true_db``,
+            ``resets_per_period``, ``converged`` and ``diverged``.
+        amplitude : float or array_like
+            Reference amplitude per frequency (plant output unit).
+        seed : int
+            Seed the samples were drawn with (recorded).
+        percentiles : sequence of float
+            Percentiles to report, in [0, 100] (default 5, 50, 95).
+        spec : SpecMask, float or pair, optional
+            Upper bound on S_sigma (``SpecMask.of``); None: no check.
+        which : {"meas", "true"}
+            Error checked against ``spec``: measured ``r - y_meas`` or true ``r - y``.
+        floor_db : array_like, optional
+            Quantization floor per frequency in dB (default ``-inf``: none).
+        settings : dict, optional
+            Plain data recorded with the result.
+        label : str
+            Name of the result in plots and legends.
+
+        Returns
+        -------
+        MonteCarloResult
+        """
         f = samples.freqs_hz
         P = samples.per_point
         div = np.asarray(P["diverged"], bool)
@@ -251,7 +350,20 @@ class MonteCarloResult(TableResult):
                    settings or {}, label)
 
     def percentile_db(self, p, which=None):
-        """The S_sigma curve (dB) of percentile ``p`` (one of ``percentiles``)."""
+        """The S_sigma curve (dB) of percentile ``p`` (one of ``percentiles``).
+
+        Parameters
+        ----------
+        p : float
+            Percentile, one of ``percentiles`` (e.g. 95.0).
+        which : {"meas", "true"}, optional
+            Measured or true error; default ``self.which``.
+
+        Returns
+        -------
+        ndarray
+            S_sigma in dB per frequency.
+        """
         p = V.real_scalar("p", p)
         if which is not None:
             V.choice("which", which, {"meas", "true"})
@@ -301,7 +413,19 @@ class MonteCarloResult(TableResult):
         return self.samples.to_pandas()
 
     def plot(self, ax=None, **kwargs):
-        """Median line, the band between the lowest and highest percentile, the spec mask."""
+        """Median line, the band between the lowest and highest percentile, the spec mask.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        **kwargs
+            ``title`` (str) and ``nominal`` (sequence of ``PseudoSensitivity`` to draw beside it).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_monte_carlo
         return plot_monte_carlo([self], ax=ax, **kwargs)
 

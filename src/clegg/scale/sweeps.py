@@ -272,13 +272,35 @@ def _run_in_worker(chunk):
 
 @dataclass(frozen=True)
 class SweepResult(TableResult):
-    """Tidy table: one row per (setting, frequency) point."""
+    """Tidy table: one row per (setting, frequency) point.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One dict per point: the setting's grid values, ``freq_hz`` (Hz) and the results
+        (``s_meas_db``, ... in dB).
+    grid : dict
+        The swept grid, ``{name: list of values}``.
+    freqs_hz : ndarray
+        Reference frequencies in Hz.
+    """
 
     rows: list
     grid: dict
     freqs_hz: np.ndarray
 
     def column(self, name):
+        """One column of the table as an array.
+
+        Parameters
+        ----------
+        name : str
+            Key of the rows (a grid name, ``"freq_hz"`` or a result such as ``"s_meas_db"``).
+
+        Returns
+        -------
+        ndarray
+        """
         return np.array([r[name] for r in self.rows])
 
     def select(self, **settings):
@@ -287,12 +309,32 @@ class SweepResult(TableResult):
                            self.grid, self.freqs_hz)
 
     def plot(self, ax=None, title=None, true_error=False):
-        """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure."""
+        """S_sigma (dB) over frequency (Hz), one curve per setting; returns the figure.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        title : str, optional
+            Plot title.
+        true_error : bool
+            Plot S_sigma of the true error ``r - y`` instead of the measured error.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_sweep
         return plot_sweep(self, ax=ax, title=title, true_error=true_error)
 
     def to_csv(self, path):
-        """Write the table as CSV (atomically); returns the path."""
+        """Write the table as CSV (atomically); returns the path.
+
+        Parameters
+        ----------
+        path : str or path-like
+            File to write.
+        """
         return write_csv(path, self.rows)
 
     def __len__(self):
@@ -395,6 +437,9 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     out : path, optional
         Folder for incremental results: one JSON file per finished setting and a
         manifest; with ``resume=True`` finished settings of the same sweep are not rerun.
+    resume : bool
+        With ``out``: keep the finished settings found there (``True``; an error if the folder
+        holds another sweep) or start over and replace them (``False``). Ignored without ``out``.
     threads : int, optional
         Kernel threads of a run in this process (default: all cores).
     workers : int, optional

@@ -73,6 +73,9 @@ MAX_REDRAWS = 1000
 class Distribution:
     """A distribution of one parameter.
 
+    Use the factories ``Distribution.normal(mean, std)``, ``.uniform(low, high)``,
+    ``.lognormal(median, sigma)``, ``.fixed(value)``.
+
     Parameters
     ----------
     kind : {"normal", "uniform", "lognormal", "fixed"}
@@ -82,9 +85,6 @@ class Distribution:
     relative : bool
         The drawn number multiplies the parameter's nominal value (e.g. ``normal(1, 0.05,
         relative=True)``: 5 % standard deviation around the nominal).
-
-    Use the factories ``Distribution.normal(mean, std)``, ``.uniform(low, high)``,
-    ``.lognormal(median, sigma)``, ``.fixed(value)``.
     """
 
     kind: str
@@ -110,22 +110,90 @@ class Distribution:
 
     @classmethod
     def normal(cls, mean, std, relative=False):
+        """Normal distribution ``N(mean, std^2)``.
+
+        Parameters
+        ----------
+        mean : float
+            Mean, in the parameter's unit (or a factor of the nominal, with ``relative``).
+        std : float
+            Standard deviation, same unit, >= 0.
+        relative : bool
+            The drawn number multiplies the parameter's nominal value (else it replaces it).
+
+        Returns
+        -------
+        Distribution
+        """
         return cls("normal", (mean, std), relative)
 
     @classmethod
     def uniform(cls, low, high, relative=False):
+        """Uniform distribution on ``[low, high]``.
+
+        Parameters
+        ----------
+        low, high : float
+            Bounds, in the parameter's unit (or factors of the nominal, with ``relative``);
+            ``high >= low``.
+        relative : bool
+            The drawn number multiplies the parameter's nominal value (else it replaces it).
+
+        Returns
+        -------
+        Distribution
+        """
         return cls("uniform", (low, high), relative)
 
     @classmethod
     def lognormal(cls, median, sigma, relative=False):
+        """Log-normal distribution ``median * exp(sigma z)``, ``z`` standard normal.
+
+        Parameters
+        ----------
+        median : float
+            Median, > 0, in the parameter's unit (or a factor of the nominal, with ``relative``).
+        sigma : float
+            Standard deviation of the logarithm (dimensionless), >= 0.
+        relative : bool
+            The drawn number multiplies the parameter's nominal value (else it replaces it).
+
+        Returns
+        -------
+        Distribution
+        """
         return cls("lognormal", (median, sigma), relative)
 
     @classmethod
     def fixed(cls, value, relative=False):
+        """A fixed value (no spread).
+
+        Parameters
+        ----------
+        value : float
+            The value, in the parameter's unit (or a factor of the nominal, with ``relative``).
+        relative : bool
+            The drawn number multiplies the parameter's nominal value (else it replaces it).
+
+        Returns
+        -------
+        Distribution
+        """
         return cls("fixed", (value,), relative)
 
     def draw(self, rng):
-        """One number from ``rng`` (a ``numpy.random.Generator``); ``fixed`` draws nothing."""
+        """One number from ``rng`` (a ``numpy.random.Generator``); ``fixed`` draws nothing.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Source of the draw.
+
+        Returns
+        -------
+        float
+            Before ``relative`` scaling.
+        """
         a = self.params
         if self.kind == "normal":
             return float(rng.normal(a[0], a[1]))
@@ -151,7 +219,19 @@ class Distribution:
 
     @classmethod
     def from_dict(cls, d, name="distribution"):
-        """From ``{"dist": kind, <its parameters>, "relative": bool}`` (the study-file form)."""
+        """From ``{"dist": kind, <its parameters>, "relative": bool}`` (the study-file form).
+
+        Parameters
+        ----------
+        d : dict or Distribution
+            The study-file form (a ``Distribution`` is returned as is).
+        name : str
+            Name used in error messages.
+
+        Returns
+        -------
+        Distribution
+        """
         if isinstance(d, Distribution):
             return d
         if not isinstance(d, dict) or "dist" not in d:
@@ -280,7 +360,18 @@ class Uncertainty:
 
     @classmethod
     def from_dict(cls, d):
-        """From the study-file form: ``{name: {"dist": ...}, "noise_seed": ..., "noise_kind": ...}``."""
+        """From the study-file form: ``{name: {"dist": ...}, "noise_seed": ..., "noise_kind": ...}``.
+
+        Parameters
+        ----------
+        d : dict
+            Parameter name to distribution (a ``Distribution`` or its dict form), and optionally
+            ``noise_seed`` and ``noise_kind``; ``None`` values are left out.
+
+        Returns
+        -------
+        Uncertainty
+        """
         keys = set(BUILTIN) | {"noise_seed", "noise_kind"}
         if not isinstance(d, dict):
             raise TypeError(f"uncertainty must be a dict name -> distribution, got {d!r}")

@@ -31,6 +31,35 @@ class SimulationResult(TableResult):
     experiment see); ``e_true = r - y``. After a divergence every trace is NaN
     from ``diverged_at`` (s) on. With ``decimate = N`` the traces (and ``t``, ``r``) hold every
     N-th sample; ``reset_times`` are always exact.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time in s.
+    r : ndarray
+        Reference on ``t``.
+    y : ndarray
+        Plant output (true position) on ``t``.
+    y_meas : ndarray
+        Measured output ``q(y + n)`` (after sensor noise and quantizer) on ``t``.
+    u : ndarray
+        Control signal (controller output) on ``t``.
+    reset_times : ndarray
+        Instants of the resets in s.
+    mode : {"sampled", "continuous"}
+        Simulation mode used.
+    reset_coordinates : {"tustin", "physical", "exact"}
+        The loop's reset coordinates in sampled mode; ``"exact"`` in continuous mode.
+    diverged : bool
+        The run diverged (``DivergenceWarning`` was issued).
+    diverged_at : float
+        Time of the divergence in s; NaN if it did not diverge.
+    diverged_value : float
+        Plant output at the divergence (plant output unit); NaN if it did not diverge.
+    settings : dict
+        ``Loop.describe()`` of the simulated loop.
+    decimate : int
+        Decimation factor ``N`` of the traces (1: every sample).
     """
 
     t: np.ndarray
@@ -264,7 +293,19 @@ def _simulate_continuous(loop, t, r, d):
 
 @dataclass(frozen=True)
 class OpenLoopResult(TableResult):
-    """Response ``u`` of a reset element or controller to an input ``e`` (continuous mode)."""
+    """Response ``u`` of a reset element or controller to an input ``e`` (continuous mode).
+
+    Attributes
+    ----------
+    t : ndarray
+        Time in s.
+    e : ndarray
+        Input on ``t``.
+    u : ndarray
+        Output on ``t``.
+    reset_times : ndarray
+        Instants of the resets in s.
+    """
 
     t: np.ndarray
     e: np.ndarray
@@ -274,7 +315,19 @@ class OpenLoopResult(TableResult):
     _columns = {"t": "t", "e": "e", "u": "u"}
 
     def plot(self, ax=None, title=None):
-        """``e`` and ``u`` over ``t`` (s), the reset instants marked; returns the figure."""
+        """``e`` and ``u`` over ``t`` (s), the reset instants marked; returns the figure.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        title : str, optional
+            Plot title.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_open_loop
         return plot_open_loop(self, ax=ax, title=title)
 

@@ -42,6 +42,8 @@ class PseudoSensitivity(TableResult):
     floor_db : quantization floor ``20 log10(Q/A)`` per frequency (``-inf`` without quantizer).
     t_ss : transient skipped at each frequency, s.
     w_df_max : SIDF validity limit ``pi/rho`` in rad/s.
+    settings : the loop's ``describe()`` with the amplitude and the ``SteadyState`` options used.
+    label : name of the result in plots and legends.
     s_meas_band, s_true_band : (n, 3) arrays, the 5 %, 50 % and 95 % quantiles of the per-period
         maxima of ``|e|`` / A over the steady state: the spread of a quantized loop's steady state.
     n_periods : steady-state periods each value rests on.
@@ -133,12 +135,33 @@ class PseudoSensitivity(TableResult):
                     self.converged, self.diverged, self.n_periods, self.reasons, self.floor_db))]
 
     def plot(self, ax=None, **kwargs):
+        """S_sigma in dB over frequency (Hz); returns the figure.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        **kwargs
+            ``title`` (str) and ``true_error`` (bool: plot ``s_true`` instead of ``s_meas``).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_pseudo_sensitivity
         return plot_pseudo_sensitivity([self], ax=ax, **kwargs)
 
 
 def quantization_floor_db(q, amplitude):
     """``20 log10(Q/A)`` in dB (``-inf`` for ``q = 0``); ``amplitude`` a number or an array.
+
+    Parameters
+    ----------
+    q : float
+        Quantization step ``Q`` in the plant output's unit (e.g. m); 0 (no quantizer) or
+        >= ``clegg.sensor.MIN_STEP``.
+    amplitude : float or array_like
+        Reference amplitude ``A``, same unit as ``q``, > 0.
 
     Returns
     -------
@@ -238,6 +261,19 @@ class CumulativePSD(TableResult):
     """Welch PSD of the error and its cumulative integral over frequency.
 
     ``cpsd[-1]`` is the error variance (unit^2); ``rms = sqrt(cpsd[-1])``.
+
+    Attributes
+    ----------
+    freqs_hz : ndarray
+        Frequencies in Hz.
+    psd : ndarray
+        One-sided Welch PSD of the error, unit^2/Hz.
+    cpsd : ndarray
+        Trapezoidal integral of ``psd`` from 0 Hz, unit^2.
+    which : {"meas", "true"}
+        Error analysed: measured ``r - y_meas`` or true ``r - y``.
+    label : str
+        Name of the result in plots and legends.
     """
 
     freqs_hz: np.ndarray
@@ -253,7 +289,19 @@ class CumulativePSD(TableResult):
         return float(np.sqrt(self.cpsd[-1]))
 
     def plot(self, ax=None, **kwargs):
-        """The cumulative PSD over frequency (Hz); returns the figure."""
+        """The cumulative PSD over frequency (Hz); returns the figure.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw on; default a new figure.
+        **kwargs
+            ``title`` (str).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from ..plotting import plot_cpsd
         return plot_cpsd([self], ax=ax, **kwargs)
 
@@ -264,6 +312,16 @@ class CumulativePSD(TableResult):
 
 def cumulative_psd(x, fs, nperseg=None):
     """Welch PSD (one-sided, unit^2/Hz) of ``x`` sampled at ``fs`` (Hz) and its cumulative integral.
+
+    Parameters
+    ----------
+    x : array_like
+        Samples of the signal, at least 16; the mean is removed per segment.
+    fs : float
+        Sample rate in Hz, > 0.
+    nperseg : int, optional
+        Welch segment length in samples, 2 to ``len(x)``. Default: the largest power of two
+        <= ``max(16, len(x) // 8)``, at most ``len(x)``.
 
     Returns
     -------
