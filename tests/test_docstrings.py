@@ -1,16 +1,19 @@
 """Every public callable documents each parameter of its signature, and nothing else.
 
-For each name in ``clegg.__all__``: functions; classes' constructors (for dataclasses the
-fields are the constructor's parameters; they may be documented in the class docstring's
-Parameters or Attributes section); and the public methods and properties-free callables
-defined on public classes. The numpydoc "Parameters" section (``numpydoc.docscrape``) must
-name every parameter of ``inspect.signature`` except ``self``/``cls``, and ``*args``/``**kwargs``
-unless documented; every documented name must be in the signature (no stale entries).
+For each name in ``clegg.__all__``: functions; classes' constructors; and the public methods
+(plain, class and static) that clegg defines on public classes. The numpydoc "Parameters"
+section (``numpydoc.docscrape``) must name every parameter of ``inspect.signature`` except
+``self``/``cls``, and ``*args``/``**kwargs`` unless documented; every documented name must be
+in the signature (no stale entries).
 
-The Loop-first analyses (``clegg.analysis._loopargs.loop_analysis``) take a hidden
-``loop=`` keyword internally; their public ``__signature__`` has it removed, and the
-``(loop, ...)`` call form is described by the "Also ``f(loop, ...)``" sentence of each
-docstring, which this test checks separately.
+- Dataclasses with a generated ``__init__``: its parameters are the init fields, which may be
+  documented under Parameters or Attributes. Only Parameters is checked for stale names:
+  Attributes also lists properties (``s_inf_db``, ``fc_hz``, ...).
+- Exceptions and warnings are skipped: they take a message only.
+- The Loop-first analyses (``clegg.analysis._loopargs.loop_analysis``) pass a ``loop=`` keyword
+  to the function they wrap; it is not part of the public ``__signature__`` (which is what is
+  checked, so documenting ``loop`` under Parameters counts as stale). Their ``f(loop, ...)``
+  call form is described in prose instead, which ``test_loop_first_form_documented`` checks.
 """
 from __future__ import annotations
 
@@ -141,7 +144,7 @@ def test_loop_first_form_documented():
         if code is None or code.co_name != "analysis" or not hasattr(obj, "__wrapped__"):
             continue
         found.append(name)
-        assert re.search(rf"{name}\(loop", obj.__doc__ or ""), f"{name}: docstring lacks the {name}(loop, ...) form"
+        assert re.search(rf"Also ``{name}\(loop", obj.__doc__ or ""), f"{name}: docstring lacks the {name}(loop, ...) form"
     # Guard against the detection silently finding nothing.
     assert {"loop_margins", "hbeta", "closed_loop_hosidf"} <= set(found), found
 
