@@ -73,3 +73,20 @@ def zoh(A, B, T):
     M[:n, n] = B[:, 0]
     E = scipy.linalg.expm(M * T)
     return E[:n, :n], E[:n, n]
+
+
+def sampled_loop_matrices(Pa, Pb, Pc, Ad, Bd, Cd, Dd, delay):
+    """The sampled base-linear closed loop ``(A, B)`` from the discretized plant ``(Pa, Pb, Pc)``
+    (ZOH; ``Pb``, ``Pc`` 1-D) and controller ``(Ad, Bd, Cd, Dd)`` (Tustin; ``Bd``, ``Cd`` 1-D),
+    with ``delay`` samples (0 or 1) of computational delay; ``A_rho = I``, inputs ``[r_k, d_k]``.
+    The one builder of these matrices (``clegg.loop.sampled_closed_loop`` states the equations)."""
+    Pb, Pc, Bd, Cd = Pb[:, None], Pc[None, :], Bd[:, None], Cd[None, :]
+    npl, nc = Pa.shape[0], Ad.shape[0]
+    Z = np.zeros
+    if not delay:
+        A = np.block([[Pa - Dd * Pb @ Pc, Pb @ Cd], [-Bd @ Pc, Ad]])
+        B = np.block([[Dd * Pb, Pb], [Bd, Z((nc, 1))]])
+    else:
+        A = np.block([[Pa, Z((npl, nc)), Pb], [-Bd @ Pc, Ad, Z((nc, 1))], [-Dd * Pc, Cd, Z((1, 1))]])
+        B = np.block([[Z((npl, 1)), Pb], [Bd, Z((nc, 1))], [np.full((1, 1), Dd), Z((1, 1))]])
+    return A, B

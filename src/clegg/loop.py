@@ -9,7 +9,7 @@ import numpy as np
 from . import _validate as V
 from ._describe import describe_fields
 from .controller import ResetController, as_controller
-from .discretize import COORDINATES, tustin_controller, zoh
+from .discretize import COORDINATES, sampled_loop_matrices, tustin_controller, zoh
 from .lti import abcd, as_ss
 from .results import Result
 from .sensor import Quantizer, Sensor
@@ -83,19 +83,9 @@ def sampled_closed_loop(plant, realization, T, delay=0):
     T = V.real_scalar("T", T, positive=True)
     delay = V.integer("delay", delay, low=0, high=1)
     Ap, Bp, Cp, _ = abcd(as_ss(plant, "plant"))
-    Pa, pb = zoh(Ap, Bp, T)
-    Pb = pb[:, None]
+    Pa, Pb = zoh(Ap, Bp, T)
     dc = tustin_controller(realization, T)
-    Ad, Bd, Cd, Dd = dc.Ad, dc.Bd[:, None], dc.Cd[None, :], dc.Dd
-    npl, nc = Pa.shape[0], Ad.shape[0]
-    Z = np.zeros
-    if delay == 0:
-        A = np.block([[Pa - Dd * Pb @ Cp, Pb @ Cd], [-Bd @ Cp, Ad]])
-        B = np.block([[Dd * Pb, Pb], [Bd, Z((nc, 1))]])
-    else:
-        A = np.block([[Pa, Z((npl, nc)), Pb], [-Bd @ Cp, Ad, Z((nc, 1))], [-Dd * Cp, Cd, Z((1, 1))]])
-        B = np.block([[Z((npl, 1)), Pb], [Bd, Z((nc, 1))], [np.full((1, 1), Dd), Z((1, 1))]])
-    return A, B
+    return sampled_loop_matrices(Pa, Pb, Cp[0], dc.Ad, dc.Bd, dc.Cd, dc.Dd, delay)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..discretize import tustin_controller, zoh
+from ..discretize import sampled_loop_matrices, tustin_controller, zoh
 from ..lti import abcd
 from ..sensor import NOISE_KINDS
 from .step import rng_state
@@ -230,17 +230,7 @@ def sampled_closed_loop(a):
     Per sample: ``e = -Pc xp``, ``u = Kc x + Kd e``, ``x+ = Ka x + Kb e``,
     ``xp+ = Pa xp + Pb u`` (or ``Pb u_prev`` with one sample of delay).
     """
-    npl, nc = a.orders
-    Pc, Kc, Kb, Pb = a.Pc[None, :], a.Kc[None, :], a.Kb[:, None], a.Pb[:, None]
-    A_pp = a.Pa - a.Kd * Pb @ Pc
-    A_px = Pb @ Kc
-    A_xp = -Kb @ Pc
-    if not a.delay:
-        return np.block([[A_pp, A_px], [A_xp, a.Ka]])
-    z = np.zeros
-    return np.block([[a.Pa, z((npl, nc)), Pb],
-                     [A_xp, a.Ka, z((nc, 1))],
-                     [-a.Kd * Pc, Kc, z((1, 1))]])
+    return sampled_loop_matrices(a.Pa, a.Pb, a.Pc, a.Ka, a.Kb, a.Kc, a.Kd, a.delay)[0]
 
 
 class Packed:
