@@ -18,6 +18,7 @@ Plant: exact zero-order-hold discretization.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,3 +91,12 @@ def sampled_loop_matrices(Pa, Pb, Pc, Ad, Bd, Cd, Dd, delay):
         A = np.block([[Pa, Z((npl, nc)), Pb], [-Bd @ Pc, Ad, Z((nc, 1))], [-Dd * Pc, Cd, Z((1, 1))]])
         B = np.block([[Z((npl, 1)), Pb], [Bd, Z((nc, 1))], [np.full((1, 1), Dd), Z((1, 1))]])
     return A, B
+
+
+def sampled_settling_time(max_abs_z, n_states, T, n_tau):
+    """``n_tau`` time constants ``tau = T / -ln max|z|`` of the slowest pole of a stable sampled
+    loop, in s (``T`` the sample time in s); a deadbeat loop (``max|z| = 0``) has settled after
+    ``n_states`` samples. The one settling-time estimate of the sampled loop."""
+    if max_abs_z == 0.0:
+        return float(n_states * T)
+    return float(n_tau * (T / -math.log(max_abs_z)))

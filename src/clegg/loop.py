@@ -9,7 +9,7 @@ import numpy as np
 from . import _validate as V
 from ._describe import describe_fields
 from .controller import ResetController, as_controller
-from .discretize import COORDINATES, sampled_loop_matrices, tustin_controller, zoh
+from .discretize import COORDINATES, sampled_loop_matrices, sampled_settling_time, tustin_controller, zoh
 from .lti import abcd, as_ss
 from .results import Result
 from .sensor import Quantizer, Sensor
@@ -276,9 +276,7 @@ class Loop:
             st = self.sampled_stability()
             if not st.stable:
                 raise ValueError(f"the {st}; no steady state exists")
-            if st.max_abs_z == 0.0:  # deadbeat: settled after as many samples as states
-                return float(st.poles.size * self.T)
-            return float(n_tau * self.T / -np.log(st.max_abs_z))
+            return sampled_settling_time(st.max_abs_z, st.poles.size, self.T, n_tau)
         p = self.base_linear_poles()
         re = -np.real(p)
         if np.any(re <= 0):

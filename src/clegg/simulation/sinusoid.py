@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as V
+from ..discretize import sampled_settling_time
 from . import batch
 from .pack import ST_E_MEAS, ST_E_TRUE, ST_RESETS, Packed, check_signal_scale, loop_arrays, sampled_closed_loop
 from .steady import SteadyState, assess, first_target, next_target
@@ -78,8 +79,7 @@ def _prepare_loop(loop, opts):
     r = float(np.max(z)) if z.size else 0.0
     if r >= 1.0:
         return _Loop(a, np.nan, r)
-    tau = loop.T / -math.log(r) if r > 0 else 0.0
-    return _Loop(a, opts.n_tau * tau, r)
+    return _Loop(a, sampled_settling_time(r, z.size, loop.T, opts.n_tau), r)
 
 
 def plan(points, steady=None):
