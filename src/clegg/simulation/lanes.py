@@ -170,7 +170,7 @@ def next_period_start(k, fT, rec0):
 @njit(cache=True, inline="always")
 def diverges(y, u, thresh):
     """The scalar kernel's divergence test of one sample."""
-    return not ((abs(y) < thresh) & (abs(u) < 1e300))
+    return not ((abs(y) < thresh) & (abs(u) < K.OVERFLOW_BOUND))
 
 
 @njit(cache=True)
@@ -183,11 +183,11 @@ def _end_of_run(stats, b, k, fT, rec0, cur_p, cur_e, cur_em, cur_res, diverged):
 @njit(cache=True)
 def _idle(W, WI, i, npl, nc):
     """Lane ``i`` holds no loop: zero parameters and state, so that it computes zeros, never
-    diverges (threshold 1e300) and never completes a period."""
+    diverges (threshold ``pack.OVERFLOW_BOUND``) and never completes a period."""
     nrows = float_rows(npl, nc)[8]
     for j in range(nrows):
         W[j * LANES + i] = 0.0
-    W[K.F_THRESH * LANES + i] = 1e300
+    W[K.F_THRESH * LANES + i] = K.OVERFLOW_BOUND
     for j in range(N_IROWS):
         WI[j * LANES + i] = 0
     WI[K.I_R_ROW * LANES + i] = -1

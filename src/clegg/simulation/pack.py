@@ -49,6 +49,8 @@ OVERFLOW_BOUND = 1e300
 MAX_LOOP_GAIN = 1e100
 #: ``IS[:, J_K_LAST]`` before the first reset: far enough in the past for any hold.
 NO_RESET_YET = -(1 << 62)
+#: ``IS[:, J_CUR_P]`` before the first sample: no period open (below any period index).
+NO_PERIOD_YET = -(1 << 62)
 
 
 @dataclass(frozen=True)
@@ -279,7 +281,7 @@ class Packed:
             IP[b, I_SEED] = rng_state(a.seed)
         IS[:, J_K_LAST] = NO_RESET_YET
         IS[:, J_RNG] = IP[:, I_SEED]
-        IS[:, J_CUR_P] = -(1 << 62)
+        IS[:, J_CUR_P] = NO_PERIOD_YET
         IS[:, J_DIV_K] = -1
         S[:, L.SS + S_COS] = 1.0
         self.P, self.IP, self.S, self.IS = P, IP, S, IS
