@@ -18,6 +18,7 @@ Plant: exact zero-order-hold discretization.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,3 +74,29 @@ def zoh(A, B, T):
     M[:n, n] = B[:, 0]
     E = scipy.linalg.expm(M * T)
     return E[:n, :n], E[:n, n]
+
+
+def sampled_loop_matrices(Pa, Pb, Pc, Ad, Bd, Cd, Dd, delay):
+    """The sampled base-linear closed loop ``(A, B)`` from the discretized plant ``(Pa, Pb, Pc)``
+    (ZOH; ``Pb``, ``Pc`` 1-D) and controller ``(Ad, Bd, Cd, Dd)`` (Tustin; ``Bd``, ``Cd`` 1-D),
+    with ``delay`` samples (0 or 1) of computational delay; ``A_rho = I``, inputs ``[r_k, d_k]``.
+    The one builder of these matrices (``clegg.loop.sampled_closed_loop`` states the equations)."""
+    Pb, Pc, Bd, Cd = Pb[:, None], Pc[None, :], Bd[:, None], Cd[None, :]
+    npl, nc = Pa.shape[0], Ad.shape[0]
+    Z = np.zeros
+    if not delay:
+        A = np.block([[Pa - Dd * Pb @ Pc, Pb @ Cd], [-Bd @ Pc, Ad]])
+        B = np.block([[Dd * Pb, Pb], [Bd, Z((nc, 1))]])
+    else:
+        A = np.block([[Pa, Z((npl, nc)), Pb], [-Bd @ Pc, Ad, Z((nc, 1))], [-Dd * Pc, Cd, Z((1, 1))]])
+        B = np.block([[Z((npl, 1)), Pb], [Bd, Z((nc, 1))], [np.full((1, 1), Dd), Z((1, 1))]])
+    return A, B
+
+
+def sampled_settling_time(max_abs_z, n_states, T, n_tau):
+    """``n_tau`` time constants ``tau = T / -ln max|z|`` of the slowest pole of a stable sampled
+    loop, in s (``T`` the sample time in s); a deadbeat loop (``max|z| = 0``) has settled after
+    ``n_states`` samples. The one settling-time estimate of the sampled loop."""
+    if max_abs_z == 0.0:
+        return float(n_states * T)
+    return float(n_tau * (T / -math.log(max_abs_z)))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..discretize import tustin_controller, zoh
+from ..discretize import sampled_loop_matrices, tustin_controller, zoh
 from ..lti import abcd
 from ..sensor import NOISE_KINDS
 from .step import rng_state
@@ -49,6 +49,8 @@ OVERFLOW_BOUND = 1e300
 MAX_LOOP_GAIN = 1e100
 #: ``IS[:, J_K_LAST]`` before the first reset: far enough in the past for any hold.
 NO_RESET_YET = -(1 << 62)
+#: ``IS[:, J_CUR_P]`` before the first sample: no period open (below any period index).
+NO_PERIOD_YET = -(1 << 62)
 
 
 @dataclass(frozen=True)
@@ -230,17 +232,7 @@ def sampled_closed_loop(a):
     Per sample: ``e = -Pc xp``, ``u = Kc x + Kd e``, ``x+ = Ka x + Kb e``,
     ``xp+ = Pa xp + Pb u`` (or ``Pb u_prev`` with one sample of delay).
     """
-    npl, nc = a.orders
-    Pc, Kc, Kb, Pb = a.Pc[None, :], a.Kc[None, :], a.Kb[:, None], a.Pb[:, None]
-    A_pp = a.Pa - a.Kd * Pb @ Pc
-    A_px = Pb @ Kc
-    A_xp = -Kb @ Pc
-    if not a.delay:
-        return np.block([[A_pp, A_px], [A_xp, a.Ka]])
-    z = np.zeros
-    return np.block([[a.Pa, z((npl, nc)), Pb],
-                     [A_xp, a.Ka, z((nc, 1))],
-                     [-a.Kd * Pc, Kc, z((1, 1))]])
+    return sampled_loop_matrices(a.Pa, a.Pb, a.Pc, a.Ka, a.Kb, a.Kc, a.Kd, a.delay)[0]
 
 
 class Packed:
@@ -289,7 +281,7 @@ class Packed:
             IP[b, I_SEED] = rng_state(a.seed)
         IS[:, J_K_LAST] = NO_RESET_YET
         IS[:, J_RNG] = IP[:, I_SEED]
-        IS[:, J_CUR_P] = -(1 << 62)
+        IS[:, J_CUR_P] = NO_PERIOD_YET
         IS[:, J_DIV_K] = -1
         S[:, L.SS + S_COS] = 1.0
         self.P, self.IP, self.S, self.IS = P, IP, S, IS
