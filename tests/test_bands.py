@@ -3,6 +3,7 @@ scale invariance the amplitude study rests on."""
 import control
 import numpy as np
 import pytest
+from bad_input_cases import refuses
 
 import clegg
 from clegg import systems
@@ -134,3 +135,25 @@ def test_the_band_merges_close_intervals_and_keeps_the_widest():
     b = clegg.DegradedBand(((1.0, 1.2), (10.0, 100.0)), ((True, True), (True, False)), f, f, "measured")
     assert (b.lower_hz, b.upper_hz) == (10.0, 100.0) and b.main()[3] is False
     assert clegg.DegradedBand((), (), f, f, "predicted").band is None
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("degraded_band sensitivity [True]*4", lambda: clegg.degraded_band([True] * 4, 1e-3, 1e-5, [1.0, 2.0, 4.0, 8.0]),
+     TypeError, "sensitivity must be .*booleans"),
+    ("degraded_band sensitivity complex accepted",
+     lambda: clegg.degraded_band(np.full(4, 0.5 + 0.1j), 1e-3, 1e-5, [1.0, 2.0, 4.0, 8.0]), None, None),
+    ("degraded_band amplitude complex", lambda: clegg.degraded_band([0.5] * 4, np.full(4, 1e-3) + 1j, 1e-5,
+                                                                    [1.0, 2.0, 4.0, 8.0]), TypeError, "amplitude .*complex"),
+    ("measured_degraded_band s_sigma_db None", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [None, -30.0], [-90.0, -90.0], -40.0), TypeError, "s_sigma_db must be levels in dB .*entry None"),
+    ("measured_degraded_band s_sigma_db +inf", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [np.inf, -30.0], [-90.0, -90.0], -40.0), ValueError, r"s_sigma_db must be finite, NaN or -inf dB"),
+    ("measured_degraded_band NaN accepted (diverged)", lambda: clegg.measured_degraded_band(
+        [1.0, 2.0], [np.nan, -30.0], [-90.0, -90.0], -np.inf), None, None),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

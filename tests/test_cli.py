@@ -1,5 +1,10 @@
 
+import os
+from pathlib import Path
+
 import pytest
+from bad_input_cases import NOWHERE, answers
+from study_texts import study
 
 import clegg
 from clegg.cli import main
@@ -77,3 +82,113 @@ def test_check_and_export_print_what_is_known(tmp_path, capsys, argv, code, need
     out = capsys.readouterr().out
     assert all(n in out for n in needles), (needles, out)
     assert not any(a in out for a in absents), (absents, out)
+
+
+# ---------------------------------------------------------------- output folders and resuming
+STUDY = study()
+SHORT = study(freqs="[50.0, 100.0, 1]")  # one frequency
+
+
+def _write(tmp, text):
+    p = tmp / "study.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def _a_file(tmp):
+    (tmp / "taken").write_text("not a folder")
+    return tmp / "taken"
+
+
+def _unwritable(tmp):
+    if os.geteuid() == 0:  # root writes through permission bits: use a file system that refuses
+        return Path("/sys/clegg-unwritable")
+    d = tmp / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d / "out"
+
+
+OUT_FOLDERS = [
+    ("--out an existing file", _a_file, ["--out", "taken", "is a file, not a folder"]),
+    ("--out below a file", lambda tmp: _a_file(tmp) / "sub", ["--out", "taken/sub", "is a file"]),
+    ("--out unwritable", _unwritable, ["--out", "cannot write there"]),
+]
+
+
+@pytest.mark.parametrize("make, needles", [c[1:] for c in OUT_FOLDERS], ids=[c[0] for c in OUT_FOLDERS])
+def test_output_folder_case(tmp_path, capsys, make, needles):
+    study = _write(tmp_path, STUDY)
+    out = make(tmp_path)
+    if out.is_absolute() and str(out).startswith("/sys") and not Path("/sys").is_dir():
+        pytest.skip("no read-only file system to write to")
+    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    for n in needles:
+        assert n in err, (n, err)
+
+
+def test_resume_into_a_run_of_another_study_names_the_change_and_the_flag(tmp_path, capsys):
+    study = _write(tmp_path, STUDY)
+    out = tmp_path / "out"
+    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
+    study.write_text(STUDY.replace("K = 16.41", "K = 16.0"))
+    assert main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[controller] changed" in err and "without --resume" in err, err
+    assert "resume=False" not in err
+    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0  # without --resume: replaced
+
+
+# ---------------------------------------------------------------- bad command lines
+# Each row is (id, how to make the arguments in a folder, exit code, substrings of the one stderr line).
+def _run(*flags, text=SHORT):
+    return lambda tmp: ["run", str(_write(tmp, text)), "--out", str(tmp / "out"), "--quiet", *flags]
+
+
+def _export(*flags):
+    return lambda tmp: ["export", str(_write(tmp, SHORT)), *flags]
+
+
+def _file_at(tmp):
+    (tmp / "taken").write_text("x")
+    return str(tmp / "taken")
+
+
+CLI = [
+    ("--scheduler unreachable", _run("--scheduler", NOWHERE), 2, ["--scheduler 'tcp://127.0.0.1:1'", "cannot connect"]),
+    ("--scheduler malformed", _run("--scheduler", "not a url::"), 2, ["--scheduler 'not a url::'"]),
+    ("--scheduler unknown protocol", _run("--scheduler", "foo://127.0.0.1:1"), 2, ["--scheduler 'foo://"]),
+    ("--scheduler empty", _run("--scheduler", ""), 2, ["--scheduler", "''"]),
+    ("--scheduler with --threads", _run("--scheduler", NOWHERE, "--threads", "2"), 2, ["--threads", "--scheduler"]),
+    ("--scheduler with --workers", _run("--scheduler", NOWHERE, "--workers", "2"), 2, ["--workers", "--scheduler"]),
+    ("--scheduler and a bad study", lambda tmp: ["run", str(_write(tmp, SHORT.replace("K = 16.41", "K = -1"))),
+                                                 "--scheduler", NOWHERE], 2, ["controller.K"]),
+    ("--threads 0", _run("--threads", "0"), 2, ["--threads must be >= 1, got 0"]),
+    ("--threads x", _run("--threads", "x"), 2, ["--threads", "'x'"]),
+    ("--threads 2.5", _run("--threads", "2.5"), 2, ["--threads", "'2.5'"]),
+    ("--workers -1", _run("--workers", "-1"), 2, ["--workers must be >= 1, got -1"]),
+    ("--workers with --threads", _run("--workers", "2", "--threads", "2"), 2, ["--threads 2", "--workers 2"]),
+    ("paper --threads 0", lambda tmp: ["paper", "--out", str(tmp / "p"), "--threads", "0"], 2, ["--threads must be"]),
+    ("paper --workers", lambda tmp: ["paper", "--out", str(tmp / "p"), "--workers", "2"], 2, ["--workers"]),
+    ("run without a study", lambda tmp: ["run"], 2, ["study"]),
+    ("run an unknown flag", _run("--sheduler", NOWHERE), 2, ["--sheduler"]),
+    ("export name a keyword", _export("--out", "OUT", "--name", "int"), 2, ["name must be a C identifier", "'int'"]),
+    ("export name with a space", _export("--out", "OUT", "--name", "my ctrl"), 2, ["'my ctrl'"]),
+    ("export precision half", _export("--out", "OUT", "--precision", "half"), 2, ["--precision", "'half'"]),
+    ("export out a file", lambda tmp: _export("--out", _file_at(tmp))(tmp), 2, ["must be a folder", "taken"]),
+    ("export out below a file", lambda tmp: _export("--out", _file_at(tmp) + "/sub")(tmp), 2, ["taken"]),
+    ("export without --out", _export(), 2, ["--out"]),
+    ("export --k negative", _export("--out", "OUT", "--k", "-1"), 2, ["--k", "-1"]),
+    ("export --k nan", _export("--out", "OUT", "--k", "nan"), 2, ["--k", "nan"]),
+    ("export --k x", _export("--out", "OUT", "--k", "x"), 2, ["--k", "'x'"]),
+    ("check a missing file", lambda tmp: ["check", str(tmp / "none.toml")], 2, ["none.toml"]),
+]
+
+
+@pytest.mark.parametrize("make, code, needles", [c[1:] for c in CLI], ids=[c[0] for c in CLI])
+def test_cli_case(tmp_path, capsys, monkeypatch, make, code, needles):
+    import clegg.scale.cluster
+    monkeypatch.setattr(clegg.scale.cluster, "CONNECT_TIMEOUT_S", 2)  # nothing listens there: fail fast
+    answers(capsys, [a.replace("OUT", str(tmp_path / "build")) for a in make(tmp_path)], code, needles)

@@ -9,6 +9,7 @@ import warnings
 import control
 import numpy as np
 import pytest
+from bad_input_cases import STAGE_L, STAGE_P, analysis_call, refuses
 
 import clegg
 from clegg import systems
@@ -340,3 +341,26 @@ def test_unstable_base_linear_loop_is_not_valid_anywhere(method):
     assert not cl.valid.any()
     assert np.all(np.isnan(cl.error_db))
     assert cl.method_used.tolist() == (["orbit"] * 2 if method == "orbit" else ["hosidf"] * 2)
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("closed_loop_hosidf (loop, [])", analysis_call("closed_loop_hosidf", STAGE_L, []), ValueError, "freqs_hz must not be empty"),
+    ("closed_loop_hosidf n_harmonics 0", analysis_call("closed_loop_hosidf", STAGE_L, [10.0], n_harmonics=0), ValueError,
+     "n_harmonics"),
+    ("closed_loop_hosidf n_harmonics 2", analysis_call("closed_loop_hosidf", STAGE_L, [10.0], n_harmonics=2), None, None),
+    ("closed_loop_hosidf method", analysis_call("closed_loop_hosidf", STAGE_L, [10.0], method="exact"), ValueError, "method"),
+    ("closed_loop_hosidf check_orbit", analysis_call("closed_loop_hosidf", STAGE_L, [10.0], check_orbit="yes"), TypeError,
+     "check_orbit must be True or False"),
+    ("closed_loop_hosidf (plant, plant)", analysis_call("closed_loop_hosidf", STAGE_P, STAGE_P, [10.0]), TypeError,
+     "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("closed_loop_hosidf freqs complex", analysis_call("closed_loop_hosidf", STAGE_L, np.array([10.0 + 1j])), TypeError,
+     "freqs_hz must be frequencies .*complex"),
+    ("closed_loop_hosidf n_harmonics 2**40", analysis_call("closed_loop_hosidf", STAGE_L, [10.0], n_harmonics=2**40), ValueError,
+     "n_harmonics must be <= 10000"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -5,6 +5,7 @@ import re
 import control
 import numpy as np
 import pytest
+from bad_input_cases import refuses
 
 import clegg
 from clegg import systems
@@ -94,3 +95,16 @@ def test_with_reset_records_the_new_elements_parameters():
     assert got.params == {**{k: C.params[k] for k in ("K", "wi", "wd", "wt", "order")}, **new.params}
     assert got.params["gamma"] == got.reset.A_rho[0, 0] == 0.7
     assert C.with_(reset=new, params={"x": 1.0}).params == {"x": 1.0}   # params given: taken as given
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("controller pre (num, den) complex", lambda: clegg.ResetController(clegg.clegg_integrator(),
+                                                                        pre=([1.0 + 1j], [1.0, 1.0])),
+     TypeError, "pre numerator .*complex"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

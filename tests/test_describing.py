@@ -1,6 +1,7 @@
 import control
 import numpy as np
 import pytest
+from bad_input_cases import STAGE_C, analysis_call, refuses
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracles import periodic_harmonics, triggered_harmonics
@@ -180,3 +181,28 @@ def test_df_validity():
     assert clegg.df_validity(0) == np.inf
     with pytest.raises(ValueError, match="rho"):
         clegg.df_validity(-1.0)
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("sidf omega complex array", analysis_call("sidf", STAGE_C, np.array([10.0, 100.0]) + 1j), TypeError,
+     "omega must be frequencies .*complex values .*imaginary part would be dropped"),
+    ("sidf omega [True]", analysis_call("sidf", STAGE_C, [True]), TypeError, "omega must be frequencies .*booleans"),
+    ("sidf omega [True, 10.0]", analysis_call("sidf", STAGE_C, [True, 10.0]), TypeError, "omega .*boolean entry True"),
+    ("sidf omega None entry", analysis_call("sidf", STAGE_C, np.array([10.0, None], dtype=object)), TypeError,
+     "omega .*entry None"),
+    ("hosidf omega complex", analysis_call("hosidf", STAGE_C, [10.0 + 1j], 3), TypeError, "omega must be frequencies"),
+    ("theta omega bool array", lambda: clegg.theta(clegg.cglp(160, 172, 9420, 0.5), np.ones(2, bool)), TypeError,
+     "omega .*booleans"),
+    ("describing_response omega 2-D", analysis_call("describing_response", STAGE_C, [[10.0, 100.0]]), ValueError,
+     r"omega must be a 1-D array or a number, got an array of shape \(1, 2\)"),
+    ("describing_response harmonics [True]", analysis_call("describing_response", STAGE_C, [10.0], harmonics=[True]),
+     TypeError, "harmonics must be an integer, got True"),
+    ("describing_response harmonics a number", analysis_call("describing_response", STAGE_C, [10.0], harmonics=3), TypeError,
+     "harmonics must be a sequence of integers"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -1,6 +1,7 @@
 import control
 import numpy as np
 import pytest
+from bad_input_cases import refuses
 
 import clegg
 
@@ -87,3 +88,17 @@ def test_with_gamma_and_repr():
     assert "CgLp" in repr(el)
     with pytest.raises(ValueError, match="no resetting state"):
         clegg.gfore(1.0, 1.0).with_gamma(0.2)
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("ResetElement A complex", lambda: clegg.ResetElement([[-1.0 + 1j]], [[1.0]], [[1.0]], [[0.0]], [[0.0]]),
+     TypeError, r"A must be real numbers \(a matrix\) .*complex"),
+    ("ResetElement A_rho [[True]]", lambda: clegg.ResetElement([[-1.0]], [[1.0]], [[1.0]], [[0.0]], [[True]]),
+     TypeError, "A_rho must be .*booleans"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -5,6 +5,7 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from bad_input_cases import stage
 
 import clegg
 from clegg import systems
@@ -111,3 +112,45 @@ def test_cluster_arguments_are_checked_before_connecting(loop, call, exc, match)
     with pytest.raises(exc, match=match.replace("(", r"\(")):
         with call(loop):
             pass
+
+
+def test_worker_process_that_dies_names_the_main_guard():
+    """A worker that dies (here by ``os._exit``; in a script without its ``__main__`` guard, by the
+    re-import of the script under the spawn start method) is a ``WorkerError`` naming the guard."""
+    import os
+
+    from clegg.scale.executors import START_METHOD, WorkerError, run_in_processes
+    assert START_METHOD == "spawn"
+    with pytest.raises(WorkerError, match=r'workers=2: a worker process died .* the \'spawn\' method, .*'
+                                          r'`if __name__ == "__main__":`') as info:
+        run_in_processes(os._exit, [1, 1], lambda chunk, result: None, workers=2)
+    assert info.value.__suppress_context__
+
+
+@pytest.mark.parametrize("module, call", [
+    ("scale.sweeps", lambda **kw: clegg.sweep(stage(), {"k": [0.0]}, [150.0], 30e-6, progress=False, **kw)),
+    ("scale.robustness", lambda **kw: clegg.monte_carlo(stage(), clegg.Uncertainty(gain=clegg.Distribution.fixed(1.0)),
+                                                  [150.0], 30e-6, n=2, progress=False, **kw)),
+], ids=["sweep", "monte_carlo"])
+def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkeypatch):
+    # one chunk to do (one setting, two samples of one chunk) or workers=1 runs in this process,
+    # and then with one kernel thread, as a worker would
+    import importlib
+    mod = importlib.import_module(f"clegg.{module}")
+    seen, real = [], mod.s_sigma_points
+    monkeypatch.setattr(mod, "s_sigma_points", lambda *a, **k: seen.append(k["threads"]) or real(*a, **k))
+    for kw, want in (({"workers": 2}, 1), ({"workers": 1}, 1), ({"workers": 1, "threads": 2}, 2), ({}, None)):
+        seen.clear()
+        call(**kw)
+        assert seen == [want], kw
+
+
+def test_executor_with_threads_or_workers_is_refused():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from clegg.scale import executors
+    with ThreadPoolExecutor(1) as ex:
+        with pytest.raises(ValueError, match=r"^sweep: give executor or threads, not both \(got threads=2 and"):
+            executors.parallelism("sweep", executor=ex, threads=2)
+        with pytest.raises(ValueError, match=r"^sweep: give executor or workers, not both \(got workers=3 and"):
+            executors.parallelism("sweep", executor=ex, workers=3)

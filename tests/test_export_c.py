@@ -8,6 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from bad_input_cases import refuses, stage
 from export_cases import other_loop, paper_loop, run
 
 import clegg
@@ -210,3 +211,26 @@ def test_cli_export_mistakes_are_one_line(tmp_path, capsys):
     assert "name must be a C identifier" in capsys.readouterr().err
     assert main(["export", "nope.toml", "--k", "0", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("export name a keyword", lambda: clegg.export_c(stage(), "/tmp/never", name="int"), ValueError,
+     "name must be a C identifier.*got 'int'"),
+    ("export name with a space", lambda: clegg.export_c(stage(), "/tmp/never", name="my ctrl"), ValueError,
+     "name must be a C identifier.*got 'my ctrl'"),
+    ("export name a number", lambda: clegg.export_c(stage(), "/tmp/never", name=3), TypeError, "name must be a string"),
+    ("export name empty", lambda: clegg.export_c(stage(), "/tmp/never", name=""), ValueError, "name must be a C"),
+    ("export name 40 characters", lambda: clegg.export_c(stage(), "/tmp/never", name="a" * 40), ValueError,
+     "1-31 characters"),
+    ("export precision", lambda: clegg.export_c(stage(), "/tmp/never", precision="half"), ValueError,
+     r"precision must be one of .*got 'half'"),
+    ("export out a file", lambda: clegg.export_c(stage(), __file__), ValueError, "out_dir must be a folder"),
+    ("export out a number", lambda: clegg.export_c(stage(), 3), TypeError, "out_dir must be a path"),
+    ("export loop not a Loop", lambda: clegg.export_c("x", "/tmp/never"), TypeError, "loop must be a clegg.Loop"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -2,6 +2,7 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
+from bad_input_cases import fit_data, refuses
 
 import clegg
 from clegg import systems
@@ -336,3 +337,35 @@ def test_welch_reason_states_its_resolution(n, nperseg):
     est = clegg.frf_estimate(u, 2.0 * u, 1000.0, nperseg=nperseg, method="welch")
     df = est.freqs_hz[1] - est.freqs_hz[0]
     assert f"resolution {df:.4g} Hz" in est.method_reason, est.method_reason
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("frf_estimate u complex", lambda: clegg.frf_estimate(np.ones(256) + 1j, np.ones(256), 1e3), TypeError,
+     "u must be samples of a 1-D signal .*complex"),
+    ("frf_estimate y [True]", lambda: clegg.frf_estimate(np.ones(256), [True] * 256, 1e3), TypeError,
+     "y must be .*booleans"),
+    ("fit_tf frf strings", lambda: clegg.fit_tf([1.0, 2.0, 3.0, 4.0], ["a"] * 4, 0, 2), TypeError, "frf must be .*strings"),
+    ("fit_tf frf complex accepted", lambda: clegg.fit_tf(*fit_data(), 0, 2), None, None),
+    ("fit_tf freqs complex", lambda: clegg.fit_tf(fit_data()[0] + 1j, fit_data()[1], 0, 2), TypeError,
+     "freqs_hz must be frequencies .*complex"),
+    ("fit_tf weights complex", lambda: clegg.fit_tf(*fit_data(), 0, 2, weights=np.ones(40) + 1j), TypeError,
+     "weights must be .*complex"),
+    ("fit_tf weights nan", lambda: clegg.fit_tf(*fit_data(), 0, 2, weights=[np.nan] + [1.0] * 39), ValueError,
+     r"weights must be finite and >= 0, got \[nan\]"),
+    ("fit_tf weights wrong length", lambda: clegg.fit_tf(*fit_data(), 0, 2, weights=[1.0]), ValueError,
+     r"weights must have one value per frequency \(40\)"),
+    ("fit_tf weights all zero", lambda: clegg.fit_tf(*fit_data(), 0, 2, weights=np.zeros(40)), ValueError,
+     "weights must not all be 0"),
+    ("fit_tf n_iter 0", lambda: clegg.fit_tf(*fit_data(), 0, 2, n_iter=0), ValueError, "n_iter must be >= 1"),
+    ("fit_tf n_poles far above the data", lambda: clegg.fit_tf(*fit_data(), 0, 2**40), ValueError,
+     "n_zeros = 0 and n_poles = 1099511627776 need at least"),
+    ("chirp duration 1e300", lambda: clegg.chirp(1e3, 1e300, 1.0, 10.0), ValueError,
+     r"duration = 1e\+300 s at fs = 1000 Hz is 1e\+303 samples"),
+    ("chirp tail 1e300", lambda: clegg.chirp(1e3, 1.0, 1.0, 10.0, tail=1e300), ValueError, r"tail = 1e\+300 s"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

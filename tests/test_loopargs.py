@@ -1,6 +1,6 @@
-"""One API shape. The analyses of a loop take ``(plant, controller, ...)``, both required, or
-``(loop, ...)``, with the same numbers. Parallelism has one meaning everywhere: ``threads``
-(kernel threads in this process), ``workers`` (processes), ``executor``."""
+"""The argument shape of the loop analyses (clegg.analysis._loopargs): each takes
+``(plant, controller, ...)``, both required, or ``(loop, ...)``, with the same numbers, and a
+wrong shape is refused naming what is expected."""
 import inspect
 
 import numpy as np
@@ -53,18 +53,6 @@ def test_signature_says_what_is_required(name):
     assert "loop" not in params                      # given first, in place of plant and controller
 
 
-def test_loop_margins_of_a_loop_records_its_hold():
-    tr = clegg.Loop(P, C, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
-    assert clegg.loop_margins(tr).w_df_max == pytest.approx(np.pi / 1e-3)
-    assert clegg.loop_margins(tr).wc == clegg.loop_margins(P, C).wc
-    assert clegg.loop_margins(LOOP).w_df_max == np.inf
-
-
-def test_hbeta_of_a_loop_adds_the_sampled_check():
-    assert clegg.hbeta(LOOP).sampled is not None
-    assert clegg.hbeta(P, C).sampled is None
-
-
 @pytest.mark.parametrize("call, match", [
     (lambda: clegg.loop_margins(P), r"^loop_margins: missing a required argument: 'controller': "
                                     r"loop_margins\(plant, controller, omega=None, rho=None\) or "
@@ -92,30 +80,3 @@ def test_wrong_shapes_say_what_is_expected(call, match):
         call()
 
 
-@pytest.mark.parametrize("module, call", [
-    ("scale.sweeps", lambda **kw: clegg.sweep(LOOP, {"k": [0.0]}, [150.0], 30e-6, progress=False, **kw)),
-    ("scale.robustness", lambda **kw: clegg.monte_carlo(LOOP, clegg.Uncertainty(gain=clegg.Distribution.fixed(1.0)),
-                                                  [150.0], 30e-6, n=2, progress=False, **kw)),
-], ids=["sweep", "monte_carlo"])
-def test_workers_never_run_more_than_one_kernel_thread_each(module, call, monkeypatch):
-    # one chunk to do (one setting, two samples of one chunk) or workers=1 runs in this process,
-    # and then with one kernel thread, as a worker would
-    import importlib
-    mod = importlib.import_module(f"clegg.{module}")
-    seen, real = [], mod.s_sigma_points
-    monkeypatch.setattr(mod, "s_sigma_points", lambda *a, **k: seen.append(k["threads"]) or real(*a, **k))
-    for kw, want in (({"workers": 2}, 1), ({"workers": 1}, 1), ({"workers": 1, "threads": 2}, 2), ({}, None)):
-        seen.clear()
-        call(**kw)
-        assert seen == [want], kw
-
-
-def test_executor_with_threads_or_workers_is_refused():
-    from concurrent.futures import ThreadPoolExecutor
-
-    from clegg.scale import executors
-    with ThreadPoolExecutor(1) as ex:
-        with pytest.raises(ValueError, match=r"^sweep: give executor or threads, not both \(got threads=2 and"):
-            executors.parallelism("sweep", executor=ex, threads=2)
-        with pytest.raises(ValueError, match=r"^sweep: give executor or workers, not both \(got workers=3 and"):
-            executors.parallelism("sweep", executor=ex, workers=3)

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
+from bad_input_cases import STAGE_C, STAGE_L, STAGE_P, analysis_call, refuses, stage
 from margins_reference import open_loop_scalar, reference_loop_margins
 
 import clegg
@@ -299,3 +300,47 @@ def test_margins_on_a_grid_with_repeats_equal_those_without(name, omega):
     np.testing.assert_allclose(got.gms, ref.gms, rtol=1e-9)
     assert got.encirclements == ref.encirclements == 0
     assert abs(got.fc_hz - 150.0) < 0.1                  # the stage's design crossover (149.99 Hz)
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("margins (loop)", analysis_call("loop_margins", STAGE_L), None, None),
+    ("margins (plant, controller)", analysis_call("loop_margins", STAGE_P, STAGE_C), None, None),
+    ("margins (controller, plant)", analysis_call("loop_margins", STAGE_C, STAGE_P), TypeError,
+     "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("margins (loop, controller)", analysis_call("loop_margins", STAGE_L, STAGE_C), TypeError, "must not be given with a clegg.Loop"),
+    ("margins (loop, plant)", analysis_call("loop_margins", STAGE_L, STAGE_P), TypeError, "must not be given with a clegg.Loop"),
+    ("margins (plant, Loop)", analysis_call("loop_margins", STAGE_P, STAGE_L), TypeError, "a clegg.Loop goes first"),
+    ("margins (plant)", analysis_call("loop_margins", STAGE_P), TypeError,
+     r"missing a required argument: 'controller': loop_margins\(plant, controller, "),
+    ("margins (controller)", analysis_call("loop_margins", STAGE_C), TypeError,
+     r"missing a required argument: 'controller': loop_margins\(plant, controller, "),
+    ("margins ()", analysis_call("loop_margins"), TypeError, "loop_margins: .*plant"),
+    ("margins (plant, plant)", analysis_call("loop_margins", STAGE_P, STAGE_P), TypeError,
+     "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("margins (controller, controller)", analysis_call("loop_margins", STAGE_C, STAGE_C), TypeError,
+     "plant must be a linear block.*got ResetController"),
+    ("margins (3, controller)", analysis_call("loop_margins", 3, STAGE_C), None, None),  # a static gain is a plant
+    ("margins ('x', controller)", analysis_call("loop_margins", "x", STAGE_C), TypeError, "plant"),
+    ("margins (None, controller)", analysis_call("loop_margins", None, STAGE_C), TypeError, "plant"),
+    ("margins loop= keyword", analysis_call("loop_margins", loop=stage()), TypeError, r"pass the loop first"),
+    ("margins (loop, omega=0)", analysis_call("loop_margins", STAGE_L, omega=[0.0]), ValueError, "omega"),
+    ("open_loop (loop, 'x')", analysis_call("open_loop", STAGE_L, "x"), TypeError, "omega"),
+    ("open_loop (loop, -1)", analysis_call("open_loop", STAGE_L, -1.0), ValueError, "omega"),
+    ("loop_grid (loop, plant)", analysis_call("loop_grid", STAGE_L, STAGE_P), TypeError, "must not be given with a clegg.Loop"),
+    ("loop_grid (plant, plant)", analysis_call("loop_grid", STAGE_P, STAGE_P), TypeError, "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("open_loop omega complex", analysis_call("open_loop", STAGE_L, np.array([10.0 + 1j])), TypeError, "omega .*complex"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)
+
+
+def test_loop_margins_of_a_loop_records_its_hold():
+    P, C = systems.stage_plant(), systems.stage_controller()
+    tr = clegg.Loop(P, C, 10e3, time_regularization=clegg.TimeRegularization(1e-3))
+    assert clegg.loop_margins(tr).w_df_max == pytest.approx(np.pi / 1e-3)
+    assert clegg.loop_margins(tr).wc == clegg.loop_margins(P, C).wc
+    assert clegg.loop_margins(clegg.Loop(P, C, 10e3)).w_df_max == np.inf

@@ -8,9 +8,10 @@ import control
 import numpy as np
 import pytest
 import scipy.stats
+from bad_input_cases import mc_call, mc_result, refuses
 
 import clegg
-from clegg import systems
+from clegg import Distribution, Uncertainty, systems
 from clegg.lti import abcd
 from clegg.scale.robustness import SampleTable
 from clegg.scale.uncertainty import Nominal, draw, plant_form, sample_loop
@@ -387,3 +388,75 @@ def test_plant_parameters_of_an_unrecognised_form_point_to_the_factory():
         clegg.Uncertainty(plant=stage_with_mode, params={"resonance_hz": D.normal(2000.0, 200.0)})
     with pytest.raises(ValueError, match=r"with plant= .* in params= under names of their own"):
         clegg.Uncertainty(plant=stage_with_mode, resonance_hz=D.normal(2000.0, 200.0))
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("mc loop not a Loop", mc_call(loop="stage"), TypeError, "loop must be a clegg.Loop, got str"),
+    ("mc uncertainty a dict", mc_call(uncertainty={"gain": 1}), TypeError, "uncertainty must be a clegg.Uncertainty"),
+    ("mc n = 0", mc_call(n=0), ValueError, "n must be >= 1, got 0"),
+    ("mc n = 2.0", mc_call(n=2.0), TypeError, "n must be an integer, got 2.0"),
+    ("mc n = True", mc_call(n=True), TypeError, "n must be an integer, got True"),
+    ("mc seed = -1", mc_call(seed=-1), ValueError, "seed must be >= 0, got -1"),
+    ("mc seed = 'a'", mc_call(seed="a"), TypeError, "seed must be an integer"),
+    ("mc which = 'both'", mc_call(which="both"), ValueError, r"which must be one of \['meas', 'true'\], got 'both'"),
+    ("mc percentiles = 101", mc_call(percentiles=[50, 101]), ValueError, r"percentiles must be finite, >= 0 and <= 100, got \[101.0\]"),
+    ("mc percentiles = []", mc_call(percentiles=[]), ValueError, "percentiles must not be empty"),
+    ("mc percentiles a number", mc_call(percentiles=50), TypeError, "percentiles must be a sequence of numbers in "
+                                                               r"\[0, 100\], got 50"),
+    ("mc percentiles a string", mc_call(percentiles="50"), TypeError, "percentiles must be a sequence of numbers"),
+    ("mc percentiles nan", mc_call(percentiles=[np.nan]), ValueError, r"percentiles must be finite, .*got \[nan\]"),
+    ("mc chunk = 0", mc_call(chunk=0), ValueError, "chunk must be >= 1, got 0"),
+    ("mc chunk = 1.5", mc_call(chunk=1.5), TypeError, "chunk must be an integer"),
+    ("mc block = 0", mc_call(block=0), ValueError, "block must be >= 1"),
+    ("mc resume = 'no'", mc_call(resume="no"), TypeError, "resume must be True or False"),
+    ("mc progress = 1", mc_call(progress=1), TypeError, "progress must be True or False"),
+    ("mc max_steps = 0", mc_call(max_steps=0), ValueError, "max_steps must be > 0"),
+    ("mc max_steps below the work", mc_call(max_steps=1000), ValueError, "max_steps"),
+    ("mc freqs above Nyquist", mc_call(freqs_hz=[6000.0]), ValueError, "freqs_hz"),
+    ("mc freqs empty", mc_call(freqs_hz=[]), ValueError, "freqs_hz must not be empty"),
+    ("mc freqs negative", mc_call(freqs_hz=[-5.0]), ValueError, "freqs_hz must be finite and > 0"),
+    ("mc amplitude = 0", mc_call(amplitude=0.0), ValueError, "amplitude"),
+    ("mc amplitude = 'x'", mc_call(amplitude="x"), TypeError, "amplitude"),
+    ("mc label = 3", mc_call(label=3), TypeError, "label must be a string, got 3"),
+    ("mc out a number", mc_call(out=3), TypeError, "out must be a path"),
+    ("mc out an existing file", lambda: mc_call(out=__file__)(), ValueError, "is a file, not a folder"),
+    ("mc executor not an Executor", mc_call(executor="dask"), TypeError, "executor must be a concurrent.futures.Executor"),
+    ("mc spec a string", mc_call(spec="low"), TypeError, "spec must be a SpecMask, a number"),
+    ("mc spec nan", mc_call(spec=np.nan), ValueError, "spec must be a finite number"),
+    ("mc spec unsorted", mc_call(spec=([100.0, 10.0], [0.0, -20.0])), ValueError, "spec freqs_hz must be increasing"),
+    ("mc spec mismatched", mc_call(spec=([10.0, 100.0], [0.0])), ValueError, r"one max_db per frequency \(2\), got 1"),
+    ("mc spec strings", mc_call(spec=("10", "0")), TypeError, r"spec freqs_hz must be frequencies .*got strings \('10',\)"),
+    ("mc spec three parts", mc_call(spec=([10.0], [0.0], [1.0])), TypeError, "pair"),
+    ("mc spec zero frequency", mc_call(spec=([0.0, 100.0], [0.0, 0.0])), ValueError, "spec freqs_hz must be finite and > 0"),
+    ("mc spec a 2-D bound", mc_call(spec=([10.0, 100.0], [[0.0, 1.0]])), ValueError, "max_db"),
+    ("mc steady a dict", mc_call(steady={"rtol": 1}), TypeError, "steady"),
+    ("percentile_db not reported", lambda: mc_result().percentile_db(42), ValueError, "p must be one of"),
+    ("percentile_db p = 'x'", lambda: mc_result().percentile_db("x"), TypeError, "p must be a real number"),
+    ("percentile_db which = 'both'", lambda: mc_result().percentile_db(50, which="both"), ValueError,
+     r"which must be one of \['meas', 'true'\], got 'both'"),
+    ("plot ax not an Axes", lambda: mc_result().plot(ax="left"), TypeError, "ax must be a matplotlib Axes"),
+    ("plot unknown keyword", lambda: mc_result().plot(colour="red"), TypeError, "colour"),
+    ("mc threads = 0", mc_call(threads=0), ValueError, "threads must be >= 1"),
+    ("mc workers = '2'", mc_call(workers="2"), TypeError, "workers must be an integer"),
+    ("mc threads and workers", mc_call(threads=2, workers=2), ValueError, "threads=2 is for a run in this process"),
+    ("mc workers with executor", mc_call(workers=2, executor=clegg.scale.executors.Executor()), ValueError,
+     "give executor or workers, not both"),
+    ("SpecMask max_db [True]", lambda: clegg.SpecMask([10.0], [True]), TypeError, "spec max_db must be bounds in dB"),
+    ("SpecMask freqs complex", lambda: clegg.SpecMask(np.array([10.0 + 1j]), [0.0]), TypeError,
+     "spec freqs_hz .*complex"),
+    ("SpecMask.at freqs nan", lambda: clegg.SpecMask([10.0, 100.0], [0.0, -20.0]).at([np.nan]), ValueError,
+     "freqs_hz must be finite and > 0"),
+    ("SpecMask.at freqs complex", lambda: clegg.SpecMask([10.0, 100.0], [0.0, -20.0]).at(np.array([20.0 + 1j])),
+     TypeError, "freqs_hz must be frequencies .*complex"),
+    ("mc percentiles [True]", mc_call(percentiles=[True]), TypeError, "percentiles .*booleans"),
+    ("mc gain up to 1e300", mc_call(uncertainty=Uncertainty(gain=Distribution.uniform(1e299, 1e300))), ValueError,
+     r"plant: its matrices discretized .* more than 1e\+100 .*narrow the distribution"),
+    ("mc n = 2**70", mc_call(n=2**70), ValueError, r"n = 1180591620717411303424 samples at 1 frequencies are more points than "
+                                              "max_steps"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

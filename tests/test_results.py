@@ -13,6 +13,7 @@ import control
 import matplotlib
 import numpy as np
 import pytest
+from bad_input_cases import stage
 
 import clegg
 from clegg import systems
@@ -327,3 +328,117 @@ def test_a_diverged_run_says_so_in_its_time_response():
         res = clegg.simulate(loop, t, r=1e-6)
     resp = res.to_timeresponse()
     assert res.diverged and not resp.success and "diverged" in resp.message
+
+
+# ---------------------------------------------------------------- bad result files
+def _margins():
+    return clegg.loop_margins(stage())
+
+
+def _saved(tmp, suffix=".npz", of=_margins):
+    return of().save(tmp / f"m{suffix}")
+
+
+def _truncated(tmp, suffix):
+    p = _saved(tmp, suffix)
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    return p
+
+
+def _rewritten(tmp, text):
+    p = tmp / "r.json"
+    p.write_text(text)
+    return p
+
+
+def _ro_folder(tmp):
+    import os
+    if os.geteuid() == 0:  # root writes through permission bits: a file system that refuses
+        return "/proc"
+    d = tmp / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d
+
+
+def load(cls, make):
+    return lambda tmp: (lambda: getattr(clegg, cls).load(make(tmp)))
+
+
+def save(make):
+    return lambda tmp: (lambda: _margins().save(make(tmp)))
+
+
+RESULT_FILES = [
+    ("load a missing file", load("LoopMargins", lambda t: t / "none.npz"), ResultFileError,
+     r"none.npz: cannot read \(No such file"),
+    ("load a folder", load("LoopMargins", lambda t: t), ResultFileError, "cannot read"),
+    ("load another type", load("HBetaResult", _saved), ResultFileError, "holds a LoopMargins, not a HBetaResult"),
+    ("load another type (json)", load("MonteCarloResult", lambda t: _saved(t, ".json")), ResultFileError,
+     "holds a LoopMargins, not a MonteCarloResult"),
+    ("load a truncated .npz", load("LoopMargins", lambda t: _truncated(t, ".npz")), ResultFileError,
+     r"m.npz: .*damaged"),
+    ("load a truncated .json", load("LoopMargins", lambda t: _truncated(t, ".json")), ResultFileError,
+     "m.json: neither an .npz nor a JSON file"),
+    ("load an empty file", load("LoopMargins", lambda t: _rewritten(t, "")), ResultFileError,
+     "r.json: neither an .npz nor a JSON file"),
+    ("load JSON without a type", load("LoopMargins", lambda t: _rewritten(t, '{"format": "clegg-result"}')),
+     ResultFileError, r"r.json: .*(type|fields|version)"),
+    ("load JSON of a foreign type", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 2, "type": "os:system", "fields": {}}')),
+     ResultFileError, "not a clegg result type"),
+    ("load JSON of a missing clegg type", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 2, "type": "clegg.nothere:X", "fields": {}}')),
+     ResultFileError, r"r.json: holds 'clegg.nothere:X'"),
+    ("load JSON of an unknown type name", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 2, "type": "NoSuchResult", "fields": {}}')),
+     ResultFileError, r"r.json: holds 'NoSuchResult', which is not a clegg result type"),
+    ("load JSON with a damaged field", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 2, "type": "LoopMargins", "fields": {"wc": {"a": 1,'
+           ' "b": 2}}}')), ResultFileError, "r.json"),
+    ("load JSON version 99", load("LoopMargins", lambda t: _rewritten(
+        t, '{"format": "clegg-result", "version": 99, "type": "LoopMargins", "fields": {}}')),
+     ResultFileError, "of version 2"),
+    ("load JSON a list", load("LoopMargins", lambda t: _rewritten(t, "[1, 2]")), ResultFileError,
+     "r.json: not a clegg result file"),
+    ("load a path a number", lambda t: (lambda: clegg.LoopMargins.load(3)), TypeError, "path must be a path"),
+    ("load an .npz of arrays only", load("MonteCarloResult", lambda t: _arrays_only(t)), ResultFileError,
+     "a.npz: not a clegg result file"),
+    ("load a zip of no arrays", load("LoopMargins", lambda t: _zip(t)), ResultFileError, "not a clegg result"),
+    ("save into a missing folder", save(lambda t: t / "no" / "m.npz"), ResultFileError,
+     r"m.npz: cannot write \(no folder"),
+    ("save over a folder", save(lambda t: (t / "d.npz").mkdir() or t / "d.npz"), ResultFileError,
+     "d.npz: cannot write .*folder"),
+    ("save into an unwritable folder", save(lambda t: f"{_ro_folder(t)}/m.json"), ResultFileError,
+     "m.json: cannot write"),
+    ("save a path a number", lambda t: (lambda: _margins().save(3)), TypeError, "path must be a path"),
+    ("to_timeresponse", lambda t: (lambda: clegg.simulate(stage(), np.arange(10) / 1e4, r=1e-6).to_timeresponse()),
+     None, None),
+]
+
+
+def _arrays_only(tmp):
+    """An .npz of NumPy's own ``savez``: arrays and a ``meta`` entry, no clegg header."""
+    import json
+    p = tmp / "a.npz"
+    np.savez(p, meta=np.array(json.dumps({"n": 1})), freqs_hz=np.array([1.0]))
+    return p
+
+
+def _zip(tmp):
+    import zipfile
+    p = tmp / "z.npz"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("readme.txt", "hello")
+    return p
+
+
+@pytest.mark.parametrize("make, exc, match", [c[1:] for c in RESULT_FILES], ids=[c[0] for c in RESULT_FILES])
+def test_result_file_case(tmp_path, make, exc, match):
+    call = make(tmp_path)
+    if exc is None:
+        call()
+    else:
+        with pytest.raises(exc, match=match):
+            call()

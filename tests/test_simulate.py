@@ -2,6 +2,7 @@
 import control
 import numpy as np
 import pytest
+from bad_input_cases import STAGE_C, STAGE_P, refuses, stage
 
 import clegg
 from clegg import systems
@@ -286,3 +287,53 @@ def test_decimated_traces_and_the_memory_budget():
         clegg.simulate(loop, np.arange(10**5) / loop.fs, 0.0, max_bytes=1e6)
     with pytest.raises(ValueError, match="decimate"):
         clegg.simulate(loop, t, r, decimate=0)
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("simulate t complex", lambda: clegg.simulate(stage(), np.arange(10) / 1e4 + 0j, 1e-6), TypeError,
+     "t must be times in s .*complex"),
+    ("simulate t [True, ...]", lambda: clegg.simulate(stage(), [True] + [k / 1e4 for k in range(1, 10)], 1e-6),
+     TypeError, "t must be .*boolean entry True"),
+    ("simulate t decreasing", lambda: clegg.simulate(stage(), [0.0, 2e-4, 1e-4], 1e-6), ValueError,
+     r"t must be an increasing .*t\[1\] = 0.0002 followed by 0.0001"),
+    ("simulate r complex array", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, np.full(10, 1e-6) + 1j),
+     TypeError, "r must be real numbers .*complex"),
+    ("simulate r bool array", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, np.ones(10, bool)), TypeError,
+     "r must be .*booleans"),
+    ("simulate r callable returning complex", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, lambda t: t + 1j),
+     TypeError, r"r\(t\) must be real numbers .*complex"),
+    ("simulate d None entries", lambda: clegg.simulate(stage(), np.arange(3) / 1e4, 1e-6, d=[0.0, None, 0.0]),
+     TypeError, "d must be .*entry None"),
+    ("simulate r nan", lambda: clegg.simulate(stage(), np.arange(3) / 1e4, [0.0, np.nan, 0.0]), ValueError,
+     r"r must be finite, got \[nan\] \(at index 1\)"),
+    ("simulate decimate 2**70", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, 1e-6, decimate=2**70),
+     ValueError, "decimate must be <= 10"),
+    ("simulate_open_loop e complex", lambda: clegg.simulate_open_loop(clegg.clegg_integrator(), np.linspace(0, 1, 11),
+                                                                      np.ones(11) + 1j), TypeError, "e must be .*complex"),
+    ("simulate r = 1e300", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, 1e300), ValueError,
+     r"r: magnitudes up to 1e\+300 are more than this loop's arithmetic carries"),
+    ("simulate d = 1e300", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, 0.0, d=1e300), ValueError,
+     r"d: magnitudes up to 1e\+300"),
+    ("simulate continuous r = 1e300", lambda: clegg.simulate(stage(), np.arange(10) / 1e4, 1e300, mode="continuous"),
+     ValueError, r"r: magnitudes up to 1e\+300 are more than the continuous loop's arithmetic carries"),
+    ("simulate q too small for r", lambda: clegg.simulate(stage().with_(sensor=clegg.Sensor(clegg.Quantizer(q=1e-299))),
+                                                          np.arange(10) / 1e4, 1.0), ValueError,
+     r"q = 1e-299 is too small for signals up to 1 \(r\)"),
+    ("controller scaled 1e300", lambda: clegg.simulate(clegg.Loop(STAGE_P(), STAGE_C().scaled(1e300), 10e3), np.arange(10) / 1e4,
+                                                       1e-6), ValueError,
+     r"controller: its matrices discretized at fs = 10000 Hz reach 3.9.e\+302, more than 1e\+100"),
+    ("plant gain 1e300", lambda: clegg.ControllerStepper(clegg.Loop(([1e300], [1.0, 0.7413, 243.3]), STAGE_C(), 10e3)),
+     ValueError, r"plant: its matrices discretized .* reach 1e\+300"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)
+
+
+def test_divergence_threshold_is_named():
+    from clegg.simulation import DIVERGENCE_FACTOR, MIN_SIGNAL_SCALE, divergence_threshold
+    assert divergence_threshold(np.array([0.0, -2.0]), q=0.5) == DIVERGENCE_FACTOR * 2.0
+    assert divergence_threshold(np.zeros(3)) == DIVERGENCE_FACTOR * MIN_SIGNAL_SCALE

@@ -5,6 +5,7 @@ import control
 import cvxpy as cp
 import numpy as np
 import pytest
+from bad_input_cases import STAGE_C, STAGE_L, STAGE_P, analysis_call, refuses
 from oracles import (
     closed_loop_ss,
     diagonal_spr_margins,
@@ -574,3 +575,29 @@ def test_theta_n_certificate_where_a_pole_nearly_cancels():
     assert th.verdict == "certified" and th.beta_tried == (th.beta,), th.reason
     m = _fixed_ratio_margins(C, P, th.beta)
     assert m["P"] > 2e-5 and m["lyapunov"] > 2e-8 and m["equality"] < 1e-9, m
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("hbeta (loop, solver='X')", analysis_call("hbeta", STAGE_L, solver="NOPE"), ValueError, "solver"),
+    ("hbeta (loop, tol=-1)", analysis_call("hbeta", STAGE_L, tol=-1.0), ValueError, "tol must be > 0"),
+    ("hbeta (loop, controller)", analysis_call("hbeta", STAGE_L, STAGE_C), TypeError, "must not be given with a clegg.Loop"),
+    ("hbeta (plant, plant)", analysis_call("hbeta", STAGE_P, STAGE_P), TypeError, "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("theta_n_test (loop, 'x')", analysis_call("theta_n_test", STAGE_L, "x"), TypeError, "omega"),
+    ("theta_n_test (controller, controller)", analysis_call("theta_n_test", STAGE_C, STAGE_C), TypeError, "plant must be a linear block.*got ResetController"),
+    ("closed_loop_matrix (plant, plant)", analysis_call("closed_loop_matrix", STAGE_P, STAGE_P), TypeError,
+     "controller must be a ResetController or ResetElement, got TransferFunction"),
+    ("closed_loop_matrix (loop, 1)", analysis_call("closed_loop_matrix", STAGE_L, 1), TypeError, "closed_loop_matrix"),
+    ("theta_n_test omega [True]", analysis_call("theta_n_test", STAGE_L, [True]), TypeError, "omega .*booleans"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)
+
+
+def test_hbeta_of_a_loop_adds_the_sampled_check():
+    P, C = systems.stage_plant(), systems.stage_controller()
+    assert clegg.hbeta(clegg.Loop(P, C, 10e3)).sampled is not None
+    assert clegg.hbeta(P, C).sampled is None

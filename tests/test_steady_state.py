@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from bad_input_cases import refuses
 
 import clegg
 from clegg import systems
@@ -207,3 +208,17 @@ def test_truncating_quantizer_moves_the_true_error_floor_not_the_measured_curve(
     assert np.all(trc.s_true_db > floor - 1.5) and np.all(trc.s_true_db < floor + 1.5)
     assert np.all(trc.s_true_db - rnd.s_true_db > 4)  # Q/A against Q/(2A): 6 dB, less the tracking error
     np.testing.assert_array_equal(clegg.quantize([0.3, 0.7, -0.3], 1.0, "floor"), [0.0, 0.0, -1.0])
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("SteadyState max_periods 2**62", lambda: clegg.SteadyState(max_periods=2**62), ValueError,
+     "max_periods must be <= 1000000"),
+    ("SteadyState window above max_periods", lambda: clegg.SteadyState(window=401), ValueError,
+     "window must be <= max_periods = 400"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -3,6 +3,7 @@ batched kernel itself (clegg.simulate); fed a run's e_meas it must give that run
 (np.array_equal, no tolerance: both call clegg.simulation.step.controller_step in the same order)."""
 import numpy as np
 import pytest
+from bad_input_cases import refuses, stage
 from export_cases import other_loop, paper_loop, run
 
 import clegg
@@ -85,3 +86,30 @@ def test_bad_arguments():
     with pytest.raises(TypeError, match=r"e must be measured errors \(a 1-D array\), got strings"):
         st.run(["a"])
     assert st.state.k == 0           # nothing ran
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("stepper loop not a Loop", lambda: clegg.ControllerStepper("x"), TypeError, "loop must be a clegg.Loop"),
+    ("stepper step nan", lambda: clegg.ControllerStepper(stage()).step(np.nan), ValueError, "e must be a finite"),
+    ("stepper step a string", lambda: clegg.ControllerStepper(stage()).step("1"), TypeError, "e must be a real"),
+    ("stepper step an array", lambda: clegg.ControllerStepper(stage()).step([1.0, 2.0]), TypeError,
+     "e must be a real number"),
+    ("stepper run 2-D", lambda: clegg.ControllerStepper(stage()).run(np.ones((2, 2))), ValueError,
+     "e must be a 1-D array"),
+    ("stepper run inf", lambda: clegg.ControllerStepper(stage()).run([1.0, np.inf]), ValueError, "e must be finite"),
+    ("stepper run strings", lambda: clegg.ControllerStepper(stage()).run(["a"]), TypeError, r"e must be .*got strings"),
+    ("stepper run complex", lambda: clegg.ControllerStepper(stage()).run(np.array([1e-6 + 1j])), TypeError,
+     "e must be measured errors .*complex"),
+    ("stepper run [True]", lambda: clegg.ControllerStepper(stage()).run([True]), TypeError, "e must be .*booleans"),
+    ("stepper run empty", lambda: clegg.ControllerStepper(stage()).run([]), None, None),  # steps nothing
+    ("stepper e = 1e305", lambda: clegg.ControllerStepper(stage()).step(1e305), ValueError,
+     r"e: magnitudes up to 1e\+305 are more than the controller's arithmetic carries"),
+    ("stepper run e = 1e305", lambda: clegg.ControllerStepper(stage()).run([0.0, 1e305]), ValueError,
+     r"e: magnitudes up to 1e\+305"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)

@@ -2,6 +2,8 @@ import json
 from pathlib import Path
 
 import pytest
+from bad_input_cases import answers
+from study_texts import study
 
 from clegg.cli import main
 
@@ -161,3 +163,179 @@ def test_shaped_reset_in_a_study_file(tmp_path):
     assert main(["check", str(f)]) == 2
     f.write_text(GOOD.replace("gamma = 0.0", "gamma = 0.0\nshaping_num = [1.0, 0.0, 1.0]\nshaping_den = [1.0, 1.0]"))
     assert main(["check", str(f)]) == 2
+
+
+# ---------------------------------------------------------------- bad study files
+# Each row is (id, how to make the file in a folder, exit code, substrings of the one stderr line);
+# the file is a small valid study edited by the row, run by ``clegg run``.
+STUDY = study()
+SHORT = study(freqs="[50.0, 100.0, 1]")  # one frequency
+UNC = """
+[uncertainty]
+n = 2
+seed = 1
+gain = {dist = "uniform", low = 0.8, high = 1.2}
+"""
+ROBUST = SHORT + UNC
+MASS_ROBUST = study("mass", freqs="[50.0, 100.0, 1]") + UNC.replace(
+    "gain =", 'resonance_hz = {dist = "normal", mean = 1.0, std = 0.1, relative = true}\ngain =')
+
+
+def _write(tmp, text):
+    p = tmp / "study.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def add(section, line, text=STUDY):
+    """The study ``text`` with ``line`` added to ``[section]``."""
+    return lambda tmp: _write(tmp, text.replace(f"[{section}]\n", f"[{section}]\n{line}\n", 1))
+
+
+def add_short(section, line):
+    return add(section, line, SHORT)
+
+
+def sub(old, new):
+    assert old in STUDY, old
+    return lambda tmp: _write(tmp, STUDY.replace(old, new, 1))
+
+
+def raw(data, name="bad.toml"):
+    def make(tmp):
+        p = tmp / name
+        p.write_bytes(data)
+        return p
+    return make
+
+
+def folder(tmp):
+    (tmp / "adir.toml").mkdir()
+    return tmp / "adir.toml"
+
+
+def unc(line):
+    """The robust study with ``line`` added to [uncertainty]."""
+    return lambda tmp: _write(tmp, ROBUST.replace("[uncertainty]\n", f"[uncertainty]\n{line}\n", 1))
+
+
+def unc_sub(old, new):
+    assert old in ROBUST, old
+    return lambda tmp: _write(tmp, ROBUST.replace(old, new, 1))
+
+
+BAD_STUDY_FILES = [
+    ("misspelt reset_coordinates", add("simulation", 'reset_coordinate = "physical"'), 2,
+     ["simulation.reset_coordinate", "reset_coordinates"]),
+    ("misspelt delay", add("simulation", "delai = 1"), 2, ["simulation.delai", "'delay'"]),
+    ("misspelt tr_k", sub("tr_k = [0]", "tr_K = [0, 2.5]"), 2, ["study.tr_K", "'tr_k'"]),
+    ("misspelt seed", add("sensor", "sead = 7"), 2, ["sensor.sead", "'seed'"]),
+    ("unicode key", add("plant", "\"nüm\" = [1.0]"), 2, ["plant.nüm", "'num'"]),
+    ("misspelt section", sub("[sensor]", "[sensr]"), 2, ["sensr", "'sensor'"]),
+    ("delay = true", add("simulation", "delay = true"), 2, ["simulation.delay", "true"]),
+    ("nested list in freqs_hz", sub("freqs_hz = [5.0, 50.0, 2]", "freqs_hz = [[5.0], 50.0, 2]"), 2,
+     ["study.freqs_hz", "[[5.0], 50.0, 2]"]),
+    ("A/C plant without B", sub("num = [3.038e4]\nden = [1.0, 0.7413, 243.3]",
+                                "A = [[0.0, 1.0], [-243.3, -0.7413]]\nC = [[3.038e4, 0.0]]"), 2, ["plant.B", "missing"]),
+    ("plant B of the wrong shape", sub("num = [3.038e4]\nden = [1.0, 0.7413, 243.3]",
+                                       "A = [[0.0, 1.0], [-243.3, -0.7413]]\nB = [[0.0, 1.0]]\nC = [[3.038e4, 0.0]]"),
+     2, ["plant.B", "2x1"]),
+    ("binary file", raw(bytes(range(256)) * 4), 2, ["bad.toml", "not a text study file"]),
+    ("NUL bytes", raw(b"name = 1\x00\n"), 2, ["bad.toml", "NUL"]),
+    ("bits = 0", sub("q = 80e-9", "full_scale = 1e-3\nbits = 0"), 2, ["sensor.bits", ">= 1", "0"]),
+    ("bits = 100", sub("q = 80e-9", "full_scale = 1e-3\nbits = 100"), 2, ["sensor.bits", "<= 64", "100"]),
+    ("bits without full_scale", sub("q = 80e-9", "bits = 9"), 2, ["sensor.full_scale", "missing"]),
+    ("q and bits", sub("q = 80e-9", "q = 1e-9\nfull_scale = 1e-3\nbits = 9"), 2, ["sensor.q", "not both"]),
+    ("a folder", folder, 2, ["adir.toml", "is a folder"]),
+    ("K = 1e300", sub("K = 16.41", "K = 1e300"), 2, ["controller.K", "1e+300"]),
+    ("key of another controller type", add("controller", "fc_hz = 150.0"), 2,
+     ["controller.fc_hz", "type 'design'"]),
+    ("noise_level without noise", add("sensor", "noise_level = 1e-9"), 2, ["sensor.noise_level", "sensor.noise"]),
+    ("noise kind", add("sensor", 'noise = "pink"\nnoise_level = 1e-9'), 2, ["sensor.noise", '"pink"']),
+    ("integer as float", sub("freqs_hz = [5.0, 50.0, 2]", "freqs_hz = [5.0, 50.0, 2.0]"), 2, ["study.freqs_hz"]),
+    ("freqs beyond Nyquist", sub("freqs_hz = [5.0, 50.0, 2]", "freqs_hz = [5.0, 6000.0, 2]"), 2,
+     ["study.freqs_hz", "fs/2 = 5000"]),
+    ("nan amplitude", sub("amplitude = 30e-6", "amplitude = nan"), 2, ["study.amplitude", "NaN"]),
+    ("string gain", sub("K = 16.41", 'K = "big"'), 2, ["controller.K", '"big"']),
+    ("improper plant", sub("num = [3.038e4]", "num = [1.0, 2.0, 3.0]"), 2, ["plant.num", "strictly proper"]),
+    ("sensor not a table", lambda tmp: _write(tmp, "sensor = 3\n" + STUDY.replace("[sensor]\nq = 80e-9\n", "")), 2,
+     ["sensor: must be a table", "3"]),
+    ("missing section", sub("[simulation]\nfs = 10000.0\n", ""), 2, ["simulation: missing section"]),
+    ("missing key", sub("wt = 1679.0\n", ""), 2, ["controller.wt: missing"]),
+    ("work above the budget", add("study", "max_steps = 1000"), 2, ["study.max_steps", "raise max_steps"]),
+    ("lowest frequency far too low for the budget", sub("freqs_hz = [5.0, 50.0, 2]", "freqs_hz = [1e-5, 50.0, 2]"),
+     2, ["study.max_steps", "1e-05 Hz"]),
+    ("uncertainty n = 0", unc_sub("n = 2", "n = 0"), 2, ["uncertainty.n", "0"]),
+    ("uncertainty n = 2.5", unc_sub("n = 2", "n = 2.5"), 2, ["uncertainty.n", "2.5"]),
+    ("uncertainty n a string", unc_sub("n = 2", 'n = "2"'), 2, ["uncertainty.n", '"2"']),
+    ("uncertainty n missing", unc_sub("n = 2\n", ""), 2, ["uncertainty.n", "missing"]),
+    ("uncertainty seed = -1", unc_sub("seed = 1", "seed = -1"), 2, ["uncertainty.seed", "-1"]),
+    ("uncertainty seed = true", unc_sub("seed = 1", "seed = true"), 2, ["uncertainty.seed", "true"]),
+    ("uncertainty chunk = 0", unc("chunk = 0"), 2, ["uncertainty.chunk", "0"]),
+    ("uncertainty misspelt key", unc('gian = {dist = "fixed", value = 1.0}'), 2, ["uncertainty.gian", "'gain'"]),
+    ("uncertainty misspelt noise_seed", unc('noise_sed = "fixed"'), 2, ["uncertainty.noise_sed", "'noise_seed'"]),
+    ("uncertainty gain a number", unc_sub('gain = {dist = "uniform", low = 0.8, high = 1.2}', "gain = 1.1"), 2,
+     ["uncertainty.gain", "1.1"]),
+    ("uncertainty empty distribution", unc_sub('gain = {dist = "uniform", low = 0.8, high = 1.2}', "gain = {}"), 2,
+     ["uncertainty.gain", "{}"]),
+    ("uncertainty unknown dist", unc_sub('dist = "uniform"', 'dist = "beta"'), 2, ["uncertainty.gain", "beta"]),
+    ("uncertainty distribution missing a parameter", unc_sub("low = 0.8, high = 1.2", "low = 0.8"), 2,
+     ["uncertainty.gain.high", "missing"]),
+    ("uncertainty distribution extra parameter", unc_sub("low = 0.8, high = 1.2", "low = 0.8, high = 1.2, std = 1"),
+     2, ["uncertainty.gain", "'std'"]),
+    ("uncertainty parameter a string", unc_sub("low = 0.8", 'low = "0.8"'), 2, ["uncertainty.gain.low", '"0.8"']),
+    ("uncertainty relative a string", unc_sub("high = 1.2}", 'high = 1.2, relative = "yes"}'), 2,
+     ["uncertainty.gain.relative", '"yes"']),
+    ("uncertainty high < low", unc_sub("low = 0.8, high = 1.2", "low = 1.2, high = 0.8"), 2,
+     ["uncertainty.gain", "high must be >= low"]),
+    ("uncertainty negative std", unc('mass = {dist = "normal", mean = 1.0, std = -0.1, relative = true}'), 2,
+     ["uncertainty.mass", "std must be >= 0"]),
+    ("uncertainty gain <= 0", unc_sub("low = 0.8, high = 1.2", "low = -1.0, high = -0.5"), 2,
+     ["uncertainty.gain", "gain > 0"]),
+    ("uncertainty q < 0", unc('q = {dist = "uniform", low = -1e-9, high = -1e-10}'), 2, ["uncertainty.q", "q >= 0"]),
+    ("uncertainty noise_seed unknown", unc('noise_seed = "random"'), 2, ["uncertainty.noise_seed", '"random"']),
+    ("uncertainty noise_kind unknown", unc('noise_kind = "pink"'), 2, ["uncertainty.noise_kind", '"pink"']),
+    ("uncertainty no distribution", unc_sub('gain = {dist = "uniform", low = 0.8, high = 1.2}\n', ""), 2,
+     ["uncertainty", "no distribution"]),
+    ("spec mask unsorted", unc("spec_freqs_hz = [100.0, 10.0]\nspec_max_db = [0.0, -20.0]"), 2,
+     ["uncertainty.spec_freqs_hz", "increasing"]),
+    ("spec mask mismatched", unc("spec_freqs_hz = [10.0, 100.0]\nspec_max_db = [0.0]"), 2,
+     ["uncertainty.spec_max_db", "one bound per frequency"]),
+    ("spec mask without bounds", unc("spec_freqs_hz = [10.0, 100.0]"), 2, ["uncertainty.spec_max_db", "missing"]),
+    ("spec mask zero frequency", unc("spec_freqs_hz = [0.0, 100.0]\nspec_max_db = [0.0, 0.0]"), 2,
+     ["uncertainty.spec_freqs_hz", "0"]),
+    ("spec mask negative frequency", unc("spec_freqs_hz = [-10.0, 100.0]\nspec_max_db = [0.0, 0.0]"), 2,
+     ["uncertainty.spec_freqs_hz", "-10"]),
+    ("spec mask nan bound", unc("spec_freqs_hz = [10.0, 100.0]\nspec_max_db = [nan, 0.0]"), 2,
+     ["uncertainty.spec_max_db", "NaN"]),
+    ("spec mask a number", unc("spec_freqs_hz = 10.0\nspec_max_db = 0.0"), 2, ["uncertainty.spec_freqs_hz", "10"]),
+    ("uncertainty not a table", lambda tmp: _write(tmp, "uncertainty = 3\n" + SHORT), 2, ["uncertainty", "3"]),
+    ("uncertainty resonance of a mass plant", lambda tmp: _write(tmp, MASS_ROBUST), 2,
+     ["uncertainty.resonance_hz", "no resonance"]),
+    ("tr_fc_hz = 0", add_short("study", "tr_fc_hz = 0.0"), 2, ["study.tr_fc_hz", "0"]),
+    ("tr_fc_hz a string", add_short("study", 'tr_fc_hz = "150"'), 2, ["study.tr_fc_hz", '"150"']),
+    ("tr_fc_hz above fs/2", add_short("study", "tr_fc_hz = 1e6"), 2, ["study.tr_fc_hz", "fs/2"]),
+    ("tr_fc_hz nan", add_short("study", "tr_fc_hz = nan"), 2, ["study.tr_fc_hz", "NaN"]),
+    ("shaping_num alone", add_short("controller", "shaping_num = [1.0]"), 2, ["controller.shaping_den", "missing"]),
+    ("shaping_den alone", add_short("controller", "shaping_den = [1.0, 1.0]"), 2, ["controller.shaping_num", "missing"]),
+    ("shaping improper", add_short("controller", "shaping_num = [1.0, 0.0, 0.0]\nshaping_den = [1.0, 1.0]"), 2,
+     ["controller.shaping", "proper"]),
+    ("shaping den of zeros", add_short("controller", "shaping_num = [1.0]\nshaping_den = [0.0, 0.0]"), 2,
+     ["controller.shaping_den", "[0.0, 0.0]"]),
+    ("shaping strings", add_short("controller", 'shaping_num = ["a"]\nshaping_den = [1.0]'), 2,
+     ["controller.shaping_num", '"a"']),
+    ("shaping empty", add_short("controller", "shaping_num = []\nshaping_den = [1.0]"), 2, ["controller.shaping_num", "[]"]),
+]
+
+
+@pytest.mark.parametrize("make, code, needles", [c[1:] for c in BAD_STUDY_FILES],
+                         ids=[c[0] for c in BAD_STUDY_FILES])
+def test_bad_study_file_case(tmp_path, capsys, make, code, needles):
+    answers(capsys, ["run", str(make(tmp_path)), "--out", str(tmp_path / "out"), "--quiet"], code, needles)
+
+
+def test_byte_order_mark_is_accepted(tmp_path):
+    from clegg.studyfile.study_file import load
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + STUDY.encode())
+    assert load(p)["simulation"]["fs"] == 10000.0

@@ -1,6 +1,7 @@
 
 import numpy as np
 import pytest
+from bad_input_cases import refuses, sweep_call
 
 import clegg
 from clegg import systems
@@ -157,3 +158,53 @@ def test_a_sweep_is_refused_as_a_whole_before_it_runs(loop, monkeypatch):
     # a small sweep fits a budget raised to its estimate
     small = sweep(loop, {"k": [1.0, 2.5]}, [50.0, 200.0], 1e-3, progress=False, max_steps=1e8)
     assert len(small) == 4
+
+
+# ---------------------------------------------------------------- bad inputs
+BAD_INPUTS = [
+    ("sweep executor a string", sweep_call(executor="dask"), TypeError, "executor must be a concurrent.futures.Executor"),
+    ("sweep threads with executor", sweep_call(threads=1, executor=clegg.scale.executors.Executor()), ValueError,
+     "give executor or threads, not both"),
+]
+
+
+@pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_case(call, exc, match):
+    refuses(call, exc, match)
+
+
+# ---------------------------------------------------------------- sweep arguments
+def _loop():
+    import clegg
+    from clegg import systems
+    return clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3)
+
+
+API = [
+    ("block = -1", dict(block=-1), ValueError, "block must be >= 1"),
+    ("block = 0", dict(block=0), ValueError, "block must be >= 1"),
+    ("block = 2.5", dict(block=2.5), TypeError, "block must be an integer"),
+    ("threads = 'x'", dict(threads="x"), TypeError, "threads must be an integer"),
+    ("threads = 0", dict(threads=0), ValueError, "threads must be >= 1"),
+    ("workers = 0", dict(workers=0), ValueError, "workers must be >= 1"),
+    ("workers = 2.0", dict(workers=2.0), TypeError, "workers must be an integer"),
+    ("threads with workers", dict(threads=2, workers=2), ValueError, "threads=2 is for a run in this process"),
+    ("resume = 'yes'", dict(resume="yes"), TypeError, "resume must be True or False"),
+    ("bad value in the last setting", dict(grid={"q": [0.0, -1.0]}), ValueError, "q must be >= 0"),
+    ("empty generator", dict(grid={"q": (x for x in [])}), ValueError, r"grid\['q'\] must be a non-empty"),
+    ("string as values", dict(grid={"q": "0.1"}), ValueError, r"grid\['q'\] must be a non-empty"),
+]
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [c[1:] for c in API], ids=[c[0] for c in API])
+def test_sweep_argument_case(kwargs, exc, match):
+    from clegg.scale.sweeps import sweep
+    kwargs = {"grid": {"q": [0.0]}, "progress": False, **kwargs}
+    with pytest.raises(exc, match=match):
+        sweep(_loop(), freqs_hz=[5.0], amplitude=1e-3, **kwargs)
+
+
+def test_sweep_generator_grid_values_are_read_once():
+    from clegg.scale.sweeps import sweep
+    res = sweep(_loop(), {"q": (q for q in [0.0, 1e-5])}, [5.0], 1e-3, progress=False)
+    assert len(res) == 2 and res.grid == {"q": [0.0, 1e-5]}
