@@ -1,10 +1,9 @@
-"""Sweeps and Monte Carlo on a Dask LocalCluster (the optional extra clegg[dask], installed by
-`make test`): the same table as the local run, a worker killed mid-run loses and doubles nothing,
-and a run resumes from its folder."""
+"""Sweeps and Monte Carlo on the session's Dask LocalCluster (conftest ``dask_cluster``; the optional
+extra clegg[dask], installed by `make test`): the same table as the local run, a worker killed
+mid-run loses and doubles nothing, and a run resumes from its folder."""
 import os
 import signal
 import threading
-import warnings
 from concurrent.futures import Executor
 
 import numpy as np
@@ -13,16 +12,7 @@ import pytest
 import clegg
 from clegg import systems
 
-distributed = pytest.importorskip("dask.distributed")
-
-
-@pytest.fixture(scope="module")
-def cluster():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=50) as lc, distributed.Client(lc) as client:
-            yield lc, client
+pytest.importorskip("dask.distributed")
 
 
 @pytest.fixture(scope="module")
@@ -34,14 +24,14 @@ UNC = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2), noise_level=c
 F = np.array([2.0, 30.0, 300.0])
 
 
-def test_warm_workers_and_version_check(cluster, stage):
+def test_warm_workers_and_version_check(dask_client, stage):
     from clegg.scale.cluster import warm_workers
-    _, client = cluster
+    client = dask_client
     assert warm_workers(client, stage) == 2
 
 
-def test_sweep_and_monte_carlo_on_dask_equal_the_local_run(cluster, stage, tmp_path):
-    _, client = cluster
+def test_sweep_and_monte_carlo_on_dask_equal_the_local_run(dask_client, stage, tmp_path):
+    client = dask_client
     ex = client.get_executor()
     grid = {"k": [0, 2.5], "q": [40e-9, 80e-9]}
     local = clegg.sweep(stage, grid, F, 30e-6, progress=False)
@@ -89,9 +79,9 @@ class KillAWorker(Executor):
         return fu
 
 
-def test_a_worker_killed_mid_run_loses_and_doubles_nothing_and_the_run_resumes(cluster, stage, tmp_path,
+def test_a_worker_killed_mid_run_loses_and_doubles_nothing_and_the_run_resumes(dask_client, stage, tmp_path,
                                                                               monkeypatch):
-    _, client = cluster
+    client = dask_client
     out = tmp_path / "mc"
     local = clegg.monte_carlo(stage, UNC, F, 30e-6, n=12, chunk=1, progress=False)
     finished = []

@@ -61,16 +61,13 @@ def test_a_wrong_printed_value_fails():
     assert run_sessions(good.replace("\n2\n", "\n"))[0] == 1
 
 
-def test_readme_laptop_and_cluster_commands_give_the_same_tables(tmp_path, monkeypatch):
+def test_readme_laptop_and_cluster_commands_give_the_same_tables(tmp_path, monkeypatch, dask_cluster):
     """The two `clegg run` commands of "Monte Carlo studies, on a laptop or a cluster", as written,
     on examples/stage_robust.toml cut to 3 samples at 2 frequencies (the full study takes 9-14 min
-    here), the second on a LocalCluster standing in for tcp://scheduler:8786."""
+    here), the second on the session's Dask cluster standing in for tcp://scheduler:8786."""
     import shlex
 
-    import pytest
-
     from clegg.cli import main
-    distributed = pytest.importorskip("dask.distributed")
     root = Path(__file__).parent.parent
     text = (root / "README.md").read_text()
     block = next(b for b in re.findall(r"```sh\n(.*?)```", text, re.S) if "--scheduler" in b)
@@ -84,9 +81,8 @@ def test_readme_laptop_and_cluster_commands_give_the_same_tables(tmp_path, monke
     monkeypatch.chdir(tmp_path)
     assert main(cmds[0][1:] + ["--quiet"]) == 0
     (tmp_path / "results" / "stage_robust").rename(tmp_path / "results" / "local")  # nothing to reuse
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=50) as lc:
-        args = [lc.scheduler_address if a == "tcp://scheduler:8786" else a for a in cmds[1][1:]]
-        assert main(args + ["--quiet"]) == 0
+    args = [dask_cluster.scheduler_address if a == "tcp://scheduler:8786" else a for a in cmds[1][1:]]
+    assert main(args + ["--quiet"]) == 0
     for name in ("monte_carlo.csv", "monte_carlo_samples.csv", "s_sigma.csv"):
         assert (tmp_path / "results" / "stage_robust" / name).read_text() == \
             (tmp_path / "results" / "local" / name).read_text(), name

@@ -83,12 +83,10 @@ def test_resume_into_a_run_of_another_uncertainty_is_refused(run, capsys):
     assert err.count("\n") == 1 and "uncertainty.seed changed" in err, err
 
 
-def test_scheduler_runs_the_study_on_a_dask_cluster(run, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+def test_scheduler_runs_the_study_on_a_dask_cluster(run, tmp_path, dask_cluster):
     f, out = run
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
-                                  silence_logs=50) as lc:
-        assert main(["run", str(f), "--out", str(tmp_path / "d"), "--quiet", "--scheduler", lc.scheduler_address]) == 0
+    assert main(["run", str(f), "--out", str(tmp_path / "d"), "--quiet", "--scheduler",
+                 dask_cluster.scheduler_address]) == 0
     assert (tmp_path / "d" / "monte_carlo_samples.csv").read_text() == (out / "monte_carlo_samples.csv").read_text()
     assert (tmp_path / "d" / "s_sigma.csv").read_text() == (out / "s_sigma.csv").read_text()
     # a run begun on the cluster resumes on this machine
