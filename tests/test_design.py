@@ -192,8 +192,8 @@ def test_hard_plant_refusal_names_the_obstacle_and_a_remedy_that_works(name):
 
 def test_plant_with_phase_to_spare_is_told_it_needs_lag():
     # a first-order lag at 1 kHz has -0.57 deg at 10 Hz, the PI -5.71: the loop already has
-    # 173.7 deg of phase margin, 133.7 deg more than 40 deg asks for (it used to be told that
-    # 360 - 133.7 = 226.3 deg of lead would be needed)
+    # 173.7 deg of phase margin, 133.7 deg more than 40 deg asks for: it needs lag, not the
+    # 360 - 133.7 = 226.3 deg of lead that wrapping the excess would suggest
     P = 1 / (_s / 6283.0 + 1)
     with pytest.raises(ValueError) as exc:
         clegg.design_cglp_pid(P, 10.0, 40.0)
