@@ -115,13 +115,13 @@ def test_a_worker_killed_mid_run_loses_and_doubles_nothing_and_the_run_resumes(c
     assert again.samples.rows() == local.samples.rows()
 
 
-def test_readme_dask_example_runs_as_a_script(tmp_path, stage):
-    """The README's LocalCluster example (a script: it needs the __main__ guard) runs as written."""
+def test_tutorial_dask_example_runs_as_a_script(tmp_path, stage):
+    """The tutorial's LocalCluster example (a script: it needs the __main__ guard) runs as written."""
     import re
     import subprocess
     import sys
     from pathlib import Path
-    text = (Path(__file__).parent.parent / "README.md").read_text()
+    text = (Path(__file__).parent.parent / "docs" / "tutorial.md").read_text()
     block = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "LocalCluster" in b)
     import doctest
     (tmp_path / "example.py").write_text(doctest.script_from_examples(block))   # the >>> session as a script

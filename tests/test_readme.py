@@ -1,9 +1,11 @@
-"""The README's examples run as written and print what the README shows.
+"""The examples of the README and of the tutorial (docs/tutorial.md) run as written and print what
+the pages show.
 
-Every ```python block of the README is a doctest session: ``>>>`` prompts, and below each statement
-the output it prints. The blocks run in order in one namespace, and every output is compared with
-the README's text (``...`` stands for any text, e.g. a version number; runs of whitespace compare
-equal). A block without prompts, or a printed value the README does not show, fails.
+Every ```python block of each page is a doctest session: ``>>>`` prompts, and below each statement
+the output it prints. The blocks of a page run in order in one namespace, and every output is
+compared with the page's text (``...`` stands for any text, e.g. a version number; runs of
+whitespace compare equal). A block without prompts, or a printed value the page does not show,
+fails.
 """
 import doctest
 import re
@@ -11,10 +13,13 @@ import warnings
 from pathlib import Path
 
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
 
-README = Path(__file__).parent.parent / "README.md"
+ROOT = Path(__file__).parent.parent
+# page: (least number of blocks, least number of examples), so that a page cannot lose its examples unseen
+PAGES = {"README.md": (4, 15), "docs/tutorial.md": (15, 120)}
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
 
@@ -39,17 +44,21 @@ def run_sessions(text, name="README.md"):
     return res.failed, res.attempted, "".join(report)
 
 
-def test_every_readme_block_is_a_doctest_session():
-    blocks = _blocks(README.read_text())
-    assert len(blocks) >= 10
+@pytest.mark.parametrize("page", sorted(PAGES))
+def test_every_block_is_a_doctest_session(page):
+    blocks = _blocks((ROOT / page).read_text())
+    assert len(blocks) >= PAGES[page][0]
     for line, code in blocks:
         body = [ln for ln in code.splitlines() if ln.strip()]
-        assert body and body[0].startswith(">>> "), f"README.md:{line}: a python block must be a >>> session"
+        assert body and body[0].startswith(">>> "), f"{page}:{line}: a python block must be a >>> session"
 
 
-def test_readme_examples_print_what_the_readme_shows():
-    failed, attempted, report = run_sessions(README.read_text())
-    assert attempted > 50
+@pytest.mark.parametrize("page", sorted(PAGES))
+def test_examples_print_what_the_page_shows(page, tmp_path, monkeypatch):
+    text = (ROOT / page).read_text()
+    monkeypatch.chdir(tmp_path)            # an example that writes files writes them here
+    failed, attempted, report = run_sessions(text, page)
+    assert attempted >= PAGES[page][1]
     assert failed == 0, report
 
 
@@ -61,18 +70,17 @@ def test_a_wrong_printed_value_fails():
     assert run_sessions(good.replace("\n2\n", "\n"))[0] == 1
 
 
-def test_readme_laptop_and_cluster_commands_give_the_same_tables(tmp_path, monkeypatch):
-    """The two `clegg run` commands of "Monte Carlo studies, on a laptop or a cluster", as written,
+def test_tutorial_laptop_and_cluster_commands_give_the_same_tables(tmp_path, monkeypatch):
+    """The two `clegg run` commands of the tutorial's "Monte Carlo studies, on a laptop or a cluster",
+    as written,
     on examples/stage_robust.toml cut to 3 samples at 2 frequencies (the full study takes 9-14 min
     here), the second on a LocalCluster standing in for tcp://scheduler:8786."""
     import shlex
 
-    import pytest
-
     from clegg.cli import main
     distributed = pytest.importorskip("dask.distributed")
-    root = Path(__file__).parent.parent
-    text = (root / "README.md").read_text()
+    root = ROOT
+    text = (root / "docs" / "tutorial.md").read_text()
     block = next(b for b in re.findall(r"```sh\n(.*?)```", text, re.S) if "--scheduler" in b)
     cmds = [shlex.split(line.split("#")[0]) for line in block.strip().splitlines()]
     assert [c[:3] for c in cmds] == [["clegg", "run", "examples/stage_robust.toml"]] * 2

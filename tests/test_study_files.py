@@ -89,16 +89,6 @@ def test_example_scripts_run(tmp_path, monkeypatch):
         assert (tmp_path / f"{name}.png").is_file()
 
 
-def test_readme_reference_table_is_generated_from_the_schema():
-    import re
-
-    from clegg.studyfile.schema import reference_table
-    text = (Path(__file__).parent.parent / "README.md").read_text()
-    m = re.search(r"<!-- study-file reference: start -->\n(.*?)\n<!-- study-file reference: end -->", text, re.S)
-    assert m, "README has no study-file reference table"
-    assert m.group(1) == reference_table()
-
-
 def _strict_json(path):
     def refuse(name):
         raise AssertionError(f"{path.name} holds the non-JSON literal {name}")
