@@ -1,5 +1,5 @@
 """Study-file schema: every section and key of a study file, its type, unit and range, in one
-table (``KEYS``). The checks, the error messages and the reference table of the README
+table (``KEYS``). The checks, the error messages and the reference table of docs/study-files.md
 (``reference_table()``, or ``python -m clegg.studyfile.schema``) are all derived from it.
 
 Why a table and not a schema library: the file is small (six sections, ~40 keys, a few rules
