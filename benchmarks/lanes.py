@@ -185,7 +185,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
     loop = mass_loop()
-    fc = loop.margins().fc_hz
+    fc = clegg.loop_margins(loop).fc_hz
     tr = [loop] + [loop.with_(time_regularization=clegg.TimeRegularization.from_crossover(fc, k))
                    for k in (1.0, 2.5, 5.0)]
     work = {

@@ -83,7 +83,7 @@ def main():
 
     # batched sweep: 60 frequencies x 4 settings in one kernel call
     f = np.logspace(0, np.log10(1000), 60)
-    fc = loop.margins().fc_hz
+    fc = clegg.loop_margins(loop).fc_hz
     loops = [loop] + [loop.with_(time_regularization=clegg.TimeRegularization.from_crossover(fc, k))
                       for k in (1.0, 2.5, 5.0)]
     pts = [SigmaPoint(lp, float(x), 1e-3) for lp in loops for x in f]
