@@ -18,6 +18,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",      # MathJax 3 copied into _static: equations render without a network
     "numpydoc",
     "myst_parser",
 ]

@@ -52,6 +52,8 @@ def test_docs_build_without_warnings(site):
     # the notes' display equations are MathJax math, not code blocks
     note = (html / "notes" / "describing-functions.html").read_text()
     assert 'class="math notranslate nohighlight"' in note and "mathjax" in note
+    # MathJax ships with the site (offline reading): the page loads the local copy, which is there
+    assert 'src="../_static/mathjax/tex-chtml.js"' in note and (html / "_static" / "mathjax" / "tex-chtml.js").is_file()
 
 
 # measures the page after layout and writes the numbers into the DOM, which --dump-dom prints
@@ -69,10 +71,20 @@ PROBE = """<script>window.addEventListener('load', function () {
 });</script>"""
 
 
-def _measure(exe, page, width, profile):
+# waits for MathJax to typeset the page, then writes how many equations it rendered
+MATH_PROBE = """<script>window.addEventListener('load', function () {
+  function done(n) { var p = document.createElement('pre'); p.id = 'clegg-probe';
+    p.textContent = JSON.stringify({rendered: n, source: document.querySelectorAll('.math').length});
+    document.body.appendChild(p); }
+  if (!(window.MathJax && MathJax.startup && MathJax.startup.promise)) { done(-1); return; }
+  MathJax.startup.promise.then(function () { done(document.querySelectorAll('mjx-container').length); });
+});</script>"""
+
+
+def _measure(exe, page, width, profile, probe_js=PROBE):
     """Layout numbers of ``page`` (an html file of the site) in headless Chromium ``width`` px wide."""
     probe = page.with_name(page.stem + ".probe.html")      # beside the page: its CSS and JS resolve
-    probe.write_text(page.read_text().replace("</body>", PROBE + "</body>"))
+    probe.write_text(page.read_text().replace("</body>", probe_js + "</body>"))
     cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
            "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
            "--host-resolver-rules=MAP * ~NOTFOUND",          # offline: the MathJax CDN is not fetched
@@ -109,6 +121,9 @@ def test_pages_fit_a_1400_px_window_in_headless_chromium(site, tmp_path):
     tables = measured["study-files.html"]["tables"]
     assert len(tables) >= 1, measured["study-files.html"]
     assert tables[0]["font_px"] >= 12 and min(tables[0]["cols"]) >= 50, tables[0]
+    # equations render with the network cut off (every host unresolvable): MathJax is the site's own copy
+    math = _measure(exe, html / "notes" / "describing-functions.html", width, tmp_path / "profile", MATH_PROBE)
+    assert math["source"] > 0 and math["rendered"] >= math["source"], math
 
 
 def test_the_study_file_table_is_in_one_place():
