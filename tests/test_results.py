@@ -563,3 +563,20 @@ def test_rad_per_s_plots_offer_hz(results):
     with pytest.raises(TypeError, match="hz must be True"):
         m.plot(hz="yes")
     plt.close("all")
+
+
+def test_cumulative_psd_axis_in_the_prefixed_squared_unit(results):
+    import matplotlib.pyplot as plt
+
+    from clegg.plotting import plot_cpsd
+    r = results["CumulativePSD"]
+    fig = plot_cpsd([r])
+    ax = fig.axes[0]
+    # the axis unit follows the rms's prefix: an error of ~100 nm rms is drawn in nm^2, not 1e-14 m^2
+    prefix = clegg.plotting.with_prefix(r.rms).split()[1][:-1]
+    factor = {"": 1.0, "m": 1e-3, "u": 1e-6, "n": 1e-9, "p": 1e-12}[prefix]
+    assert ax.get_ylabel() == f"cumulative PSD [{prefix}m$^2$]"
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), r.cpsd[1:] / factor**2)
+    # the last value is the mean square: rms^2 in the axis unit
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata()[-1], (r.rms / factor) ** 2, rtol=1e-9)
+    plt.close("all")

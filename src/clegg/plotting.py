@@ -305,7 +305,8 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
         ps_list = pseudo_sensitivity if isinstance(pseudo_sensitivity, (list, tuple)) else [pseudo_sensitivity]
         for i, r in enumerate(ps_list):
             ax.semilogx(r.freqs_hz, r.s_meas_db, "o", ms=3, label=r.label or f"time-domain S_sigma {i}")
-    _frequency_axis(ax, "[dB]", title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)",
+    _frequency_axis(ax, r"$S_\infty$, $|S_{z1}|$, $S_\sigma$ [dB]",
+                    title or f"predicted S_inf{' of ' + cl.name if cl.name else ''} (x: not valid)",
                     title_size=9)
     return fig
 
@@ -382,19 +383,30 @@ def with_prefix(x, unit="m"):
     x = float(x)
     if x == 0 or not np.isfinite(x):
         return f"{x:g} {unit}"
+    factor, prefix = _prefix(x)
+    return f"{x / factor:.3g} {prefix}{unit}"
+
+
+def _prefix(x):
+    """``(factor, prefix)`` of the SI prefix (none, m, u, n, p) that keeps 1-3 digits before the
+    point of ``x`` (none for values of 1 and above or below 1 p)."""
     for factor, prefix in ((1.0, ""), (1e-3, "m"), (1e-6, "u"), (1e-9, "n"), (1e-12, "p")):
         if abs(x) >= factor * 0.9995:
-            return f"{x / factor:.3g} {prefix}{unit}"
-    return f"{x:.3g} {unit}"
+            return factor, prefix
+    return 1.0, ""
 
 
 def plot_cpsd(results, ax=None, title=None, unit="m"):
     """Cumulative PSD of the error for CumulativePSD results (the error in ``unit``, m by
     default; the legend gives each rms with an SI prefix)."""
     fig, ax = _axes(ax, (7.0, 4.0))
+    rms = [abs(float(r.rms)) for r in results if np.isfinite(r.rms) and r.rms != 0]
+    # the axis in the squared unit whose prefix suits the largest rms (nm^2 for errors of ~100 nm)
+    factor, prefix = _prefix(max(rms)) if rms else (1.0, "")
     for r in results:
-        ax.semilogx(r.freqs_hz[1:], r.cpsd[1:], label=f"{r.label} (rms {with_prefix(r.rms, unit)})")
-    _frequency_axis(ax, f"cumulative PSD [{unit}$^2$]", title or "cumulative power spectral density of the error")
+        ax.semilogx(r.freqs_hz[1:], r.cpsd[1:] / factor**2, label=f"{r.label} (rms {with_prefix(r.rms, unit)})")
+    _frequency_axis(ax, f"cumulative PSD [{prefix}{unit}$^2$]",
+                    title or "cumulative power spectral density of the error")
     return fig
 
 

@@ -67,6 +67,18 @@ def plot_sigma_map(m, predicted=None):
     return fig
 
 
+def _plain_log(**kw):
+    """matplotlib's LogFormatter (it picks which ticks get a label) writing each label as a plain
+    number (``0.2``, ``20``) instead of ``2 x 10^-1``."""
+    from matplotlib.ticker import LogFormatter
+
+    class PlainLog(LogFormatter):
+        def _num_to_string(self, x, vmin, vmax):
+            return f"{x:g}"
+
+    return PlainLog(**kw)
+
+
 def plot_band_law(rows, law):
     """Measured band edges against Q/A with the band law, and the measured constants."""
     fig, (a1, a2) = _figure(2, 1)
@@ -81,13 +93,17 @@ def plot_band_law(rows, law):
     a2.loglog(x, [r["c_low"] for r in rows], "o", label="lower edge: |S_DF| A / Q")
     a2.loglog(x, [r["c_high"] for r in rows], "s", label="upper edge: |S_DF| A / Q")
     lib = law["library"]
-    for c, ls in ((lib["c_low"], "-"), (lib["c_high"], "-")):
-        a2.axhline(c, color="gray", ls=ls, lw=0.8)
+    for i, c in enumerate((lib["c_low"], lib["c_high"])):
+        a2.axhline(c, color="gray", ls="-", lw=0.8,
+                   label=f"library constants {lib['c_low']:g}, {lib['c_high']:g}" if i == 0 else None)
+    for a in (a1, a2):     # plain numbers on the log axes (0.2, 3, 20), not 2 x 10^-1
+        a.yaxis.set_major_formatter(_plain_log())
+        a.yaxis.set_minor_formatter(_plain_log(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
     a2.set_ylabel("|S_DF| A / Q at the edge")
     a2.set_xlabel("Q/A")
     a2.legend(fontsize=8)
     a2.set_title(f"band law constants: fitted c_low = {law['c_low']:.3g}, c_high = {law['c_high']:.3g} "
-                 f"(library {lib['c_low']:g}, {lib['c_high']:g}; gray)", fontsize=9)
+                 f"(library {lib['c_low']:g}, {lib['c_high']:g})", fontsize=9)
     for a in (a1, a2):
         a.grid(True, which="both", alpha=0.3)
     return fig
@@ -108,7 +124,7 @@ def plot_tr_effects(curves, title):
         r = curves[k]
         a2.semilogx(r.freqs_hz, r.resets_per_period, marker=".", ms=3, color=f"C{n}", label=r.label)
     a2.set_yscale("log")
-    a2.axhline(2, color="gray", ls="--", lw=0.8)
+    a2.axhline(2, color="gray", ls="--", lw=0.8, label="2 per period (nominal)")
     a2.set_ylabel("resets / period")
     f = curves["quantized"].freqs_hz
     g_q = curves["quantized"].s_meas_db - curves["quantized_tr"].s_meas_db
