@@ -82,3 +82,21 @@ def test_subpackages_and_unknown_names():
     with pytest.raises(AttributeError, match="no_such_name"):
         clegg.no_such_name  # noqa: B018
     assert not hasattr(clegg, "_no_such_private")
+
+
+@pytest.mark.parametrize("argv", [["run", "no_such_study.toml"], ["check", "no_such_study.toml"],
+                                  ["export", "no_such_study.toml", "--out", "build"]])
+def test_a_bad_study_file_is_reported_before_the_numerical_package_is_imported(argv, tmp_path):
+    # a typo in the path (or in the file) costs the user the TOML parse, not seconds of imports
+    code = ("import sys\nfrom clegg.cli import main\nrc = main(sys.argv[1:])\n"
+            f"heavy = sorted(set({sorted(HEAVY)!r}) & set(sys.modules))\nprint(rc, heavy)\n")
+    run = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=tmp_path,
+                         env=dict(os.environ, PYTHONPATH=SRC))
+    assert run.stdout.split("\n")[0] == "2 []", run.stdout + run.stderr
+    assert run.stderr.strip() == "clegg: error: no_such_study.toml: no such study file"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[plant]\nnum = [1.0]\nden = [1.0, 0.0, 0.0]\n[contrloler]\ntype = "cglp_pid"\n')
+    run = subprocess.run([sys.executable, "-c", code, argv[0], str(bad), *argv[2:]], capture_output=True, text=True,
+                         cwd=tmp_path, env=dict(os.environ, PYTHONPATH=SRC))
+    assert run.stdout.split("\n")[0] == "2 []", run.stdout + run.stderr
+    assert "contrloler" in run.stderr and run.stderr.count("\n") >= 1 and "Traceback" not in run.stderr

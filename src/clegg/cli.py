@@ -242,6 +242,17 @@ def _counts(args):
         raise UsageError(str(exc)) from None
 
 
+def _check_study_file(args):
+    """Read and validate the command's study file before the numerical package is imported (a
+    fraction of a second): a missing file or a typo is reported at once, not after the imports."""
+    path = getattr(args, "study", None)
+    if path is None and args.cmd == "check" and args.loop not in ("mass", "stage"):
+        path = args.loop
+    if path is not None:
+        from .studyfile.schema import load
+        load(path)
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"clegg: warning: {str(message).splitlines()[0]}", file=file or sys.stderr)
 
@@ -267,6 +278,7 @@ def main(argv=None):
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _terminate)  # stop as Ctrl-C does: finished points stay
     try:
+        _check_study_file(args)
         return args.func(args)
     except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
         # one line per problem: a study file's problems are all reported at once

@@ -56,15 +56,13 @@ from .. import _validate as V
 from ..loop import Loop
 from ..lti import abcd
 from ..sensor import Noise, Quantizer
+from .kinds import KINDS
 
 #: Parameters with a built-in meaning: name -> (lowest value, value allowed at the bound).
 BUILTIN = {"gain": (0.0, False), "mass": (0.0, False), "resonance_hz": (0.0, False), "damping": (0.0, True),
            "q": (0.0, True), "noise_level": (0.0, True)}
 PLANT_PARAMS = ("mass", "resonance_hz", "damping")
 NOISE_SEED_POLICIES = ("per-sample", "fixed")
-#: Parameters of each distribution kind, in order.
-KINDS = {"normal": ("mean", "std"), "uniform": ("low", "high"), "lognormal": ("median", "sigma"),
-         "fixed": ("value",)}
 #: Redraws allowed for a value outside its parameter's domain before the distribution is refused.
 MAX_REDRAWS = 1000
 

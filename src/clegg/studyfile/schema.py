@@ -21,7 +21,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..scale.uncertainty import KINDS as DISTRIBUTIONS
+from ..scale.kinds import KINDS as DISTRIBUTIONS
 
 
 class StudyFileError(ValueError):
