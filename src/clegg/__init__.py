@@ -34,6 +34,8 @@ _EXPORTS = {
     "sensor": ("Noise", "Quantizer", "Sensor", "quantize", "uniform_noise", "white_noise"),
     "simulation": ("ConvergenceWarning", "DivergenceWarning", "OpenLoopResult", "SimulationResult", "simulate",
         "simulate_open_loop"),
+    "simulation.multitone": ("MultitoneSensitivity", "multitone_sensitivity"),
+    "simulation.setpoint": ("SetPoint", "SetpointPerformance", "point_to_point", "scan", "setpoint_performance"),
     "simulation.metrics": ("CumulativePSD", "PseudoSensitivity", "cumulative_psd", "error_cpsd",
         "pseudo_sensitivity", "quantization_floor_db"),
     "simulation.steady": ("SteadyState",),
@@ -99,6 +101,8 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
                           pseudo_sensitivity,
                           quantization_floor_db,
     )
+    from .simulation.multitone import MultitoneSensitivity, multitone_sensitivity
+    from .simulation.setpoint import SetPoint, SetpointPerformance, point_to_point, scan, setpoint_performance
     from .simulation.steady import SteadyState
     from .timereg import TimeRegularization, TimeRegularizationWarning, df_validity, hold_samples, rho_for
 
@@ -112,7 +116,8 @@ __all__ = [
     "Noise", "quantize", "white_noise", "uniform_noise", "simulate", "simulate_open_loop", "SimulationResult",
     "OpenLoopResult", "DivergenceWarning", "ConvergenceWarning",
     "pseudo_sensitivity", "PseudoSensitivity", "quantization_floor_db", "error_cpsd", "cumulative_psd",
-    "CumulativePSD", "sweep", "SweepResult",
+    "CumulativePSD", "multitone_sensitivity", "MultitoneSensitivity",
+    "point_to_point", "scan", "SetPoint", "setpoint_performance", "SetpointPerformance", "sweep", "SweepResult",
     "monte_carlo", "MonteCarloResult", "SampleTable", "SpecMask", "Distribution", "Uncertainty",
     "dask_executor", "warm_workers", "ClusterError", "ResultFileError",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",

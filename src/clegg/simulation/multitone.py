@@ -65,7 +65,7 @@ def common_period(freqs_hz, fs, max_period_samples=DEFAULT_MAX_PERIOD_SAMPLES):
     for x in f:
         c = Fraction(float(x) / fs).limit_denominator(max_period_samples)
         if abs(float(c) * fs - x) > SNAP_RTOL * x or c.denominator > max_period_samples:
-            raise ValueError(f"freqs_hz: {x!r} Hz has no period of at most max_period_samples = "
+            raise ValueError(f"freqs_hz: {float(x)!r} Hz has no period of at most max_period_samples = "
                              f"{max_period_samples} samples at fs = {fs:g} Hz (f / fs is not a fraction with such a "
                              "denominator); choose tones that are integer multiples of a common fundamental f0 with "
                              "fs / f0 an integer, or raise max_period_samples")
@@ -127,14 +127,12 @@ def _combination(j, harmonics, max_order):
 
 
 def combination_label(c):
-    """``(2, -1)`` -> ``"2f1-f2"``."""
+    """``(2, -1)`` -> ``"2f1-f2"``; positive terms first (``(-1, 0, 1)`` -> ``"f3-f1"``)."""
+    terms = [(k, v) for k, v in enumerate(c, start=1) if v > 0] + [(k, v) for k, v in enumerate(c, start=1) if v < 0]
     out = ""
-    for k, v in enumerate(c, start=1):
-        if v == 0:
-            continue
+    for k, v in terms:
         sign = "-" if v < 0 else ("+" if out else "")
-        mag = "" if abs(v) == 1 else str(abs(v))
-        out += f"{sign}{mag}f{k}"
+        out += f"{sign}{'' if abs(v) == 1 else abs(v)}f{k}"
     return out
 
 
