@@ -216,3 +216,101 @@ def test_bad_inputs_are_refused():
         mt(loop, [10.0], 1e-6, max_steps=1000)
     with pytest.raises(ValueError, match="freqs_hz"):
         mt(loop, [], 1e-6)
+
+
+# ----------------------------------------------------------------------------- set-points
+@pytest.mark.parametrize("D, v, a, j", [
+    (2e-3, 0.05, 2.0, 400.0),      # every limit reached
+    (1e-3, 0.05, 2.0, 400.0),      # v_max not reached, a_max reached
+    (1e-5, 0.05, 2.0, 400.0),      # neither: jerk phases only
+    (-2e-4, 0.05, 2.0, 4000.0),    # negative direction
+])
+def test_point_to_point_profile_integrates_and_respects_its_limits(D, v, a, j):
+    """Oracles: the analytic end distance, the limits, and the profile's own integrals
+    (position = integral of velocity, velocity = of acceleration, acceleration = of jerk) by the
+    trapezoidal rule on a grid of 2e5 points (its error ~ h^2 |third derivative| T: below 1e-8
+    of the distance here)."""
+    sp = clegg.point_to_point(D, v, a, j)
+    t = np.linspace(0.0, sp.t_end * 1.2, 200_001)
+    p, vel, acc, jerk = sp.evaluate(t)
+    assert p[-1] == D and p[0] == 0.0 and vel[-1] == 0.0
+    assert np.max(np.abs(vel)) <= v * (1 + 1e-12) and np.max(np.abs(acc)) <= a * (1 + 1e-12)
+    assert np.max(np.abs(jerk)) <= j * (1 + 1e-12)
+    h = t[1] - t[0]
+
+    def integral(x):
+        return np.concatenate([[0.0], np.cumsum((x[1:] + x[:-1]) * h / 2)])
+    np.testing.assert_allclose(integral(vel), p, atol=1e-8 * abs(D))
+    np.testing.assert_allclose(integral(acc), vel, atol=1e-6 * np.max(np.abs(vel)))
+    np.testing.assert_allclose(integral(jerk), acc, atol=2 * j * h)   # jerk jumps: one step of error
+    if abs(D) >= 2e-3:   # every limit reached: T = D / v + v / a + a / j (the textbook formula)
+        assert sp.t_end == pytest.approx(abs(D) / v + v / a + a / j, rel=1e-12)
+        assert sp.v_peak == v and sp.a_peak == a
+    else:
+        assert sp.v_peak < v
+
+
+def test_scan_holds_its_velocity_over_its_length():
+    sp = clegg.scan(-0.01, 1e-3, a_max=1.0, j_max=100.0, t_start=0.01)
+    t0, t1 = sp.constant_velocity
+    assert t1 - t0 == pytest.approx(0.1, rel=1e-12)
+    tt = np.linspace(t0, t1, 101)
+    p, vel, acc, _ = sp.evaluate(tt)
+    np.testing.assert_allclose(vel, -0.01, rtol=1e-12)
+    assert p[0] - p[-1] == pytest.approx(1e-3, rel=1e-9)
+    assert sp.evaluate([0.0, 0.005])[0].tolist() == [0.0, 0.0]      # at rest before t_start
+
+
+def test_setpoint_error_of_a_linear_loop_is_python_controls():
+    """Oracle: python-control's ``forced_response`` of the sampled sensitivity (ZOH plant, Tustin
+    controller) to the sampled reference. Both are exact linear recursions; they differ by
+    round-off, ~1e-13 of the reference: 1e-9 of the move's distance."""
+    loop, C = _linear_loop(delay=1)
+    sp = clegg.point_to_point(100e-6, v_max=5e-3, a_max=0.5, j_max=200.0)
+    perf = clegg.setpoint_performance(loop, sp, band=20e-9, t_after=0.3)
+    T = 1 / loop.fs
+    L = control.c2d(loop.plant, T, "zoh") * control.c2d(C, T, "tustin") * control.tf([1.0], [1.0, 0.0], T)
+    S = control.feedback(control.tf([1.0], [1.0], T), L)
+    t, r = sp.sample(loop.fs, 0.3)
+    e = control.forced_response(S, T=t, U=r).outputs
+    np.testing.assert_allclose(perf.e, e, rtol=0, atol=1e-9 * 100e-6)
+    move = (t >= sp.t_start) & (t <= sp.t_end)
+    assert perf.e_max_move == pytest.approx(np.max(np.abs(e[move])), rel=1e-6)
+    assert perf.e_rms_move == pytest.approx(np.sqrt(np.mean(e[move] ** 2)), rel=1e-6)
+    out = np.flatnonzero((t > sp.t_end) & (np.abs(e) > 20e-9))
+    assert perf.settled and perf.settling_time == pytest.approx(t[out[-1] + 1] - sp.t_end, abs=1e-12)
+    assert perf.resets_move == perf.resets_after == 0 and np.isnan(perf.n_q)
+
+
+def test_setpoint_with_a_quantized_reset_loop():
+    """A quantized reset loop settles to within 2 Q after the move and resets on the way."""
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), FS, clegg.Sensor(clegg.Quantizer(q=10e-9)))
+    perf = clegg.setpoint_performance(loop, clegg.scan(5e-3, 100e-6, 0.5, 200.0), n_q=2)
+    assert perf.settled and perf.band == pytest.approx(20e-9) and perf.settling_time > 0
+    assert perf.resets_move + perf.resets_after > 0
+    assert perf.e_max_cv <= perf.e_max_move and np.isfinite(perf.e_rms_cv)
+    with pytest.warns(RuntimeWarning, match="still outside the band"):
+        short = clegg.setpoint_performance(loop, clegg.point_to_point(100e-6, 5e-3, 0.5, 200.0), n_q=0.01,
+                                           t_after=0.01)
+    assert not short.settled and np.isnan(short.settling_time)
+
+
+def test_setpoint_bad_inputs():
+    loop, _ = _linear_loop()
+    sp = clegg.point_to_point(1e-4, 5e-3, 0.5, 200.0)
+    with pytest.raises(ValueError, match="distance must be nonzero"):
+        clegg.point_to_point(0.0, 1.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="v_max"):
+        clegg.point_to_point(1e-3, -1.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="j_max"):
+        clegg.point_to_point(1e-3, 1.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="velocity must be nonzero"):
+        clegg.scan(0.0, 1e-3, 1.0, 1.0)
+    with pytest.raises(ValueError, match="length"):
+        clegg.scan(1e-3, -1e-3, 1.0, 1.0)
+    with pytest.raises(ValueError, match="band: the loop's sensor has no quantizer"):
+        clegg.setpoint_performance(loop, sp)
+    with pytest.raises(TypeError, match="setpoint must be a clegg.SetPoint"):
+        clegg.setpoint_performance(loop, (np.zeros(3), np.zeros(3)), band=1e-9)
+    with pytest.raises(ValueError, match="which must be one of"):
+        clegg.setpoint_performance(loop, sp, band=1e-9, which="both")

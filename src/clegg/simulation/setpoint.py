@@ -164,9 +164,9 @@ def point_to_point(distance, v_max, a_max, j_max, *, t_start=0.0):
     Examples
     --------
     >>> import clegg
-    >>> sp = clegg.point_to_point(1e-3, v_max=0.05, a_max=2.0, j_max=400.0)
+    >>> sp = clegg.point_to_point(2e-3, v_max=0.05, a_max=2.0, j_max=400.0)
     >>> round(sp.t_end, 6)        # D / v + v / a + a / j with every limit reached
-    0.05
+    0.07
     """
     D = V.real_scalar("distance", distance)
     if D == 0:
