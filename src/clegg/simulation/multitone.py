@@ -56,7 +56,7 @@ def common_period(freqs_hz, fs, max_period_samples=DEFAULT_MAX_PERIOD_SAMPLES):
     --------
     >>> from clegg.simulation.multitone import common_period
     >>> common_period([10.0, 25.0], 10e3)
-    (2000, array([ 2,  5]))
+    (2000, array([2, 5]))
     """
     fs = V.real_scalar("fs", fs, positive=True)
     f = V.frequencies_below_nyquist("freqs_hz", freqs_hz, fs)
@@ -156,7 +156,8 @@ class MultitoneSensitivity(TableResult):
     amplitudes : ``A_k`` (plant output unit).
     phases : ``phi_k`` in rad.
     harmonics : ``n_k``: tone ``k`` is ``n_k f0_hz``.
-    f0_hz : common fundamental in Hz; ``period_samples`` the common period ``N = fs / f0_hz``.
+    f0_hz : common fundamental in Hz.
+    period_samples : the common period ``N = fs / f0_hz`` in samples.
     s_tone, s_tone_true : complex, per tone: the error's Fourier coefficient at the tone over
         whole common periods divided by the reference's (``|S(e^{j w_k T})|`` for a linear loop).
     s_single : complex, per tone: the same ratio for that tone alone (``A_k sin(2 pi f_k t)``, the
@@ -168,7 +169,8 @@ class MultitoneSensitivity(TableResult):
     r_max : ``max |r|``.
     e_rms : RMS of the measured error over the recorded whole periods.
     resets_per_period : mean resets per common period in steady state.
-    converged, diverged : of the multitone run; ``converged_single``, ``diverged_single`` per tone.
+    converged, diverged : of the multitone run.
+    converged_single, diverged_single : of each tone's run alone.
     n_periods, period : steady-state common periods the values rest on; detected steady-state
         period in common periods (0: none).
     window_periods : common periods the Fourier coefficients are taken over.

@@ -109,6 +109,13 @@ class SetPoint(Result):
     def sample(self, fs, t_after=0.0):
         """The reference on the sample grid of ``fs`` (Hz), from 0 to ``t_after`` s after the move.
 
+        Parameters
+        ----------
+        fs : float
+            Sampling rate in Hz, > 0.
+        t_after : float
+            Time after the end of the move, s, >= 0.
+
         Returns
         -------
         t, r : ndarray
