@@ -185,7 +185,7 @@ def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
     for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_amplitude_map", "mass_band_law",
                  "mass_s_sigma", "mass_periods", "mass_tr_effects", "mass_k_study", "stage_10nm", "stage_80nm",
-                 "stage_noise_cpsd", "prediction_stage", "prediction_mass"):
+                 "stage_noise_cpsd", "prediction_stage", "prediction_mass", "multitone"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 
@@ -220,3 +220,18 @@ def test_report_sets_the_frequency_domain_prediction_beside_simulation(paper):
         assert pred[key]["orbit_valid_points"] > 0
         assert pred[key]["quantized_gap_db"] > 10
 
+
+
+def test_report_has_the_multitone_study(paper):
+    """Sums of sines on the mass and stage loops: a row per (case, tone set, tone) of TR's gain in
+    the multitone run and alone, and the superposition defect. Alone, TR lowers the mass loop's
+    10 Hz tone (inside its degraded band) by more than 1 dB (2.4-2.8 dB measured)."""
+    out, _ = paper
+    multi = json.loads((out / "summary.json").read_text())["multitone"]
+    gains = multi["gains"]
+    assert len(gains) == 2 * (2 + 3)
+    mass10 = [g for g in gains if g["case"] == "mass" and g["freq_hz"] == 10.0]
+    assert all(g["tr_gain_single_db"] > 1.0 for g in mass10)
+    assert all(np.isfinite(g["defect_no_tr_db"]) for g in gains)
+    assert "superposition defect" in multi["summary"]
+    assert 'id="fig-multitone"' in (out / "index.html").read_text()

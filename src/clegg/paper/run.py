@@ -1,8 +1,8 @@
 """``clegg paper``: regenerate the paper's studies (claims 1-7).
 
 Each study is a small recipe in its own module (``controllers``, ``amplitude``, ``band_law``,
-``mass``, ``k_study``, ``stage``): it builds loops from ``clegg.systems``, computes with the
-library and writes its figure (PNG, SVG), data (CSV), settings (JSON) and caption.
+``mass``, ``k_study``, ``stage``, ``prediction``, ``multitone``): it builds loops from
+``clegg.systems``, computes with the library and writes its figure (PNG, SVG), data (CSV), settings (JSON) and caption.
 ``run_paper`` runs them in order -- the amplitude map first, because it chooses the mass
 system's reference amplitude, which the paper does not state -- and writes ``index.html``
 with the claims table: for each claim the measured numbers, the assumption they depend on and
@@ -18,7 +18,7 @@ from pathlib import Path
 from ..fileio import write_json
 from ..progress import Stages
 from ..simulation import ConvergenceWarning, DivergenceWarning
-from . import amplitude, band_law, controllers, k_study, mass, prediction, stage
+from . import amplitude, band_law, controllers, k_study, mass, multitone, prediction, stage
 from .report import write_report
 
 #: How the report's mass-system amplitude is chosen (``amplitude.choose_amplitude``).
@@ -84,7 +84,8 @@ def run_paper(out: Path, quick=False, threads=None, quiet=False):
     steps = ["controllers: SIDF, margins, H_beta", "mass system: S_sigma over (f, Q/A)",
              "mass system at the report's A: S_sigma, periods, TR effects", "mass system: k study, two crossovers",
              "precision stage at 10 nm and 80 nm", "noise study",
-             "frequency-domain prediction of S_sigma (closed-loop HOSIDF, exact orbit)"]
+             "frequency-domain prediction of S_sigma (closed-loop HOSIDF, exact orbit)",
+             "sums of sines: mass and stage, two and three tones, with and without TR"]
     prog = _Progress(steps, quiet)
     timings, claims, studies = {}, [], []
     seen = []
@@ -131,10 +132,13 @@ def run_paper(out: Path, quick=False, threads=None, quiet=False):
             claims += cl
         st, predicted = timed(6, prediction.study_prediction, out, quick, threads, quant, A)
         studies += st
+        st, multi = timed(7, multitone.study_multitone, out, quick, threads, quant, A)
+        studies += st
     prog.close()
     summary = {"amplitude_m": A, "q_m": quant.sensor.q, "criterion": CRITERION, "ranges": amplitude.range_rows(amap),
                "band_law": law, "fc_design_hz": mass.design_fc_hz(), "fc_sidf_hz": fc_sidf, "timings_s": timings,
                "warnings": seen, "prediction": predicted,
+               "multitone": multi,
                "quick": quick}
     write_json(out / "claims.json", claims)
     write_json(out / "summary.json", summary)
