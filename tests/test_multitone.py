@@ -314,3 +314,15 @@ def test_setpoint_bad_inputs():
         clegg.setpoint_performance(loop, (np.zeros(3), np.zeros(3)), band=1e-9)
     with pytest.raises(ValueError, match="which must be one of"):
         clegg.setpoint_performance(loop, sp, band=1e-9, which="both")
+
+
+def test_setpoint_results_save_and_load(tmp_path):
+    loop, _ = _linear_loop()
+    perf = clegg.setpoint_performance(loop, clegg.scan(5e-3, 50e-6, 0.5, 200.0), band=20e-9, t_after=0.1)
+    back = clegg.SetpointPerformance.load(perf.save(tmp_path / "p.json"))
+    np.testing.assert_array_equal(back.setpoint.durations, perf.setpoint.durations)
+    np.testing.assert_array_equal(back.e, perf.e)
+    assert back.settling_time == perf.settling_time and back.setpoint.kind == "scan"
+    import matplotlib
+    matplotlib.use("Agg")
+    assert "time (s)" in perf.plot().axes[0].get_xlabel()
