@@ -85,6 +85,13 @@ def _make(kind):
             mc = clegg.monte_carlo(_stage_loop(sensor=clegg.Sensor(clegg.Quantizer(q=80e-9))), unc, [20.0, 150.0],
                                    30e-6, n=3, seed=1, spec=clegg.SpecMask((10, 500), (0, 6)), progress=False)
             return mc if kind == "MonteCarloResult" else mc.samples
+        if kind == "MultitoneSensitivity":
+            return clegg.multitone_sensitivity(_stage_loop(), [10.0, 30.0], 10e-6)
+        if kind == "SetPoint":
+            return clegg.point_to_point(100e-6, 5e-3, 0.5, 200.0)
+        if kind == "SetpointPerformance":
+            return clegg.setpoint_performance(_stage_loop(sensor=clegg.Sensor(clegg.Quantizer(q=10e-9))),
+                                              clegg.scan(5e-3, 50e-6, 0.5, 200.0), t_after=0.05)
         if kind == "CumulativePSD":
             return clegg.error_cpsd(clegg.Loop(systems.stage_plant(), C, 10e3,
                                                clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))), 0.5)
@@ -94,11 +101,11 @@ def _make(kind):
 RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins",
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
                 "DesignResult", "TRTuning", "RobustTRChoice", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
-                "MonteCarloResult", "SampleTable"]
-TABULAR = {"PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
+                "MonteCarloResult", "SampleTable", "MultitoneSensitivity", "SetPoint", "SetpointPerformance"]
+TABULAR = {"MultitoneSensitivity", "PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
            "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",
            "MonteCarloResult", "SampleTable"}
-PLOTTABLE = (TABULAR - {"SampleTable"}) | {"DesignResult"}
+PLOTTABLE = (TABULAR - {"SampleTable"}) | {"DesignResult", "SetpointPerformance"}
 
 
 @pytest.fixture(scope="module")
