@@ -26,6 +26,8 @@ SNAP_RTOL = 1e-9
 #: Highest order ``sum |c_i|`` of the integer combinations ``sum c_i f_i`` that name a line.
 MAX_PRODUCT_ORDER = 7
 PHASES = ("schroeder", "zero")
+#: ``MultitoneSensitivity.plot`` shows the lines down to this many dB below the largest.
+PLOT_RANGE_DB = 100.0
 
 
 def common_period(freqs_hz, fs, max_period_samples=DEFAULT_MAX_PERIOD_SAMPLES):
@@ -291,7 +293,7 @@ class MultitoneSensitivity(TableResult):
                     self.s_single_db, self.defect_db, self.defect_deg, self.sigma_single, self.converged_single,
                     self.diverged_single)]
 
-    def plot(self, ax=None, title=None, n_products=5):
+    def plot(self, ax=None, title=None, n_products=3):
         """The error's line spectrum over frequency (Hz), in dB of the largest tone amplitude:
         the multitone run's lines, each tone alone, and the largest other lines named.
 
@@ -316,9 +318,11 @@ class MultitoneSensitivity(TableResult):
         ref = float(np.max(self.amplitudes))
         f = self.line_freqs_hz[1:]
         lv = _db(self.lines[1:] / ref)
-        keep = np.isfinite(lv)
-        ax.vlines(f[keep], np.min(lv[keep], initial=-200.0) - 10, lv[keep], lw=0.6, color="0.6",
-                  label="error lines (multitone)")
+        top = float(np.nanmax(lv, initial=-PLOT_RANGE_DB))
+        floor = top - PLOT_RANGE_DB
+        keep = np.isfinite(lv) & (lv > floor)
+        ax.vlines(f[keep], floor, lv[keep], lw=0.6, color="0.6", label="error lines (multitone)")
+        ax.set_ylim(floor, top + 10)
         ax.plot(self.freqs_hz, _db(self.s_tone * self.amplitudes / ref), "o", label="tones (multitone)")
         ax.plot(self.freqs_hz, _db(self.s_single * self.amplitudes / ref), "x", ms=9, label="each tone alone")
         for p in self.products(n_products):
