@@ -102,7 +102,8 @@ RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoo
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
                 "DesignResult", "TRTuning", "RobustTRChoice", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
                 "MonteCarloResult", "SampleTable", "MultitoneSensitivity", "SetPoint", "SetpointPerformance"]
-TABULAR = {"MultitoneSensitivity", "PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
+TABULAR = {"MultitoneSensitivity",
+           "PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
            "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",
            "MonteCarloResult", "SampleTable"}
 PLOTTABLE = (TABULAR - {"SampleTable"}) | {"DesignResult", "SetpointPerformance"}
