@@ -195,6 +195,20 @@ def test_not_converged_is_flagged_and_warns():
     assert np.isfinite(m.s_tone_db).all()
 
 
+def test_a_diverging_loop_is_flagged_and_warns():
+    """The linear loop with its controller's sign flipped is unstable: NaN values, ``diverged``,
+    a ``DivergenceWarning`` for the multitone run and for each tone alone."""
+    loop, C = _linear_loop()
+    bad = clegg.Loop(loop.plant, -1 * C, FS)
+    with pytest.warns(clegg.DivergenceWarning) as rec:
+        m = clegg.multitone_sensitivity(bad, [10.0, 30.0], 10e-6)
+    texts = [str(w.message) for w in rec]
+    assert any("multitone run diverged" in t for t in texts) and any("single-tone run" in t for t in texts)
+    assert m.diverged and not m.converged and np.all(m.diverged_single)
+    assert np.isnan(m.s_tone_db).all() and np.isnan(m.peak_ratio_db)
+    assert "diverged at t =" in repr(m) and "largest other line" not in repr(m)
+
+
 def test_bad_inputs_are_refused():
     loop, _ = _linear_loop()
     mt = clegg.multitone_sensitivity

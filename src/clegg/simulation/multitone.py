@@ -276,7 +276,9 @@ class MultitoneSensitivity(TableResult):
     def _summary_lines(self):
         lines = [f"s_tone = {', '.join(f'{v:.2f}' for v in self.s_tone_db)} dB; defect = "
                  f"{', '.join(f'{v:+.2f}' for v in self.defect_db)} dB"]
-        top = self.products(1)
+        top = self.products(1) if np.isfinite(self.lines).all() else []
+        if self.diverged:
+            lines.append(f"diverged: {self.reasons[0] if self.reasons else ''}")
         if top:
             p = top[0]
             lines.append(f"largest other line: {p['label'] or '?'} at {p['freq_hz']:g} Hz, {p['level_db']:.1f} dB")
