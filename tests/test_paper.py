@@ -234,4 +234,5 @@ def test_report_has_the_multitone_study(paper):
     assert all(g["tr_gain_single_db"] > 1.0 for g in mass10)
     assert all(np.isfinite(g["defect_no_tr_db"]) for g in gains)
     assert "superposition defect" in multi["summary"]
-    assert 'id="fig-multitone"' in (out / "index.html").read_text()
+    text = (out / "index.html").read_text()
+    assert 'id="fig-multitone"' in text and 'id="multitone"' in text and 'href="#multitone"' in text
