@@ -14,7 +14,7 @@ from ._describe import describe_fields
 from .controller import ResetController, as_controller, linear_controller
 from .discretize import COORDINATES, sampled_loop_matrices, sampled_settling_time, tustin_controller, zoh
 from .elements import ResetElement
-from .lti import abcd, as_ss
+from .lti import MeasuredResponse, abcd, as_ss, is_measured, needs_model
 from .results import Result
 from .sensor import Quantizer, Sensor
 from .timereg import TimeRegularization, TimeRegularizationWarning, hold_samples
@@ -58,6 +58,18 @@ _FS_HINT = "fs is a sampling rate in Hz; did you pass the sampling period 1/fs?"
 #: True while ``Loop.with_`` copies a loop with its plant, controller and fs unchanged: the copy's
 #: fs-against-crossover check (which depends on those three only) is the original's.
 _SAME_BASE = contextvars.ContextVar("clegg_loop_same_base", default=False)
+
+
+def _measured_crossover_above_hz(P, realization, f_hz):
+    """``crossover_above_hz`` for measured plant data ``P`` (a ``MeasuredResponse``), read at the
+    data's own frequencies at or above ``f_hz`` (none is checked beyond the data)."""
+    w = P.omega[P.omega >= 2 * np.pi * f_hz]
+    if w.size == 0:
+        return None
+    from .lti import freqresp
+    gain = np.abs(P.at(w) * freqresp(*(np.asarray(getattr(realization, k), float) for k in "ABCD"), w))
+    above = np.flatnonzero(gain >= 1.0)
+    return float(w[above[-1]] / (2 * np.pi)) if above.size else None
 
 
 def crossover_above_hz(plant, realization, f_hz):
@@ -178,8 +190,13 @@ class Loop:
 
     Parameters
     ----------
-    plant : linear block
-        Continuous-time SISO plant, strictly proper (python-control LTI or ``(num, den)``).
+    plant : linear block or control.FrequencyResponseData
+        Continuous-time SISO plant, strictly proper (python-control LTI or ``(num, den)``); or
+        its measured frequency response (an FRD, e.g. from ``clegg.load_frf``, kept as a
+        ``clegg.lti.MeasuredResponse``), for the frequency-domain analyses (``loop_margins``,
+        ``open_loop``, ``theta_n_test``, ``closed_loop_hosidf``, ``degraded_band``): what needs a
+        model (the closed-loop matrices, sampled stability, simulation, H_beta, C export) is then
+        a ``TypeError`` naming ``clegg.fit_tf``. The fs check reads the data below their top.
     controller : ResetController, ResetElement or linear python-control controller
         A ``control.TransferFunction`` / ``StateSpace`` is the linear baseline
         (``clegg.linear_controller``): it never resets.
@@ -209,10 +226,13 @@ class Loop:
     delay: int = 0
 
     def __post_init__(self):
-        P = as_ss(self.plant, "plant")
-        if P.nstates == 0 or np.any(np.asarray(P.D) != 0):
-            raise ValueError("plant must be strictly proper (no direct feedthrough, D = 0): "
-                             "the sampled loop would otherwise be algebraic")
+        if is_measured(self.plant):
+            P = MeasuredResponse.of(self.plant, "plant")
+        else:
+            P = as_ss(self.plant, "plant")
+            if P.nstates == 0 or np.any(np.asarray(P.D) != 0):
+                raise ValueError("plant must be strictly proper (no direct feedthrough, D = 0): "
+                                 "the sampled loop would otherwise be algebraic")
         object.__setattr__(self, "plant", P)
         c = self.controller
         if isinstance(c, (control.TransferFunction, control.StateSpace)):
@@ -224,7 +244,8 @@ class Loop:
         object.__setattr__(self, "fs", V.real_scalar("fs", self.fs, positive=True))
         if self.fs < MIN_FS_HZ:
             raise ValueError(f"fs must be at least {MIN_FS_HZ:g} Hz, got fs = {self.fs:g}: {_FS_HINT}")
-        fc = None if _SAME_BASE.get() else crossover_above_hz(P, self.controller.realization(), self.fs / 2)
+        above = _measured_crossover_above_hz if self.measured_plant else crossover_above_hz
+        fc = None if _SAME_BASE.get() else above(P, self.controller.realization(), self.fs / 2)
         if fc is not None:
             raise ValueError(f"fs = {self.fs:g} Hz is below twice the loop's crossover: the base-linear loop gain "
                              f"|P C| is still >= 1 at {fc:.4g} Hz, above fs/2 = {self.fs / 2:g} Hz; {_FS_HINT} "
@@ -269,7 +290,7 @@ class Loop:
         return "\n".join([
             f"Loop (fs = {self.fs:g} Hz, delay {self.delay} samples, reset coordinates {self.reset_coordinates!r})",
             f"  controller: {self.controller.name}, {real.nstates} states ({resets})",
-            f"  plant: {self.plant.nstates} states",
+            f"  plant: {self.plant.summary() if self.measured_plant else f'{self.plant.nstates} states'}",
             f"  sensor: {', '.join(parts)}",
             f"  time regularization: {tr}"])
 
@@ -277,6 +298,8 @@ class Loop:
     def _plant_token(self):
         """The plant's matrices as bytes: the one part of a loop that may be changed in place (a
         python-control ``StateSpace`` passed in is kept, not copied); every other field is immutable."""
+        if self.measured_plant:
+            return (self.plant.omega.tobytes(), self.plant.response.tobytes())
         return tuple((m.shape, m.tobytes()) for m in abcd(self.plant))
 
     def cached(self, key, build):
@@ -308,9 +331,21 @@ class Loop:
 
     def __reduce__(self):
         # python-control state-space objects do not pickle: send the plant's matrices
-        return (Loop, tuple(abcd(self.plant) if f.name == "plant" else getattr(self, f.name) for f in fields(self)))
+        return (Loop, tuple(abcd(self.plant) if f.name == "plant" and not self.measured_plant else getattr(self, f.name)
+                            for f in fields(self)))
 
     # ---------------------------------------------------------------- derived
+    @property
+    def measured_plant(self):
+        """Whether the plant is measured frequency-response data (a ``clegg.lti.MeasuredResponse``)."""
+        return isinstance(self.plant, MeasuredResponse)
+
+    def _model(self, what):
+        """The plant's state-space model, or a ``TypeError`` naming ``clegg.fit_tf`` for measured data."""
+        if self.measured_plant:
+            raise needs_model("plant", f"Loop.{what}")
+        return self.plant
+
     @property
     def T(self):
         """Sample time in s."""
@@ -346,7 +381,7 @@ class Loop:
         States ``[x_p; x_c]`` with the controller states ordered
         ``[non-resetting; resetting]``.
         """
-        return base_linear_closed_loop(self.plant, self.controller.realization())
+        return base_linear_closed_loop(self._model("closed_loop_matrices"), self.controller.realization())
 
     def base_linear_poles(self):
         """Poles of the continuous base-linear closed loop (rad/s)."""
@@ -355,7 +390,8 @@ class Loop:
     def sampled_closed_loop(self):
         """Sampled base-linear closed loop ``(A, B)`` at ``fs`` with this loop's delay, inputs
         ``[r_k, d_k]`` (``clegg.loop.sampled_closed_loop``)."""
-        return sampled_closed_loop(self.plant, self.controller.realization(), self.T, self.delay)
+        return sampled_closed_loop(self._model("sampled_closed_loop"), self.controller.realization(), self.T,
+                                   self.delay)
 
     def sampled_poles(self):
         """Poles of the sampled base-linear closed loop (z-plane, dimensionless)."""

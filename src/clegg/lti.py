@@ -109,10 +109,8 @@ def as_ss(block, name="block"):
             sys = _tf_to_ss(control.tf(num, den), name)
         elif isinstance(block, tuple) and len(block) == 4:
             sys = control.ss(*(V.array(f"{name} {m}", x, ndim=None, min_size=0) for m, x in zip("ABCD", block)))
-        elif isinstance(block, control.FrequencyResponseData):
-            raise TypeError(f"{name} is a control.FrequencyResponseData (measured data, e.g. from clegg.load_frf): "
-                            "this needs a parametric model; fit one with clegg.fit_tf(frd.omega / (2 * np.pi), "
-                            "frd.fresp.ravel(), n_zeros, n_poles) and check its fit report around the crossover")
+        elif isinstance(block, (control.FrequencyResponseData, MeasuredResponse)):
+            raise needs_model(name)
         elif isinstance(block, control.LTI):
             sys = control.ss(block)
         else:
@@ -147,6 +145,8 @@ def abcd(sys):
     """Return the (A, B, C, D) float arrays of a ``control.StateSpace`` or ``LinearBlock``."""
     if isinstance(sys, LinearBlock):
         return sys.abcd()
+    if is_measured(sys):
+        raise needs_model("plant")
     return (np.asarray(sys.A, float).reshape(sys.nstates, sys.nstates),
             np.asarray(sys.B, float).reshape(sys.nstates, 1),
             np.asarray(sys.C, float).reshape(1, sys.nstates),
@@ -291,3 +291,238 @@ def frequency_grid(roots, lo=None, hi=None):
         local = w0 * (1.0 + np.linspace(-half, half, RESONANCE_POINTS))
         parts.append(local[(local >= lo) & (local <= hi) & (local > 0)])
     return np.unique(np.concatenate(parts))
+
+
+# ----------------------------------------------------------------------------- plant responses
+def needs_model(name="plant", what="this"):
+    """The ``TypeError`` for measured frequency-response data where a parametric model is needed."""
+    return TypeError(f"{name} is measured frequency-response data (a control.FrequencyResponseData, e.g. from "
+                     f"clegg.load_frf): {what} needs a parametric model; fit one with "
+                     "clegg.fit_tf(frd.omega / (2 * np.pi), frd.frdata.ravel(), n_zeros, n_poles, fc_hz=...) and "
+                     "check its fit report (band_errors) around the crossover and its harmonics")
+
+
+class ModelResponse:
+    """The response of a parametric plant (a ``LinearBlock``): exact at every frequency.
+
+    The common interface of plant responses (``plant_response``): ``at(omega)`` (rad/s),
+    ``rel_error(omega)`` (the estimated relative error of ``at``), ``covers(omega)``, ``band``,
+    ``model()`` and ``measured``.
+    """
+
+    measured = False
+    band = (0.0, np.inf)
+
+    def __init__(self, block):
+        self.block = LinearBlock.of(block, "plant")
+
+    def model(self, what="this"):
+        """The ``LinearBlock``."""
+        return self.block
+
+    def at(self, omega, outside="raise", modal=False):
+        """``P(j omega)`` (``omega`` in rad/s, any shape); ``modal``: by ``freqresp_modal``."""
+        w = np.asarray(omega, float)
+        if modal:
+            return freqresp_modal(*self.block.abcd(), w)
+        return freqresp(*self.block.abcd(), w.ravel()).reshape(w.shape)
+
+    def covers(self, omega):
+        return np.ones(np.shape(omega), bool)
+
+    def rel_error(self, omega):
+        return np.zeros(np.shape(omega))
+
+
+@dataclass(frozen=True, eq=False)
+class MeasuredResponse:
+    """A plant known by its frequency response at ``omega`` (rad/s) only: measured data.
+
+    Between the samples ``at`` interpolates ``log P`` (log-magnitude and unwrapped phase)
+    linearly in ``log omega``: exact at the samples and for every power law ``c s^k`` (an
+    integrator, a mass), with a relative error ``|d log P| ~ t (1 - t) h^2 |f''| / 2`` between
+    samples ``h`` apart in ``log omega`` (``f = log P``, ``t`` the fraction of the step), which
+    ``rel_error`` estimates from the data's second differences. The phase is unwrapped from
+    sample to sample (``numpy.unwrap``): data whose phase steps by more than 180 deg between two
+    samples (a resonance measured on too coarse a grid) are ambiguous there, and their second
+    differences, so ``rel_error``, are large. Outside ``band`` there is no
+    value (``at`` raises, or gives NaN with ``outside="nan"``): nothing is extrapolated.
+
+    Build one with ``MeasuredResponse.of(frd)`` (or ``plant_response``).
+
+    Attributes
+    ----------
+    omega : ndarray
+        The data's frequencies in rad/s, strictly increasing, > 0.
+    response : ndarray of complex
+        ``P(j omega)``, finite and nonzero.
+    name : str
+        Name of the data (e.g. the file's stem).
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    name: str = ""
+
+    measured = True
+
+    def __post_init__(self):
+        w = V.frequencies("plant omega", self.omega)
+        h = V.array("plant response", self.response, complex_ok=True, scalar=False,
+                    what="frequency-response values")
+        h = np.asarray(h, complex).ravel()
+        if h.shape != w.shape:
+            raise ValueError(f"plant: the response has {h.size} values and omega {w.size}: one per frequency")
+        if w.size < 2:
+            raise ValueError(f"plant: measured data need at least 2 frequencies, got {w.size}")
+        if np.any(np.diff(w) <= 0):
+            i = int(np.flatnonzero(np.diff(w) <= 0)[0])
+            raise ValueError(f"plant: the data's frequencies must increase strictly, got {w[i + 1]:g} rad/s after "
+                             f"{w[i]:g} rad/s")
+        if np.any(h == 0):
+            raise ValueError(f"plant: the response is 0 at {w[h == 0][:3].tolist()} rad/s; a measured plant "
+                             "response must be nonzero (its logarithm is interpolated)")
+        for k, v in (("omega", w), ("response", h)):
+            v = np.array(v)
+            v.setflags(write=False)
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "name", str(self.name))
+
+    @classmethod
+    def of(cls, data, name="plant"):
+        """``data`` (a ``control.FrequencyResponseData`` or a ``MeasuredResponse``) as one."""
+        if isinstance(data, MeasuredResponse):
+            return data
+        if not isinstance(data, control.FrequencyResponseData):
+            raise TypeError(f"{name} must be a control.FrequencyResponseData, got {type(data).__name__}")
+        if data.ninputs != 1 or data.noutputs != 1:
+            raise ValueError(f"{name} must be SISO, got {data.noutputs} outputs x {data.ninputs} inputs")
+        h = np.asarray(getattr(data, "frdata", None) if hasattr(data, "frdata") else data.fresp)
+        try:
+            return cls(np.asarray(data.omega, float), h.ravel(), getattr(data, "name", "") or "")
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}".replace(f"{name}: plant", name)) from None
+
+    def __reduce__(self):
+        return (MeasuredResponse, (np.array(self.omega), np.array(self.response), self.name))
+
+    def describe(self):
+        """Plain data: the frequencies (rad/s) and the real and imaginary parts."""
+        return {"omega": self.omega.tolist(), "re": self.response.real.tolist(),
+                "im": self.response.imag.tolist(), "name": self.name}
+
+    def frd(self):
+        """The data as a ``control.FrequencyResponseData``."""
+        return control.frd(np.array(self.response), np.array(self.omega), name=self.name or None)
+
+    @property
+    def band(self):
+        """``(lowest, highest)`` frequency of the data, rad/s."""
+        return float(self.omega[0]), float(self.omega[-1])
+
+    def model(self, what="this"):
+        """No model: a ``TypeError`` naming ``clegg.fit_tf``."""
+        raise needs_model("plant", what)
+
+    def _log(self):
+        return np.log(np.abs(self.response)) + 1j * np.unwrap(np.angle(self.response))
+
+    @property
+    def max_phase_step_deg(self):
+        """The largest phase step between two neighbouring samples, deg (unwrapped)."""
+        return float(np.degrees(np.max(np.abs(np.diff(self._log().imag)))))
+
+    def covers(self, omega):
+        """Whether each frequency (rad/s) lies within the data's band (bool array)."""
+        w = np.asarray(omega, float)
+        lo, hi = self.band
+        # a frequency that is a sample up to round-off (e.g. 2 pi f of a grid in Hz) counts as inside
+        return (w >= lo * (1 - 1e-12)) & (w <= hi * (1 + 1e-12))
+
+    def _locate(self, omega, outside):
+        w = np.asarray(omega, float)
+        inside = self.covers(w)
+        if outside == "raise" and not np.all(inside):
+            bad = w[~inside]
+            lo, hi = self.band
+            raise ValueError(f"omega: {bad.size} frequencies outside the plant's measured data "
+                             f"({lo:.6g} .. {hi:.6g} rad/s = {lo / (2 * np.pi):.6g} .. {hi / (2 * np.pi):.6g} Hz), "
+                             f"e.g. {', '.join(f'{x:.6g}' for x in bad.ravel()[:3])} rad/s: measured data are not "
+                             "extrapolated")
+        x = np.log(np.clip(w, *self.band))
+        lx = np.log(self.omega)
+        i = np.clip(np.searchsorted(lx, x, side="right") - 1, 0, lx.size - 2)
+        t = np.clip((x - lx[i]) / (lx[i + 1] - lx[i]), 0.0, 1.0)
+        return inside, i, t
+
+    def at(self, omega, outside="raise", modal=False):
+        """``P(j omega)`` (rad/s, any shape), interpolated between the samples (see the class).
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s.
+        outside : {"raise", "nan"}
+            A frequency outside ``band``: a ``ValueError`` naming it, or NaN there.
+        modal : bool
+            Ignored (the interface of ``ModelResponse``).
+        """
+        inside, i, t = self._locate(omega, outside)
+        f = self._log()
+        out = np.exp((1 - t) * f[i] + t * f[i + 1])
+        return np.where(inside, out, np.nan + 0j)
+
+    def curvature(self):
+        """``|d^2 log P / d (log w)^2|`` at each sample (second differences; 0 at both ends)."""
+        f, x = self._log(), np.log(self.omega)
+        c = np.zeros(x.size)
+        if x.size >= 3:
+            h0, h1 = np.diff(x)[:-1], np.diff(x)[1:]
+            d2 = 2 * ((f[2:] - f[1:-1]) / h1 - (f[1:-1] - f[:-2]) / h0) / (h0 + h1)
+            c[1:-1] = np.abs(d2)
+            c[0], c[-1] = c[1], c[-2]
+        return c
+
+    def rel_error(self, omega):
+        """Estimated relative error ``|d log P|`` of ``at`` at ``omega`` (rad/s): 0 at the samples,
+        ``t (1 - t) h^2 max(|f''|) / 2`` between two (``max`` over both ends); NaN outside ``band``."""
+        inside, i, t = self._locate(omega, "nan")
+        c = self.curvature()
+        h = np.diff(np.log(self.omega))
+        err = 0.5 * t * (1 - t) * h[i] ** 2 * np.maximum(c[i], c[i + 1])
+        return np.where(inside, err, np.nan)
+
+    def grid_error(self):
+        """The largest estimated relative error of ``at`` between the samples (``h^2 |f''| / 8``)."""
+        c = self.curvature()
+        h = np.diff(np.log(self.omega))
+        return float(np.max(h**2 * np.maximum(c[:-1], c[1:]) / 8.0))
+
+    def summary(self):
+        """One line: the data's points, band and interpolation accuracy."""
+        lo, hi = self.band
+        return (f"measured plant data{' ' + repr(self.name) if self.name else ''}: {self.omega.size} frequencies, "
+                f"{lo / (2 * np.pi):.4g} .. {hi / (2 * np.pi):.4g} Hz; interpolated linearly in log w (log-magnitude "
+                f"and phase), estimated relative error at most {self.grid_error():.2g} between samples")
+
+
+def is_measured(plant):
+    """Whether ``plant`` is measured frequency-response data (an FRD or a ``MeasuredResponse``)."""
+    return isinstance(plant, (control.FrequencyResponseData, MeasuredResponse))
+
+
+def plant_response(plant, name="plant"):
+    """The plant's response, ``ModelResponse`` or ``MeasuredResponse``: what a frequency-domain
+    analysis asks for (``at(omega)`` in rad/s, ``rel_error``, ``covers``, ``band``, ``model()``).
+
+    Parameters
+    ----------
+    plant : linear block, control.FrequencyResponseData or MeasuredResponse
+    name : str
+        Argument name used in error messages.
+    """
+    if isinstance(plant, (ModelResponse, MeasuredResponse)):
+        return plant
+    if isinstance(plant, control.FrequencyResponseData):
+        return MeasuredResponse.of(plant, name)
+    return ModelResponse(LinearBlock.of(plant, name))

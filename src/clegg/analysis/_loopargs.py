@@ -16,12 +16,13 @@ from ..elements import ResetElement
 
 
 def _is_block(obj):
-    """A controller or a linear system object (python-control LTI, clegg LinearBlock): never an
-    argument that follows the loop."""
+    """A controller or a linear system object (python-control LTI, FRD included, clegg LinearBlock,
+    measured plant data): never an argument that follows the loop."""
     import control
 
-    from ..lti import LinearBlock
-    return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock))
+    from ..lti import LinearBlock, MeasuredResponse, ModelResponse
+    return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock, MeasuredResponse,
+                            ModelResponse))
 
 
 def loop_analysis(func):

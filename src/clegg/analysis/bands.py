@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as V
-from ..lti import abcd, as_ss, freqresp
+from ..lti import abcd, freqresp, plant_response
 from ..results import TableResult
 from .margins import loop_margins, open_loop
 
@@ -182,7 +182,8 @@ def _sensitivity(sensitivity, f, basis):
         if basis == "sidf":
             L = open_loop(sensitivity.plant, sensitivity.controller, w)
         else:
-            L = freqresp(*abcd(sensitivity.controller.base_linear()), w) * freqresp(*abcd(as_ss(sensitivity.plant)), w)
+            L = (freqresp(*abcd(sensitivity.controller.base_linear()), w)
+                 * plant_response(sensitivity.plant).at(w))
         return np.abs(1.0 / (1.0 + L))
     if callable(sensitivity):
         try:
@@ -222,7 +223,9 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
         Quantization step (same unit), > 0; default: the loop's quantizer.
     freqs_hz : array_like, optional
         Strictly increasing grid in Hz (required unless ``sensitivity`` is a Loop; default then:
-        2000 points from ``f_c / 10^4`` to ``min(fs/2, 10 f_c)``, ``f_c`` the SIDF crossover).
+        2000 points from ``f_c / 10^4`` to ``min(fs/2, 10 f_c)``, ``f_c`` the SIDF crossover; for a
+        loop on measured plant data, within the data's band, which a given grid must lie in too:
+        ``|S|`` is then interpolated between the data's samples, see ``clegg.loop_margins``).
     basis : {"sidf", "linear"}
         Which sensitivity of a Loop: SIDF or base-linear (they agree below crossover).
     c_low, c_high : float
@@ -261,7 +264,8 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
         if not is_loop:
             raise ValueError("freqs_hz: give the frequency grid (only a Loop has a default)")
         fc = loop_margins(sensitivity.with_(time_regularization=None)).fc_hz
-        f = np.logspace(np.log10(fc) - 4, np.log10(min(sensitivity.fs / 2 * 0.999, 10 * fc)), 2000)
+        lo, hi = np.array(plant_response(sensitivity.plant).band) / (2 * np.pi)
+        f = np.logspace(np.log10(max(fc / 1e4, lo)), np.log10(min(sensitivity.fs / 2 * 0.999, 10 * fc, hi)), 2000)
     else:
         f = _sorted_grid("freqs_hz", freqs_hz)
     s = _sensitivity(sensitivity, f, basis)

@@ -56,7 +56,7 @@ import scipy.linalg
 from .. import _validate as V
 from ..controller import as_controller
 from ..loop import base_linear_closed_loop
-from ..lti import MODAL_CONDITION, LinearBlock, freqresp_modal
+from ..lti import MODAL_CONDITION, freqresp_modal, needs_model, plant_response
 from ..results import TableResult
 from ._loopargs import loop_analysis
 from .describing import MAX_CONDITION, element_harmonics, expm_scaled
@@ -132,6 +132,15 @@ class ClosedLoopHOSIDF(TableResult):
         time regularization beyond the half period); empty for ``(plant, controller)``.
     name : str
         Name of the controller.
+    data_harmonics : ndarray of int
+        Per point, the highest harmonic ``n`` whose frequency ``n f`` lies within the plant's
+        measured data (``harmonics[-1]`` everywhere for a parametric plant). The harmonics
+        above it are left out (``S_zn = S_yn = 0``: the data say nothing there, and nothing is
+        extrapolated); ``truncated`` marks those points, and a warning names them.
+    plant_rel_error : ndarray
+        Per point, the largest estimated relative error ``|d log P|`` of the plant's response
+        at the harmonics used: 0 for a parametric plant, for measured data that of their
+        interpolation between samples (``clegg.lti.MeasuredResponse.rel_error``).
     """
 
     freqs_hz: np.ndarray
@@ -150,6 +159,19 @@ class ClosedLoopHOSIDF(TableResult):
     tol_db: float = TOL_DB
     ignored: tuple = ()
     name: str = ""
+    data_harmonics: np.ndarray = field(default=None, repr=False)
+    plant_rel_error: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.data_harmonics is None:
+            object.__setattr__(self, "data_harmonics", np.full(self.freqs_hz.shape, int(self.harmonics[-1])))
+        if self.plant_rel_error is None:
+            object.__setattr__(self, "plant_rel_error", np.zeros(self.freqs_hz.shape))
+
+    @property
+    def truncated(self):
+        """Where harmonics were left out because the plant's measured data end below them (bool)."""
+        return self.data_harmonics < self.harmonics[-1]
 
     _columns = {"freq_hz": "freqs_hz", "s_inf": "s_inf", "s_inf_db": "s_inf_db", "s_z1": "s_z1",
                 "crossings": "crossings", "series_crossings": "series_crossings",
@@ -205,7 +227,8 @@ class ClosedLoopHOSIDF(TableResult):
              "reset_shift_deg": self.reset_shift_deg.tolist(), "valid": self.valid.tolist(),
              "error_db": [None if np.isnan(x) else x for x in self.error_db.tolist()],
              "method_used": self.method_used.tolist(), "sigma_2": self.sigma_2.tolist(),
-             "tol_db": self.tol_db, "ignored": list(self.ignored)}
+             "tol_db": self.tol_db, "ignored": list(self.ignored), "data_harmonics": self.data_harmonics.tolist(),
+             "plant_rel_error": self.plant_rel_error.tolist()}
         for key, arr in (("s_z", self.s_z), ("s_y", self.s_y)):
             d[key + "_re"], d[key + "_im"] = arr.real.tolist(), arr.imag.tolist()
         return d
@@ -346,7 +369,12 @@ def _hosidf(c, P, w, ns):
     ts = np.angle(_resp(shaping, w)) if c.is_shaped else None
     Hn = element_harmonics(R, w, ns, ts, modal=True).T     # (K, H): Theta once per frequency
     nw = w[:, None] * ns[None]                             # every harmonic at n w, none cut off
-    p, cpre, cpar, cpost = (_resp(b, nw) for b in (P, pre, par, post))
+    # P is a plant response (clegg.lti.plant_response); a harmonic beyond measured data is NaN here
+    # and left out below (its column set to 0)
+    p = P.at(nw, outside="nan", modal=True)
+    out = ~np.isfinite(p)
+    p = np.where(out, 0.0, p)
+    cpre, cpar, cpost = (_resp(b, nw) for b in (pre, par, post))
     g_wz = 1.0 / (1.0 + p * cpost * cpar * cpre)
     g_uz = -p * cpost * g_wz
     g_wy, g_uy = cpre * g_wz, cpre * g_uz
@@ -360,6 +388,8 @@ def _hosidf(c, P, w, ns):
     s_z = np.concatenate([s_z1[:, None], g_uz[:, 1:] * Dn], axis=1)
     s_y = np.concatenate([s_y1[:, None], g_uy[:, 1:] * Dn], axis=1)
     trig = s_y * _resp(shaping, nw) if c.is_shaped else s_y
+    for a in (s_z, s_y, trig):
+        a[out] = 0.0
     return s_z, s_y, trig, np.ones(w.shape, bool)
 
 
@@ -528,9 +558,15 @@ def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto
 
     Parameters
     ----------
-    plant : linear block
+    plant : linear block or control.FrequencyResponseData
         Strictly proper for the orbit (``method="auto"`` or ``"orbit"``, and ``"hosidf"`` with
-        ``check_orbit``).
+        ``check_orbit``). Measured data (an FRD, e.g. from ``clegg.load_frf``) give the HOSIDF
+        formulas only, with ``P(j n w)`` interpolated between the data's samples (linearly in
+        ``log w``, ``plant_rel_error``); the orbit needs a model, so with ``method="auto"`` or
+        ``"hosidf"`` nothing is checked (``valid`` False, recorded in ``ignored``) and
+        ``method="orbit"`` is a ``TypeError``. Every ``freqs_hz`` must lie within the data;
+        harmonics above the data's highest frequency are left out and flagged
+        (``data_harmonics``, ``truncated``, a ``PredictionWarning``).
     controller : ResetController or ResetElement
         Any structure ``C_pre -> [R (+) C_par] -> C_post``, shaped reset included.
     freqs_hz : array_like
@@ -561,7 +597,8 @@ def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto
         regularization with ``rho >= 1/(2 f)`` at some ``f`` (the hold then blocks resets of
         whole half periods: not valid there). Time regularization with a shorter hold is
         modelled exactly by the orbit (crossings inside the hold are skipped, as in the loop).
-        Sampling at ``fs`` is recorded in ``ignored`` without a warning.
+        Sampling at ``fs`` is recorded in ``ignored`` without a warning. For measured plant data
+        whose band ends below some harmonic ``n f`` (those harmonics are left out).
 
     Examples
     --------
@@ -572,7 +609,7 @@ def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto
     ([6, 2, 2], [False, True, True], ['hosidf', 'orbit', 'orbit'])
     """
     c = as_controller(controller)
-    P = LinearBlock.of(plant, "plant")
+    P = plant_response(plant)
     f = V.frequencies("freqs_hz", freqs_hz)
     n_max = V.integer("n_harmonics", n_harmonics, low=1, high=MAX_HARMONICS)
     V.choice("method", method, set(METHODS))
@@ -584,18 +621,42 @@ def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto
     ignored, warned, rho = _loop_effects(loop, f)
     w = 2 * np.pi * f
     ns = np.arange(1, n_max + 1, 2)
+    if P.measured:
+        if method == "orbit":
+            raise needs_model("plant", "method='orbit' (the exact periodic orbit of the closed loop)")
+        lo, hi = P.band
+        if not np.all(P.covers(w)):
+            bad = f[~P.covers(w)]
+            raise ValueError(f"freqs_hz: {', '.join(f'{x:.6g}' for x in bad[:4])} Hz lie outside the plant's measured "
+                             f"data ({lo / (2 * np.pi):.6g} .. {hi / (2 * np.pi):.6g} Hz); measured data are not "
+                             "extrapolated")
+        if check_orbit:
+            ignored = ignored + ("the exact orbit, the check of the HOSIDF: it needs a model of the plant "
+                                 "(clegg.fit_tf); valid is False everywhere",)
+            check_orbit = False
+    nw = w[:, None] * ns[None]
+    inside = P.covers(nw)
+    data_n = np.where(inside.all(axis=1), n_max, ns[np.argmin(inside, axis=1) - 1])
+    plant_err = np.max(np.where(inside, P.rel_error(nw), 0.0), axis=1)
+    if np.any(data_n < n_max):
+        cut = f[data_n < n_max]
+        warned = warned + (f"harmonics above the plant's measured data ({P.band[1] / (2 * np.pi):.6g} Hz) at "
+                           f"{', '.join(f'{x:.6g}' for x in cut[:4])}{' ...' if cut.size > 4 else ''} Hz "
+                           f"({cut.size} points): left out there (data_harmonics)",)
+        ignored = ignored + warned[-1:]
     N = int(2 ** np.ceil(np.log2(SAMPLES_PER_HARMONIC * max(n_max, 4))))
     K = f.size
     if check_orbit:
-        o_z, o_y, o_t, o_ok, o_cross = _orbit(c, P, w, ns, rho)
+        o_z, o_y, o_t, o_ok, o_cross = _orbit(c, P.model(), w, ns, rho)
         o_valid = o_ok & (o_cross == 2)
         o_inf = _periodic_max(o_z, ns, N)
     if method == "orbit":
         use_orbit = np.ones(K, bool)
         s_z, s_y, trig, s_inf = o_z, o_y, o_t, o_inf
     else:
-        use_orbit = o_valid if method == "auto" else np.zeros(K, bool)
-        s_z, s_y, trig, s_inf = ((o_z.copy(), o_y.copy(), o_t.copy(), o_inf.copy()) if method == "auto" else
+        from_orbit = method == "auto" and check_orbit       # measured plant data: no orbit
+        use_orbit = o_valid if from_orbit else np.zeros(K, bool)
+        s_z, s_y, trig, s_inf = ((o_z.copy(), o_y.copy(), o_t.copy(), o_inf.copy()) if from_orbit else
                                  (np.empty((K, ns.size), complex), np.empty((K, ns.size), complex),
                                   np.empty((K, ns.size), complex), np.empty(K)))
         hos = ~use_orbit                                     # HOSIDF formulas only where needed
@@ -619,4 +680,4 @@ def closed_loop_hosidf(plant, controller, freqs_hz, n_harmonics=21, method="auto
         warnings.warn(f"closed_loop_hosidf: not modelled: {'; '.join(warned)} (see result.ignored)",
                       PredictionWarning, stacklevel=3)
     return ClosedLoopHOSIDF(f, ns, s_z, s_y, s_inf, crossings, series, shift, valid, error_db, method_used,
-                            sigma_2, method, tol_db, ignored, c.name)
+                            sigma_2, method, tol_db, ignored, c.name, data_n, plant_err)

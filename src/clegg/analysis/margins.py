@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import _validate as V
 from ..controller import as_controller
-from ..lti import abcd, as_ss, break_frequencies, freqresp, frequency_grid
+from ..lti import abcd, break_frequencies, frequency_grid, plant_response
 from ..results import TableResult
 from ..timereg import df_validity
 from ._loopargs import loop_analysis
@@ -86,10 +86,21 @@ class LoopMargins(TableResult):
     encirclements : int
         Counter-clockwise encirclements of ``-1`` by ``L`` over the whole Nyquist contour
         (negative frequencies and the detour around poles at ``s = 0`` included), counted from
-        the phase crossovers with ``|L| > 1``; ``None`` where not counted (then ``rhp_poles``
-        and ``nyquist_stable`` are ``None`` too).
+        the phase crossovers with ``|L| > 1``; ``None`` where not counted (then
+        ``nyquist_stable`` is ``None`` too): for measured data whose phase steps by more than
+        ``PHASE_WRAP_RAD`` between two samples (a phase crossover may hide between them).
     rhp_poles : int
-        Open-loop poles with positive real part (plant and the controller's linear dynamics).
+        Open-loop poles with positive real part (plant and the controller's linear dynamics);
+        ``None`` for a measured plant (data show no poles: then ``nyquist_stable`` is ``None``).
+    plant_data : str
+        ``""`` for a parametric plant; for measured data (an FRD plant) a line naming the data's
+        points, band and interpolation accuracy (``clegg.lti.MeasuredResponse.summary``).
+    plant_rel_error : float
+        Estimated relative error ``|d log P|`` of the plant's response at ``wc`` and ``w_gm``
+        (the larger): 0 for a parametric plant; for measured
+        data that of the interpolation between samples, so the margins are as accurate as the
+        data's grid: phase margins to about ``pm_error_deg``, gain margins to about this
+        fraction, crossovers to about this fraction divided by the slope of ``log|L|``.
 
     Notes
     -----
@@ -115,6 +126,8 @@ class LoopMargins(TableResult):
     gms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     encirclements: int = None
     rhp_poles: int = None
+    plant_data: str = ""
+    plant_rel_error: float = 0.0
 
     _headline = ("fc_hz", "pm_deg", "gm_db", "ms", "wc", "w_gm", "w_df_max", "encirclements", "rhp_poles")
     _columns = {"omega": "omega", "L": "L", "S": "S"}
@@ -123,6 +136,12 @@ class LoopMargins(TableResult):
     def gms_db(self):
         """``gms`` in dB (ndarray)."""
         return 20 * np.log10(self.gms)
+
+    @property
+    def pm_error_deg(self):
+        """Estimated error of the phase margins from the plant's interpolation (deg): the phase
+        error of a relative error ``plant_rel_error`` (0 for a parametric plant)."""
+        return float(np.degrees(self.plant_rel_error))
 
     @property
     def gm_increase(self):
@@ -156,7 +175,7 @@ class LoopMargins(TableResult):
                 "pms_deg": self.pms_deg.tolist(), "phase_crossovers": self.phase_crossovers.tolist(),
                 "gms": self.gms.tolist(), "gms_db": self.gms_db.tolist(), "encirclements": self.encirclements,
                 "rhp_poles": self.rhp_poles, "nyquist_stable": self.nyquist_stable, "ms": self.ms,
-                "w_df_max": self.w_df_max}
+                "w_df_max": self.w_df_max, "plant_data": self.plant_data, "plant_rel_error": self.plant_rel_error}
 
 
 @loop_analysis
@@ -167,11 +186,12 @@ def open_loop(plant, controller, omega):
 
     Parameters
     ----------
-    plant : linear block
-        The plant.
+    plant : linear block or control.FrequencyResponseData
+        The plant; measured data (an FRD, e.g. from ``clegg.load_frf``) are interpolated between
+        their samples (``clegg.lti.MeasuredResponse``) and not extrapolated.
     controller : ResetController or ResetElement
     omega : array_like
-        Frequencies in rad/s, finite and > 0.
+        Frequencies in rad/s, finite and > 0 (within the data's band for measured data).
 
     Returns
     -------
@@ -186,8 +206,8 @@ def open_loop(plant, controller, omega):
     array([1.])
     """
     w = V.frequencies("omega", omega)
-    P = as_ss(plant, "plant")
-    return sidf(controller, w) * freqresp(*abcd(P), w)
+    P = plant_response(plant)
+    return sidf(controller, w) * P.at(w)
 
 
 @loop_analysis
@@ -199,11 +219,12 @@ def loop_grid(plant, controller):
     ``frequency_grid`` over the nonzero poles and zeros of the plant and the
     base-linear controller; when ``|L|`` is still above 1 at the top (or below 1 at
     the bottom) and falls (rises) there on its asymptote, the grid is extended two
-    decades past the asymptotic crossover (at most ``MAX_EXTENSION_DECADES``).
+    decades past the asymptotic crossover (at most ``MAX_EXTENSION_DECADES``). For measured
+    data (an FRD plant): the data's own frequencies.
 
     Parameters
     ----------
-    plant : linear block
+    plant : linear block or control.FrequencyResponseData
         The plant.
     controller : ResetController or ResetElement
 
@@ -221,9 +242,11 @@ def loop_grid(plant, controller):
     (True, True)
     """
     C = as_controller(controller)
-    P = as_ss(plant, "plant")
+    P = plant_response(plant)
+    if P.measured:
+        return np.array(P.omega)
     r = C.realization()
-    roots = np.concatenate([break_frequencies(r.A, r.B, r.C, r.D), break_frequencies(*abcd(P))])
+    roots = np.concatenate([break_frequencies(r.A, r.B, r.C, r.D), break_frequencies(*P.block.abcd())])
     w = frequency_grid(roots)
     lo, hi = w[0], w[-1]
     ends = np.array([lo, lo * 1.01, hi / 1.01, hi])
@@ -291,13 +314,16 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
 
     Parameters
     ----------
-    plant : linear block
-        The plant.
+    plant : linear block or control.FrequencyResponseData
+        The plant. Measured data (an FRD, e.g. from ``clegg.load_frf``) are interpolated linearly
+        in ``log w`` (log-magnitude and phase) between their samples and never extrapolated: the
+        crossings are refined on that interpolation, so the margins are as accurate as the data's
+        grid (``plant_rel_error``, ``pm_error_deg``), and ``rhp_poles`` is ``None``.
     controller : ResetController or ResetElement
     omega : array_like, optional
         Search grid in rad/s, any order, repeats dropped (default: ``loop_grid(plant, controller)``,
-        derived from the loop's poles, zeros and crossover); each crossing found on it is refined
-        to ~1e-13 relative.
+        derived from the loop's poles, zeros and crossover, or the data's frequencies for an FRD
+        plant); each crossing found on it is refined to ~1e-13 relative.
     rho : float, optional
         Time-regularization hold in s; recorded as ``w_df_max = pi/rho``.
 
@@ -316,7 +342,7 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
     if loop is not None and rho is None and loop.rho > 0:
         rho = loop.rho
     C = as_controller(controller)
-    P = as_ss(plant, "plant")
+    P = plant_response(plant)
     w = loop_grid(P, C) if omega is None else np.unique(V.frequencies("omega", omega))  # sorted, no repeats
     L = open_loop(P, C, w)
 
@@ -327,9 +353,11 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
     lm = np.log(np.abs(L))
     idx = np.flatnonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))
     if idx.size == 0:
-        how = "given" if omega is not None else "derived from the loop's poles, zeros and asymptotes"
+        how = ("given" if omega is not None else "the plant's measured data" if P.measured else
+               "derived from the loop's poles, zeros and asymptotes")
         raise ValueError(f"loop_margins: |L| does not cross 1 on the frequency grid {w[0]:g}..{w[-1]:g} rad/s "
                          f"({how}); " + ("widen omega" if omega is not None else
+                                        "the data do not contain the loop's gain crossover" if P.measured else
                                         "the loop has no gain crossover"))
     cross = np.exp(_refine(lambda x: np.log(np.abs(ol(x))), lw[idx], lw[idx + 1], lm[idx], lm[idx + 1]))
     Lc = open_loop(P, C, cross)
@@ -354,14 +382,18 @@ def loop_margins(plant, controller, omega=None, rho=None, *, loop=None):
         gm, w_gm = float(gms[j]), float(w_pc[j])
     else:
         gm, w_gm = np.inf, np.nan
-    enc = _encirclements(L, lw, lm, gms, rising)
-    rhp = _rhp_poles(P, C)
+    # data whose phase steps by more than PHASE_WRAP_RAD between samples may hide phase crossovers
+    coarse = P.measured and omega is None and P.max_phase_step_deg > np.degrees(PHASE_WRAP_RAD)
+    enc = None if coarse else _encirclements(L, lw, lm, gms, rising)
+    rhp = None if P.measured else _rhp_poles(P.block, C)
+    err = float(np.max(P.rel_error([wc] + ([w_gm] if np.isfinite(w_gm) else [])), initial=0.0))
     S = 1.0 / (1.0 + L)
     ms = _peak(lambda x: np.abs(1.0 / (1.0 + open_loop(P, C, x))), w, int(np.argmax(np.abs(S))))
     w_df = np.inf if rho is None else df_validity(rho)
     return LoopMargins(wc, wc / (2 * np.pi), float(pms[0]), gm,
                        float(20 * np.log10(gm)) if np.isfinite(gm) else np.inf, w_gm,
-                       cross, pms, w, L, S, float(ms), w_df, w_pc, gms, enc, rhp)
+                       cross, pms, w, L, S, float(ms), w_df, w_pc, gms, enc, rhp,
+                       P.summary() if P.measured else "", err)
 
 
 #: An open-loop pole counts as unstable when its real part exceeds this fraction of its

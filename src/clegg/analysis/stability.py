@@ -23,7 +23,7 @@ import scipy.linalg
 from .. import _validate as V
 from ..controller import as_controller
 from ..loop import SampledStability, base_linear_closed_loop
-from ..lti import abcd, as_ss
+from ..lti import abcd, as_ss, is_measured, plant_response
 from ..results import Result, TableResult, ambiguous_truth
 from ._loopargs import loop_analysis
 
@@ -442,12 +442,13 @@ class ThetaNResult(TableResult):
         no ``b`` is left). It contains ``beta`` when certified.
     reason : str
         The verdict's reason, naming the condition that fails and its numbers.
-    failed_condition : {"", "frequency", "high frequency", "hurwitz", "shaped"}
+    failed_condition : {"", "frequency", "high frequency", "hurwitz", "shaped", "model"}
         "" when certified; "frequency": no ``b`` gives ``Re H_beta(jw) > 0`` at every frequency (on
         the grid, or at the frequencies the exact check found: ``crossing_omega``);
         "high frequency": some ``b`` does on the grid, but none of them gives
         ``lim w^2 Re H_beta(jw) > 0``; "hurwitz": the base-linear loop is not Hurwitz; "shaped": a
-        shaped reset, not attempted.
+        shaped reset, not attempted; "model": measured plant data allow some ``b`` at their
+        frequencies, and the rest of the test needs a model.
     hf_beta_range : tuple of float
         The interval of ``b`` with ``lim w^2 Re H_beta(jw) > 0`` (``(nan, nan)`` if there is none).
     hf_coefficients : tuple of float
@@ -633,6 +634,57 @@ def _fmt_omega(w, k=6):
     return s + (f", ... ({len(w)} in all)" if len(w) > k else "")
 
 
+#: ``failed_condition`` of a ``theta_n_test`` on measured plant data that the data do not rule out.
+MODEL_REASON = ("a certificate also needs the sign of Re H_beta between the samples and beyond the data, a Hurwitz "
+                "base-linear loop and the high-frequency limit, which need a model of the plant: fit one with "
+                "clegg.fit_tf and test it")
+
+
+def _theta_n_measured(P, c, omega):
+    """``theta_n_test`` on measured plant data ``P`` (a ``MeasuredResponse``): the grid condition only.
+
+    ``G_1 = P T_vu / (1 + P C)`` and ``G_2 = T_vx - T_ex G_1`` with the controller's base-linear
+    ``C = C_c (sI - A_c)^-1 B_c + D_c``, ``T_vu = C_c (sI - A_c)^-1 e_r``, ``T_ex = e_r^T (sI - A_c)^-1 B_c``
+    and ``T_vx = e_r^T (sI - A_c)^-1 e_r`` (``e_r`` the reset state): the transfer functions from an
+    input added to the reset state's derivative to the plant output and to the reset state, as
+    ``C_p (sI - A_cl)^-1 B_0`` and ``e_r^T (sI - A_cl)^-1 B_0`` of the closed loop."""
+    real = c.realization()
+    if real.n_reset == 0:
+        raise ValueError("controller has no resetting state: the H_beta test is for reset controllers "
+                         "(check the base-linear loop's poles instead)")
+    if real.n_reset != 1:
+        raise ValueError(f"theta_n_test needs exactly one reset state, the controller has {real.n_reset}")
+    w = np.array(P.omega) if omega is None else omega
+    p = P.at(w)
+    if c.is_shaped:
+        return ThetaNResult("undecided", w, np.full(w.size, np.nan), np.nan, (np.nan, np.nan), SHAPED_REASON,
+                            "shaped")
+    Ac, Bc, Cc, Dc = (np.asarray(getattr(real, k), float) for k in ("A", "B", "C", "D"))
+    n = Ac.shape[0]
+    rhs = np.zeros((n, 2))
+    rhs[:, 0] = Bc[:, 0]
+    rhs[-1, 1] = 1.0
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(n)[None] - Ac[None], np.broadcast_to(rhs, (w.size, n, 2)))
+    ce = (Cc[None] @ X[:, :, :1])[:, 0, 0] + Dc[0, 0]
+    t_vu = (Cc[None] @ X[:, :, 1:])[:, 0, 0]
+    G1 = p * t_vu / (1.0 + p * ce)
+    G2 = X[:, -1, 1] - X[:, -1, 0] * G1
+    g1, g2 = G1.real, G2.real
+    th = np.degrees(np.arctan2(g2, g1))
+    srt = np.sort(np.mod(th, 360.0))
+    spread = float(360.0 - np.diff(np.concatenate([srt, [srt[0] + 360.0]])).max())
+    lo, hi, ok = _b_interval(g1, g2)
+    where = (f"the plant's measured data ({w.size} frequencies, {w[0]:.4g} .. {w[-1]:.4g} rad/s"
+             f"{'' if omega is None else ', interpolated'})")
+    if not (ok and lo < hi):
+        return ThetaNResult("not certified", w, th, spread, (lo, hi),
+                            f"no beta makes Re H_beta(jw) > 0 at every frequency of {where} (theta_N spreads "
+                            f"{spread:.1f} deg)", "frequency")
+    return ThetaNResult("undecided", w, th, spread, (lo, hi),
+                        f"beta/p_rho in ({lo:.4g}, {hi:.4g}) gives Re H_beta(jw) > 0 at every frequency of {where}; "
+                        + MODEL_REASON, "model")
+
+
 @loop_analysis
 def theta_n_test(plant, controller, omega=None):
     """Frequency-domain H_beta test (one reset state), independent of the LMI.
@@ -642,12 +694,15 @@ def theta_n_test(plant, controller, omega=None):
 
     Parameters
     ----------
-    plant : linear block
-        Strictly proper SISO plant.
+    plant : linear block or control.FrequencyResponseData
+        Strictly proper SISO plant, or its measured frequency response (an FRD, e.g. from
+        ``clegg.load_frf``): then only the grid condition is tested, at the data's frequencies
+        (or at ``omega`` within them, interpolated), and the verdict is "not certified" (no
+        ``b`` on the data) or "undecided" (``failed_condition`` "model": the rest needs a model).
     controller : ResetController or ResetElement
     omega : array_like, optional
         Grid in rad/s, finite and > 0 (default: 4000 points from 1e-6 to 1e4 times the fastest
-        closed-loop pole magnitude).
+        closed-loop pole magnitude; the data's frequencies for measured data).
 
     Returns
     -------
@@ -674,6 +729,8 @@ def theta_n_test(plant, controller, omega=None):
     """
     if omega is not None:
         omega = V.frequencies("omega", omega)
+    if is_measured(plant):
+        return _theta_n_measured(plant_response(plant), as_controller(controller), omega)
     A, Cp, npl, real = _loop_parts(plant, controller)
     n = A.shape[0]
     if real.n_reset != 1:

@@ -33,7 +33,7 @@ from ..analysis.margins import loop_margins
 from ..analysis.stability import closed_loop_matrix
 from ..controller import cglp_pid
 from ..elements import cglp
-from ..lti import INFINITE_ZERO, ORIGIN_RTOL, abcd, as_ss, break_frequencies, freqresp, frequency_grid
+from ..lti import INFINITE_ZERO, ORIGIN_RTOL, abcd, break_frequencies, freqresp, frequency_grid, plant_response
 from ..results import Result
 
 #: The achieved crossover (the lowest frequency where |L| = 1) must be within this
@@ -120,6 +120,11 @@ class DesignResult(Result):
         Poles of the base-linear closed loop, rad/s.
     problems : tuple of str
         What of the request is not met, one sentence each; empty when ``met``.
+    notes : tuple of str
+        How the design was made where that limits it: for measured plant data, that ``P(j wc)``
+        and its phase are interpolated between the data's samples (with the estimated relative
+        error) and that the base-linear closed loop's poles and the Nyquist count are not
+        checked (``closed_loop_poles`` is ``None``: they need a model, ``clegg.fit_tf``).
     """
 
     controller: object
@@ -129,8 +134,9 @@ class DesignResult(Result):
     phase_split_deg: dict = field(default_factory=dict)
     closed_loop_poles: np.ndarray = field(default=None, repr=False)
     problems: tuple = ()
+    notes: tuple = ()
 
-    _headline = ("met", "fc_hz", "pm_deg", "params", "requested", "problems")
+    _headline = ("met", "fc_hz", "pm_deg", "params", "requested", "problems", "notes")
 
     @property
     def met(self):
@@ -151,7 +157,8 @@ class DesignResult(Result):
         poles = np.asarray(self.closed_loop_poles if self.closed_loop_poles is not None else [], complex)
         return {"params": self.params, "requested": self.requested, "fc_hz": self.fc_hz, "pm_deg": self.pm_deg,
                 "phase_split_deg": self.phase_split_deg, "margins": self.margins.to_dict(), "met": self.met,
-                "problems": list(self.problems), "closed_loop_poles_re": poles.real.tolist(),
+                "problems": list(self.problems), "notes": list(self.notes),
+                "closed_loop_poles_re": poles.real.tolist(),
                 "closed_loop_poles_im": poles.imag.tolist()}
 
     def plot(self, **kwargs):
@@ -165,7 +172,12 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
 
     Parameters
     ----------
-    plant : linear block
+    plant : linear block or control.FrequencyResponseData
+        The plant; or its measured frequency response (an FRD, e.g. from ``clegg.load_frf``):
+        ``P(j wc)`` and its phase (unwrapped from the data's lowest frequency, where ``|P|``'s
+        slope gives the integrators) are then interpolated between the samples, ``fc_hz`` must
+        lie within the data, the margins are checked on the data (``clegg.loop_margins``), and
+        the base-linear closed loop and the Nyquist count are not (``notes`` says so).
     fc_hz : float
         Crossover (bandwidth) in Hz.
     pm_deg : float, optional
@@ -219,7 +231,7 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
     >>> d.met, round(d.fc_hz, 3), round(d.pm_deg, 3)
     (True, 150.0, 40.0)
     """
-    P = as_ss(plant, "plant")
+    P = plant_response(plant)
     fc = V.real_scalar("fc_hz", fc_hz, positive=True)
     g = V.real_scalar("gamma", gamma, low=-1.0, high=1.0)
     if g == 1.0:
@@ -277,7 +289,7 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
     wra = cglp_unity_gain_wr_alpha(wc, wr, wf, g)
     wd, wt = wc / a, wc * a
     unit = cglp_pid(1.0, wi, wd, wt, wra, wr, wf, g, order=order)
-    K = float(1.0 / abs(sidf(unit, wc)[0] * freqresp(*abcd(P), [wc])[0]))
+    K = float(1.0 / abs(sidf(unit, wc)[0] * P.at([wc])[0]))
     C = cglp_pid(K, wi, wd, wt, wra, wr, wf, g, order=order)
     m = loop_margins(P, C)
     params = {"K": K, "wc": wc, "wi": wi, "wd": wd, "wt": wt, "wr_alpha": wra, "wr": wr, "wf": wf, "gamma": g,
@@ -285,8 +297,13 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
     split = {"D": float(2 * np.degrees(np.arctan(a)) - 90.0), "CgLp": cglp_phase_deg(wc, wr, wf, g)}
     req = {"fc_hz": fc, "pm_deg": pm_deg, "gamma": g, "cglp_share": share, "wi_factor": wi_factor,
            "wf_factor": wf_factor}
-    poles = np.linalg.eigvals(closed_loop_matrix(P, C)[0])
-    result = DesignResult(C, params, req, m, split, poles, tuple(_misses(m, poles, fc, pm_deg)))
+    poles = None if P.measured else np.linalg.eigvals(closed_loop_matrix(P.block, C)[0])
+    notes = () if not P.measured else (
+        f"plant from measured data: P(j wc) and its phase interpolated between the data's samples (estimated "
+        f"relative error {float(P.rel_error([wc])[0]):.2g} at fc); {P.summary()}",
+        "not checked: the base-linear closed loop's poles and the Nyquist count (they need a model of the plant: "
+        "clegg.fit_tf)")
+    result = DesignResult(C, params, req, m, split, poles, tuple(_misses(m, poles, fc, pm_deg)), notes)
     if not result.met:
         msg = (f"design_cglp_pid: the design for fc_hz = {fc:g} Hz" + (f", pm_deg = {pm_deg:g}" if pm_deg else "")
                + " misses its request: " + "; ".join(result.problems))
@@ -301,8 +318,15 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
 
 
 def _check_reach(P, fc, wi, wf):
-    """Refuse a crossover too far from the plant's dynamics (before any computation)."""
-    wn = np.abs(break_frequencies(*abcd(P)))
+    """Refuse a crossover too far from the plant's dynamics (before any computation); for measured
+    data, a crossover outside the data."""
+    if P.measured:
+        lo, hi = P.band
+        if not lo <= 2 * np.pi * fc <= hi:
+            raise ValueError(f"fc_hz = {fc:g} Hz lies outside the plant's measured data ({lo / (2 * np.pi):.4g} .. "
+                             f"{hi / (2 * np.pi):.4g} Hz): the design needs P(j wc) from the data (fc_hz is in Hz)")
+        return
+    wn = np.abs(break_frequencies(*P.block.abcd()))
     wn = wn[wn > ORIGIN_RTOL * max(float(np.max(wn, initial=0.0)), 1.0)]
     if wn.size == 0:
         return
@@ -328,13 +352,13 @@ def _misses(m, poles, fc, pm_deg):
     if np.any(bad):
         out.append("phase margin <= 0 at " + ", ".join(f"{w / (2 * np.pi):.4g} Hz ({p:.1f} deg)"
                                                       for w, p in zip(m.crossovers[bad], m.pms_deg[bad])))
-    if not m.nyquist_stable:
+    if m.nyquist_stable is not None and not m.nyquist_stable:
         gms = ", ".join(f"{20 * np.log10(g):.2f} dB at {w / (2 * np.pi):.4g} Hz" + (" (binding)" if w == m.w_gm else "")
                         for w, g in zip(m.phase_crossovers, m.gms))
         out.append(f"the SIDF loop is unstable by the Nyquist criterion ({-m.encirclements:+d} clockwise "
                    f"encirclements of -1, {m.rhp_poles} open-loop poles in the right half-plane); "
                    f"gain margins {gms}")
-    unstable = poles[poles.real >= 0]
+    unstable = poles[poles.real >= 0] if poles is not None else np.zeros(0)
     if unstable.size:
         out.append("base-linear closed loop unstable: poles at " +
                    ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in unstable[:4]) + " rad/s")
@@ -397,9 +421,19 @@ def _wr_for_phase(wc, wf, gamma, phi_deg):
 
 def _plant_phase_deg(P, omega):
     """Phase of ``P(j omega)`` in degrees, continuous in frequency from its low-frequency
-    asymptote ``-n 90`` deg (``n``: integrators), so a delay or an RHP zero shows its whole lag."""
-    A, B, C, D = abcd(P)
+    asymptote ``-n 90`` deg (``n``: integrators), so a delay or an RHP zero shows its whole lag.
+    For measured data (``P`` a ``MeasuredResponse``): the data's phase unwrapped from their lowest
+    frequency, there put on the ``-n 90`` deg line nearest it (``n`` from the slope of ``|P|`` over
+    the first two samples), interpolated linearly in ``log w``; NaN outside the data."""
     omega = np.atleast_1d(np.asarray(omega, float))
+    if P.measured:
+        ph = np.unwrap(np.angle(P.response))
+        n = np.round(-np.log(abs(P.response[1]) / abs(P.response[0])) / np.log(P.omega[1] / P.omega[0]))
+        ph += 2 * np.pi * np.round((-n * np.pi / 2 - ph[0]) / (2 * np.pi))
+        inside = P.covers(omega)
+        x = np.log(np.clip(omega, *P.band))
+        return np.where(inside, np.degrees(np.interp(x, np.log(P.omega), ph)), np.nan)
+    A, B, C, D = P.block.abcd()
     roots = break_frequencies(A, B, C, D)
     w0 = frequency_grid(roots)
     grid = np.union1d(frequency_grid(roots, min(w0[0], omega.min() / 100), max(w0[-1], omega.max())), omega)
@@ -451,8 +485,11 @@ def _rhp_lag_deg(z, w):
 def _obstacles(P, wc, near=False):
     """What in the plant costs phase at ``wc``: a delay (all-pass part), RHP zeros, a resonance
     whose phase swings at ``wc`` (``near``: or that lies within a factor ``NEAR_FACTOR`` of it);
-    a list of ``(kind, sentence, swing band in rad/s or None)``."""
-    poles, zeros = _poles_zeros(P)
+    a list of ``(kind, sentence, swing band in rad/s or None)``; none for measured data (they show
+    no poles or zeros)."""
+    if P.measured:
+        return []
+    poles, zeros = _poles_zeros(P.block)
     hz = 2 * np.pi
     out = []
     rhp = zeros[zeros.real > ORIGIN_RTOL * np.maximum(np.abs(zeros), 1.0)]
