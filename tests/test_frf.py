@@ -134,10 +134,13 @@ def test_bad_paths_and_arrays(tmp_path):
 
 
 def test_an_frd_plant_is_refused_pointing_to_fit_tf(tmp_path):
-    """What needs a model says so for measured data, and names the way to a model."""
+    """What needs a model says so for measured data, and names the way to a model (the
+    frequency-domain analyses take the data: tests/test_frd_plants.py)."""
     h = _truth()
     frd = clegg.load_frf(_write_csv(tmp_path / "m.csv", "freq_hz, re, im", (F_HZ, h.real, h.imag)))
     C = systems.stage_controller()
-    for call in (lambda: clegg.Loop(frd, C, 10e3), lambda: clegg.loop_margins(frd, C), lambda: clegg.hbeta(frd, C)):
-        with pytest.raises(TypeError, match=r"plant is a control.FrequencyResponseData .*clegg.fit_tf"):
+    for call in (lambda: clegg.hbeta(frd, C), lambda: clegg.closed_loop_matrix(frd, C),
+                 lambda: clegg.lti.LinearBlock.of(frd, "plant")):
+        with pytest.raises(TypeError, match=r"plant is measured frequency-response data \(a "
+                                            r"control.FrequencyResponseData.*clegg.fit_tf"):
             call()

@@ -320,6 +320,7 @@ def design_cglp_pid(plant, fc_hz, pm_deg=None, gamma=0.0, *, cglp_share=None, a=
 def _check_reach(P, fc, wi, wf):
     """Refuse a crossover too far from the plant's dynamics (before any computation); for measured
     data, a crossover outside the data."""
+    P = plant_response(P)
     if P.measured:
         lo, hi = P.band
         if not lo <= 2 * np.pi * fc <= hi:
@@ -426,6 +427,7 @@ def _plant_phase_deg(P, omega):
     frequency, there put on the ``-n 90`` deg line nearest it (``n`` from the slope of ``|P|`` over
     the first two samples), interpolated linearly in ``log w``; NaN outside the data."""
     omega = np.atleast_1d(np.asarray(omega, float))
+    P = plant_response(P)
     if P.measured:
         ph = np.unwrap(np.angle(P.response))
         n = np.round(-np.log(abs(P.response[1]) / abs(P.response[0])) / np.log(P.omega[1] / P.omega[0]))
@@ -487,6 +489,7 @@ def _obstacles(P, wc, near=False):
     whose phase swings at ``wc`` (``near``: or that lies within a factor ``NEAR_FACTOR`` of it);
     a list of ``(kind, sentence, swing band in rad/s or None)``; none for measured data (they show
     no poles or zeros)."""
+    P = plant_response(P)
     if P.measured:
         return []
     poles, zeros = _poles_zeros(P.block)
