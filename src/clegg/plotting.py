@@ -450,6 +450,34 @@ def plot_frf(est, model=None, title=None):
     return fig
 
 
+def plot_tf_fit(fit, title=None):
+    """A fitted model (``TFFit``) over its data: magnitude, phase and the relative error with the
+    report's bands (their largest error marked)."""
+    fig, (am, ap, ae) = _figure(3, figsize=(7.0, 7.0))
+    f, H = fit.freqs_hz, fit.frf
+    Hm = fit.tf(2j * np.pi * f)
+    am.semilogx(f, 20 * np.log10(np.abs(H)), ".", ms=2, label="data")
+    am.semilogx(f, 20 * np.log10(np.abs(Hm)), label="fitted model")
+    ap.semilogx(f, np.degrees(np.unwrap(np.angle(H))), ".", ms=2)
+    ap.semilogx(f, np.degrees(np.unwrap(np.angle(Hm))))
+    ae.loglog(f, np.maximum(fit.rel_errors, 1e-16), color="0.3", lw=1, label="|P_fit - P_data| / |P_data|")
+    for i, (name, b) in enumerate(fit.band_errors.items()):
+        if not b["points"]:
+            continue
+        lo, hi = max(b["lo_hz"], f[0]), min(b["hi_hz"], f[-1])
+        ae.axvspan(lo, hi, color=f"C{i}", alpha=0.12)
+        ae.hlines(b["max_rel_error"], lo, hi, color=f"C{i}", label=f"{name}: max {b['max_rel_error']:.2g}")
+    am.set_ylabel("magnitude [dB]")
+    ap.set_ylabel("phase [deg]")
+    am.legend(fontsize=8)
+    for a in (am, ap):
+        a.grid(True, which="both", alpha=0.3)
+    fc = f", fc = {fit.fc_hz:g} Hz" if np.isfinite(fit.fc_hz) else ""
+    _frequency_axis(ae, "relative error", None)
+    am.set_title(title or f"fitted model: relative error {fit.rel_error:.3g}{fc}", fontsize=10)
+    return fig
+
+
 def save(fig, path_stem):
     """Save a figure as PNG and SVG; returns the two paths."""
     from pathlib import Path

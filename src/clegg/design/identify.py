@@ -466,9 +466,16 @@ def frf_estimate(u, y, fs, nperseg=None, band_hz=None, min_coherence=0.8, method
     return FRFEstimate(f, H, coh, fs, method, kind, reason)
 
 
+#: The bands of ``fit_tf``'s report, as factors of ``fc_hz``: below ``fc / 3``, the crossover
+#: band ``fc / 2 .. 2 fc``, the harmonics ``n fc / 1.2 .. 1.2 n fc`` (n = 3, 5: where the reset
+#: controller's higher harmonics meet the plant) and above ``6 fc``.
+FIT_BANDS = {"low": (0.0, 1.0 / 3.0), "crossover": (0.5, 2.0), "3fc": (3 / 1.2, 3 * 1.2), "5fc": (5 / 1.2, 5 * 1.2),
+             "high": (6.0, np.inf)}
+
+
 @dataclass(frozen=True)
 class TFFit(Result):
-    """Fitted model and its relative fit error on the data used.
+    """Fitted model, its relative fit error on the data used and its error per band.
 
     Attributes
     ----------
@@ -477,9 +484,21 @@ class TFFit(Result):
     num, den : ndarray
         Coefficients in descending powers of s; ``den`` monic.
     rel_error : float
-        Relative fit error ``||w (model - frf)|| / ||w frf||``.
+        Relative fit error ``||w (model - frf)|| / ||w frf||`` (weighted, over all the data).
     iterations : int
         Sanathanan-Koerner iterations done.
+    freqs_hz : ndarray
+        The data's frequencies, Hz.
+    frf : ndarray of complex
+        The data fitted.
+    fc_hz : float
+        The crossover the report is centred on, Hz (``nan`` when not given).
+    band_errors : dict
+        ``{band: {"lo_hz", "hi_hz", "points", "max_rel_error", "rms_rel_error"}}``: the pointwise
+        relative error ``|P_fit - P_data| / |P_data|`` (unweighted) over the data in each band,
+        its largest value and RMS (``nan`` for a band without data). With ``fc_hz`` the bands
+        are ``FIT_BANDS`` (``"low"``, ``"crossover"``, ``"3fc"``, ``"5fc"``, ``"high"``);
+        without, the data's log-frequency range in thirds (``"low"``, ``"mid"``, ``"high"``).
     """
 
     tf: control.TransferFunction
@@ -487,9 +506,44 @@ class TFFit(Result):
     den: np.ndarray
     rel_error: float
     iterations: int
+    freqs_hz: np.ndarray = None
+    frf: np.ndarray = None
+    fc_hz: float = np.nan
+    band_errors: dict = None
+
+    _headline = ("rel_error", "iterations", "fc_hz", "band_errors")
+
+    @property
+    def rel_errors(self):
+        """Pointwise relative error ``|P_fit - P_data| / |P_data|`` on ``freqs_hz``."""
+        return np.abs(self.tf(2j * np.pi * self.freqs_hz) - self.frf) / np.abs(self.frf)
+
+    def plot(self, **kwargs):
+        """Data and model (magnitude, phase) and the relative error per band, over frequency in Hz
+        (``clegg.plotting.plot_tf_fit``: ``title``); returns the figure."""
+        from ..plotting import plot_tf_fit
+        return plot_tf_fit(self, **kwargs)
 
 
-def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, max_rel_error=0.1):
+def _band_errors(f, err, fc):
+    """``TFFit.band_errors`` of the pointwise relative errors ``err`` on ``f`` (Hz)."""
+    if np.isfinite(fc):
+        bands = {k: (a * fc, b * fc) for k, (a, b) in FIT_BANDS.items()}
+    else:
+        edges = np.geomspace(f[0], f[-1], 4)
+        bands = {"low": (0.0, edges[1]), "mid": (edges[1], edges[2]), "high": (edges[2], np.inf)}
+    out = {}
+    for k, (lo, hi) in bands.items():
+        m = (f >= lo) & (f <= hi)
+        e = err[m]
+        out[k] = {"lo_hz": float(lo), "hi_hz": float(hi), "points": int(m.sum()),
+                  "max_rel_error": float(np.max(e)) if e.size else np.nan,
+                  "rms_rel_error": float(np.sqrt(np.mean(e**2))) if e.size else np.nan}
+    return out
+
+
+def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, max_rel_error=0.1, *,
+           fc_hz=None):
     """Fit ``b(s)/a(s)`` (``a`` monic) to FRF data by Sanathanan-Koerner iterations.
 
     Parameters
@@ -510,6 +564,11 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
         Most Sanathanan-Koerner iterations, >= 1.
     tol : float
         Stop when the coefficients change by at most ``tol`` relative (2-norm), >= 0.
+    fc_hz : float, optional
+        The crossover (Hz) the model is for: the report (``band_errors``) then gives the error
+        around it, at its harmonics ``3 fc`` and ``5 fc``, below and above, and the fit warns
+        when the error in the crossover band or at a harmonic with data exceeds
+        ``max_rel_error``. Default: the data's range in thirds.
 
     Returns
     -------
@@ -536,6 +595,7 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
         raise ValueError(f"n_zeros = {nz} and n_poles = {npo} need at least n_zeros + n_poles + 1 = {nz + npo + 1} "
                          f"frequency points, got {f.size} in freqs_hz")
     max_rel_error = V.real_scalar("max_rel_error", max_rel_error, positive=True)
+    fc = np.nan if fc_hz is None else V.real_scalar("fc_hz", fc_hz, positive=True)
     n_iter = V.integer("n_iter", n_iter, low=1)
     tol = V.real_scalar("tol", tol, nonnegative=True)
     w = np.ones(f.size) if weights is None else V.array("weights", weights, nonnegative=True, scalar=False,
@@ -574,4 +634,12 @@ def fit_tf(freqs_hz, frf, n_zeros, n_poles, weights=None, n_iter=30, tol=1e-10, 
         warnings.warn(f"fit_tf: relative fit error {err:.3f} > max_rel_error = {max_rel_error:g}: the "
                       f"{nz}-zero/{npo}-pole model does not describe the data (check the orders, the band "
                       "and the FRF estimate)", IdentificationWarning, stacklevel=2)
-    return TFFit(model, num, den, err, it)
+    bands = _band_errors(f, np.abs(model(2j * np.pi * f) - H) / np.abs(H), fc)
+    if np.isfinite(fc):
+        over = [f"{k} ({v['lo_hz']:.4g} .. {v['hi_hz']:.4g} Hz): {v['max_rel_error']:.3g}" for k, v in bands.items()
+                if k in ("crossover", "3fc", "5fc") and v["points"] and not v["max_rel_error"] <= max_rel_error]
+        if over:
+            warnings.warn(f"fit_tf: the model is off the data by more than max_rel_error = {max_rel_error:g} where the "
+                          f"loop needs it (fc_hz = {fc:g} Hz): largest relative error in {'; '.join(over)}",
+                          IdentificationWarning, stacklevel=2)
+    return TFFit(model, num, den, err, it, f, H, fc, bands)
