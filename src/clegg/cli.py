@@ -62,8 +62,9 @@ def _cmd_run(args):
     m = summary["margins"]
     if not args.quiet:
         from .studyfile.run import summary_lines
-        print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
-              f"{(summary['hbeta'] or {}).get('verdict', 'n/a')}")
+        stab = (f"theta_N on the measured data: {(summary['theta_n'] or {}).get('verdict', 'n/a')}"
+                if "theta_n" in summary else f"H_beta: {(summary['hbeta'] or {}).get('verdict', 'n/a')}")
+        print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; {stab}")
         for line in summary_lines(summary):
             print(line)
     print(out.resolve())

@@ -25,6 +25,12 @@ def _first_line(exc):
 
 
 def _plant(pl):
+    if "frf" in pl:
+        from ..frf import load_frf
+        try:
+            return load_frf(pl["frf"], name=pl.get("frf_name"))
+        except (ValueError, TypeError) as exc:
+            raise StudyFileError(f"plant.frf: {_first_line(exc)}") from None
     try:
         if "num" in pl:
             return control.tf(pl["num"], pl["den"])
@@ -61,7 +67,8 @@ def build(d):
     """Return ``(loop, study options)`` for a validated study dict.
 
     The options are ``amplitude``, ``freqs_hz`` (log-spaced, Hz), ``tr_k`` and, if given,
-    ``max_steps``, ``tr_fc_hz`` and ``uncertainty`` (the Monte Carlo options, ``_uncertainty``).
+    ``max_steps``, ``tr_fc_hz`` and ``uncertainty`` (the Monte Carlo options, ``_uncertainty``);
+    none without ``[study]`` (a plant of measured data: the frequency-domain analyses only).
     """
     plant = _plant(d["plant"])
     ctrl = _controller(d["controller"], plant)
@@ -77,6 +84,8 @@ def build(d):
                     delay=sim["delay"])
     except (ValueError, TypeError) as exc:
         raise StudyFileError(f"simulation: {_first_line(exc)}") from None
+    if "study" not in d:
+        return loop, {}
     st = d["study"]
     start, stop, n = st["freqs_hz"]
     _check_points(loop, st)

@@ -50,6 +50,8 @@ def _run(path, d, loop, opt, out, resume, quiet, out_flag, executor):
     remove_stale_temps(out)
     with stage("SIDF margins"):
         m = margins(loop, d)
+    if loop.measured_plant:
+        return _run_measured(path, d, loop, m, out, stage)
     if "uncertainty" in opt:  # the long part's work budget, before anything runs
         from .robust import check_budget
         with _study_errors(out, out_flag):
@@ -82,6 +84,24 @@ def _run(path, d, loop, opt, out, resume, quiet, out_flag, executor):
         summary["monte_carlo"] = mc
         summary["monte_carlo_diverged_samples"] = sum(round(v["diverged_fraction"] * v["n"]) for v in mc.values())
         save_run(out, d, res, summary, loop)
+    return summary
+
+
+def _run_measured(path, d, loop, m, out, stage):
+    """The frequency-domain part of a study on measured plant data: margins and theta_N, into
+    ``settings.json`` and ``summary.json`` (no S_sigma: it simulates, and needs a model)."""
+    from .._version import __version__
+    from ..analysis.stability import theta_n_test
+    from ..fileio import write_json
+    with stage("theta_N on the data"):
+        try:
+            tn = theta_n_test(loop).to_dict() if loop.controller.realization().n_reset == 1 else None
+        except ValueError as exc:
+            tn = {"verdict": "undecided", "reason": str(exc)}
+    summary = {"name": d.get("name", Path(path).stem), "margins": m.to_dict(), "hbeta": None, "theta_n": tn,
+               "plant_data": loop.plant.summary(), **peaks([])}
+    write_json(out / "settings.json", {"study_file": d, "loop": loop.describe(), "clegg": __version__})
+    write_json(out / "summary.json", summary)
     return summary
 
 

@@ -131,6 +131,10 @@ KEYS = (
     Key("plant", "A", "matrix", "", "state matrix (n x n)", "with B, C"),
     Key("plant", "B", "matrix", "", "input matrix (n x 1)", "with A, C"),
     Key("plant", "C", "matrix", "", "output matrix (1 x n); the plant is strictly proper", "with A, B"),
+    Key("plant", "frf", "string", "", "a measured frequency response (.csv, .mat or .npz, read by clegg.load_frf; "
+        "a relative path is from the study file's folder), in place of a model: for the frequency-domain "
+        "analyses only (margins, theta_N), so without [study] and [uncertainty], which simulate"),
+    Key("plant", "frf_name", "string", "", "name of the measured data (default: the file's stem)", "with frf"),
     # controller
     Key("controller", "type", "string", "", "how the controller is given", default="cglp_pid",
         choices=CONTROLLER_TYPES),
@@ -344,7 +348,16 @@ def _require_together(sec, d, names):
 
 def _check_plant(d):
     keys = _keys_of("plant")
-    if "num" in d or "den" in d:
+    if "frf_name" in d and "frf" not in d:
+        raise StudyFileError("plant.frf_name: needs plant.frf (the measured data it names)")
+    if "frf" in d:
+        other = [k for k in ("num", "den", "A", "B", "C") if k in d]
+        if other:
+            raise StudyFileError(f"plant.frf: give measured data (frf) or a model (num and den, or A, B and C), "
+                                 f"not both (got frf and {', '.join(other)})")
+        if not d["frf"].strip():
+            raise _bad(keys["frf"], d["frf"], " naming a file")
+    elif "num" in d or "den" in d:
         if any(k in d for k in ("A", "B", "C")):
             raise StudyFileError("plant: give num and den, or A, B and C, not both")
         _require_together("plant", d, ("num", "den"))
@@ -362,7 +375,7 @@ def _check_plant(d):
                 raise StudyFileError(f"plant.{name}: must have shape {want[0]}x{want[1]} "
                                      f"(plant.A is {n}x{m}), got {got[0]}x{got[1]}")
     else:
-        raise StudyFileError("plant: give num and den, or A, B and C")
+        raise StudyFileError("plant: give num and den, or A, B and C (or measured data: frf)")
 
 
 def _check_sensor(d):
@@ -431,7 +444,15 @@ def validate(d):
         with problems:
             out["name"] = check_value(_keys_of("")["name"], d["name"])
     misspelt = {_nearest(name, _TOP) for name in d if name not in _TOP}  # said above, with "did you mean"
-    missing = [sec for sec in REQUIRED_SECTIONS if sec not in d and sec not in misspelt]
+    measured = isinstance(d.get("plant"), dict) and "frf" in d["plant"]
+    missing = [sec for sec in REQUIRED_SECTIONS if sec not in d and sec not in misspelt
+               and not (measured and sec == "study")]
+    simulates = [f"[{sec}]" for sec in ("study", "uncertainty") if sec in d]
+    if measured and simulates:
+        problems.found.append(StudyFileError(
+            f"plant.frf: {' and '.join(simulates)} simulate{'s' if len(simulates) == 1 else ''} the loop, which needs a model of the plant, and plant.frf "
+            "is measured data: fit one (clegg.fit_tf) and give it as plant.num and plant.den, or leave out "
+            f"{' and '.join(simulates)} for the frequency-domain analyses (margins, theta_N)"))
     if missing:  # one line for all of them
         problems.found.append(StudyFileError(f"{missing[0]}: missing section ([{missing[0]}])" if len(missing) == 1
                                              else f"{missing[0]}: missing section, and "
@@ -561,7 +582,11 @@ def load(path):
             from None
     if isinstance(d, dict) and "study_file" in d:  # a run's settings.json
         d = d["study_file"]
-    return validate(d)
+    out = validate(d)
+    frf = out.get("plant", {}).get("frf")
+    if frf is not None and not Path(frf).is_absolute():
+        out["plant"]["frf"] = str(p.parent / frf)   # from the study file's folder
+    return out
 
 
 def reference_table():
