@@ -496,7 +496,8 @@ class TFFit(Result):
     band_errors : dict
         ``{band: {"lo_hz", "hi_hz", "points", "max_rel_error", "rms_rel_error"}}``: the pointwise
         relative error ``|P_fit - P_data| / |P_data|`` (unweighted) over the data in each band,
-        its largest value and RMS (``nan`` for a band without data). With ``fc_hz`` the bands
+        its largest value and RMS (``nan`` for a band without data); a band holds the data with
+        ``lo_hz <= f < hi_hz``. With ``fc_hz`` the bands
         are ``FIT_BANDS`` (``"low"``, ``"crossover"``, ``"3fc"``, ``"5fc"``, ``"high"``);
         without, the data's log-frequency range in thirds (``"low"``, ``"mid"``, ``"high"``).
     """
@@ -534,7 +535,7 @@ def _band_errors(f, err, fc):
         bands = {"low": (0.0, edges[1]), "mid": (edges[1], edges[2]), "high": (edges[2], np.inf)}
     out = {}
     for k, (lo, hi) in bands.items():
-        m = (f >= lo) & (f <= hi)
+        m = (f >= lo) & (f < hi)
         e = err[m]
         out[k] = {"lo_hz": float(lo), "hi_hz": float(hi), "points": int(m.sum()),
                   "max_rel_error": float(np.max(e)) if e.size else np.nan,
