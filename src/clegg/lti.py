@@ -390,7 +390,15 @@ class MeasuredResponse:
 
     @classmethod
     def of(cls, data, name="plant"):
-        """``data`` (a ``control.FrequencyResponseData`` or a ``MeasuredResponse``) as one."""
+        """``data`` as a ``MeasuredResponse``.
+
+        Parameters
+        ----------
+        data : control.FrequencyResponseData or MeasuredResponse
+            SISO measured data (``omega`` in rad/s).
+        name : str
+            Argument name used in error messages.
+        """
         if isinstance(data, MeasuredResponse):
             return data
         if not isinstance(data, control.FrequencyResponseData):
@@ -421,7 +429,13 @@ class MeasuredResponse:
         return float(self.omega[0]), float(self.omega[-1])
 
     def model(self, what="this"):
-        """No model: a ``TypeError`` naming ``clegg.fit_tf``."""
+        """No model: a ``TypeError`` naming ``clegg.fit_tf``.
+
+        Parameters
+        ----------
+        what : str
+            What needs the model, for the message.
+        """
         raise needs_model("plant", what)
 
     def _log(self):
@@ -433,7 +447,13 @@ class MeasuredResponse:
         return float(np.degrees(np.max(np.abs(np.diff(self._log().imag)))))
 
     def covers(self, omega):
-        """Whether each frequency (rad/s) lies within the data's band (bool array)."""
+        """Whether each frequency lies within the data's band (bool array).
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s.
+        """
         w = np.asarray(omega, float)
         lo, hi = self.band
         # a frequency that is a sample up to round-off (e.g. 2 pi f of a grid in Hz) counts as inside
@@ -484,8 +504,14 @@ class MeasuredResponse:
         return c
 
     def rel_error(self, omega):
-        """Estimated relative error ``|d log P|`` of ``at`` at ``omega`` (rad/s): 0 at the samples,
-        ``t (1 - t) h^2 max(|f''|) / 2`` between two (``max`` over both ends); NaN outside ``band``."""
+        """Estimated relative error ``|d log P|`` of ``at``: 0 at the samples,
+        ``t (1 - t) h^2 max(|f''|) / 2`` between two (``max`` over both ends); NaN outside ``band``.
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s.
+        """
         inside, i, t = self._locate(omega, "nan")
         c = self.curvature()
         h = np.diff(np.log(self.omega))
