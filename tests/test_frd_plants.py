@@ -94,6 +94,13 @@ def test_measured_data_are_not_extrapolated():
     assert R.covers([2 * np.pi * 1.0, 2 * np.pi * 1e4]).all()    # the ends themselves are data
 
 
+def test_measured_data_times_a_gain():
+    R = plant_response(control.frd(LAGGED, GRID))
+    assert np.array_equal((2.5 * R).response, 2.5 * R.response) and np.array_equal((R * 2.5).omega, R.omega)
+    with pytest.raises(TypeError):
+        R * "2"
+
+
 def test_bad_measured_data_are_refused():
     with pytest.raises(ValueError, match="frequencies must increase strictly, got 1 rad/s after 2 rad/s"):
         MeasuredResponse([2.0, 1.0], [1.0, 1.0])
@@ -303,6 +310,11 @@ def test_what_needs_a_model_refuses_measured_data_naming_fit_tf(tmp_path):
              "simulate": lambda: clegg.simulate(loop, t, np.sin(t)),
              "pseudo_sensitivity": lambda: clegg.pseudo_sensitivity(loop, [10.0], 1e-3),
              "export_c": lambda: clegg.export_c(loop, tmp_path / "c"),
+             "sweep": lambda: clegg.sweep(loop, {"k": [0.0, 2.0]}, [10.0], 1e-3, progress=False),
+             "monte_carlo": lambda: clegg.monte_carlo(
+                 loop, clegg.Uncertainty(gain=clegg.Distribution("uniform", (0.9, 1.1))), [10.0], 1e-3, n=2,
+                 progress=False),
+             "tune_time_regularization": lambda: clegg.tune_time_regularization(loop, [1.0, 2.0], [10.0], 1e-3),
              "hbeta(frd, C)": lambda: clegg.hbeta(control.frd(P, GRID), C)}
     for name, call in calls.items():
         with pytest.raises(TypeError, match=r"^plant is measured frequency-response data .* needs a parametric "

@@ -414,6 +414,14 @@ class MeasuredResponse:
     def __reduce__(self):
         return (MeasuredResponse, (np.array(self.omega), np.array(self.response), self.name))
 
+    def __mul__(self, gain):
+        """The data times a real gain (``gain * P``, as for a model)."""
+        if isinstance(gain, bool) or not isinstance(gain, (numbers.Real, np.floating, np.integer)):
+            return NotImplemented
+        return MeasuredResponse(self.omega, float(gain) * self.response, self.name)
+
+    __rmul__ = __mul__
+
     def describe(self):
         """Plain data: the frequencies (rad/s) and the real and imaginary parts."""
         return {"omega": self.omega.tolist(), "re": self.response.real.tolist(),
