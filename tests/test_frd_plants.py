@@ -445,3 +445,17 @@ def test_a_study_file_on_measured_data_refuses_simulation(tmp_path):
     study.write_text(_STUDY.format(frf="missing.csv"))
     with pytest.raises(StudyFileError, match=r"^plant\.frf: path: no such file .*missing\.csv"):
         build(load(study))
+
+
+def test_the_command_line_checks_a_study_on_measured_data(tmp_path, capsys):
+    from clegg.cli import main
+    _csv(tmp_path / "lagged.csv", LAGGED)
+    study = tmp_path / "s.toml"
+    study.write_text(_STUDY.format(frf="lagged.csv"))
+    assert main(["check", str(study)]) == 0
+    out = capsys.readouterr().out
+    assert "SIDF crossover 628.32 rad/s (100.00 Hz), phase margin 40.00 deg" in out
+    assert "theta_N: undecided (beta/p_rho in" in out and "clegg.fit_tf" in out
+    # export simulates the controller against the plant: one line naming fit_tf, exit code 2
+    assert main(["export", str(study), "--out", str(tmp_path / "c")]) == 2
+    assert "clegg.fit_tf" in capsys.readouterr().err

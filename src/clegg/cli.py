@@ -99,7 +99,11 @@ def _cmd_check(args):
         target = (loop,)
     name = args.loop
     m = loop_margins(*target)
-    hb = hbeta(*target)
+    if getattr(target[0], "measured_plant", False):  # measured plant data: theta_N on them, no H_beta LMI
+        from .analysis.stability import theta_n_test
+        hb = theta_n_test(*target)
+    else:
+        hb = hbeta(*target)
     gm = (f"gain margin {m.gm_db:.2f} dB at {m.w_gm:.2f} rad/s (of {m.gms.size} phase crossovers, the one nearest "
           "0 dB)" if m.gms.size else "no phase crossover (gain margin infinite)")
     print(f"{name}: SIDF crossover {m.wc:.2f} rad/s ({m.fc_hz:.2f} Hz), phase margin {m.pm_deg:.2f} deg, "
@@ -108,7 +112,7 @@ def _cmd_check(args):
     print(hb)
     # exit 1 where the loop is known to be unstable; "not certified" alone is not a failure
     unstable = [what for what, bad in (("its SIDF loop by the Nyquist criterion", m.nyquist_stable is False),
-                                       ("its sampled base-linear loop", hb.sampled is not None
+                                       ("its sampled base-linear loop", getattr(hb, "sampled", None) is not None
                                         and not hb.sampled.stable)) if bad]
     if unstable:
         print(f"clegg: failed: {name} is unstable: {' and '.join(unstable)}", file=sys.stderr)
@@ -121,7 +125,7 @@ def _cmd_export(args):
     from .scale.sweeps import apply_setting
     from .studyfile.study_file import build, load
     loop, opt = build(load(args.study))
-    ks = sorted(set(opt["tr_k"]))
+    ks = sorted(set(opt.get("tr_k", [0.0])))   # none without [study] (measured plant data)
     if args.k is None and len(ks) > 1:
         raise UsageError(f"{args.study} studies tr_k = {[float(k) for k in ks]}: choose the one to export with "
                          "--k (0: no time regularization)")

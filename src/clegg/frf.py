@@ -189,7 +189,10 @@ def load_frf(path, *, name=None):
     Returns
     -------
     control.FrequencyResponseData
-        The response at the file's frequencies (``omega`` in rad/s, as python-control keeps it).
+        The response at the file's frequencies (``omega`` in rad/s, as python-control keeps it):
+        a plant for the frequency-domain analyses (``loop_margins``, ``theta_n_test``,
+        ``closed_loop_hosidf``, ``design_cglp_pid``, a ``Loop`` for them), which interpolate
+        between the samples and state their accuracy (``docs/notes/measured-plants.md``).
 
     Raises
     ------

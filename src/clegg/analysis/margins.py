@@ -99,8 +99,8 @@ class LoopMargins(TableResult):
         Estimated relative error ``|d log P|`` of the plant's response at ``wc`` and ``w_gm``
         (the larger): 0 for a parametric plant; for measured
         data that of the interpolation between samples, so the margins are as accurate as the
-        data's grid: phase margins to about ``pm_error_deg``, gain margins to about this
-        fraction, crossovers to about this fraction divided by the slope of ``log|L|``.
+        data's grid: phase margins to about ``pm_error_deg``, gain margins and crossovers to a
+        few times this fraction (a phase error also moves a phase crossover).
 
     Notes
     -----
