@@ -316,7 +316,7 @@ def test_what_needs_a_model_refuses_measured_data_naming_fit_tf(tmp_path):
                  progress=False),
              "tune_time_regularization": lambda: clegg.tune_time_regularization(loop, [1.0, 2.0], [10.0], 1e-3),
              "hbeta(frd, C)": lambda: clegg.hbeta(control.frd(P, GRID), C)}
-    for name, call in calls.items():
+    for call in calls.values():
         with pytest.raises(TypeError, match=r"^plant is measured frequency-response data .* needs a parametric "
                                             r"model; fit one with clegg\.fit_tf"):
             call()

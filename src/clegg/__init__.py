@@ -121,6 +121,7 @@ __all__ = [
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
     "RobustTRChoice",
     "degraded_band", "measured_degraded_band", "DegradedBand",
-    "load_frf", "MeasuredResponse", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
+    "load_frf", "MeasuredResponse", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit",
+    "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
 ]

@@ -321,7 +321,8 @@ class ModelResponse:
         return self.block
 
     def at(self, omega, outside="raise", modal=False):
-        """``P(j omega)`` (``omega`` in rad/s, any shape); ``modal``: by ``freqresp_modal``."""
+        """``P(j omega)`` (``omega`` in rad/s, any shape); ``modal``: by ``freqresp_modal``
+        (``outside`` is that of ``MeasuredResponse.at``: a model covers every frequency)."""
         w = np.asarray(omega, float)
         if modal:
             return freqresp_modal(*self.block.abcd(), w)
@@ -405,11 +406,8 @@ class MeasuredResponse:
             raise TypeError(f"{name} must be a control.FrequencyResponseData, got {type(data).__name__}")
         if data.ninputs != 1 or data.noutputs != 1:
             raise ValueError(f"{name} must be SISO, got {data.noutputs} outputs x {data.ninputs} inputs")
-        h = np.asarray(getattr(data, "frdata", None) if hasattr(data, "frdata") else data.fresp)
-        try:
-            return cls(np.asarray(data.omega, float), h.ravel(), getattr(data, "name", "") or "")
-        except ValueError as exc:
-            raise ValueError(f"{name}: {exc}".replace(f"{name}: plant", name)) from None
+        h = np.asarray(data.frdata if hasattr(data, "frdata") else data.fresp)   # fresp: older python-control
+        return cls(np.asarray(data.omega, float), h.ravel(), getattr(data, "name", "") or "")
 
     def __reduce__(self):
         return (MeasuredResponse, (np.array(self.omega), np.array(self.response), self.name))

@@ -449,8 +449,9 @@ def validate(d):
                and not (measured and sec == "study")]
     simulates = [f"[{sec}]" for sec in ("study", "uncertainty") if sec in d]
     if measured and simulates:
+        verb = "simulates" if len(simulates) == 1 else "simulate"
         problems.found.append(StudyFileError(
-            f"plant.frf: {' and '.join(simulates)} simulate{'s' if len(simulates) == 1 else ''} the loop, which needs a model of the plant, and plant.frf "
+            f"plant.frf: {' and '.join(simulates)} {verb} the loop, which needs a model of the plant, and plant.frf "
             "is measured data: fit one (clegg.fit_tf) and give it as plant.num and plant.den, or leave out "
             f"{' and '.join(simulates)} for the frequency-domain analyses (margins, theta_N)"))
     if missing:  # one line for all of them
