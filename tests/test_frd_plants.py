@@ -279,6 +279,9 @@ def test_degraded_band_of_a_loop_on_measured_data():
         # accuracy (1e-5): the band edges agree to 1e-4 relative
         assert b.lower_hz == pytest.approx(b0.lower_hz, rel=1e-4)
         assert b.upper_hz == pytest.approx(b0.upper_hz, rel=1e-4)
+    # data from 1 Hz only: the band (from 0.59 Hz on the model) runs off the data, and says so
+    short = clegg.degraded_band(clegg.Loop(control.frd(P, GRID), C, 10e3, sensor), 1e-3)
+    assert short.lower_hz == pytest.approx(1.0) and short.bracketed[0] == (False, True)
 
 
 # ----------------------------------------------------------------------------- the loop
