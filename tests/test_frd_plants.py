@@ -219,7 +219,8 @@ def test_closed_loop_hosidf_on_dense_data_matches_the_model(case):
         cl = clegg.closed_loop_hosidf(F, C, f)
     cl0 = clegg.closed_loop_hosidf(P, C, f, method="hosidf", check_orbit=False)
     # S_inf is a smooth function of the P(j n w): its relative error is a few times the largest
-    # |d log P| over the harmonics (plant_rel_error, <= 4e-4 at the 300 Hz resonance); 10x that
+    # |d log P| over the harmonics (plant_rel_error, 6.4e-4 at 100 Hz on the two-mass system, whose
+    # third harmonic is near the resonance; on both plants measured 1.5 to 120 times below it); 10x that
     err = 10 * cl.plant_rel_error + 1e-10
     assert np.all(np.abs(cl.s_inf / cl0.s_inf - 1) <= err)
     assert np.all(np.abs(cl.s_z - cl0.s_z) <= err[:, None] * np.abs(cl0.s_z[:, :1]))
