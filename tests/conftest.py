@@ -1,3 +1,6 @@
+import logging
+import os
+import time
 import warnings
 
 import matplotlib
@@ -56,3 +59,52 @@ def dask_client(dask_cluster):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.Client(dask_cluster) as client:
         yield client
+
+
+# ----------------------------------------------------------------------------- kernel compiles
+# Every kernel compile announced by clegg.simulation.compile_notice, charged to the test that ran
+# it (those under 1 s are test stand-ins); the terminal summary lists them (where a cold run's
+# time goes). CLEGG_COMPILE_LOG=path
+# also appends them to that file as "seconds<TAB>test<TAB>what" lines.
+
+class _CompileLog(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.test = "(collection)"
+        self.events = []
+
+    def emit(self, record):
+        msg = record.getMessage()
+        if msg.startswith("compiled ") and float(msg.rsplit(" in ", 1)[1].split()[0]) >= 1.0:
+            self.events.append((float(msg.rsplit(" in ", 1)[1].split()[0]), self.test, msg.split(" in ")[0]))
+
+
+_compile_log = _CompileLog()
+
+
+def pytest_sessionstart(session):
+    logger = logging.getLogger("clegg.simulation")
+    logger.addHandler(_compile_log)
+    if logger.level == logging.NOTSET or logger.level > logging.INFO:
+        logger.setLevel(logging.INFO)
+    _compile_log.t0 = time.monotonic()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _compile_log.test = item.nodeid
+    yield
+
+
+def pytest_terminal_summary(terminalreporter):
+    ev = _compile_log.events
+    if not ev:
+        return
+    total = sum(e[0] for e in ev)
+    terminalreporter.write_sep("-", f"kernel compiles: {len(ev)}, {total:.0f} s")
+    for s, test, what in sorted(ev, reverse=True):
+        terminalreporter.write_line(f"{s:7.1f} s  {test}  {what.removeprefix('compiled ')}")
+    path = os.environ.get("CLEGG_COMPILE_LOG")
+    if path:
+        with open(path, "a", encoding="utf-8") as f:
+            f.writelines(f"{s:.1f}\t{test}\t{what}\n" for s, test, what in ev)

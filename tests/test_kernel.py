@@ -61,7 +61,7 @@ def test_fast_path_equals_generic_oracle_bit_for_bit(seed, orders, gamma, q, noi
     N = 3000
     r = 30e-6 * np.sin(2 * np.pi * rng.uniform(2, 200) * np.arange(N) / loop.fs)
     d = 1e-3 * rng.standard_normal(N) if rng.random() < 0.5 else None
-    fast = batch.simulate_traces(a, r, d, thresh=1.0)
+    fast = batch.simulate_traces(a, r, d, thresh=1.0, generic=False)
     gen = batch.simulate_traces(a, r, d, thresh=1.0, generic=True)
     for x, y in zip(fast, gen):
         np.testing.assert_array_equal(x, y)

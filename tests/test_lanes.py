@@ -223,9 +223,13 @@ def test_pseudo_sensitivity_is_the_same_with_and_without_lanes(sensor, monkeypat
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3, s, clegg.TimeRegularization(7e-4))
     f = np.geomspace(20, 800, 24)
     calls = []
-    real = batch._call_lanes
-    monkeypatch.setattr(batch, "_call_lanes", lambda *a: calls.append(a[1].size) or real(*a))
-    with_lanes = clegg.pseudo_sensitivity(loop, f, 1e-3)
+    real = lanes.run_lanes
+    monkeypatch.setattr(lanes, "run_lanes", lambda *a: calls.append(a[7].size) or real(*a))
+    old = clegg.simulation.kernel_policy("fast")      # the lane kernel whatever its compile costs
+    try:
+        with_lanes = clegg.pseudo_sensitivity(loop, f, 1e-3)
+    finally:
+        clegg.simulation.kernel_policy(old)
     assert calls, "the lane kernel was not used"
     monkeypatch.setattr(lanes, "MIN_ACTIVE", 10**9)     # the scalar kernel only
     calls.clear()

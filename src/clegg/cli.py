@@ -31,7 +31,12 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_paper(args):
     from .fileio import ensure_folder
     from .paper.run import run_paper
-    out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, threads=args.threads, quiet=args.quiet)
+    from .simulation.paths import kernel_policy
+    old = kernel_policy("fast")   # many long sweeps of two loops: their fastest kernels pay
+    try:
+        out = run_paper(ensure_folder(args.out, "--out"), quick=args.quick, threads=args.threads, quiet=args.quiet)
+    finally:
+        kernel_policy(old)
     import json
 
     from .paper.common import verdict_counts

@@ -17,6 +17,7 @@ from ..lti import abcd
 from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
+from .paths import compile_kernels, kernel_policy
 from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
 from .sinusoid import ConvergenceWarning, DivergenceWarning
 
@@ -379,5 +380,6 @@ def simulate_open_loop(obj, t, e, rho=0.0):
     return OpenLoopResult(t, e, u, rt)
 
 
-__all__ = ["simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
+__all__ = ["simulate", "simulate_open_loop", "compile_kernels", "kernel_policy", "SimulationResult", "OpenLoopResult",
+           "DivergenceWarning",
            "ConvergenceWarning"]

@@ -9,7 +9,7 @@ import numba
 import numpy as np
 
 from .. import _validate as V
-from . import compile_notice, pack, products, rng, scalar, step
+from . import compile_notice, pack, paths, products, rng, scalar, step
 from . import lanes as lanes_kernel
 from .cache import call_rebuilding
 from .pack import OVERFLOW_BOUND, LoopArrays, Packed, sampled_closed_loop  # noqa: F401 (re-exported)
@@ -26,20 +26,27 @@ _DISPATCHERS = (scalar.run_batch, scalar.run_one, products._affine_arrays, produ
                 products._store_array, lanes_kernel._run_share, lanes_kernel._segment, pack.offsets, step.noise,
                 rng.splitmix)
 _NO_TABLE = np.zeros((1, 1))
+_ONE_INDEX = np.zeros(1, np.int64)
 
 
-def advance(packed, idx, k_target, *, threads=None, generic=False, progress=None, lanes=None):
+def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None, lanes=None):
     """Advance loops ``idx`` of ``packed`` to sample ``k_target`` (one value or one per index).
 
     Loops that diverge stop there. ``progress(n)`` is called after each kernel call with the
-    number of loop-steps it ran. ``generic=True`` runs the non-unrolled oracle specialisation.
+    number of loop-steps it ran.
 
-    ``lanes``: ``None`` (default) runs the lane kernel (``clegg.simulation.lanes``) while at least
-    ``lanes.MIN_ACTIVE`` loops per thread are live (and no traces are recorded), the scalar
-    kernel for the rest; ``True`` / ``False`` force one or the other throughout. Both give the
-    same numbers bit for bit, so the choice may change from one kernel call to the next.
+    ``generic``: ``None`` (default) chooses the kernel per call (``clegg.simulation.paths``: the
+    generic scalar kernel for orders whose unrolled kernels are not compiled, unless the work
+    pays for their compile); ``True`` runs the generic (array) scalar kernel, the oracle;
+    ``False`` the unrolled kernels. ``lanes``: ``None`` (default) runs the lane kernel
+    (``clegg.simulation.lanes``) while at least ``lanes.MIN_ACTIVE`` loops per thread are live
+    (and no traces are recorded) and it is compiled or worth compiling, the scalar kernel for
+    the rest; ``True`` / ``False`` force one or the other throughout. All give the same numbers
+    bit for bit, so the choice may change from one kernel call to the next.
     """
     threads = V.threads(threads)
+    if generic is not None:
+        generic = V.boolean("generic", generic)
     if lanes is not None:
         lanes = V.boolean("lanes", lanes)
         if lanes and (generic or packed.trace.shape[2] > 0):
@@ -49,8 +56,9 @@ def advance(packed, idx, k_target, *, threads=None, generic=False, progress=None
     if idx.size == 0:
         return
     target = np.broadcast_to(np.asarray(k_target, np.int64), idx.shape).copy()
-    zp, zc = packed.likes(generic)
     threads = int(threads or numba.get_num_threads())
+    L = packed.layout
+    order_key = (L.npl, L.nc)
     while True:
         k = packed.k[idx]
         live = (k < target) & ~packed.diverged[idx]
@@ -58,18 +66,78 @@ def advance(packed, idx, k_target, *, threads=None, generic=False, progress=None
             return
         act, tgt = idx[live], target[live]
         before = int(packed.k[act].sum())
-        if lanes or (lanes is None and not generic and packed.trace.shape[2] == 0
+        steps = int(tgt.sum()) - before
+        scalar_call = _choose_scalar(packed, act, tgt, threads, generic, steps + paths.steps_run(order_key))
+        done, lane_call = 0, None
+        if lanes or (lanes is None and generic is not True and packed.trace.shape[2] == 0
                      and act.size >= lanes_kernel.MIN_ACTIVE * min(act.size, threads)):
-            if _call_lanes(packed, act, tgt, threads, zp, zc, 1 if lanes else lanes_kernel.MIN_ACTIVE,
-                           progress is not None) == 0:
-                _call_scalar(packed, act, tgt, threads, zp, zc, progress is not None)
-        else:
-            _call_scalar(packed, act, tgt, threads, zp, zc, progress is not None)
+            lane_call = _lane_call(packed, act, tgt, threads, 1 if lanes else lanes_kernel.MIN_ACTIVE)
+            if lanes is None:
+                best, why = paths.choose({scalar_call.path: scalar_call.ready, paths.LANES: lane_call.ready},
+                                         L.npl, L.nc, steps + paths.steps_run(lane_call.key))
+                lane_call.why = why
+            if lanes or best == paths.LANES:
+                done = _run(lane_call, progress is not None)
+        if done == 0:
+            _run(scalar_call, progress is not None)
+        ran = int(packed.k[act].sum()) - before
+        paths.count(order_key, ran)
+        if lane_call is not None:   # work the lane kernel could have done (rent-or-buy)
+            paths.count(lane_call.key, ran)
         if progress is not None:
-            progress(int(packed.k[act].sum()) - before)
+            progress(ran)
 
 
-def _call_scalar(packed, act, tgt, threads, zp, zc, progress=False):
+class _Call:
+    """One prepared kernel call: its path, its kernel's key (``paths.is_ready``), the compiled
+    entry and a representative argument list (for the compile check), and ``run()``."""
+
+    def __init__(self, path, key, dispatcher, args, run, variant):
+        self.path, self.key, self.dispatcher, self.args, self.run = path, key, dispatcher, args, run
+        self.variant, self.why = variant, ""
+
+    @property
+    def ready(self):
+        return paths.is_ready(self.key, self.dispatcher, self.args)
+
+
+def _scalar_call(packed, act, tgt, threads, generic):
+    zp, zc = packed.likes(generic)
+    L = packed.layout
+    key = (paths.GENERIC, 0, 0, ()) if generic else (paths.UNROLLED, L.npl, L.nc, ())
+    args = (packed.P, packed.IP, packed.S, packed.IS, packed.stats, packed.trace, packed.trace_reset, packed.r_tab,
+            packed.d_tab, _ONE_INDEX, _ONE_INDEX, 1, zp, zc)
+    return _Call(paths.GENERIC if generic else paths.UNROLLED, key, scalar.run_batch, args,
+                 lambda: _call_scalar(packed, act, tgt, threads, zp, zc), (isinstance(zp, tuple),))
+
+
+def _choose_scalar(packed, act, tgt, threads, generic, steps):
+    """The scalar kernel call that ``generic`` forces, or (``None``) the one of least expected
+    time for ``steps`` loop-steps (``paths.choose``)."""
+    if generic is not None:
+        return _scalar_call(packed, act, tgt, threads, generic)
+    calls = {paths.GENERIC: _scalar_call(packed, act, tgt, threads, True),
+             paths.UNROLLED: _scalar_call(packed, act, tgt, threads, False)}
+    L = packed.layout
+    best, why = paths.choose({p: c.ready for p, c in calls.items()}, L.npl, L.nc, steps)
+    calls[best].why = why
+    return calls[best]
+
+
+def _run(call, progress=False):
+    """Run a prepared call, announced if it compiles (``compile_notice``); returns what its
+    ``run()`` returns."""
+    zp, zc = call.args[-4:-2] if call.path == paths.LANES else call.args[-2:]
+    L = (len(zp), len(zc))
+    kernel = "lanes" if call.path == paths.LANES else "scalar"
+    with compile_notice.notice(kernel, call.dispatcher, call.args, *L, call.variant, progress=progress,
+                               will=not call.ready, path=call.path, why=call.why):
+        out = call.run()
+    paths.mark_ready(call.key)
+    return out
+
+
+def _call_scalar(packed, act, tgt, threads, zp, zc):
     """One scalar kernel call: every loop advanced by at most one time slice."""
     slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
     k_stop = packed.k.copy()
@@ -79,15 +147,16 @@ def _call_scalar(packed, act, tgt, threads, zp, zc, progress=False):
     n_chunks = int(min(act.size, threads))
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.stats, packed.trace, packed.trace_reset, packed.r_tab,
             packed.d_tab, order, k_stop, n_chunks, zp, zc)
-    with kernel_threads(n_chunks), compile_notice.notice("scalar", scalar.run_batch, args, len(zp), len(zc),
-                                                         (isinstance(zp, tuple),), progress=progress):
+    with kernel_threads(n_chunks):
         call_rebuilding(scalar.run_batch, _DISPATCHERS, *args)
 
 
-def _call_lanes(packed, act, tgt, threads, zp, zc, min_active, progress=False):
-    """One lane kernel call: every loop towards its target, longest first, until about
-    ``STEPS_PER_CALL`` loop-steps are done (not sliced per loop: the lanes stay balanced).
-    Returns the loop-steps done (0: too few loops to keep ``min_active`` lanes busy)."""
+def _lane_call(packed, act, tgt, threads, min_active):
+    """The lane kernel call for loops ``act`` towards ``tgt``: every loop towards its target,
+    longest first, until about ``STEPS_PER_CALL`` loop-steps are done (not sliced per loop: the
+    lanes stay balanced). Its ``run()`` returns the loop-steps done (0: too few loops to keep
+    ``min_active`` lanes busy)."""
+    zp, zc = packed.likes(False)
     k_stop = packed.k.copy()
     k_stop[act] = tgt
     order = act[np.argsort(-(tgt - packed.k[act]), kind="stable")]
@@ -105,9 +174,10 @@ def _call_lanes(packed, act, tgt, threads, zp, zc, min_active, progress=False):
             max(1, STEPS_PER_CALL // n_threads), min_active, zp, zc, zn, zt)
     # run_lanes is plain Python: the compiled entry is _run_share(thread, n_threads, <the rest>)
     share_args = (0, n_threads) + args[:9] + args[10:]
-    with compile_notice.notice("lanes", lanes_kernel._run_share, share_args, len(zp), len(zc), (len(zn), len(zt)),
-                               progress=progress):
-        return call_rebuilding(lanes_kernel.run_lanes, _DISPATCHERS, *args)
+    L = packed.layout
+    variant = (len(zn), len(zt))
+    return _Call(paths.LANES, (paths.LANES, L.npl, L.nc, variant), lanes_kernel._run_share, share_args,
+                 lambda: call_rebuilding(lanes_kernel.run_lanes, _DISPATCHERS, *args), variant)
 
 
 def _discretize(loop):
@@ -155,12 +225,12 @@ def trace_bytes(n_samples, decimate=1, disturbance=False):
     return int(n_samples * (8 + (8 if disturbance else 0) + 1) + 24 * -(-n_samples // decimate))
 
 
-def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=False, decimate=1):
+def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, decimate=1):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
     Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``: the
     traces at every ``decimate``-th sample, the reset flags at every sample; trace samples from
-    a divergence on are NaN (they were never computed).
+    a divergence on are NaN (they were never computed). ``generic``: as in ``advance``.
     """
     N = r.size
     pk = Packed([arrays], thresh=[thresh], r_rows=[0], d_rows=[-1 if d is None else 0], record_steps=N,
@@ -170,10 +240,14 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=False, 
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
     # advance(pk, [0], N, threads=1, generic=generic), without its batch bookkeeping: one loop
     # with traces always runs the scalar kernel, in slices of STEPS_PER_CALL
-    zp, zc = pk.likes(generic)
+    if generic is not None:
+        generic = V.boolean("generic", generic)
     act, tgt = np.zeros(1, np.int64), np.full(1, N, np.int64)
+    order_key = arrays.orders
     while pk.IS[0, pack.J_K] < N and pk.IS[0, pack.J_STATUS] != pack.DIVERGED:
-        _call_scalar(pk, act, tgt, 1, zp, zc)
+        k0 = int(pk.IS[0, pack.J_K])
+        _run(_choose_scalar(pk, act, tgt, 1, generic, N - k0 + paths.steps_run(order_key)))
+        paths.count(order_key, int(pk.IS[0, pack.J_K]) - k0)
     div_k = int(pk.div_k[0])
     y, ym, u = pk.trace[0, 0], pk.trace[1, 0], pk.trace[2, 0]
     if div_k >= 0:

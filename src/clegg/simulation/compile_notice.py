@@ -30,11 +30,15 @@ from ..progress import notices_on_stderr
 
 logger = logging.getLogger("clegg.simulation")
 
-#: Rough first-compile time of the scalar kernel: ``SECONDS_PER_STATE_SQUARED * (plant states +
-#: controller states) ** 2`` s, from ``benchmarks/compile_times.py`` on this project's shared 2-core
-#: machine (25 s for the paper's 2 + 4 states at load 8; 40-160 s for 6-12 states at load 10-14;
-#: figures in benchmarks/README.md). A quiet or faster machine compiles sooner.
-SECONDS_PER_STATE_SQUARED = 0.7
+#: Rough first-compile time of the unrolled scalar kernel: ``COMPILE_S_BASE +
+#: SECONDS_PER_STATE_SQUARED * (plant states + controller states) ** 2`` s, from
+#: ``benchmarks/compile_times.py`` on this project's 2-core machine, quiet (12-14 s for 2 + 4
+#: states, 17-20 s for 4 + 5, 19-27 s for 6 + 6 and 8 + 4, 28 s for 8 + 6; figures in
+#: benchmarks/README.md). A loaded machine takes 2-5 times as long.
+COMPILE_S_BASE = 9.0
+SECONDS_PER_STATE_SQUARED = 0.1
+#: The generic scalar kernel's one compile (every order), s, measured the same way.
+GENERIC_COMPILE_S = 10.0
 #: The lane kernel's first compile, relative to the scalar kernel's (367 s against 116 s for 2 + 4
 #: states, measured in one process at load 12).
 LANES_FACTOR = 3.0
@@ -46,7 +50,7 @@ _lock = threading.Lock()
 
 def estimate_s(npl, nc, kernel="scalar"):
     """The rough compile time quoted in the notice, s."""
-    t = SECONDS_PER_STATE_SQUARED * (npl + nc) ** 2
+    t = COMPILE_S_BASE + SECONDS_PER_STATE_SQUARED * (npl + nc) ** 2
     return t * (LANES_FACTOR if kernel == "lanes" else 1.0)
 
 
@@ -68,14 +72,34 @@ def will_compile(dispatcher, args):
         return False
 
 
-def message(npl, nc, kernel="scalar"):
-    """The notice's text."""
-    return (f"compiling {_KERNELS[kernel]} for a {npl}-state plant and a {nc}-state controller, once "
+def message(npl, nc, kernel="scalar", path=None, why=""):
+    """The notice's text: the kernel compiled, for which loop, and why (``path``, ``why``: the
+    choice of ``clegg.simulation.paths``)."""
+    if path == "generic":
+        return (f"compiling the generic simulation kernel, once for every plant and controller order "
+                f"(~{GENERIC_COMPILE_S:.0f} s), for a {npl}-state plant and a {nc}-state controller: their unrolled "
+                f"kernel (~{estimate_s(npl, nc):.0f} s to compile) is not compiled; "
+                "clegg.simulation.compile_kernels(loop) compiles it")
+    text = (f"compiling {_KERNELS[kernel]} for a {npl}-state plant and a {nc}-state controller, once "
             f"(~{estimate_s(npl, nc, kernel):.0f} s)")
+    return f"{text}: {why}" if why else text
+
+
+def running_generic(npl, nc, why):
+    """The line said when a loop runs on the generic kernel, compiled already, because its
+    unrolled kernel is not."""
+    return (f"running the generic simulation kernel for a {npl}-state plant and a {nc}-state controller: {why} "
+            f"(clegg.simulation.compile_kernels(loop) compiles it, ~{estimate_s(npl, nc):.0f} s)")
+
+
+def _say(text, progress):
+    logger.info(text)
+    if progress or notices_on_stderr():
+        print(f"clegg: {text}", file=sys.stderr, flush=True)
 
 
 @contextlib.contextmanager
-def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False):
+def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False, will=None, path=None, why=""):
     """Around one kernel call: announce it first if it will compile (once per process and
     specialisation), and log how long it took.
 
@@ -90,6 +114,12 @@ def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False):
         Whatever else selects the specialisation (generic path, noise, tables).
     progress : bool
         The call shows progress: the notice goes to stderr as well.
+    will : bool, optional
+        Whether the call compiles, when the caller knows (default: ``will_compile``).
+    path, why : str
+        The path chosen (``"generic"``, ``"unrolled"``, ``"lanes"``) and why (``paths.choose``).
+        A loop run on the generic kernel, compiled already, because its unrolled kernel is not
+        is said once per process and orders when ``why`` is given.
     """
     marker = (kernel, id(dispatcher), npl, nc, variant)
     if marker in _checked:
@@ -98,14 +128,16 @@ def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False):
     with _lock:
         first = marker not in _checked
         _checked.add(marker)
-    if not first or not will_compile(dispatcher, args):
+    if first and will is None:
+        will = will_compile(dispatcher, args)
+    if not first or not will:
+        if first and path == "generic" and why:
+            _say(running_generic(npl, nc, why), progress)
         yield
         return
-    text = message(npl, nc, kernel)
-    logger.info(text)
-    if progress or notices_on_stderr():
-        print(f"clegg: {text}", file=sys.stderr, flush=True)
+    what = "the generic simulation kernel" if path == "generic" else _KERNELS[kernel]
+    _say(message(npl, nc, kernel, path, why), progress)
     t0 = time.monotonic()
     yield
-    logger.info("compiled %s for a %d-state plant and a %d-state controller in %.1f s", _KERNELS[kernel], npl, nc,
+    logger.info("compiled %s for a %d-state plant and a %d-state controller in %.1f s", what, npl, nc,
                 time.monotonic() - t0)

@@ -140,7 +140,7 @@ def refuse_budget(freqs_hz, worst, max_steps, opts, samples=None):
         + ("" if samples is None else f", or run fewer samples (n = {samples})"))
 
 
-def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=False,
+def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_STEPS, progress=None, generic=None,
                    lanes=None):
     """S_sigma of many independent points, batched, with steady-state detection.
 
@@ -154,8 +154,9 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
         Refuse (``ValueError``, with the estimate) when the worst case needs more loop-steps.
     progress : callable, optional
         Called with the number of loop-steps of each kernel call.
-    generic : bool
-        Use the non-unrolled kernel specialisation (the oracle of the fast one).
+    generic : bool, optional
+        ``True``: the generic (array) kernel, the oracle of the unrolled one; ``False``: the
+        unrolled kernels; default: chosen per call (``batch.advance``). The same numbers.
     lanes : bool, optional
         Lane kernel or scalar kernel (``batch.advance``; default: chosen per call). The same
         numbers either way.
