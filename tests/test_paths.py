@@ -72,7 +72,8 @@ def test_runs_that_pay_for_the_compile_compile_the_unrolled_kernel(fresh, monkey
     process (with the next run's) would have paid for the compile; then one notice, the unrolled
     kernel, the same numbers."""
     # a compile of the unrolled 2 + 4-state kernel worth 5,000 generic-minus-unrolled loop-steps
-    monkeypatch.setattr(paths, "UNROLLED_STEPS_PER_S", 5000 * (paths.GENERIC_COST - 1) / compile_notice.estimate_s(2, 4))
+    rate = 5000 * (paths.GENERIC_COST - 1) / compile_notice.estimate_s(2, 4)
+    monkeypatch.setattr(paths, "UNROLLED_STEPS_PER_S", rate)
     brk = paths.compile_steps(paths.UNROLLED, 2, 4) / (paths.GENERIC_COST - 1)
     assert 4000 < brk < 6000
     loop = mass_loop()

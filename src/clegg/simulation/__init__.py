@@ -17,8 +17,8 @@ from ..lti import abcd
 from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
-from .paths import compile_kernels, kernel_policy
 from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
+from .paths import compile_kernels, kernel_policy
 from .sinusoid import ConvergenceWarning, DivergenceWarning
 
 MODES = ("sampled", "continuous")

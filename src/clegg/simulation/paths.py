@@ -213,8 +213,9 @@ def compile_kernels(loop, *, lanes=True):
             batch.advance(pk, [0], 8, threads=1, generic=False, lanes=True)
     for key in _compiled[before:]:
         path, _, _, variant = key
-        what = f"the {'lane ' if path == LANES else ''}simulation kernel for a {npl}-state plant and a {nc}-state controller"
+        kind = "lane simulation kernel" if path == LANES else "simulation kernel"
+        what = f"the {kind} for a {npl}-state plant and a {nc}-state controller"
         if path == LANES:
-            what += " (" + ("reference tables" if variant[1] else "sine reference") + (", noise)" if variant[0] else ")")
+            what += f" ({'reference tables' if variant[1] else 'sine reference'}{', noise' if variant[0] else ''})"
         done.append(what)
     return done
