@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -136,6 +137,7 @@ def main(argv=None):
                     help="a clegg src folder to time (repeatable; default: this tree's)")
     ap.add_argument("--what", default="simulate,sigma", help="simulate, sigma or both")
     ap.add_argument("--rates", action="store_true", help="also the generic and unrolled loop-steps/s per pair")
+    ap.add_argument("--rates-only", action="store_true", help="only those")
     ap.add_argument("--lanes", action="store_true",
                     help="also time the lane kernel's first S_sigma sweep (32 frequencies) for the first pair")
     ap.add_argument("--shared-cache", action="store_true",
@@ -150,34 +152,42 @@ def main(argv=None):
     print(f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'tree':>24s} {'call':>8s} {'plant':>5s} {'ctrl':>4s} {'import+build s':>14s} {'first call s':>12s} "
           f"{'second call ms':>14s}  notice")
-    for src in srcs:
-        with tempfile.TemporaryDirectory(prefix="clegg-numba-shared-") as shared:
-            for i, (npl, nc) in enumerate(pairs):
-                for what in whats:
-                    r = first_calls(npl, nc, src, what, lanes=args.lanes and i == 0 and what == "sigma",
-                                    cache=shared if args.shared_cache else None)
-                    r.update(src=src, call=what, plant_states=npl, controller_states=nc,
-                             load=os.getloadavg()[0])
-                    rows.append(r)
-                    second = (" (and before the second call: " + str(r["notice_second_call"]) + ")"
-                              if r["notice_second_call"] else "")
-                    print(f"{src[-24:]:>24s} {what:>8s} {npl:5d} {nc:4d} {r['import_and_build_s']:14.2f} "
-                          f"{r['first_call_s']:12.1f} {1e3 * r['second_call_s']:14.2f}  "
-                          f"{' | '.join(r['notice_first_call']) or 'no notice'}{second}", flush=True)
-                    if "lanes_first_call_s" in r:
-                        print(f"      lane kernel: first S_sigma sweep {r['lanes_first_call_s']:.1f} s, second "
-                              f"{r['lanes_second_call_s']:.2f} s  {' | '.join(r['notice_lanes_first_call'])}",
-                              flush=True)
-    rates = []
-    if args.rates:
-        print(f"{'plant':>5s} {'ctrl':>4s} {'generic steps/s':>16s} {'unrolled steps/s':>17s} {'ratio':>6s}")
+    # the trees interleaved pair by pair, so that they see the same load
+    shared = {src: tempfile.mkdtemp(prefix="clegg-numba-shared-") for src in srcs}
+    for i, (npl, nc) in enumerate([] if args.rates_only else pairs):
+        for what in whats:
+            for src in srcs:
+                r = first_calls(npl, nc, src, what, lanes=args.lanes and i == 0 and what == "sigma",
+                                cache=shared[src] if args.shared_cache else None)
+                r.update(src=src, call=what, plant_states=npl, controller_states=nc, load=os.getloadavg()[0])
+                rows.append(r)
+                second = (" (and before the second call: " + str(r["notice_second_call"]) + ")"
+                          if r["notice_second_call"] else "")
+                print(f"{src[-24:]:>24s} {what:>8s} {npl:5d} {nc:4d} {r['import_and_build_s']:14.2f} "
+                      f"{r['first_call_s']:12.1f} {1e3 * r['second_call_s']:14.2f}  "
+                      f"{' | '.join(r['notice_first_call']) or 'no notice'}{second}", flush=True)
+                if "lanes_first_call_s" in r:
+                    print(f"      lane kernel: first S_sigma sweep {r['lanes_first_call_s']:.1f} s, second "
+                          f"{r['lanes_second_call_s']:.2f} s  {' | '.join(r['notice_lanes_first_call'])}",
+                          flush=True)
+    for d in shared.values():
+        shutil.rmtree(d, ignore_errors=True)
+    if len(srcs) == 2 and rows:
+        print(f"first call, {srcs[0][-24:]} / {srcs[1][-24:]}:")
+        by = {(r["src"], r["call"], r["plant_states"], r["controller_states"]): r["first_call_s"] for r in rows}
         for npl, nc in pairs:
-            with tempfile.TemporaryDirectory(prefix="clegg-numba-cache-") as tmp:
+            print(f"{npl:5d} {nc:4d}  " + "  ".join(
+                f"{what} {by[(srcs[0], what, npl, nc)] / by[(srcs[1], what, npl, nc)]:5.1f}x" for what in whats))
+    rates = []
+    if args.rates or args.rates_only:
+        print(f"{'plant':>5s} {'ctrl':>4s} {'generic steps/s':>16s} {'unrolled steps/s':>17s} {'ratio':>6s}")
+        with tempfile.TemporaryDirectory(prefix="clegg-numba-cache-") as tmp:
+            for npl, nc in pairs:
                 r = child(RATES, [npl, nc, "rates"], srcs[-1], tmp)
-            r.update(plant_states=npl, controller_states=nc, load=os.getloadavg()[0])
-            rates.append(r)
-            print(f"{npl:5d} {nc:4d} {r['generic_steps_per_s']:16.3g} {r['unrolled_steps_per_s']:17.3g} "
-                  f"{r['unrolled_steps_per_s'] / r['generic_steps_per_s']:6.2f}", flush=True)
+                r.update(plant_states=npl, controller_states=nc, load=os.getloadavg()[0])
+                rates.append(r)
+                print(f"{npl:5d} {nc:4d} {r['generic_steps_per_s']:16.3g} {r['unrolled_steps_per_s']:17.3g} "
+                      f"{r['unrolled_steps_per_s'] / r['generic_steps_per_s']:6.2f}", flush=True)
     result = {"date": time.strftime("%Y-%m-%d"), "python": sys.version.split()[0],
               "load_average": os.getloadavg(), "rows": rows, "rates": rates}
     Path(args.out).write_text(json.dumps(result, indent=2))
