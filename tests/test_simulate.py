@@ -203,8 +203,10 @@ def test_bad_input(call, arg):
 
 
 def test_generated_kernel_for_other_orders_matches_reference():
-    """The kernel is generated per (plant order, controller order): check a 3-state plant with
-    a 6-state controller (CgLp2 behind a PID) against the python-control reference."""
+    """Other orders than the paper's: a 3-state plant with a 6-state controller (CgLp2 behind a
+    PID) against the python-control reference, through whichever kernel simulate chooses for
+    them (the generic one unless their unrolled kernel is compiled; both give the same numbers
+    bit for bit, test_kernel.py)."""
     plant = systems.stage_plant() * control.tf([1.0], [1 / 5000.0, 1.0])
     ctrl = clegg.ResetController(clegg.cglp2(700.0, 0.7, 800.0, 9000.0, 0.2), post=systems.stage_controller().post)
     loop = clegg.Loop(plant, ctrl, 10e3, clegg.Sensor(clegg.Quantizer(q=1e-7)),

@@ -1,11 +1,23 @@
 """Say so before numba compiles a kernel specialisation, instead of pausing silently.
 
-The kernels are compiled once per (plant states, controller states) pair (and, for the lane
-kernel, per noise/table variant) and kept in numba's disk cache (``NUMBA_CACHE_DIR``, by default
-``__pycache__`` next to the kernel files). A first call for a pair that is in neither this
-process nor that cache compiles for tens of seconds. Before such a call one line is emitted::
+The unrolled kernels are compiled once per (plant states, controller states) pair (and, for the
+lane kernel, per noise/table variant), the generic scalar kernel once for every pair; all are
+kept in numba's disk cache (``NUMBA_CACHE_DIR``, by default ``__pycache__`` next to the kernel
+files). A call that needs a kernel in neither this process nor that cache compiles for 10-30 s
+(2-5x that on a loaded machine; ``clegg.simulation.paths`` decides which kernel a call takes).
+Before such a call one line says which kernel and why::
 
-    clegg: compiling the simulation kernel for a 6-state plant and a 5-state controller, once (~85 s)
+    clegg: compiling the simulation kernel for a 6-state plant and a 5-state controller, once
+    (~21 s): the run's ~2e+08 loop-steps pay for it
+
+and a loop that runs on the generic kernel because its unrolled kernel is not compiled is named
+once per process::
+
+    clegg: running the generic simulation kernel for a 6-state plant and a 5-state controller:
+    its unrolled kernel runs 10.0x faster per step but is not compiled; worth it from ~7e+07
+    loop-steps (clegg.simulation.compile_kernels(loop) compiles it, ~21 s)
+
+(each one line).
 
 It always goes to the ``logging`` logger ``clegg.simulation`` at INFO (invisible unless the
 application configures logging); it is also printed on stderr when clegg's progress output is

@@ -69,6 +69,11 @@ def kernel_policy(policy=None):
         kernel unless the run is long enough to pay for their compile; ``"fast"``: the fastest
         kernel always, compiled first if need be (the choice of long sessions). The numbers are
         the same either way. ``None`` leaves the setting as it is.
+
+    Returns
+    -------
+    str
+        The setting before the call.
     """
     old = _policy[0]
     if policy is not None:
