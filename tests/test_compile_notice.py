@@ -69,7 +69,11 @@ def test_a_new_signature_compiles_then_is_known_in_process_and_on_disk(probe, tm
 def test_the_kernel_of_a_loop_that_ran_is_not_announced():
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3)
     t = np.arange(200) / loop.fs
-    clegg.simulate(loop, t, 1e-6)
+    old = clegg.simulation.kernel_policy("fast")    # the unrolled kernel, whatever is cached
+    try:
+        clegg.simulate(loop, t, 1e-6)
+    finally:
+        clegg.simulation.kernel_policy(old)
     pk = batch.Packed([batch.loop_arrays(loop)], thresh=[1.0], r_rows=[0], d_rows=[-1], record_steps=t.size)
     zp, zc = pk.likes()
     args = (pk.P, pk.IP, pk.S, pk.IS, pk.stats, pk.trace, pk.trace_reset, pk.r_tab, pk.d_tab,
