@@ -49,8 +49,8 @@ logger = logging.getLogger("clegg.simulation")
 #: benchmarks/README.md). A loaded machine takes 2-5 times as long.
 COMPILE_S_BASE = 9.0
 SECONDS_PER_STATE_SQUARED = 0.1
-#: The generic scalar kernel's one compile (every order), s, measured the same way.
-GENERIC_COMPILE_S = 10.0
+#: The generic scalar kernel's one compile (every order), s, measured the same way (12 s at load 3).
+GENERIC_COMPILE_S = 12.0
 #: The lane kernel's first compile, relative to the scalar kernel's (367 s against 116 s for 2 + 4
 #: states, measured in one process at load 12).
 LANES_FACTOR = 3.0
