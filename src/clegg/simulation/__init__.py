@@ -18,6 +18,7 @@ from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
 from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
+from .paths import compile_kernels, kernel_policy
 from .sinusoid import ConvergenceWarning, DivergenceWarning
 
 MODES = ("sampled", "continuous")
@@ -379,5 +380,6 @@ def simulate_open_loop(obj, t, e, rho=0.0):
     return OpenLoopResult(t, e, u, rt)
 
 
-__all__ = ["simulate", "simulate_open_loop", "SimulationResult", "OpenLoopResult", "DivergenceWarning",
+__all__ = ["simulate", "simulate_open_loop", "compile_kernels", "kernel_policy", "SimulationResult", "OpenLoopResult",
+           "DivergenceWarning",
            "ConvergenceWarning"]
