@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -111,7 +112,17 @@ def test_the_cli_turns_the_stderr_notice_on_unless_quiet(monkeypatch):
     seen = []
     monkeypatch.setattr(cli, "_cmd_run", lambda args: seen.append(progress.notices_on_stderr()) or 0)
     before = progress.notices_on_stderr()
-    assert cli.main(["run", "study.toml"]) == 0
-    assert cli.main(["run", "study.toml", "--quiet"]) == 0
+    study = str(Path(__file__).parents[1] / "examples" / "mass.toml")   # read before the command runs
+    assert cli.main(["run", study]) == 0
+    assert cli.main(["run", study, "--quiet"]) == 0
     assert seen == [True, False]
     assert progress.notices_on_stderr() is before
+
+
+def test_each_lane_variant_says_what_it_is_compiled_for():
+    # the lane kernel compiles once per (orders, noise, tables): two notices for the same orders differ
+    texts = [compile_notice.message(2, 4, "lanes", variant=v) for v in ((0, 0), (1, 0), (1, 1), (0, 1))]
+    assert len(set(texts)) == 4
+    assert "4-state controller without sensor noise, once" in texts[0]
+    assert "with sensor noise, once" in texts[1] and "with sensor noise and reference tables" in texts[2]
+    assert compile_notice.message(2, 4, "scalar", variant=(1, 0)) == compile_notice.message(2, 4)

@@ -84,15 +84,25 @@ def will_compile(dispatcher, args):
         return False
 
 
-def message(npl, nc, kernel="scalar", path=None, why=""):
+def _lane_variant(variant):
+    """What the lane kernel's ``(noise, tables)`` variant adds to a notice: each variant is a
+    compile of its own, so the second notice for the same orders says what differs."""
+    if len(variant) != 2:
+        return ""
+    parts = [name for on, name in zip(variant, ("sensor noise", "reference tables")) if on]
+    return f" with {' and '.join(parts)}" if parts else " without sensor noise"
+
+
+def message(npl, nc, kernel="scalar", path=None, why="", variant=()):
     """The notice's text: the kernel compiled, for which loop, and why (``path``, ``why``: the
-    choice of ``clegg.simulation.paths``)."""
+    choice of ``clegg.simulation.paths``; ``variant``: the lane kernel's noise/table variant)."""
     if path == "generic":
         return (f"compiling the generic simulation kernel, once for every plant and controller order "
                 f"(~{GENERIC_COMPILE_S:.0f} s), for a {npl}-state plant and a {nc}-state controller: their unrolled "
                 f"kernel (~{estimate_s(npl, nc):.0f} s to compile) is not compiled; "
                 "clegg.simulation.compile_kernels(loop) compiles it")
-    text = (f"compiling {_KERNELS[kernel]} for a {npl}-state plant and a {nc}-state controller, once "
+    extra = _lane_variant(variant) if kernel == "lanes" else ""
+    text = (f"compiling {_KERNELS[kernel]} for a {npl}-state plant and a {nc}-state controller{extra}, once "
             f"(~{estimate_s(npl, nc, kernel):.0f} s)")
     return f"{text}: {why}" if why else text
 
@@ -148,7 +158,7 @@ def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False, wil
         yield
         return
     what = "the generic simulation kernel" if path == "generic" else _KERNELS[kernel]
-    _say(message(npl, nc, kernel, path, why), progress)
+    _say(message(npl, nc, kernel, path, why, variant), progress)
     t0 = time.monotonic()
     yield
     logger.info("compiled %s for a %d-state plant and a %d-state controller in %.1f s", what, npl, nc,
