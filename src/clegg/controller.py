@@ -47,6 +47,9 @@ class ControllerRealization:
     Cv, Dv : ndarray, optional
         R's input ``Cv x + Dv e`` (``1 x n``, ``1 x 1``); ``ResetController.realization``
         always sets them.
+    Cw, Dw : ndarray, optional
+        R's output before any reset ``Cw x + Dw e`` (``1 x n``, ``1 x 1``; the sector reset law
+        reads it); ``ResetController.realization`` always sets them.
     """
 
     A: np.ndarray
@@ -59,6 +62,8 @@ class ControllerRealization:
     n_reset: int
     Cv: np.ndarray = None
     Dv: np.ndarray = None
+    Cw: np.ndarray = None
+    Dw: np.ndarray = None
 
     @property
     def nstates(self):
@@ -196,8 +201,10 @@ class ResetController:
         resets[n1:n1 + n2] = self.reset.reset_mask
         perm = np.concatenate([np.flatnonzero(~resets), np.flatnonzero(resets)])
         Cv = np.hstack([Cp, Z((1, n2 + n3 + n4 + n5))])
+        Cw = np.hstack([Dr @ Cp, Cr, Z((1, n3 + n4 + n5))])  # R's output, Cr x_r + Dr (its input)
         return ControllerRealization(A[np.ix_(perm, perm)], B[perm], C[:, perm], D, J[np.ix_(perm, perm)],
-                                     Ct[:, perm], Dt, int(resets.sum()), Cv[:, perm], Dp.copy())
+                                     Ct[:, perm], Dt, int(resets.sum()), Cv[:, perm], Dp.copy(), Cw[:, perm],
+                                     Dr @ Dp)
 
     def base_linear(self) -> control.StateSpace:
         """The base-linear controller (``A_rho = I``) as a ``control.StateSpace``."""

@@ -38,6 +38,8 @@ class DiscreteController:
     Ctd: np.ndarray
     Dtd: float
     coordinates: str
+    Cwd: np.ndarray = None
+    Dwd: float = 0.0
 
 
 def tustin_controller(real, T, coordinates="tustin"):
@@ -55,6 +57,11 @@ def tustin_controller(real, T, coordinates="tustin"):
     # trigger v = Ct x + Dt e with x = W^-1 (xi + h B e)
     Ctd = real.Ct @ Winv
     Dtd = float(real.Dt[0, 0] + (real.Ct @ Winv @ B)[0, 0] * h)
+    # the reset element's output w = Cw x + Dw e, the same way (the sector reset law reads it)
+    Cw = np.zeros((1, n)) if real.Cw is None else real.Cw
+    Dw = np.zeros((1, 1)) if real.Dw is None else real.Dw
+    Cwd = Cw @ Winv
+    Dwd = float(Dw[0, 0] + (Cw @ Winv @ B)[0, 0] * h)
     if coordinates == "tustin":
         Rm = real.A_rho.copy()
         Rn = np.zeros(n)
@@ -63,7 +70,7 @@ def tustin_controller(real, T, coordinates="tustin"):
         Rn = ((Rm - eye) @ B * h)[:, 0]
     else:
         raise ValueError(f"reset_coordinates must be one of {COORDINATES}, got {coordinates!r}")
-    return DiscreteController(Ad, Bd[:, 0], Cd[0], Dd, Rm, Rn, Ctd[0], Dtd, coordinates)
+    return DiscreteController(Ad, Bd[:, 0], Cd[0], Dd, Rm, Rn, Ctd[0], Dtd, coordinates, Cwd[0], Dwd)
 
 
 def zoh(A, B, T):

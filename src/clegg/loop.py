@@ -15,6 +15,7 @@ from .controller import ResetController, as_controller, linear_controller
 from .discretize import COORDINATES, sampled_loop_matrices, sampled_settling_time, tustin_controller, zoh
 from .elements import ResetElement
 from .lti import abcd, as_ss
+from .reset_law import ZeroCrossing, check_law
 from .results import Result
 from .sensor import Quantizer, Sensor
 from .timereg import TimeRegularization, TimeRegularizationWarning, hold_samples
@@ -198,6 +199,11 @@ class Loop:
         Which state the reset acts on in sampled mode (see ``clegg.discretize``).
     delay : int
         Computational delay in samples, 0 or 1.
+    reset_law : ZeroCrossing, ResetBand, Hysteresis or SectorReset
+        When the reset element resets (``clegg.reset_law``; default ``ZeroCrossing()``, the
+        paper's law). Composes with ``time_regularization``: whatever the law, a reset needs more
+        than ``hold_samples`` samples since the last one. ``SectorReset`` is refused for a
+        reset-shaped controller.
     """
 
     plant: object
@@ -207,6 +213,7 @@ class Loop:
     time_regularization: TimeRegularization | None = None
     reset_coordinates: str = "tustin"
     delay: int = 0
+    reset_law: object = field(default_factory=ZeroCrossing)
 
     def __post_init__(self):
         P = as_ss(self.plant, "plant")
@@ -240,6 +247,12 @@ class Loop:
             raise TypeError(f"time_regularization must be a clegg.TimeRegularization, got {type(tr).__name__}")
         V.choice("reset_coordinates", self.reset_coordinates, set(COORDINATES))
         object.__setattr__(self, "delay", V.integer("delay", self.delay, low=0, high=1))
+        law = check_law(self.reset_law)
+        if law.kind == "sector" and self.controller.is_shaped:
+            raise ValueError(f"reset_law: {law!r} needs the trigger to be the reset element's input, but the controller "
+                             "has a reset-shaping filter (its trigger is the shaped signal); use another law or no "
+                             "shaping")
+        object.__setattr__(self, "reset_law", law)
         if tr is not None:
             try:
                 hold = self.hold_samples
@@ -271,7 +284,8 @@ class Loop:
             f"  controller: {self.controller.name}, {real.nstates} states ({resets})",
             f"  plant: {self.plant.nstates} states",
             f"  sensor: {', '.join(parts)}",
-            f"  time regularization: {tr}"])
+            f"  time regularization: {tr}"]
+            + ([] if isinstance(self.reset_law, ZeroCrossing) else [f"  reset law: {self.reset_law}"]))
 
     # ---------------------------------------------------------------- per-loop cache
     def _plant_token(self):

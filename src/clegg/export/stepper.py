@@ -25,18 +25,22 @@ _K, _K_LAST = 0, 1
 
 
 @njit(cache=True)
-def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, hold_samples, x, last_sign, ist, e, u):
-    """Run ``controller_step`` over ``e`` into ``u``; the state (``x``, ``last_sign[0]``,
-    ``ist``) is updated in place, so that a run continues where the previous one stopped."""
+def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, hold_samples, x, law_state, ist, e, u):
+    """Run ``controller_step`` over ``e`` into ``u``; the state (``x``, the law's state
+    ``law_state = [last_sign, armed]``, ``ist``) is updated in place, so that a run continues
+    where the previous one stopped."""
     k = ist[_K]
     k_last = ist[_K_LAST]
-    ls = last_sign[0]
+    ls = law_state[0]
+    armed = law_state[1]
     xs = x.copy()
     for i in range(e.shape[0]):
-        u[i], xs, _, ls, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, xs, e[i], ls, k, k_last, hold_samples)
+        u[i], xs, _, ls, armed, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, xs, e[i],
+                                                         ls, armed, k, k_last, hold_samples)
         k += 1
     x[:] = xs
-    last_sign[0] = ls
+    law_state[0] = ls
+    law_state[1] = armed
     ist[_K] = k
     ist[_K_LAST] = k_last
 
@@ -50,7 +54,12 @@ class ControllerState:
     x : ndarray
         Controller state in the loop's reset coordinates (the Tustin state ``xi`` by default).
     last_sign : float
-        Last nonzero sign of the reset trigger (``0.0`` before the first nonzero sample).
+        Last nonzero sign of the reset trigger (``0.0`` before the first nonzero sample); under
+        ``ResetBand``, the side the trigger was last seen on outside the band (``0.0`` after an
+        entry).
+    armed : bool
+        Whether ``Hysteresis`` is armed (``|v| > delta`` seen since the last reset); False for
+        the other laws.
     k : int
         Samples stepped so far.
     k_last : int or None
@@ -59,6 +68,7 @@ class ControllerState:
 
     x: np.ndarray
     last_sign: float
+    armed: bool
     k: int
     k_last: int | None
 
@@ -72,7 +82,7 @@ class ControllerStepper:
     """The discretized reset controller of a ``Loop``, stepped one sample at a time.
 
     Built from the loop's controller, ``fs``, time regularization (as the integer
-    ``loop.hold_samples``) and reset coordinates; the plant and sensor are not used. Each
+    ``loop.hold_samples``), reset law and reset coordinates; the plant and sensor are not used. Each
     sample runs the kernel's ``clegg.simulation.step.controller_step`` (reset trigger on the
     last nonzero sign, hold, reset map, output, Tustin update), so the outputs equal those
     of ``clegg.simulate`` bit for bit when fed its ``e_meas`` trace.
@@ -107,10 +117,11 @@ class ControllerStepper:
         a = loop_arrays(loop)
         self.loop = loop
         self._params = (a.Ka.ravel().copy(), a.Kb.copy(), a.Kc.copy(), float(a.Kd), a.Rm.ravel().copy(),
-                        a.Rn.copy(), a.Tc.copy(), float(a.Td), int(a.hold_samples))
+                        a.Rn.copy(), a.Tc.copy(), float(a.Td), a.Wc.copy(), float(a.Wd), int(a.law),
+                        float(a.law_param), int(a.hold_samples))
         self._gain = loop_gain(a, controller_only=True)
         self._x = np.zeros(a.Ka.shape[0])
-        self._last_sign = np.zeros(1)
+        self._law_state = np.zeros(2)  # [last_sign, armed]
         self._ist = np.zeros(2, np.int64)
         self._u1 = np.empty(1)
         self.reset_state()
@@ -140,15 +151,15 @@ class ControllerStepper:
     def state(self):
         """A copy of the current state (``ControllerState``)."""
         k_last = int(self._ist[_K_LAST])
-        return ControllerState(self._x.copy(), float(self._last_sign[0]), int(self._ist[_K]),
+        return ControllerState(self._x.copy(), float(self._law_state[0]), bool(self._law_state[1]), int(self._ist[_K]),
                                None if k_last == NO_RESET_YET else k_last)
 
     # ---------------------------------------------------------------- stepping
     def reset_state(self):
-        """Back to the initial state of a simulation: ``x = 0``, no sign seen, no reset yet,
-        sample index 0."""
+        """Back to the initial state of a simulation: ``x = 0``, no sign seen, not armed, no reset
+        yet, sample index 0."""
         self._x[:] = 0.0
-        self._last_sign[0] = 0.0
+        self._law_state[:] = 0.0
         self._ist[_K] = 0
         self._ist[_K_LAST] = NO_RESET_YET
 
@@ -166,7 +177,7 @@ class ControllerStepper:
             ``u_k`` (see the class notes for what to apply with a computational delay).
         """
         ev = self._inputs(np.array([V.real_scalar("e", e)]))
-        _advance(*self._params, self._x, self._last_sign, self._ist, ev, self._u1)
+        _advance(*self._params, self._x, self._law_state, self._ist, ev, self._u1)
         return float(self._u1[0])
 
     def run(self, e):
@@ -185,7 +196,7 @@ class ControllerStepper:
         """
         ev = self._inputs(V.array("e", e, scalar=False, min_size=0, what="measured errors"))
         u = np.empty(ev.size)
-        _advance(*self._params, self._x, self._last_sign, self._ist, ev, u)
+        _advance(*self._params, self._x, self._law_state, self._ist, ev, u)
         return u
 
     def _inputs(self, ev):
@@ -199,5 +210,5 @@ class ControllerStepper:
 
     def __repr__(self):
         return (f"ControllerStepper({self.loop.controller.name}, fs={self.loop.fs:g} Hz, "
-                f"hold={self.hold_samples} samples, "
+                f"hold={self.hold_samples} samples, law={self.loop.reset_law.kind!r}, "
                 f"coordinates={self.reset_coordinates!r}, delay={self.delay})")

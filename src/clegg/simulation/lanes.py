@@ -345,6 +345,7 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
     RM = L.RM * LANES
     RN = L.RN * LANES
     TC = L.TC * LANES
+    WC = L.WC * LANES
     XP = (ST + L.XP) * LANES
     XC = (ST + L.XC) * LANES
     SS = ST + L.SS
@@ -357,6 +358,7 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
         for i in range(nl):
             Pc = load_lanes(W, PC, i, zp)
             Tc = load_lanes(W, TC, i, zc)
+            Wc = load_lanes(W, WC, i, zc)
             xp = load_lanes(W, XP, i, zp)
             x = load_lanes(W, XC, i, zc)
             q = W[K.F_Q * LANES + i]
@@ -384,9 +386,11 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
                 sn1 = sn if tab else sn1
                 cs1 = cs if tab else cs1
             e = r - ym
-            reset, last_sign, k_last = reset_test(Tc, W[K.F_TD * LANES + i], x, e,
-                                                  W[(SS + K.S_LAST_SIGN) * LANES + i], k,
-                                                  WI[(_NI + K.J_K_LAST) * LANES + i], WI[K.I_HOLD * LANES + i])
+            reset, last_sign, armed, k_last = reset_test(Tc, W[K.F_TD * LANES + i], Wc, W[K.F_WD * LANES + i],
+                                                         WI[K.I_LAW * LANES + i], W[K.F_LAW_P * LANES + i], x, e,
+                                                         W[(SS + K.S_LAST_SIGN) * LANES + i],
+                                                         W[(SS + K.S_ARMED) * LANES + i], k,
+                                                         WI[(_NI + K.J_K_LAST) * LANES + i], WI[K.I_HOLD * LANES + i])
             one = 1 if reset else 0
             # per-period statistics (the period itself is started by _period_ends before its first
             # sample): the scalar kernel's accumulate, selected where stats are recorded
@@ -401,6 +405,7 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
             W[GY * LANES + i] = y
             W[GE * LANES + i] = e
             W[(SS + K.S_LAST_SIGN) * LANES + i] = last_sign
+            W[(SS + K.S_ARMED) * LANES + i] = armed
             W[(SS + K.S_SIN) * LANES + i] = sn1
             W[(SS + K.S_COS) * LANES + i] = cs1
             WI[(_NI + K.J_K_LAST) * LANES + i] = k_last

@@ -25,17 +25,20 @@ from numba import njit
 from ..discretize import sampled_loop_matrices, tustin_controller, zoh
 from ..lti import abcd
 from ..sensor import NOISE_KINDS
-from .step import rng_state
+from .step import LAW_CODES, rng_state
 
-# float parameters: fixed scalars first
-F_Q, F_NOISE, F_AMP, F_FT, F_THRESH, F_KD, F_TD = range(7)
-N_FIXED = 7
-# integer parameters (I_HOLD: the time-regularization hold in samples, ``Loop.hold_samples``)
-I_NOISE_KIND, I_QMODE, I_HOLD, I_DELAY, I_SEED, I_REC_FROM, I_R_ROW, I_D_ROW, I_DECIMATE = range(9)
-N_IPARAM = 9
-# float state scalars (after the plant and controller states)
-S_LAST_SIGN, S_U_PREV, S_SIN, S_COS, S_CUR_E, S_CUR_EM, S_DIV_V = range(7)
-N_SSCALAR = 7
+# float parameters: fixed scalars first (F_LAW_P: the reset law's parameter, delta or eps; F_WD:
+# the direct term of the reset element's output, read by the sector law)
+F_Q, F_NOISE, F_AMP, F_FT, F_THRESH, F_KD, F_TD, F_LAW_P, F_WD = range(9)
+N_FIXED = 9
+# integer parameters (I_HOLD: the time-regularization hold in samples, ``Loop.hold_samples``;
+# I_LAW: the reset law, ``step.LAW_*``)
+I_NOISE_KIND, I_QMODE, I_HOLD, I_DELAY, I_SEED, I_REC_FROM, I_R_ROW, I_D_ROW, I_DECIMATE, I_LAW = range(10)
+N_IPARAM = 10
+# float state scalars (after the plant and controller states; S_LAST_SIGN and S_ARMED: the reset
+# law's state, ``step.reset_decision``)
+S_LAST_SIGN, S_U_PREV, S_SIN, S_COS, S_CUR_E, S_CUR_EM, S_DIV_V, S_ARMED = range(8)
+N_SSCALAR = 8
 # integer state
 J_K, J_K_LAST, J_RNG, J_RESETS, J_CUR_P, J_CUR_RES, J_DIV_K, J_STATUS = range(8)
 N_ISTATE = 8
@@ -58,9 +61,10 @@ NO_PERIOD_YET = -(1 << 62)
 
 #: The order-dependent offsets of the buffers (``offsets``): the start of each matrix block of a
 #: row of ``P`` -- plant ``Pa``, ``Pb``, ``Pc``; controller ``Ka``, ``Kb``, ``Kc``; reset map
-#: ``Rm``, ``Rn``; trigger ``Tc`` -- and the row's width ``n_float``; the start of the plant and
-#: controller states and of the float state scalars (``S_*``) in a row of ``S``, and its width.
-Offsets = namedtuple("Offsets", ("PA", "PB", "PC", "KA", "KB", "KC", "RM", "RN", "TC", "n_float",
+#: ``Rm``, ``Rn``; trigger ``Tc``; reset element's output ``Wc`` -- and the row's width ``n_float``;
+#: the start of the plant and controller states and of the float state scalars (``S_*``) in a row
+#: of ``S``, and its width.
+Offsets = namedtuple("Offsets", ("PA", "PB", "PC", "KA", "KB", "KC", "RM", "RN", "TC", "WC", "n_float",
                                  "XP", "XC", "SS", "n_state"))
 
 
@@ -78,8 +82,9 @@ def offsets(npl, nc):
     RM = KC + nc
     RN = RM + nc * nc
     TC = RN + nc
+    WC = TC + nc
     SS = npl + nc
-    return Offsets(PA, PB, PC, KA, KB, KC, RM, RN, TC, TC + nc, 0, npl, SS, SS + N_SSCALAR)
+    return Offsets(PA, PB, PC, KA, KB, KC, RM, RN, TC, WC, WC + nc, 0, npl, SS, SS + N_SSCALAR)
 
 
 class Layout(Offsets):
@@ -191,6 +196,10 @@ class LoopArrays:
     hold_samples: int
     delay: int
     coordinates: str
+    law: int = 0
+    law_param: float = 0.0
+    Wc: np.ndarray = None
+    Wd: float = 0.0
 
     @property
     def orders(self):
@@ -231,7 +240,8 @@ def loop_arrays(loop):
                       s.q, 1 if mode == "floor" else 0,
                       0 if s.noise_level == 0 else NOISE_KINDS[nz.kind],
                       s.noise_level, 0 if nz is None else nz.seed,
-                      loop.hold_samples, loop.delay, loop.reset_coordinates)
+                      loop.hold_samples, loop.delay, loop.reset_coordinates,
+                      LAW_CODES[loop.reset_law.kind], float(loop.reset_law.parameter), dc.Cwd, dc.Dwd)
 
 
 #: Decades kept free between the largest value a run may legitimately reach (its divergence bound
@@ -316,6 +326,7 @@ class Packed:
         for b, a in enumerate(arrays):
             p = P[b]
             p[F_Q], p[F_NOISE], p[F_KD], p[F_TD] = a.q, a.noise_level, a.Kd, a.Td
+            p[F_LAW_P], p[F_WD] = a.law_param, a.Wd
             p[L.PA:L.PB] = a.Pa.ravel()
             p[L.PB:L.PC] = a.Pb
             p[L.PC:L.KA] = a.Pc
@@ -324,10 +335,12 @@ class Packed:
             p[L.KC:L.RM] = a.Kc
             p[L.RM:L.RN] = a.Rm.ravel()
             p[L.RN:L.TC] = a.Rn
-            p[L.TC:L.n_float] = a.Tc
+            p[L.TC:L.WC] = a.Tc
+            p[L.WC:L.n_float] = 0.0 if a.Wc is None else a.Wc
             IP[b, I_NOISE_KIND], IP[b, I_QMODE], IP[b, I_HOLD], IP[b, I_DELAY] = (a.noise_kind, a.quant_mode,
                                                                                   a.hold_samples, a.delay)
             IP[b, I_SEED] = rng_state(a.seed)
+            IP[b, I_LAW] = a.law
         IS[:, J_K_LAST] = NO_RESET_YET
         IS[:, J_RNG] = IP[:, I_SEED]
         IS[:, J_CUR_P] = NO_PERIOD_YET

@@ -36,6 +36,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     Rm = load_square(row, L.RM, zc)
     Rn = load(row, L.RN, zc)
     Tc = load(row, L.TC, zc)
+    Wc = load(row, L.WC, zc)
     q = row[K.F_Q]
     level = row[K.F_NOISE]
     amp = row[K.F_AMP]
@@ -43,6 +44,9 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     thresh = row[K.F_THRESH]
     Kd = row[K.F_KD]
     Td = row[K.F_TD]
+    Wd = row[K.F_WD]
+    law_p = row[K.F_LAW_P]
+    law = IP[b, K.I_LAW]
     kind = IP[b, K.I_NOISE_KIND]
     qmode = IP[b, K.I_QMODE]
     hold_samples = IP[b, K.I_HOLD]
@@ -56,6 +60,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     xp = load(st, L.XP, zp)
     x = load(st, L.XC, zc)
     last_sign = st[SS + K.S_LAST_SIGN]
+    armed = st[SS + K.S_ARMED]
     u_prev = st[SS + K.S_U_PREV]
     sn = st[SS + K.S_SIN]
     cs = st[SS + K.S_COS]
@@ -87,8 +92,8 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
             r, sn, cs = sine_reference(k, fT, amp, sn, cs, cw, sw)
         e = r - ym
         # 3-4: controller
-        u, x, reset, last_sign, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k,
-                                                         k_last, hold_samples)
+        u, x, reset, last_sign, armed, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, x,
+                                                                e, last_sign, armed, k, k_last, hold_samples)
         if reset:
             count += 1
         # 5: held input, plant
@@ -120,6 +125,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     store(st, L.XP, xp)
     store(st, L.XC, x)
     st[SS + K.S_LAST_SIGN] = last_sign
+    st[SS + K.S_ARMED] = armed
     st[SS + K.S_U_PREV] = u_prev
     st[SS + K.S_SIN] = sn
     st[SS + K.S_COS] = cs

@@ -10,9 +10,11 @@ multiply-add; ``clegg.simulation.products`` evaluates them)::
        ym  = quantize(ym)       (only when Q > 0)
        e   = r_k - ym                                         measured error
     3  v   = Td e + Tc0 x0 + Tc1 x1 + ...                     reset trigger
-       s   = sign(v); a reset when s != 0, the last nonzero sign exists and differs from s,
-             and k - k_last > hold_samples (integers); a zero sample neither triggers nor
-             replaces the last nonzero sign
+       w   = Wd e + Wc0 x0 + Wc1 x1 + ...   (sector law only)  reset element's output
+       the reset law (``reset_decision``) on v (and w); a reset when it says so and
+             k - k_last > hold_samples (integers). The zero crossing (default): s = sign(v);
+             a reset when s != 0, the last nonzero sign exists and differs from s; a zero
+             sample neither triggers nor replaces the last nonzero sign
        x   = Rn e + Rm x         (row i: Rn_i e + Rm_i0 x0 + ...)       if reset
     4  u   = Kd e + Kc0 x0 + Kc1 x1 + ...                     controller output
        x   = Kb e + Ka x         (row i: Kb_i e + Ka_i0 x0 + ...)
@@ -20,7 +22,7 @@ multiply-add; ``clegg.simulation.products`` evaluates them)::
        xp  = Pb ua + Pa xp       (row i: Pb_i ua + Pa_i0 xp0 + ...)
 
 Steps 3-4 are the controller (``controller_step``); they depend only on ``e``, the controller
-state ``x``, the last nonzero sign and the sample index of the last reset.
+state ``x``, the law's state (last sign, arming) and the sample index of the last reset.
 
 Every function here is an ordinary ``@njit`` function: with ``NUMBA_DISABLE_JIT=1`` the whole
 kernel runs as plain Python (debugger, coverage).
@@ -37,6 +39,12 @@ from .rng import splitmix, unit
 NOISE_NONE, NOISE_GAUSSIAN, NOISE_UNIFORM = 0, 1, 2
 #: Quantizer modes: rounding ``Q floor(v/Q + 1/2)`` (the paper's) or truncation ``Q floor(v/Q)``.
 QUANT_ROUND, QUANT_FLOOR = 0, 1
+#: Reset laws, as stored in the kernels' integer parameters (``clegg.reset_law``; the law's one
+#: float parameter, ``delta`` or ``eps``, beside it).
+LAW_ZERO_CROSSING, LAW_BAND, LAW_HYSTERESIS, LAW_SECTOR = 0, 1, 2, 3
+#: The law codes by ``kind`` of ``clegg.reset_law``.
+LAW_CODES = {"zero_crossing": LAW_ZERO_CROSSING, "band": LAW_BAND, "hysteresis": LAW_HYSTERESIS,
+             "sector": LAW_SECTOR}
 #: The sinusoidal reference is advanced by rotation and re-synchronised with the exact sine
 #: every ``SINE_RESYNC`` samples (a power of two), so that round-off cannot accumulate.
 SINE_RESYNC = 1024
@@ -107,56 +115,103 @@ def sine_rotate(amp, sn, cs, cw, sw):
 
 
 @njit(cache=True, inline="always")
-def reset_decision(v, last_sign, k, k_last, hold_samples):
-    """Zero-crossing test of the trigger ``v`` with the hold of time regularization.
+def reset_decision(v, w, law, delta, last_sign, armed, k, k_last, hold_samples):
+    """The reset law (``law``, parameter ``delta``) on the trigger ``v``, with the hold of time
+    regularization: the one definition of every law (``clegg.reset_law``, ``docs/notes/reset-laws.md``).
 
-    Returns ``(reset, last nonzero sign after this sample)``. A reset when ``sign(v)`` is
-    nonzero and differs from the last nonzero sign, and more than ``hold_samples`` samples have
-    passed since the last reset (``k - k_last > hold_samples``, integers). ``v == 0`` changes nothing.
+    ``w`` is the reset element's output before the reset (read by ``LAW_SECTOR`` only),
+    ``last_sign`` the law's sign state (the last nonzero sign of ``v``; for ``LAW_BAND`` the side
+    ``v`` was last seen outside the band, 0 after an entry), ``armed`` the arming of
+    ``LAW_HYSTERESIS`` (1.0 or 0.0). Returns ``(reset, last_sign, armed)`` after this sample. A
+    wanted reset happens only when more than ``hold_samples`` samples have passed since the last
+    reset (``k - k_last > hold_samples``, integers); a wanted reset inside the hold is skipped
+    (its sign and band state are consumed), not postponed.
+
+    * ``LAW_ZERO_CROSSING``: ``sign(v)`` nonzero and different from the last nonzero sign;
+      ``v == 0`` changes nothing.
+    * ``LAW_BAND``: ``last_sign != 0`` and ``last_sign * v < delta``; then ``last_sign`` is
+      ``sign(v)`` if ``|v| > delta``, else 0 if the band was entered, else unchanged.
+    * ``LAW_HYSTERESIS``: the zero crossing, and ``armed``; then ``armed`` is 1 if
+      ``|v| > delta``, else 0 if a reset happened, else unchanged.
+    * ``LAW_SECTOR``: ``v * w < -delta * (w * w)``.
     """
+    allowed = (k - k_last) > hold_samples
+    if law == LAW_BAND:
+        hit = last_sign != 0.0 and last_sign * v < delta
+        if abs(v) > delta:
+            last_sign = 1.0 if v > 0.0 else -1.0
+        elif hit:
+            last_sign = 0.0
+        return hit and allowed, last_sign, armed
+    if law == LAW_SECTOR:
+        return (v * w < -delta * (w * w)) and allowed, last_sign, armed
     s = 0.0
     if v > 0.0:
         s = 1.0
     elif v < 0.0:
         s = -1.0
     if s == 0.0:
-        return False, last_sign
-    reset = last_sign != 0.0 and s != last_sign and (k - k_last) > hold_samples
-    return reset, s
+        return False, last_sign, armed
+    hit = last_sign != 0.0 and s != last_sign
+    if law == LAW_HYSTERESIS:
+        reset = hit and armed != 0.0 and allowed
+        return reset, s, (1.0 if abs(v) > delta else (0.0 if reset else armed))
+    return hit and allowed, s, armed
 
 
 @njit(cache=True, inline="always")
-def reset_decision_sel(v, last_sign, k, k_last, hold_samples):
-    """``reset_decision`` without branches (the lane kernel): the same ``(reset, last sign)``."""
+def reset_decision_sel(v, w, law, delta, last_sign, armed, k, k_last, hold_samples):
+    """``reset_decision`` without branches (the lane kernel): every law evaluated, the one of
+    ``law`` selected; the same ``(reset, last_sign, armed)``."""
+    allowed = (k - k_last) > hold_samples
     s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
     nz = s != 0.0
-    reset = nz & (last_sign != 0.0) & (s != last_sign) & ((k - k_last) > hold_samples)
-    return reset, (s if nz else last_sign)
+    seen = last_sign != 0.0
+    zc = nz & seen & (s != last_sign)
+    hy = zc & (armed != 0.0)
+    bh = seen & (last_sign * v < delta)
+    outside = abs(v) > delta
+    sc = v * w < -delta * (w * w)
+    is_b = law == LAW_BAND
+    is_h = law == LAW_HYSTERESIS
+    is_s = law == LAW_SECTOR
+    hit = bh if is_b else (sc if is_s else (hy if is_h else zc))
+    reset = hit & allowed
+    ls_zc = s if nz else last_sign
+    ls_b = s if outside else (0.0 if bh else last_sign)
+    ls = ls_b if is_b else (last_sign if is_s else ls_zc)
+    arm_h = 1.0 if outside else (0.0 if reset else armed)
+    return reset, ls, (arm_h if is_h else armed)
 
 
 @njit(cache=True, inline="always")
-def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold_samples):
-    """Steps 3-4 of the contract: trigger, reset, output, state update.
+def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last,
+                    hold_samples):
+    """Steps 3-4 of the contract: trigger, reset law, reset, output, state update.
 
-    Returns ``(u, x, reset, last_sign, k_last)``; ``x`` is a tuple (fast path) or an array
-    (generic path), matrices are flat row-major.
+    Returns ``(u, x, reset, last_sign, armed, k_last)``; ``x`` is a tuple (fast path) or an array
+    (generic path), matrices are flat row-major. The reset element's output ``Wd e + Wc x`` is
+    computed only for ``LAW_SECTOR``, the one law that reads it.
     """
     v = dot_acc(Td * e, Tc, x)
-    reset, last_sign = reset_decision(v, last_sign, k, k_last, hold_samples)
+    w = dot_acc(Wd * e, Wc, x) if law == LAW_SECTOR else 0.0
+    reset, last_sign, armed = reset_decision(v, w, law, delta, last_sign, armed, k, k_last, hold_samples)
     if reset:
         x = affine(Rm, Rn, x, e)
         k_last = k
     u = dot_acc(Kd * e, Kc, x)
     x = affine(Ka, Kb, x, e)
-    return u, x, reset, last_sign, k_last
+    return u, x, reset, last_sign, armed, k_last
 
 
 @njit(cache=True, inline="always")
-def reset_test(Tc, Td, x, e, last_sign, k, k_last, hold_samples):
-    """Step 3's decision without branches (the lane kernel): ``(reset, last_sign, k_last)``."""
+def reset_test(Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last, hold_samples):
+    """Step 3's decision without branches (the lane kernel): ``(reset, last_sign, armed, k_last)``
+    (the reset element's output is computed for every law and read by ``LAW_SECTOR``)."""
     v = dot_acc(Td * e, Tc, x)
-    reset, last_sign = reset_decision_sel(v, last_sign, k, k_last, hold_samples)
-    return reset, last_sign, (k if reset else k_last)
+    w = dot_acc(Wd * e, Wc, x)
+    reset, last_sign, armed = reset_decision_sel(v, w, law, delta, last_sign, armed, k, k_last, hold_samples)
+    return reset, last_sign, armed, (k if reset else k_last)
 
 
 @njit(cache=True, inline="always")
@@ -172,14 +227,16 @@ def controller_update(Ka, Kb, Kc, Kd, x, e):
 
 
 @njit(cache=True, inline="always")
-def controller_step_sel(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, x, e, last_sign, k, k_last, hold_samples):
+def controller_step_sel(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last,
+                        hold_samples):
     """``controller_step`` without branches, from the pieces the lane kernel runs in turn
     (``reset_test``, ``reset_map``, ``controller_update``): the same sums, the same results
     bit for bit."""
-    reset, last_sign, k_last = reset_test(Tc, Td, x, e, last_sign, k, k_last, hold_samples)
+    reset, last_sign, armed, k_last = reset_test(Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last,
+                                                 hold_samples)
     x = reset_map(Rm, Rn, x, e, reset)
     u, x = controller_update(Ka, Kb, Kc, Kd, x, e)
-    return u, x, reset, last_sign, k_last
+    return u, x, reset, last_sign, armed, k_last
 
 
 @njit(cache=True, inline="always")

@@ -1,0 +1,178 @@
+"""Reset laws: when the reset element resets (SPEC section 11, ``docs/notes/reset-laws.md``).
+
+A law is a small frozen value given to ``Loop(..., reset_law=...)``. It decides, at each
+sample, from the reset trigger ``v`` (the reset element's input, after ``C_pre`` and the
+reset-shaping filter, in the unit of that signal), and for ``SectorReset`` from the reset
+element's output before the reset ``w``, whether a reset is wanted; the time-regularization hold
+(``clegg.TimeRegularization``) then allows it or skips it, for every law alike. The one
+definition per law is ``clegg.simulation.step.reset_decision``; every mode follows it.
+
+* ``ZeroCrossing()`` (the default): a sign change of ``v`` against its last nonzero sign.
+* ``ResetBand(delta)``: ``v`` enters the band ``|v| < delta`` from the side it was last seen on
+  outside it (``|v| > delta``), or jumps across it. ``ResetBand(0)`` is ``ZeroCrossing()``.
+* ``Hysteresis(delta)``: the zero crossing, armed only once ``|v| > delta`` has been seen since
+  the last reset (a debounce of a quantized trigger). ``Hysteresis(0)`` is ``ZeroCrossing()``.
+* ``SectorReset(eps)``: a reset while ``v w < -eps w**2`` (input and output of the reset element
+  leave the sector where they agree in sign).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from . import _validate as V
+
+
+def _parameter(name, value):
+    return V.real_scalar(name, value, nonnegative=True)
+
+
+@dataclass(frozen=True)
+class ZeroCrossing:
+    """Reset at a sign change of the trigger ``v`` against its last nonzero sign (the paper's law).
+
+    A sample with ``v == 0`` (common under quantization) neither triggers nor replaces the last
+    nonzero sign. The default of ``clegg.Loop``.
+    """
+
+    kind: ClassVar[str] = "zero_crossing"
+
+    @property
+    def parameter(self):
+        """The law's one float parameter (none: 0.0)."""
+        return 0.0
+
+    def describe(self):
+        """Plain data: the law's kind (``clegg.Loop.describe``)."""
+        return {"law": self.kind}
+
+    def __str__(self):
+        return "zero crossing"
+
+
+@dataclass(frozen=True)
+class ResetBand:
+    """Reset when the trigger ``v`` enters the band ``|v| < delta`` (a reset band).
+
+    With ``a`` the side (+1 or -1) on which ``v`` was last seen outside the band (``|v| > delta``)
+    since the last band entry (0: none): a reset is wanted at sample k when ``a != 0`` and
+    ``a v_k < delta``; afterwards ``a = sign(v_k)`` if ``|v_k| > delta``, else 0 if the entry
+    happened (reset or skipped by the hold), else unchanged. A sample on the edge ``|v| = delta``
+    is outside neither side -- as a zero sample under ``ZeroCrossing`` -- so ``ResetBand(0)`` is
+    ``ZeroCrossing()`` sample for sample.
+
+    Parameters
+    ----------
+    delta : float
+        Half-width of the band, >= 0, in the unit of the trigger ``v`` (the reset element's
+        input: with the default controller structure the loop error, in the plant output's unit).
+    """
+
+    delta: float
+    kind: ClassVar[str] = "band"
+
+    def __post_init__(self):
+        object.__setattr__(self, "delta", _parameter("delta", self.delta))
+
+    @property
+    def parameter(self):
+        """``delta`` (the packed float parameter)."""
+        return self.delta
+
+    def describe(self):
+        """Plain data: kind and ``delta``."""
+        return {"law": self.kind, "delta": self.delta}
+
+    def __str__(self):
+        return f"reset band delta = {self.delta:.4g}"
+
+
+@dataclass(frozen=True)
+class Hysteresis:
+    """The zero crossing, armed only once ``|v| > delta`` has been seen since the last reset.
+
+    At sample k a reset is wanted when ``v_k`` is nonzero, its sign differs from the last nonzero
+    sign, and the law is armed. Afterwards the law is armed if ``|v_k| > delta`` (the sample of a
+    reset counts), disarmed if a reset happened, else unchanged; it starts disarmed. A crossing
+    skipped by the hold does not disarm it. ``Hysteresis(0)`` is ``ZeroCrossing()`` sample for
+    sample.
+
+    Parameters
+    ----------
+    delta : float
+        Arming level, >= 0, in the unit of the trigger ``v`` (see ``ResetBand``).
+    """
+
+    delta: float
+    kind: ClassVar[str] = "hysteresis"
+
+    def __post_init__(self):
+        object.__setattr__(self, "delta", _parameter("delta", self.delta))
+
+    @property
+    def parameter(self):
+        """``delta`` (the packed float parameter)."""
+        return self.delta
+
+    def describe(self):
+        """Plain data: kind and ``delta``."""
+        return {"law": self.kind, "delta": self.delta}
+
+    def __str__(self):
+        return f"hysteresis delta = {self.delta:.4g}"
+
+
+@dataclass(frozen=True)
+class SectorReset:
+    """Reset while the reset element's input ``v`` and its output before the reset ``w`` leave
+    the sector where they agree in sign: ``v w < -eps w**2``; flow otherwise.
+
+    ``w`` is read from the controller's realization (R's output row). Under a partial reset
+    (``|gamma| > 0``) the state may stay outside the sector after a reset, and the sampled law
+    resets again at the next sample the hold allows. Refused for a reset-shaped controller (its
+    trigger is not R's input).
+
+    Parameters
+    ----------
+    eps : float
+        Sector margin, >= 0, in the unit of ``v / w`` (0: reset as soon as the signs disagree).
+    """
+
+    eps: float = 0.0
+    kind: ClassVar[str] = "sector"
+
+    def __post_init__(self):
+        object.__setattr__(self, "eps", _parameter("eps", self.eps))
+
+    @property
+    def parameter(self):
+        """``eps`` (the packed float parameter)."""
+        return self.eps
+
+    def describe(self):
+        """Plain data: kind and ``eps``."""
+        return {"law": self.kind, "eps": self.eps}
+
+    def __str__(self):
+        return f"sector reset eps = {self.eps:.4g}"
+
+
+#: The reset laws, by ``kind`` (study files, sweeps).
+LAWS = {c.kind: c for c in (ZeroCrossing, ResetBand, Hysteresis, SectorReset)}
+
+
+def check_law(value, name="reset_law"):
+    """``value`` if it is a reset law (``None``: ``ZeroCrossing()``); ``TypeError`` naming ``name`` otherwise."""
+    if value is None:
+        return ZeroCrossing()
+    if not isinstance(value, tuple(LAWS.values())):
+        raise TypeError(f"{name} must be a reset law (clegg.ZeroCrossing(), clegg.ResetBand(delta), "
+                        f"clegg.Hysteresis(delta) or clegg.SectorReset(eps)), got {value!r} ({type(value).__name__})")
+    return value
+
+
+def require_zero_crossing(law, what):
+    """Refuse an analysis ``what`` that assumes the zero-crossing law for another ``law``."""
+    if not isinstance(law, ZeroCrossing):
+        raise ValueError(f"{what} assumes the zero-crossing reset law; the loop's reset_law is {law!r}, which it "
+                         "does not cover: simulate the loop (clegg.simulate, clegg.pseudo_sensitivity) instead")
