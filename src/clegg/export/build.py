@@ -82,9 +82,11 @@ class CompiledController:
         self._real = ctypes.c_float if export.precision == "single" else ctypes.c_double
         self._dtype = np.float32 if export.precision == "single" else np.float64
 
+        armed = [("armed", ctypes.c_int)] if export.loop["reset_law"]["law"] == "hysteresis" else []
+
         class State(ctypes.Structure):
             _fields_ = [("x", self._real * export.nstates), ("last_sign", ctypes.c_int),
-                        ("since", ctypes.c_ulong)]
+                        ("since", ctypes.c_ulong)] + armed
 
         self.lib = ctypes.CDLL(str(lib_path))
         n = export.name

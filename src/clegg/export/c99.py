@@ -31,10 +31,15 @@ _C_KEYWORDS = {
     "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while",
     "_Bool", "_Complex", "_Imaginary",
 }
-#: Comparisons in every call of the step, whatever the path: sign of the trigger (2), nonzero
-#: sign (1), the reset condition (last sign seen, sign changed, hold passed: 3), the saturation
-#: of the hold counter (1).
+#: Comparisons written in the step under the zero-crossing law, whatever the path: sign of the
+#: trigger (2), nonzero sign (1), the reset condition (last sign seen, sign changed, hold passed:
+#: 3), the saturation of the hold counter (1).
 STEP_COMPARES = 7
+#: ... under the other reset laws (``_decision``): ResetBand (last side seen, its sign, the band
+#: test, hold, the two sides of |v| > delta, saturation), Hysteresis (the zero crossing's 7, the
+#: arming in the reset condition, the two sides of |v| > delta), SectorReset (the sector test,
+#: hold, saturation).
+LAW_COMPARES = {"zero_crossing": STEP_COMPARES, "band": 7, "hysteresis": 10, "sector": 3}
 
 
 @dataclass(frozen=True)
@@ -250,6 +255,7 @@ def _loop_lines(loop, a):
              f"Sampling: fs = {loop.fs:.10g} Hz, Tustin discretization",
              ("Time regularization: rho = %.10g s, hold = %d samples" % (loop.rho, a.hold_samples)) if loop.rho > 0
              else "Time regularization: none (hold = 0 samples)",
+             f"Reset law: {_law_text(loop.reset_law)}",
              f"Reset coordinates: {_coordinates(loop.reset_coordinates)}",
              f"Computational delay in the simulated loop: {loop.delay} sample(s)",
              "Plant-independent: the plant, the sensor (quantizer, noise) and the reference are not part of it."]
@@ -262,6 +268,17 @@ def _loop_lines(loop, a):
                   f"at fs = {loop.fs:.10g} Hz",
                   f"  (max |z| = {st.max_abs_z:.6g}): this controller does not stabilize that plant at this rate."]
     return lines
+
+
+def _law_text(law):
+    if law.kind == "zero_crossing":
+        return "zero crossing (sign change of the trigger against its last nonzero sign)"
+    if law.kind == "band":
+        return (f"reset band, delta = {law.delta:.17g} (the trigger enters |v| < delta from the side last seen "
+                "outside it)")
+    if law.kind == "hysteresis":
+        return f"hysteresis, delta = {law.delta:.17g} (zero crossing armed once |v| > delta since the last reset)"
+    return f"sector reset, eps = {law.eps:.17g} (reset while v w < -eps w^2, w the reset element's output)"
 
 
 def _coordinates(coords):
@@ -283,15 +300,20 @@ def _check_name(name):
     return name
 
 
-def _step_code(a, name, precision):
-    """The statements of ``NAME_step`` for the discretized controller ``a`` (``LoopArrays``):
-    ``(substitutions, OpCount worst case, OpCount without a reset)``."""
+def _step_code(a, name, precision, kind="zero_crossing"):
+    """The statements of ``NAME_step`` for the discretized controller ``a`` (``LoopArrays``) under
+    the reset law ``kind``: ``(substitutions, OpCount worst case, OpCount without a reset)``."""
     n = a.Ka.shape[0]
     xs = [f"x{i}" for i in range(n)]
     Ka, Kb, Kc, Rm, Rn, Tc = (_rounded(m, precision).ravel() for m in (a.Ka, a.Kb, a.Kc, a.Rm, a.Rn, a.Tc))
     Kd, Td = (float(_rounded(s, precision)) for s in (a.Kd, a.Td))
 
     trig, ops_trig, used_trig = _linear(Td, "e", Tc, xs, precision)
+    if kind == "sector":
+        wrow, ops_w, used_w = _linear(float(_rounded(a.Wd, precision)), "e", _rounded(a.Wc, precision).ravel(), xs,
+                                      precision)
+        ops_trig = ops_trig + ops_w + OpCount(3, 0, 0)  # v * w, w * w and the product with eps
+        used_trig = used_trig | used_w
     out, ops_out, used_out = _linear(Kd, "e", Kc, xs, precision)
     upd = _affine_rows(Ka, Kb, xs, precision)
     rst = _affine_rows(Rm, Rn, xs, precision)
@@ -302,20 +324,80 @@ def _step_code(a, name, precision):
     ops_reset = sum((rst[i][1] for i in jumps), _NONE)
     used = used_trig | used_after | set().union(*(rst[i][2] for i in jumps))
     ind = " " * 4
+    real = f"{name}_real"
     load = [f"{ind}{name}_real {x} = s->x[{i}];" for i, x in enumerate(xs) if x in used]
     if "e" not in used:
         load.append(f"{ind}(void)e;")
+    deep = ind * (2 if kind in ("band", "sector") else 3)  # the reset block's indent in the decision
     if jumps:
-        reset_block = "\n".join([_statement(f"const {name}_real j{i}", rst[i][0], ind * 3) for i in jumps]
-                                + [f"{ind * 3}{xs[i]} = j{i};" for i in jumps])
+        reset_block = "\n".join([_statement(f"const {name}_real j{i}", rst[i][0], deep) for i in jumps]
+                                + [f"{deep}{xs[i]} = j{i};" for i in jumps])
     else:
-        reset_block = f"{ind * 3}/* no state that the output or the update reads jumps */"
+        reset_block = f"{deep}/* no state that the output or the update reads jumps */"
     update_block = "\n".join(_statement(f"s->x[{i}]", expr, ind) for i, (expr, _, _) in enumerate(upd))
 
-    ops_no_reset = ops_trig + ops_out + sum((r[1] for r in upd), _NONE) + OpCount(0, 0, STEP_COMPARES)
-    code = {"load_state": "\n".join(load), "trigger": _statement("v", trig, ind),
-            "output": _statement("u", out, ind), "reset_block": reset_block, "update_block": update_block}
+    ops_no_reset = ops_trig + ops_out + sum((r[1] for r in upd), _NONE) + OpCount(0, 0, LAW_COMPARES[kind])
+    trigger = _statement("v", trig, ind)
+    if kind == "sector":
+        trigger += "\n" + _statement("w", wrow, ind)
+    code = {"load_state": "\n".join(load), "output": _statement("u", out, ind), "update_block": update_block,
+            **_decision(kind, trigger, reset_block, _param_literal(a.law_param, precision), real, name.upper(),
+                        precision, a.coordinates)}
     return code, ops_no_reset + ops_reset, ops_no_reset
+
+
+def _param_literal(c, precision):
+    """The reset law's parameter as a C literal (``_literal``; an exact zero as ``0.0``)."""
+    c = float(_rounded(c, precision))
+    return _literal(c, precision) if c != 0.0 else ("0.0f" if precision == "single" else "0.0")
+
+
+def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordinates):
+    """The declarations, the reset decision and the extra state of ``NAME_step`` under the reset law
+    ``kind`` (``clegg.simulation.step.reset_decision``, the same comparisons); ``param`` is the
+    law's parameter as a C literal."""
+    zero = "0.0f" if precision == "single" else "0.0"
+    ind = " " * 4
+    reset = f"{ind * 2}/* reset map (reset coordinates '{coordinates}') */\n{reset_block}\n{ind * 2}s->since = 0UL;"
+    if kind == "band":
+        body = [f"{ind}/* reset trigger; reset band |v| < delta = {param}: a reset when v enters",
+                f"{ind} * it from the side it was last seen on outside it (|v| > delta), or jumps across it */",
+                trigger,
+                f"{ind}hit = s->last_sign != 0 && (s->last_sign > 0 ? v : -v) < {param};",
+                f"{ind}if (hit && s->since > {NAME}_HOLD) {{", reset, f"{ind}}}",
+                f"{ind}if (v > {param}) {{", f"{ind * 2}s->last_sign = 1;",
+                f"{ind}}} else if (v < -{param}) {{", f"{ind * 2}s->last_sign = -1;",
+                f"{ind}}} else if (hit) {{", f"{ind * 2}s->last_sign = 0;", f"{ind}}}"]
+        return {"declarations": f"{ind}{real} v, u;\n{ind}int hit;", "decision": "\n".join(body),
+                "state_extra": "", "init_extra": ""}
+    if kind == "sector":
+        body = [f"{ind}/* reset trigger v and the reset element's output w before the reset; sector reset:",
+                f"{ind} * a reset while v w < -eps w^2, eps = {param} */",
+                trigger,
+                f"{ind}if (v * w < -{param} * (w * w) && s->since > {NAME}_HOLD) {{",
+                reset, f"{ind}}}"]
+        return {"declarations": f"{ind}{real} v, w, u;", "decision": "\n".join(body), "state_extra": "",
+                "init_extra": ""}
+    armed = " && s->armed != 0" if kind == "hysteresis" else ""
+    body = [f"{ind}/* reset trigger and its sign (a zero sample neither triggers nor replaces the last sign) */",
+            trigger,
+            f"{ind}if (v > {zero}) {{", f"{ind * 2}sg = 1;", f"{ind}}} else if (v < {zero}) {{", f"{ind * 2}sg = -1;",
+            f"{ind}}} else {{", f"{ind * 2}sg = 0;", f"{ind}}}",
+            f"{ind}if (sg != 0) {{",
+            f"{ind * 2}if (s->last_sign != 0 && sg != s->last_sign{armed} && s->since > {NAME}_HOLD) {{",
+            f"{ind * 3}/* reset map (reset coordinates '{coordinates}') */",
+            reset_block, f"{ind * 3}s->since = 0UL;"]
+    if kind == "hysteresis":
+        body.append(f"{ind * 3}s->armed = 0;")
+    body += [f"{ind * 2}}}", f"{ind * 2}s->last_sign = sg;"]
+    if kind == "hysteresis":
+        body += [f"{ind * 2}/* hysteresis: armed once |v| > delta = {param} since the last reset */",
+                 f"{ind * 2}if (v > {param} || v < -{param}) {{", f"{ind * 3}s->armed = 1;", f"{ind * 2}}}"]
+    body.append(f"{ind}}}")
+    extra = ("\n    int armed;                /* hysteresis: |v| > delta seen since the last reset: 1, else 0 */"
+             if kind == "hysteresis" else "")
+    return {"declarations": f"{ind}{real} v, u;\n{ind}int sg;", "decision": "\n".join(body), "state_extra": extra,
+            "init_extra": "\n    s->armed = 0;" if kind == "hysteresis" else ""}
 
 
 def render(loop, name="reset_ctrl", precision="double"):
@@ -334,7 +416,7 @@ def render(loop, name="reset_ctrl", precision="double"):
         raise ValueError(f"the time-regularization hold of {a.hold_samples} samples (rho = {loop.rho:g} s at fs = "
                          f"{loop.fs:g} Hz) exceeds {MAX_HOLD}, the largest the C counter holds")
     n = a.Ka.shape[0]
-    code, ops, ops_no_reset = _step_code(a, name, precision)
+    code, ops, ops_no_reset = _step_code(a, name, precision, loop.reset_law.kind)
     real = "float" if precision == "single" else "double"
     lines = _loop_lines(loop, a)
     delay = ([" * With one sample of computational delay (as the loop was simulated): apply the u",
@@ -380,6 +462,7 @@ def _loop_dict(loop, a):
     c = loop.controller
     st = loop.sampled_stability()
     return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold_samples,
+            "reset_law": loop.reset_law.describe(),
             "reset_coordinates": loop.reset_coordinates, "delay": loop.delay, "sampled_stable": st.stable,
             "max_abs_z": st.max_abs_z}
 
