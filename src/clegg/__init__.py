@@ -26,6 +26,7 @@ _EXPORTS = {
     "export": ("CExport", "ControllerState", "ControllerStepper", "OpCount", "export_c"),
     "frf": ("load_frf",),
     "loop": ("Loop", "SampledStability"),
+    "reset_law": ("Hysteresis", "ResetBand", "SectorReset", "ZeroCrossing"),
     "results": ("ResultFileError",),
     "scale.cluster": ("ClusterError", "dask_executor", "warm_workers"),
     "scale.robustness": ("MonteCarloResult", "SampleTable", "SpecMask", "monte_carlo"),
@@ -77,6 +78,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
     from .frf import load_frf
     from .loop import Loop, SampledStability
+    from .reset_law import Hysteresis, ResetBand, SectorReset, ZeroCrossing
     from .results import ResultFileError
     from .scale.cluster import ClusterError, dask_executor, warm_workers
     from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
@@ -121,4 +123,5 @@ __all__ = [
     "degraded_band", "measured_degraded_band", "DegradedBand",
     "load_frf", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
+    "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset",
 ]

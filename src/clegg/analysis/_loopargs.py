@@ -13,6 +13,7 @@ import inspect
 
 from ..controller import ResetController
 from ..elements import ResetElement
+from ..reset_law import require_zero_crossing
 
 
 def _is_block(obj):
@@ -24,14 +25,20 @@ def _is_block(obj):
     return isinstance(obj, (ResetController, ResetElement, control.LTI, LinearBlock))
 
 
-def loop_analysis(func):
+def loop_analysis(func=None, *, any_reset_law=False):
     """Decorate ``func(plant, controller, ..., *, loop=None)`` to take a ``Loop`` in place of the two.
+
+    A ``Loop`` whose ``reset_law`` is not the zero crossing is refused (``ValueError`` naming the
+    law): the describing-function and stability analyses assume the zero-crossing law. An analysis
+    that does not depend on the law (the base-linear loop) is decorated with ``any_reset_law=True``.
 
     The public signature is ``func``'s without ``loop``: ``plant`` and ``controller`` are
     required. The decorated function is called as ``func(plant, controller, ...)`` or
     ``func(loop, ...)`` (the arguments after the controller the same); ``func`` always receives
     ``(plant, controller, ...)``, and the ``Loop`` itself as ``loop=`` when it has that keyword.
     """
+    if func is None:
+        return functools.partial(loop_analysis, any_reset_law=any_reset_law)
     sig = inspect.signature(func)
     takes_loop = "loop" in sig.parameters
     public = sig.replace(parameters=[p for p in sig.parameters.values() if p.name != "loop"])
@@ -58,6 +65,8 @@ def loop_analysis(func):
             except TypeError as e:
                 raise TypeError(f"{name}: {name}(loop, ...) takes the arguments after the controller, "
                                 f"{name}(loop{', ' + shape if shape else ''}): {e}") from None
+            if not any_reset_law:
+                require_zero_crossing(loop.reset_law, name)
             bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
         else:
             try:

@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import _validate as V
 from ..lti import abcd, as_ss, freqresp
+from ..reset_law import require_zero_crossing
 from ..results import TableResult
 from .margins import loop_margins, open_loop
 
@@ -180,6 +181,7 @@ def _sensitivity(sensitivity, f, basis):
     if isinstance(sensitivity, Loop):
         w = 2 * np.pi * f
         if basis == "sidf":
+            require_zero_crossing(sensitivity.reset_law, "degraded_band(basis='sidf')")
             L = open_loop(sensitivity.plant, sensitivity.controller, w)
         else:
             L = freqresp(*abcd(sensitivity.controller.base_linear()), w) * freqresp(*abcd(as_ss(sensitivity.plant)), w)

@@ -126,7 +126,7 @@ def _loop_parts(plant, controller):
     return A, Cp, Ap.shape[0], real
 
 
-@loop_analysis
+@loop_analysis(any_reset_law=True)
 def closed_loop_matrix(plant, controller):
     """``A_cl`` with states ``[plant; non-reset; reset]`` and the sizes ``(n_p, n_nr, n_r)``.
 

@@ -14,6 +14,7 @@ from .. import _validate as V
 from ..controller import as_controller
 from ..loop import Loop
 from ..lti import abcd
+from ..reset_law import check_law
 from ..results import TableResult
 from . import batch
 from .continuous import propagate_hybrid
@@ -296,7 +297,10 @@ def _simulate_continuous(loop, t, r, d):
                              f"carries (its state bound {DIVERGENCE_FACTOR * STATE_NORM_FACTOR:g} x |{name}| times its "
                              f"largest matrix entry {gain:.3g} must stay far below {OVERFLOW_BOUND:g}); express the "
                              "signals in a smaller unit")
-    Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * STATE_NORM_FACTOR)
+    Cw = np.concatenate([-real.Dw[0, 0] * Cp[0], real.Cw[0]])  # the reset element's output (sector law)
+    Dw = np.array([real.Dw[0, 0], 0.0])
+    Z, rt, div = propagate_hybrid(A, B, Ct, Dt, J, t, w, loop.rho, thresh=thr * STATE_NORM_FACTOR,
+                                  law=loop.reset_law, Cw=Cw, Dw=Dw)
     y = Z[:, :npl] @ Cp[0]
     u = Z[:, npl:] @ real.C[0] + real.D[0, 0] * (r - y)
     div_k, div_v = (-1, 0.0) if div is None else (div[0], div[1])
@@ -344,7 +348,7 @@ class OpenLoopResult(TableResult):
         return plot_open_loop(self, ax=ax, title=title)
 
 
-def simulate_open_loop(obj, t, e, rho=0.0):
+def simulate_open_loop(obj, t, e, rho=0.0, reset_law=None):
     """Drive a reset element or controller with ``e(t)`` in continuous time (exact mode).
 
     Parameters
@@ -355,6 +359,9 @@ def simulate_open_loop(obj, t, e, rho=0.0):
         Input on ``t`` (linear between grid points).
     rho : float
         Time-regularization hold in s.
+    reset_law : ZeroCrossing, ResetBand, Hysteresis or SectorReset, optional
+        When the element resets (``clegg.reset_law``; default the zero crossing); detected on the
+        boundary of the law's set. ``SectorReset`` is refused for a reset-shaped controller.
 
     Returns
     -------
@@ -373,8 +380,13 @@ def simulate_open_loop(obj, t, e, rho=0.0):
     t = _time_grid(t)
     e = _signal("e", e, t)
     rho = V.real_scalar("rho", rho, nonnegative=True)
+    law = check_law(reset_law)
+    if law.kind == "sector" and c.is_shaped:
+        raise ValueError(f"reset_law: {law!r} needs the trigger to be the reset element's input, but the controller "
+                         "has a reset-shaping filter")
     real = c.realization()
-    Z, rt, _ = propagate_hybrid(real.A, real.B, real.Ct[0], real.Dt[0], real.A_rho, t, e[:, None], rho)
+    Z, rt, _ = propagate_hybrid(real.A, real.B, real.Ct[0], real.Dt[0], real.A_rho, t, e[:, None], rho, law=law,
+                                Cw=real.Cw[0], Dw=real.Dw[0])
     u = Z @ real.C[0] + real.D[0, 0] * e
     return OpenLoopResult(t, e, u, rt)
 

@@ -10,8 +10,10 @@ shares none of the kernel's code or discretization (it imports nothing from
   ``control.c2d(..., "zoh")``; the blocks run in series, so the reset trigger is literally the
   output of the discretized ``C_pre`` (the Tustin transform commutes with series connection,
   so this is the same controller as clegg's combined realisation, reached another way);
-* the reset logic is plain Python (``docs/notes/sampled-data.md``): sign change of the trigger against the last
-  nonzero sign, the integer hold ``Loop.hold_samples``;
+* the reset logic is plain Python (``docs/notes/sampled-data.md``, ``docs/notes/reset-laws.md``), written
+  from the laws' statements in ``clegg.reset_law``: the zero crossing (sign change of the trigger
+  against the last nonzero sign), the reset band, the hysteresis and the sector law (on the output
+  of the discretized R block), and the integer hold ``Loop.hold_samples``;
 * ``reset_coordinates="physical"`` resets the continuous-time states, recovered from each
   block's Tustin state as the trapezoidal mean ``x_k = ((I + Ad) xi_k + Bd in_k) / 2``
   (which is ``W^-1 (xi_k + (T/2) B in_k)``, ``W^-1 = (I + Ad)/2``, derived from c2d's matrices
@@ -80,20 +82,40 @@ def reference_system(loop):
     q = loop.sensor.q
     half = 0.0 if loop.sensor.quantizer is not None and loop.sensor.quantizer.mode == "floor" else 0.5
     hold_samples = loop.hold_samples  # integers: the same rule as every sampled mode
+    law = loop.reset_law
+
+    def wanted(v, xr, last_sign, armed):
+        """The law's wish to reset at this sample and its state afterwards (before the hold):
+        ``(wish, new last_sign, new armed, disarm on a reset)``."""
+        s = float(np.sign(v)) if np.isfinite(v) else 0.0
+        if law.kind == "sector":
+            w = float(R.out(xr, v))  # R's output before the reset
+            return v * w < -law.eps * w * w, last_sign, armed, False
+        if law.kind == "band":
+            d = law.delta
+            entered = last_sign != 0 and (v < d if last_sign > 0 else -v < d)
+            side = s if abs(v) > d else (0.0 if entered else last_sign)
+            return entered, side, armed, False
+        crossing = s != 0 and last_sign != 0 and s != last_sign
+        new_sign = s if s != 0 else last_sign
+        if law.kind == "hysteresis":
+            return crossing and armed > 0, new_sign, 1.0 if abs(v) > law.delta else armed, True
+        return crossing, new_sign, armed, False
 
     def step(t, x, inp):
         xp, xpre, xr, xq, xo = np.split(x[:n_lin], cuts[:-1])
-        u_prev, last_sign, k_last = x[n_lin:]
+        u_prev, last_sign, armed, k_last = x[n_lin:]
         r = inp[0]
         k = round(t / T)
         y = float(Cp @ xp)
         ym = q * np.floor(y / q + half) if q > 0 else y
         e = r - ym
         v = pre.out(xpre, e)  # the reset trigger: C_pre's output
-        s = float(np.sign(v))
-        reset = s != 0 and last_sign != 0 and s != last_sign and (k - k_last) > hold_samples
-        if s != 0:
-            last_sign = s
+        wish, last_sign, new_armed, disarm = wanted(v, xr, last_sign, armed)
+        reset = bool(wish) and (k - k_last) > hold_samples
+        if disarm and reset and not abs(v) > law.delta:
+            new_armed = 0.0
+        armed = new_armed
         if reset:
             k_last = k
             if physical:
@@ -109,7 +131,7 @@ def reference_system(loop):
         nxt = np.concatenate([pre.step(xpre, e), R.step(xr, v), par.step(xq, v), post.step(xo, w)])
         ua = (u_prev if delay else u) + inp[1]
         xp_n = Ap @ xp + Bp * ua
-        return xp_n, nxt, y, ym, u, reset, last_sign, k_last
+        return xp_n, nxt, y, ym, u, reset, last_sign, armed, k_last
 
     memo = {}
 
@@ -122,14 +144,14 @@ def reference_system(loop):
         return memo[key]
 
     def updfcn(t, x, inp, params):
-        xp_n, nxt, _, _, u, _, last_sign, k_last = once(t, x, inp)
-        return np.concatenate([xp_n, nxt, [u, last_sign, k_last]])
+        xp_n, nxt, _, _, u, _, last_sign, armed, k_last = once(t, x, inp)
+        return np.concatenate([xp_n, nxt, [u, last_sign, armed, k_last]])
 
     def outfcn(t, x, inp, params):
-        _, _, y, ym, u, reset, _, _ = once(t, x, inp)
+        _, _, y, ym, u, reset, _, _, _ = once(t, x, inp)
         return np.array([y, ym, u, float(reset)])
 
-    return control.nlsys(updfcn, outfcn, inputs=2, outputs=4, states=n_lin + 3, dt=T, name="reference")
+    return control.nlsys(updfcn, outfcn, inputs=2, outputs=4, states=n_lin + 4, dt=T, name="reference")
 
 
 def reference_simulate(loop, t, r, d=None):
