@@ -161,6 +161,53 @@ class SectorReset:
 LAWS = {c.kind: c for c in (ZeroCrossing, ResetBand, Hysteresis, SectorReset)}
 
 
+def law_spec(law):
+    """A law as text: ``"zero_crossing"``, ``"band:DELTA"``, ``"hysteresis:DELTA"`` or
+    ``"sector:EPS"`` (the parameter as ``repr`` of the float, exact); ``make_law`` reads it back.
+
+    >>> law_spec(ResetBand(1e-5)), law_spec(ZeroCrossing())
+    ('band:1e-05', 'zero_crossing')
+    """
+    law = check_law(law, "law")
+    return law.kind if law.kind == "zero_crossing" else f"{law.kind}:{law.parameter!r}"
+
+
+def make_law(kind, parameter=None, name="reset_law"):
+    """The law of ``kind`` (a ``LAWS`` key, or a ``law_spec`` text ``"kind:parameter"``) with its
+    parameter (``delta`` or ``eps``, >= 0; required for ``"band"`` and ``"hysteresis"``, 0 by
+    default for ``"sector"``, refused for ``"zero_crossing"``). Errors name ``name``.
+
+    >>> make_law("band", 2e-6), make_law("hysteresis:1e-05")
+    (ResetBand(delta=2e-06), Hysteresis(delta=1e-05))
+    """
+    if not isinstance(kind, str):
+        raise TypeError(f"{name} must be a string naming a reset law ({', '.join(LAWS)}), got {kind!r}")
+    text = kind
+    if ":" in kind:
+        if parameter is not None:
+            raise ValueError(f"{name}: {text!r} has its parameter after ':'; do not give it twice")
+        kind, _, value = kind.partition(":")
+        try:
+            parameter = float(value)
+        except ValueError:
+            raise ValueError(f"{name}: the parameter of {text!r} must be a number, got {value!r}") from None
+    if kind not in LAWS:
+        raise ValueError(f"{name} must be one of {', '.join(LAWS)} (optionally 'kind:parameter'), got {text!r}")
+    if kind == "zero_crossing":
+        if parameter is not None:
+            raise ValueError(f"{name}: the zero-crossing law has no parameter, got {text!r} with {parameter!r}")
+        return ZeroCrossing()
+    if parameter is None:
+        if kind == "sector":
+            return SectorReset()
+        raise ValueError(f"{name}: the {kind!r} law needs its parameter delta (>= 0, the trigger's unit), "
+                         f"e.g. '{kind}:1e-06'; got {text!r}")
+    try:
+        return LAWS[kind](parameter)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{name}: {exc}") from None
+
+
 def check_law(value, name="reset_law"):
     """``value`` if it is a reset law (``None``: ``ZeroCrossing()``); ``TypeError`` naming ``name`` otherwise."""
     if value is None:

@@ -23,6 +23,9 @@ Settings a grid may vary (``apply_setting``, the registry ``SETTINGS``):
 ``plant_gain``  multiplies the plant
 ``gamma``       reset coefficient of the controller
 ``amplitude``   reference amplitude
+``reset_law``   the reset law as text (``clegg.reset_law.make_law``):
+                ``"zero_crossing"``, ``"band:DELTA"``, ``"hysteresis:DELTA"``,
+                ``"sector:EPS"``
 =============== ==========================================================
 
 Each setting rebuilds the one component it sets with ``with_``/``dataclasses.replace``, so every
@@ -43,6 +46,7 @@ from .._describe import with_fields
 from ..analysis.margins import loop_margins
 from ..fileio import write_csv
 from ..loop import Loop
+from ..reset_law import make_law
 from ..results import TableResult, frequency_span
 from ..sensor import Noise, Quantizer
 from ..simulation import DivergenceWarning
@@ -134,6 +138,8 @@ SETTINGS = {s.name: s for s in (
     Setting("gamma", ("controller.reset.A_rho", "controller.reset.params.gamma", "controller.params.gamma"),
             "the reset coefficient", lambda loop, v, fc: loop.with_(controller=loop.controller.with_gamma(v))),
     Setting("amplitude", (), "the reference amplitude", lambda loop, v, fc: loop),  # not a loop setting
+    Setting("reset_law", ("reset_law",), "the reset law",
+            lambda loop, v, fc: loop.with_(reset_law=make_law(v, name="reset_law"))),
 )}
 
 

@@ -12,6 +12,7 @@ from ..analysis.margins import loop_margins
 from ..controller import ResetController, cglp_pid
 from ..elements import ResetElement
 from ..loop import Loop
+from ..reset_law import make_law
 from ..sensor import Noise, Quantizer, Sensor
 from .schema import StudyFileError, show_value
 
@@ -72,9 +73,13 @@ def build(d):
         except (ValueError, TypeError, ZeroDivisionError) as exc:
             raise StudyFileError(f"controller.shaping_num: {_first_line(exc)}") from None
     sim = d["simulation"]
+    law = make_law(c.get("reset_law", "zero_crossing"), c.get("reset_delta"))
+    if law.kind == "sector" and ctrl.is_shaped:
+        raise StudyFileError("controller.reset_law: \"sector\" needs the trigger to be R's input; the controller has "
+                             "a reset-shaping filter (shaping_num, shaping_den): use another law or no shaping")
     try:
         loop = Loop(plant, ctrl, sim["fs"], _sensor(d["sensor"]), reset_coordinates=sim["reset_coordinates"],
-                    delay=sim["delay"])
+                    delay=sim["delay"], reset_law=law)
     except (ValueError, TypeError) as exc:
         raise StudyFileError(f"simulation: {_first_line(exc)}") from None
     st = d["study"]

@@ -169,6 +169,13 @@ KEYS = (
         "fires when C_s times R's input crosses zero), descending powers of s", "with shaping_den"),
     Key("controller", "shaping_den", "numbers", "", "denominator of C_s (proper), descending powers of s",
         "with shaping_num"),
+    Key("controller", "reset_law", "string", "", "when R resets (clegg.reset_law): at a zero crossing of its "
+        "input v, when v enters the band |v| < reset_delta, at a zero crossing armed once |v| > reset_delta, or "
+        "while v w < -reset_delta w^2 (w R's output)", default="zero_crossing",
+        choices=("zero_crossing", "band", "hysteresis", "sector")),
+    Key("controller", "reset_delta", "number", "R's input unit", "parameter of reset_law: delta of band and "
+        "hysteresis (R's input unit: the error's with the CgLp first), eps of sector (default 0)",
+        "band, hysteresis", low=0),
     # sensor
     Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
     Key("sensor", "full_scale", "number", "plant output unit", "measurement range (full scale); "
@@ -491,6 +498,14 @@ def _controller(c):
                 what = "the CgLp lead pole wf" if a == "wf" else "the split of the lead between D and the CgLp"
                 raise StudyFileError(f"controller.{b}: controller.{a} and controller.{b} both set {what}; give one "
                                      f"of them (got {a} = {show_value(c[a])}, {b} = {show_value(c[b])})")
+    with problems:
+        law = out.get("reset_law", "zero_crossing")
+        if law == "zero_crossing" and "reset_delta" in out:
+            raise StudyFileError(f"controller.reset_delta: the zero-crossing law has no parameter (give reset_law = "
+                                 f"\"band\", \"hysteresis\" or \"sector\" with it), got {show_value(out['reset_delta'])}")
+        if law in ("band", "hysteresis") and "reset_delta" not in out:
+            raise StudyFileError(f"controller.reset_delta: missing (required with reset_law = \"{law}\": the "
+                                 "half-width of the band / the arming level, in R's input unit)")
     with problems:
         if "shaping_den" in out and all(x == 0 for x in out["shaping_den"]):
             raise _bad(_keys_of("controller")["shaping_den"], out["shaping_den"], " with a nonzero entry")
