@@ -39,27 +39,30 @@ def test_branch_free_quantizer_equals_the_scalar_one(v, q, mode):
 
 @settings(max_examples=300, deadline=None)
 @given(v=floats, last=st.sampled_from([-1.0, 0.0, 1.0]), k=st.integers(0, 10**6),
-       dk=st.integers(-5, 40), hold=st.integers(0, 30))
-def test_branch_free_reset_decision_equals_the_scalar_one(v, last, k, dk, hold):
+       dk=st.integers(-5, 40), hold=st.integers(0, 30), law=st.sampled_from([0, 1, 2, 3]),
+       delta=st.sampled_from([0.0, 2.5e-6, 0.5]), w=floats, armed=st.sampled_from([0.0, 1.0]))
+def test_branch_free_reset_decision_equals_the_scalar_one(v, last, k, dk, hold, law, delta, w, armed):
+    """Every reset law (step.LAW_*), its parameter and state."""
     k_last = k - dk if dk >= 0 else K.NO_RESET_YET
-    assert bits(*step.reset_decision_sel(v, last, k, k_last, hold)) == bits(*step.reset_decision(v, last, k, k_last,
-                                                                                                   hold))
+    args = (v, w, law, delta, last, armed, k, k_last, hold)
+    assert bits(*step.reset_decision_sel(*args)) == bits(*step.reset_decision(*args))
 
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), last=st.sampled_from([-1.0, 0.0, 1.0]), hold=st.integers(0, 3),
-       zero_trigger=st.booleans())
-def test_branch_free_controller_step_equals_the_scalar_one(seed, last, hold, zero_trigger):
-    """Random matrices and state: the same (u, x, reset, last sign, k_last), also when the
-    trigger is exactly 0 (e = 0, x = 0)."""
+       zero_trigger=st.booleans(), law=st.sampled_from([0, 1, 2, 3]), armed=st.sampled_from([0.0, 1.0]))
+def test_branch_free_controller_step_equals_the_scalar_one(seed, last, hold, zero_trigger, law, armed):
+    """Random matrices and state: the same (u, x, reset, last sign, armed, k_last) under every
+    reset law, also when the trigger is exactly 0 (e = 0, x = 0)."""
     rng = np.random.default_rng(seed)
     n = 4
     M = [tuple(rng.standard_normal(n * n)) for _ in range(2)]
     v = [tuple(rng.standard_normal(n)) for _ in range(4)]
     x = (0.0,) * n if zero_trigger else tuple(rng.standard_normal(n))
     e = 0.0 if zero_trigger else float(rng.standard_normal())
-    args = (M[0], v[0], v[1], float(rng.standard_normal()), M[1], v[2], v[3], float(rng.standard_normal()), x, e,
-            last, 10, int(rng.integers(0, 10)), hold)
+    args = (M[0], v[0], v[1], float(rng.standard_normal()), M[1], v[2], v[3], float(rng.standard_normal()),
+            tuple(rng.standard_normal(n)), float(rng.standard_normal()), law, 0.3, x, e, last, armed, 10,
+            int(rng.integers(0, 10)), hold)
     a = step.controller_step(*args)
     b = step.controller_step_sel(*args)
     assert bits(a[0], *a[1], *a[2:]) == bits(b[0], *b[1], *b[2:])

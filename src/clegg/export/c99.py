@@ -360,8 +360,8 @@ def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordina
     ind = " " * 4
     reset = f"{ind * 2}/* reset map (reset coordinates '{coordinates}') */\n{reset_block}\n{ind * 2}s->since = 0UL;"
     if kind == "band":
-        body = [f"{ind}/* reset trigger; reset band |v| < delta = {param}: a reset when v enters",
-                f"{ind} * it from the side it was last seen on outside it (|v| > delta), or jumps across it */",
+        body = [f"{ind}/* reset trigger; reset band of half-width delta = {param}: a reset when v enters */",
+                f"{ind}/* the band from the side it was last seen on outside it, or jumps across it */",
                 trigger,
                 f"{ind}hit = s->last_sign != 0 && (s->last_sign > 0 ? v : -v) < {param};",
                 f"{ind}if (hit && s->since > {NAME}_HOLD) {{", reset, f"{ind}}}",
@@ -371,8 +371,8 @@ def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordina
         return {"declarations": f"{ind}{real} v, u;\n{ind}int hit;", "decision": "\n".join(body),
                 "state_extra": "", "init_extra": ""}
     if kind == "sector":
-        body = [f"{ind}/* reset trigger v and the reset element's output w before the reset; sector reset:",
-                f"{ind} * a reset while v w < -eps w^2, eps = {param} */",
+        body = [f"{ind}/* reset trigger v and the reset element's output w before the reset */",
+                f"{ind}/* sector reset: a reset while v w is below -eps w^2, eps = {param} */",
                 trigger,
                 f"{ind}if (v * w < -{param} * (w * w) && s->since > {NAME}_HOLD) {{",
                 reset, f"{ind}}}"]
@@ -391,7 +391,7 @@ def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordina
         body.append(f"{ind * 3}s->armed = 0;")
     body += [f"{ind * 2}}}", f"{ind * 2}s->last_sign = sg;"]
     if kind == "hysteresis":
-        body += [f"{ind * 2}/* hysteresis: armed once |v| > delta = {param} since the last reset */",
+        body += [f"{ind * 2}/* hysteresis: armed once |v| exceeds delta = {param} since the last reset */",
                  f"{ind * 2}if (v > {param} || v < -{param}) {{", f"{ind * 3}s->armed = 1;", f"{ind * 2}}}"]
     body.append(f"{ind}}}")
     extra = ("\n    int armed;                /* hysteresis: |v| > delta seen since the last reset: 1, else 0 */"
