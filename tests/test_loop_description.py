@@ -118,7 +118,7 @@ def leaves(d, prefix=""):
 
 
 VALUES = {"k": 1.0, "rho": 2e-3, "q": 3e-6, "bits": 7, "noise_level": 2e-7, "noise_seed": 9, "plant_gain": 1.5,
-          "gamma": 0.6, "amplitude": 1e-5}
+          "gamma": 0.6, "amplitude": 1e-5, "reset_law": "band:1e-06"}
 
 
 def test_every_setting_has_a_row():

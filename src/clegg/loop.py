@@ -432,7 +432,7 @@ class Loop:
         ``A, B, C, D``; the controller's reset element (matrices, name, parameters), its linear
         blocks (``pre``, ``parallel``, ``post``, ``shaping``), name and parameters; the sensor's
         quantizer (step, full scale, bits, mode) and noise (kind, level, seed); the
-        time-regularization hold (s); ``fs``; the reset coordinates; the delay. Floats are kept
+        time-regularization hold (s); ``fs``; the reset coordinates; the delay; the reset law. Floats are kept
         exactly (``tolist`` round-trips them). The parts are what a folder of results is keyed on
         (a folder of another loop names the parts that differ).
         """

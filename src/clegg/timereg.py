@@ -1,5 +1,6 @@
 """Time regularization (paper eq. 7): the hold ``rho`` (s) after a reset, its tuning rule, its
-conversion to samples and the SIDF validity limit it sets. A new reset law starts here."""
+conversion to samples and the SIDF validity limit it sets. The reset laws it composes with are
+``clegg.reset_law``."""
 from __future__ import annotations
 
 from dataclasses import dataclass
