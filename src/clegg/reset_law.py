@@ -1,4 +1,4 @@
-"""Reset laws: when the reset element resets (SPEC section 11, ``docs/notes/reset-laws.md``).
+"""Reset laws: when the reset element resets (``docs/notes/reset-laws.md``).
 
 A law is a small frozen value given to ``Loop(..., reset_law=...)``. It decides, at each
 sample, from the reset trigger ``v`` (the reset element's input, after ``C_pre`` and the
