@@ -377,6 +377,7 @@ def test_study_file_reset_law(tmp_path):
 
     from clegg.studyfile import study_file as sf
     d = tomllib.loads(open("examples/stage.toml").read())
+    d["study"]["tr_fc_hz"] = 150.0  # required with a law other than the zero crossing (next test)
     d["controller"].update(reset_law="band", reset_delta=5e-9)
     loop, _ = sf.build(sf.validate(d))
     assert loop.reset_law == clegg.ResetBand(5e-9)
@@ -395,6 +396,31 @@ def test_study_file_reset_law(tmp_path):
             sf.validate(d2)
         assert any(msg in p for p in e.value.problems), e.value.problems
         assert any(p.startswith("sensor.q") for p in e.value.problems)
+
+
+def test_study_with_a_reset_law_needs_the_tr_crossover_and_runs_without_sidf(tmp_path, capsys):
+    """The TR rule's default crossover is the SIDF's, which assumes the zero crossing: a study with
+    another law and a nonzero tr_k must give study.tr_fc_hz. `clegg run` then simulates it and
+    reports the SIDF margins and H_beta as not covered; `clegg check` refuses it in one line."""
+    from clegg.cli import main
+    from clegg.studyfile import study_file as sf
+    text = open("examples/stage.toml").read().replace("[controller]", '[controller]\nreset_law = "band"\n'
+                                                      "reset_delta = 5e-9", 1)
+    text = re.sub(r"freqs_hz = .*", "freqs_hz = [100.0, 200.0, 2]", text)
+    path = tmp_path / "band.toml"
+    path.write_text(re.sub(r"tr_k = .*", "tr_k = [0, 2.5]", text))
+    with pytest.raises(sf.StudyFileError, match="study.tr_fc_hz: missing .*reset_law = \"band\""):
+        sf.load(path)
+    path.write_text(re.sub(r"tr_k = .*", "tr_k = [0, 2.5]\ntr_fc_hz = 150.0", text))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "controller.reset_law: the SIDF margins and H_beta assume" in err
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "SIDF margins: not covered by the reset law; H_beta: not covered" in out
+    import json
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["margins"] is None and summary["hbeta"]["verdict"] == "not covered"
 
 
 # ----------------------------------------------------------------------------- analyses, bad input

@@ -62,8 +62,9 @@ def _cmd_run(args):
     m = summary["margins"]
     if not args.quiet:
         from .studyfile.run import summary_lines
-        print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; H_beta: "
-              f"{(summary['hbeta'] or {}).get('verdict', 'n/a')}")
+        sidf = ("SIDF margins: not covered by the reset law" if m is None else
+                f"f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg")
+        print(f"{summary['name']}: {sidf}; H_beta: {(summary['hbeta'] or {}).get('verdict', 'n/a')}")
         for line in summary_lines(summary):
             print(line)
     print(out.resolve())

@@ -141,7 +141,11 @@ def _uncertainty(u, loop):
 
 def margins(loop, study=None):
     """SIDF margins of a study's loop. A loop without a crossover is a study-file mistake: the
-    message names the controller's gain key (``controller.K`` for a CgLp-PID)."""
+    message names the controller's gain key (``controller.K`` for a CgLp-PID). A loop whose reset
+    law is not the zero crossing is refused naming ``controller.reset_law`` (the SIDF assumes it)."""
+    if loop.reset_law.kind != "zero_crossing":
+        raise StudyFileError(f"controller.reset_law: the SIDF margins and H_beta assume the zero-crossing reset law, "
+                             f"not {loop.reset_law}; `clegg run` simulates the loop (S_sigma)")
     try:
         return loop_margins(loop)
     except ValueError as exc:

@@ -48,17 +48,22 @@ def _run(path, d, loop, opt, out, resume, quiet, out_flag, executor):
     from ..scale.sweeps import sweep
     stage = Stages(quiet)
     remove_stale_temps(out)
-    with stage("SIDF margins"):
-        m = margins(loop, d)
+    covered = loop.reset_law.kind == "zero_crossing"  # the SIDF and H_beta assume the zero crossing
+    m = None
+    if covered:
+        with stage("SIDF margins"):
+            m = margins(loop, d)
     if "uncertainty" in opt:  # the long part's work budget, before anything runs
         from .robust import check_budget
         with _study_errors(out, out_flag):
             check_budget(loop, opt, out, resume)
-    with stage("H_beta LMI"):
-        try:
-            hb = hbeta(loop).to_dict() if loop.controller.realization().n_reset else None
-        except ValueError as exc:
-            hb = {"verdict": "undecided", "reason": str(exc)}
+    hb = {"verdict": "not covered", "reason": f"H_beta assumes the zero-crossing reset law, not {loop.reset_law}"}
+    if covered:
+        with stage("H_beta LMI"):
+            try:
+                hb = hbeta(loop).to_dict() if loop.controller.realization().n_reset else None
+            except ValueError as exc:
+                hb = {"verdict": "undecided", "reason": str(exc)}
     n_pts = len(opt["tr_k"]) * len(opt["freqs_hz"])
     with _study_errors(out, out_flag), stage(f"S_sigma sweep, {n_pts} points"), warnings.catch_warnings():
         warnings.simplefilter("ignore", DivergenceWarning)  # counted in the summary, reported by the caller
@@ -71,7 +76,7 @@ def _run(path, d, loop, opt, out, resume, quiet, out_flag, executor):
         drawn = plot_study(curves, opt["tr_k"], f"S_sigma: {name}", out / "s_sigma")
     if len(curves) > MAX_CURVES:
         stage.note(f"s_sigma.png: {drawn}")
-    summary = {"name": name, "margins": m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
+    summary = {"name": name, "margins": None if m is None else m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
     save_run(out, d, res, summary, loop)
     if "uncertainty" in opt:  # after the nominal results are written: the long part, resumable
         from .robust import run_monte_carlo

@@ -474,6 +474,13 @@ def validate(d):
             if out["study"].get("tr_fc_hz", 0) >= fs / 2:
                 raise StudyFileError(f"study.tr_fc_hz: the design crossover must be below fs/2 = {fs / 2:g} Hz "
                                      f"(simulation.fs = {fs:g}), got {show_value(out['study']['tr_fc_hz'])}")
+    if "study" in out and "controller" in out:
+        law = out["controller"].get("reset_law", "zero_crossing")
+        with problems:
+            if law != "zero_crossing" and any(out["study"]["tr_k"]) and "tr_fc_hz" not in out["study"]:
+                raise StudyFileError(f"study.tr_fc_hz: missing (required with controller.reset_law = \"{law}\" and a "
+                                     "nonzero tr_k: its default, the loop's SIDF crossover, assumes the zero-crossing "
+                                     "law)")
     if "uncertainty" in d:
         with problems:
             out["uncertainty"] = _uncertainty(d["uncertainty"], out.get("sensor", d.get("sensor", {})))
