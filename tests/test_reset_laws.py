@@ -370,6 +370,14 @@ def test_reset_law_is_a_sweep_setting():
         clegg.sweep(loop, {"reset_law": ["bnd:1e-6"]}, [20.0], 30e-6, progress=False)
     with pytest.raises(ValueError, match="needs its parameter"):
         clegg.sweep(loop, {"reset_law": ["band"]}, [20.0], 30e-6, progress=False)
+    # k needs a design crossover, by default the SIDF's: not for a loop with another law
+    band = loop.with_(reset_law=clegg.ResetBand(8e-8))
+    with pytest.raises(ValueError, match="fc_hz: the default design crossover .*ResetBand"):
+        clegg.sweep(band, {"k": [2.5]}, [20.0], 30e-6, progress=False)
+    row = clegg.sweep(band, {"k": [2.5]}, [20.0], 30e-6, fc_hz=150.0, progress=False).rows[0]
+    want = clegg.pseudo_sensitivity(band.with_(time_regularization=clegg.TimeRegularization.from_crossover(150.0)),
+                                    [20.0], 30e-6)
+    assert row["s_true_db"] == float(want.s_true_db[0])
 
 
 def test_study_file_reset_law(tmp_path):

@@ -65,11 +65,20 @@ def _with_hold(loop, rho):
     return loop.with_(time_regularization=TimeRegularization(rho) if tr is None else with_fields(tr, rho=rho))
 
 
+def default_fc_hz(loop):
+    """The design crossover of the TR rule when none is given: the loop's SIDF crossover (Hz), which
+    exists for the zero-crossing law only (a loop with another law must be given ``fc_hz``)."""
+    if loop.reset_law.kind != "zero_crossing":
+        raise ValueError(f"fc_hz: the default design crossover of k is the loop's SIDF crossover, which assumes the "
+                         f"zero-crossing reset law; give fc_hz (Hz) for a loop with reset_law = {loop.reset_law!r}")
+    return loop_margins(loop).fc_hz
+
+
 def _set_k(loop, value, fc_hz):
     k = V.real_scalar("k", value, nonnegative=True)
     if k == 0:
         return _with_hold(loop, 0.0)
-    fc = fc_hz if fc_hz is not None else loop_margins(loop).fc_hz
+    fc = fc_hz if fc_hz is not None else default_fc_hz(loop)
     return _with_hold(loop, rho_for(fc, k))
 
 
@@ -520,7 +529,7 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     options = {"steady": steady, "max_steps": max_steps}
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
-    fc = (fc_hz if fc_hz is not None else loop_margins(loop).fc_hz) if "k" in lists else None
+    fc = (fc_hz if fc_hz is not None else default_fc_hz(loop)) if "k" in lists else None
     for name, vals in lists.items():  # every value is checked before anything runs
         for v in vals:
             apply_setting(loop, name, v, fc)
