@@ -249,9 +249,9 @@ class Loop:
         object.__setattr__(self, "delay", V.integer("delay", self.delay, low=0, high=1))
         law = check_law(self.reset_law)
         if law.kind == "sector" and self.controller.is_shaped:
-            raise ValueError(f"reset_law: {law!r} needs the trigger to be the reset element's input, but the controller "
-                             "has a reset-shaping filter (its trigger is the shaped signal); use another law or no "
-                             "shaping")
+            raise ValueError(f"reset_law: {law!r} needs the trigger to be the reset element's input, but the "
+                             "controller has a reset-shaping filter (its trigger is the shaped signal); use another "
+                             "law or no shaping")
         object.__setattr__(self, "reset_law", law)
         if tr is not None:
             try:

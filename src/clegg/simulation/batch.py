@@ -96,17 +96,18 @@ def _call_lanes(packed, act, tgt, threads, zp, zc, min_active, progress=False):
     zn = (0.0,) if np.any(ip[:, pack.I_NOISE_KIND] != 0) else ()
     tables = bool(np.any(ip[:, pack.I_R_ROW] >= 0) or np.any(ip[:, pack.I_D_ROW] >= 0))
     zt = (0.0,) if tables else ()
+    zl = (0.0,) if np.any(ip[:, pack.I_LAW] != step.LAW_ZERO_CROSSING) else ()
     r_tab, d_tab = packed.r_tab, packed.d_tab
     if not tables or r_tab.size == 0:
         r_tab = _NO_TABLE
     if not tables or d_tab.size == 0:
         d_tab = _NO_TABLE
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.stats, r_tab, d_tab, order, k_stop, n_threads,
-            max(1, STEPS_PER_CALL // n_threads), min_active, zp, zc, zn, zt)
+            max(1, STEPS_PER_CALL // n_threads), min_active, zp, zc, zn, zt, zl)
     # run_lanes is plain Python: the compiled entry is _run_share(thread, n_threads, <the rest>)
     share_args = (0, n_threads) + args[:9] + args[10:]
-    with compile_notice.notice("lanes", lanes_kernel._run_share, share_args, len(zp), len(zc), (len(zn), len(zt)),
-                               progress=progress):
+    with compile_notice.notice("lanes", lanes_kernel._run_share, share_args, len(zp), len(zc),
+                               (len(zn), len(zt), len(zl)), progress=progress):
         return call_rebuilding(lanes_kernel.run_lanes, _DISPATCHERS, *args)
 
 

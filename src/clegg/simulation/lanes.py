@@ -36,7 +36,8 @@ scalar ones). What differs is the schedule:
 
 The lane kernel records no traces (single loops with traces go to the scalar kernel) and has
 only the tuple-specialised (unrolled) form; the generic oracle is the scalar kernel's.
-Specialisations: plant and controller orders, noise or not, tables or not; each compiles once
+Specialisations: plant and controller orders, noise or not, tables or not, reset laws other than
+the zero crossing or not; each compiles once
 (about 15-30 s) and is cached by numba.
 """
 from __future__ import annotations
@@ -50,8 +51,9 @@ from numba.extending import overload
 
 from . import pack as K
 from .pack import accumulate, close_run, diverges, open_period, period
-from .products import affine, compile_source, dot, is_tuple
+from .products import affine, compile_source, dot, dot_acc, is_tuple
 from .step import (
+    LAW_ZERO_CROSSING,
     NOISE_NONE,
     SINE_RESYNC,
     controller_update,
@@ -323,7 +325,7 @@ def _period_ends(WI, W, stats, t, npl, nc):
 # ----------------------------------------------------------------------------- the lane loop
 
 @njit(cache=True, error_model="numpy")
-def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
+def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
     """Advance lanes ``0 .. nl - 1`` by ``n`` samples (none reaches its stop inside, nor a
     second multiple of ``SINE_RESYNC``), or up to the first sample at which a lane diverges.
     Returns ``(samples done, whether a lane diverged)``.
@@ -358,7 +360,6 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
         for i in range(nl):
             Pc = load_lanes(W, PC, i, zp)
             Tc = load_lanes(W, TC, i, zc)
-            Wc = load_lanes(W, WC, i, zc)
             xp = load_lanes(W, XP, i, zp)
             x = load_lanes(W, XC, i, zc)
             q = W[K.F_Q * LANES + i]
@@ -386,11 +387,20 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
                 sn1 = sn if tab else sn1
                 cs1 = cs if tab else cs1
             e = r - ym
-            reset, last_sign, armed, k_last = reset_test(Tc, W[K.F_TD * LANES + i], Wc, W[K.F_WD * LANES + i],
-                                                         WI[K.I_LAW * LANES + i], W[K.F_LAW_P * LANES + i], x, e,
-                                                         W[(SS + K.S_LAST_SIGN) * LANES + i],
-                                                         W[(SS + K.S_ARMED) * LANES + i], k,
-                                                         WI[(_NI + K.J_K_LAST) * LANES + i], WI[K.I_HOLD * LANES + i])
+            if len(zl) > 0:  # some lane has another reset law than the zero crossing: each lane's own
+                w = dot_acc(W[K.F_WD * LANES + i] * e, load_lanes(W, WC, i, zc), x)
+                reset, last_sign, armed, k_last = reset_test(Tc, W[K.F_TD * LANES + i], w, WI[K.I_LAW * LANES + i],
+                                                             W[K.F_LAW_P * LANES + i], x, e,
+                                                             W[(SS + K.S_LAST_SIGN) * LANES + i],
+                                                             W[(SS + K.S_ARMED) * LANES + i], k,
+                                                             WI[(_NI + K.J_K_LAST) * LANES + i],
+                                                             WI[K.I_HOLD * LANES + i])
+                W[(SS + K.S_ARMED) * LANES + i] = armed
+            else:  # every lane's law is the zero crossing (a constant: the other laws' selects fold away)
+                reset, last_sign, armed, k_last = reset_test(Tc, W[K.F_TD * LANES + i], 0.0, LAW_ZERO_CROSSING, 0.0,
+                                                             x, e, W[(SS + K.S_LAST_SIGN) * LANES + i], 0.0, k,
+                                                             WI[(_NI + K.J_K_LAST) * LANES + i],
+                                                             WI[K.I_HOLD * LANES + i])
             one = 1 if reset else 0
             # per-period statistics (the period itself is started by _period_ends before its first
             # sample): the scalar kernel's accumulate, selected where stats are recorded
@@ -405,7 +415,6 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
             W[GY * LANES + i] = y
             W[GE * LANES + i] = e
             W[(SS + K.S_LAST_SIGN) * LANES + i] = last_sign
-            W[(SS + K.S_ARMED) * LANES + i] = armed
             W[(SS + K.S_SIN) * LANES + i] = sn1
             W[(SS + K.S_COS) * LANES + i] = cs1
             WI[(_NI + K.J_K_LAST) * LANES + i] = k_last
@@ -450,7 +459,8 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt):
 
 
 @njit(cache=True, nogil=True)
-def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt):
+def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt,
+               zl):
     """Thread ``c``'s share of the batch, ``order[c::n_chunks]``, through its ``LANES`` lanes.
 
     Between segments (the event pass) the lanes whose loop has reached its stop or diverged
@@ -541,7 +551,7 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
         if staged:
             n = min(n, INPUT_BLOCK)
             _stage_inputs(W, WI, IB, r_tab, d_tab, n, zn, zt)
-        done, div = _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt)
+        done, div = _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl)
         if len(zn) > 0:
             _advance_noise(W, WI, done, n)
         for i in range(LANES):
@@ -567,7 +577,7 @@ def _threads(n):
         return _pool
 
 
-def run_lanes(P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, n_threads, budget, min_active, zp, zc, zn, zt):
+def run_lanes(P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, n_threads, budget, min_active, zp, zc, zn, zt, zl):
     """Advance the loops ``order`` towards their ``k_stop`` as ``scalar.run_batch`` does (same
     buffers, same results), ``LANES`` loops at a time per thread on ``n_threads`` threads, each
     thread taking ``order[c::n_threads]`` and stopping after about ``budget`` loop-steps, or
@@ -576,9 +586,11 @@ def run_lanes(P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, n_threads, budge
 
     ``zn``: a 1-tuple when some loop has sensor noise, else empty; ``zt``: a 1-tuple when some
     loop reads a reference or disturbance table (both tables then at least 1 x 1), else empty.
-    Both select the specialisation, as ``zp``, ``zc`` do. Diverged loops are skipped.
+    ``zl``: a 1-tuple when some loop has a reset law other than the zero crossing, else empty (the
+    zero-crossing lanes then run without the other laws' state and selects). All select the
+    specialisation, as ``zp``, ``zc`` do. Diverged loops are skipped.
     """
-    args = (P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt)
+    args = (P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, budget, min_active, zp, zc, zn, zt, zl)
     if n_threads == 1:
         return _run_share(0, 1, *args)
     futures = [_threads(n_threads - 1).submit(_run_share, c, n_threads, *args) for c in range(1, n_threads)]

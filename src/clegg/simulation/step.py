@@ -205,11 +205,11 @@ def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e, la
 
 
 @njit(cache=True, inline="always")
-def reset_test(Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last, hold_samples):
-    """Step 3's decision without branches (the lane kernel): ``(reset, last_sign, armed, k_last)``
-    (the reset element's output is computed for every law and read by ``LAW_SECTOR``)."""
+def reset_test(Tc, Td, w, law, delta, x, e, last_sign, armed, k, k_last, hold_samples):
+    """Step 3's decision without branches (the lane kernel): ``(reset, last_sign, armed, k_last)``;
+    ``w`` is the reset element's output ``Wd e + Wc x`` (read by ``LAW_SECTOR`` only: the lane
+    kernel computes it only in batches that have a sector law)."""
     v = dot_acc(Td * e, Tc, x)
-    w = dot_acc(Wd * e, Wc, x)
     reset, last_sign, armed = reset_decision_sel(v, w, law, delta, last_sign, armed, k, k_last, hold_samples)
     return reset, last_sign, armed, (k if reset else k_last)
 
@@ -232,7 +232,8 @@ def controller_step_sel(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e
     """``controller_step`` without branches, from the pieces the lane kernel runs in turn
     (``reset_test``, ``reset_map``, ``controller_update``): the same sums, the same results
     bit for bit."""
-    reset, last_sign, armed, k_last = reset_test(Tc, Td, Wc, Wd, law, delta, x, e, last_sign, armed, k, k_last,
+    w = dot_acc(Wd * e, Wc, x)
+    reset, last_sign, armed, k_last = reset_test(Tc, Td, w, law, delta, x, e, last_sign, armed, k, k_last,
                                                  hold_samples)
     x = reset_map(Rm, Rn, x, e, reset)
     u, x = controller_update(Ka, Kb, Kc, Kd, x, e)

@@ -76,7 +76,8 @@ def _run(path, d, loop, opt, out, resume, quiet, out_flag, executor):
         drawn = plot_study(curves, opt["tr_k"], f"S_sigma: {name}", out / "s_sigma")
     if len(curves) > MAX_CURVES:
         stage.note(f"s_sigma.png: {drawn}")
-    summary = {"name": name, "margins": None if m is None else m.to_dict(), "hbeta": hb, **peaks(curves), "figure": drawn}
+    summary = {"name": name, "margins": None if m is None else m.to_dict(), "hbeta": hb, **peaks(curves),
+               "figure": drawn}
     save_run(out, d, res, summary, loop)
     if "uncertainty" in opt:  # after the nominal results are written: the long part, resumable
         from .robust import run_monte_carlo

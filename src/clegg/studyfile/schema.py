@@ -508,8 +508,9 @@ def _controller(c):
     with problems:
         law = out.get("reset_law", "zero_crossing")
         if law == "zero_crossing" and "reset_delta" in out:
-            raise StudyFileError(f"controller.reset_delta: the zero-crossing law has no parameter (give reset_law = "
-                                 f"\"band\", \"hysteresis\" or \"sector\" with it), got {show_value(out['reset_delta'])}")
+            raise StudyFileError("controller.reset_delta: the zero-crossing law has no parameter (give reset_law = "
+                                 "\"band\", \"hysteresis\" or \"sector\" with it), got "
+                                 f"{show_value(out['reset_delta'])}")
         if law in ("band", "hysteresis") and "reset_delta" not in out:
             raise StudyFileError(f"controller.reset_delta: missing (required with reset_law = \"{law}\": the "
                                  "half-width of the band / the arming level, in R's input unit)")
