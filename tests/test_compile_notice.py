@@ -121,8 +121,10 @@ def test_the_cli_turns_the_stderr_notice_on_unless_quiet(monkeypatch):
 
 def test_each_lane_variant_says_what_it_is_compiled_for():
     # the lane kernel compiles once per (orders, noise, tables): two notices for the same orders differ
-    texts = [compile_notice.message(2, 4, "lanes", variant=v) for v in ((0, 0), (1, 0), (1, 1), (0, 1))]
-    assert len(set(texts)) == 4
+    variants = ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1))
+    texts = [compile_notice.message(2, 4, "lanes", variant=v) for v in variants]
+    assert len(set(texts)) == len(variants)
     assert "4-state controller without sensor noise, once" in texts[0]
     assert "with sensor noise, once" in texts[1] and "with sensor noise and reference tables" in texts[2]
-    assert compile_notice.message(2, 4, "scalar", variant=(1, 0)) == compile_notice.message(2, 4)
+    assert "with reset laws other than the zero crossing" in texts[4]
+    assert compile_notice.message(2, 4, "scalar", variant=(1, 0, 0)) == compile_notice.message(2, 4)

@@ -27,6 +27,7 @@ _EXPORTS = {
     "frf": ("load_frf",),
     "loop": ("Loop", "SampledStability"),
     "lti": ("MeasuredResponse",),
+    "reset_law": ("Hysteresis", "ResetBand", "SectorReset", "ZeroCrossing"),
     "results": ("ResultFileError",),
     "scale.cluster": ("ClusterError", "dask_executor", "warm_workers"),
     "scale.robustness": ("MonteCarloResult", "SampleTable", "SpecMask", "monte_carlo"),
@@ -81,6 +82,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .frf import load_frf
     from .loop import Loop, SampledStability
     from .lti import MeasuredResponse
+    from .reset_law import Hysteresis, ResetBand, SectorReset, ZeroCrossing
     from .results import ResultFileError
     from .scale.cluster import ClusterError, dask_executor, warm_workers
     from .scale.robustness import MonteCarloResult, SampleTable, SpecMask, monte_carlo
@@ -129,4 +131,5 @@ __all__ = [
     "load_frf", "MeasuredResponse", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit",
     "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
+    "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset",
 ]

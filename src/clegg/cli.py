@@ -67,9 +67,11 @@ def _cmd_run(args):
     m = summary["margins"]
     if not args.quiet:
         from .studyfile.run import summary_lines
+        sidf = ("SIDF margins: not covered by the reset law" if m is None else
+                f"f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg")
         stab = (f"theta_N on the measured data: {(summary['theta_n'] or {}).get('verdict', 'n/a')}"
                 if "theta_n" in summary else f"H_beta: {(summary['hbeta'] or {}).get('verdict', 'n/a')}")
-        print(f"{summary['name']}: f_c = {m['fc_hz']:.2f} Hz, PM = {m['pm_deg']:.2f} deg; {stab}")
+        print(f"{summary['name']}: {sidf}; {stab}")
         for line in summary_lines(summary):
             print(line)
     print(out.resolve())

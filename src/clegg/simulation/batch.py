@@ -165,17 +165,18 @@ def _lane_call(packed, act, tgt, threads, min_active):
     zn = (0.0,) if np.any(ip[:, pack.I_NOISE_KIND] != 0) else ()
     tables = bool(np.any(ip[:, pack.I_R_ROW] >= 0) or np.any(ip[:, pack.I_D_ROW] >= 0))
     zt = (0.0,) if tables else ()
+    zl = (0.0,) if np.any(ip[:, pack.I_LAW] != step.LAW_ZERO_CROSSING) else ()
     r_tab, d_tab = packed.r_tab, packed.d_tab
     if not tables or r_tab.size == 0:
         r_tab = _NO_TABLE
     if not tables or d_tab.size == 0:
         d_tab = _NO_TABLE
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.stats, r_tab, d_tab, order, k_stop, n_threads,
-            max(1, STEPS_PER_CALL // n_threads), min_active, zp, zc, zn, zt)
+            max(1, STEPS_PER_CALL // n_threads), min_active, zp, zc, zn, zt, zl)
     # run_lanes is plain Python: the compiled entry is _run_share(thread, n_threads, <the rest>)
     share_args = (0, n_threads) + args[:9] + args[10:]
     L = packed.layout
-    variant = (len(zn), len(zt))
+    variant = (len(zn), len(zt), len(zl))
     return _Call(paths.LANES, (paths.LANES, L.npl, L.nc, variant), lanes_kernel._run_share, share_args,
                  lambda: call_rebuilding(lanes_kernel.run_lanes, _DISPATCHERS, *args), variant)
 

@@ -84,12 +84,16 @@ def will_compile(dispatcher, args):
         return False
 
 
+#: What each flag of the lane kernel's variant ``(noise, tables, reset laws)`` adds to its notice.
+LANE_VARIANT_NAMES = ("sensor noise", "reference tables", "reset laws other than the zero crossing")
+
+
 def _lane_variant(variant):
-    """What the lane kernel's ``(noise, tables)`` variant adds to a notice: each variant is a
-    compile of its own, so the second notice for the same orders says what differs."""
-    if len(variant) != 2:
+    """What the lane kernel's ``(noise, tables, laws)`` variant adds to a notice: each variant is
+    a compile of its own, so the second notice for the same orders says what differs."""
+    if len(variant) != len(LANE_VARIANT_NAMES):
         return ""
-    parts = [name for on, name in zip(variant, ("sensor noise", "reference tables")) if on]
+    parts = [name for on, name in zip(variant, LANE_VARIANT_NAMES) if on]
     return f" with {' and '.join(parts)}" if parts else " without sensor noise"
 
 

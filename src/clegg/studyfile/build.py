@@ -12,6 +12,7 @@ from ..analysis.margins import loop_margins
 from ..controller import ResetController, cglp_pid
 from ..elements import ResetElement
 from ..loop import Loop
+from ..reset_law import make_law
 from ..sensor import Noise, Quantizer, Sensor
 from .schema import StudyFileError, show_value
 
@@ -79,9 +80,13 @@ def build(d):
         except (ValueError, TypeError, ZeroDivisionError) as exc:
             raise StudyFileError(f"controller.shaping_num: {_first_line(exc)}") from None
     sim = d["simulation"]
+    law = make_law(c.get("reset_law", "zero_crossing"), c.get("reset_delta"))
+    if law.kind == "sector" and ctrl.is_shaped:
+        raise StudyFileError("controller.reset_law: \"sector\" needs the trigger to be R's input; the controller has "
+                             "a reset-shaping filter (shaping_num, shaping_den): use another law or no shaping")
     try:
         loop = Loop(plant, ctrl, sim["fs"], _sensor(d["sensor"]), reset_coordinates=sim["reset_coordinates"],
-                    delay=sim["delay"])
+                    delay=sim["delay"], reset_law=law)
     except (ValueError, TypeError) as exc:
         raise StudyFileError(f"simulation: {_first_line(exc)}") from None
     if "study" not in d:
@@ -145,7 +150,11 @@ def _uncertainty(u, loop):
 
 def margins(loop, study=None):
     """SIDF margins of a study's loop. A loop without a crossover is a study-file mistake: the
-    message names the controller's gain key (``controller.K`` for a CgLp-PID)."""
+    message names the controller's gain key (``controller.K`` for a CgLp-PID). A loop whose reset
+    law is not the zero crossing is refused naming ``controller.reset_law`` (the SIDF assumes it)."""
+    if loop.reset_law.kind != "zero_crossing":
+        raise StudyFileError(f"controller.reset_law: the SIDF margins and H_beta assume the zero-crossing reset law, "
+                             f"not {loop.reset_law}; `clegg run` simulates the loop (S_sigma)")
     try:
         return loop_margins(loop)
     except ValueError as exc:

@@ -173,6 +173,13 @@ KEYS = (
         "fires when C_s times R's input crosses zero), descending powers of s", "with shaping_den"),
     Key("controller", "shaping_den", "numbers", "", "denominator of C_s (proper), descending powers of s",
         "with shaping_num"),
+    Key("controller", "reset_law", "string", "", "when R resets (clegg.reset_law): at a zero crossing of its "
+        "input v, when v enters the band |v| < reset_delta, at a zero crossing armed once |v| > reset_delta, or "
+        "while v w < -reset_delta w^2 (w R's output)", default="zero_crossing",
+        choices=("zero_crossing", "band", "hysteresis", "sector")),
+    Key("controller", "reset_delta", "number", "R's input unit", "parameter of reset_law: delta of band and "
+        "hysteresis (R's input unit: the error's with the CgLp first), eps of sector (default 0)",
+        "band, hysteresis", low=0),
     # sensor
     Key("sensor", "q", "number", "plant output unit", "quantization step (0: none)", low=0),
     Key("sensor", "full_scale", "number", "plant output unit", "measurement range (full scale); "
@@ -489,6 +496,13 @@ def validate(d):
             if out["study"].get("tr_fc_hz", 0) >= fs / 2:
                 raise StudyFileError(f"study.tr_fc_hz: the design crossover must be below fs/2 = {fs / 2:g} Hz "
                                      f"(simulation.fs = {fs:g}), got {show_value(out['study']['tr_fc_hz'])}")
+    if "study" in out and "controller" in out:
+        law = out["controller"].get("reset_law", "zero_crossing")
+        with problems:
+            if law != "zero_crossing" and any(out["study"]["tr_k"]) and "tr_fc_hz" not in out["study"]:
+                raise StudyFileError(f"study.tr_fc_hz: missing (required with controller.reset_law = \"{law}\" and a "
+                                     "nonzero tr_k: its default, the loop's SIDF crossover, assumes the zero-crossing "
+                                     "law)")
     if "uncertainty" in d:
         with problems:
             out["uncertainty"] = _uncertainty(d["uncertainty"], out.get("sensor", d.get("sensor", {})))
@@ -513,6 +527,15 @@ def _controller(c):
                 what = "the CgLp lead pole wf" if a == "wf" else "the split of the lead between D and the CgLp"
                 raise StudyFileError(f"controller.{b}: controller.{a} and controller.{b} both set {what}; give one "
                                      f"of them (got {a} = {show_value(c[a])}, {b} = {show_value(c[b])})")
+    with problems:
+        law = out.get("reset_law", "zero_crossing")
+        if law == "zero_crossing" and "reset_delta" in out:
+            raise StudyFileError("controller.reset_delta: the zero-crossing law has no parameter (give reset_law = "
+                                 "\"band\", \"hysteresis\" or \"sector\" with it), got "
+                                 f"{show_value(out['reset_delta'])}")
+        if law in ("band", "hysteresis") and "reset_delta" not in out:
+            raise StudyFileError(f"controller.reset_delta: missing (required with reset_law = \"{law}\": the "
+                                 "half-width of the band / the arming level, in R's input unit)")
     with problems:
         if "shaping_den" in out and all(x == 0 for x in out["shaping_den"]):
             raise _bad(_keys_of("controller")["shaping_den"], out["shaping_den"], " with a nonzero entry")
