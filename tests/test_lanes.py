@@ -284,3 +284,18 @@ def test_lane_kernel_can_run_without_the_jit(tmp_path):
         outs.append(np.load(path))
     for name in ("S", "IS", "stats"):
         np.testing.assert_array_equal(outs[0][name], outs[1][name], err_msg=name)
+
+
+def test_a_run_past_the_end_of_its_table_is_refused():
+    # the kernels read column k of a loop's table at sample k without a bound check: the driver refuses
+    rng = np.random.default_rng(3)
+    pk, N = random_batch(rng, (2, 0, False), False, True, 6)
+    with_table = np.flatnonzero((pk.IP[:, K.I_R_ROW] >= 0) | (pk.IP[:, K.I_D_ROW] >= 0))
+    assert with_table.size, "the batch has no table loop"
+    with pytest.raises(ValueError, match=r"k_target: loop \d+ would run to sample 6001, but its (reference|"
+                                         r"disturbance) table holds 6000 samples"):
+        batch.advance(pk, np.arange(6), N + 1)
+    without = np.setdiff1d(np.arange(6), with_table)
+    batch.advance(pk, without, N + 1, lanes=False)   # loops on the sinusoid have no such end
+    batch.advance(pk, with_table, N, lanes=False)    # to the table's last sample is fine
+    assert np.all(pk.IS[with_table, K.J_K] == N) or np.any(pk.diverged[with_table])

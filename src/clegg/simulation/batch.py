@@ -29,6 +29,19 @@ _NO_TABLE = np.zeros((1, 1))
 _ONE_INDEX = np.zeros(1, np.int64)
 
 
+def _check_tables(packed, idx, target):
+    """Refuse to run a loop past the end of its reference or disturbance table: the kernels read
+    sample ``k``'s value at column ``k`` and check no bound (the scalar kernel would read past the
+    row, the lane kernel would hold the last value)."""
+    for col, tab, what in ((pack.I_R_ROW, packed.r_tab, "reference"), (pack.I_D_ROW, packed.d_tab, "disturbance")):
+        rows = packed.IP[idx, col]
+        short = (rows >= 0) & (target > tab.shape[1])
+        if np.any(short):
+            i = int(np.flatnonzero(short)[0])
+            raise ValueError(f"k_target: loop {int(idx[i])} would run to sample {int(target[i])}, but its {what} "
+                             f"table holds {tab.shape[1]} samples; give a table as long as the run")
+
+
 def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None, lanes=None):
     """Advance loops ``idx`` of ``packed`` to sample ``k_target`` (one value or one per index).
 
@@ -56,6 +69,7 @@ def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None,
     if idx.size == 0:
         return
     target = np.broadcast_to(np.asarray(k_target, np.int64), idx.shape).copy()
+    _check_tables(packed, idx, target)
     threads = int(threads or numba.get_num_threads())
     L = packed.layout
     order_key = (L.npl, L.nc)
