@@ -17,9 +17,10 @@ from ..lti import abcd
 from ..reset_law import check_law
 from ..results import TableResult
 from . import batch
+from .batch import compile_kernels
 from .continuous import propagate_hybrid
 from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
-from .paths import compile_kernels, kernel_policy
+from .paths import kernel_policy
 from .sinusoid import ConvergenceWarning, DivergenceWarning
 
 MODES = ("sampled", "continuous")

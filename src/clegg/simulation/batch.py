@@ -273,3 +273,56 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, d
 
 __all__ = ["advance", "simulate_traces", "Packed", "LoopArrays", "loop_arrays", "sampled_closed_loop",
            "STEPS_PER_CALL"]
+
+
+def compile_kernels(loop, *, lanes=True):
+    """Compile the unrolled simulation kernels for a loop's plant and controller orders now
+    (once; numba keeps them in its disk cache for later processes).
+
+    Without this, a loop whose orders have no compiled unrolled kernel runs on the generic
+    kernel (the same numbers, about ``GENERIC_COST`` times the time per step), and the unrolled
+    kernel is compiled by the first run long enough to pay for its compile.
+
+    Parameters
+    ----------
+    loop : Loop
+    lanes : bool
+        Also the lane kernel (batches of many loops: S_sigma sweeps, Monte Carlo runs) for the
+        loop's sensor, for a sinusoidal reference and for reference tables.
+
+    Returns
+    -------
+    list of str
+        The kernels compiled by this call (empty when all were compiled already).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3)
+    >>> clegg.simulation.compile_kernels(loop, lanes=False)  # doctest: +SKIP
+    ['the simulation kernel for a 2-state plant and a 4-state controller']
+    """
+    from ..loop import Loop
+    if not isinstance(loop, Loop):
+        raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
+    lanes = V.boolean("lanes", lanes)
+    a = loop_arrays(loop)
+    npl, nc = a.orders
+    done = []
+    before = len(paths.compiled())
+    pk = Packed([a], amp=[1.0], fT=[0.01], capacity=1)
+    advance(pk, [0], 8, threads=1, generic=False, lanes=False)
+    if lanes:
+        for tables in (False, True):
+            pk = Packed([a], amp=[1.0], fT=[0.01], capacity=1, r_rows=[0 if tables else -1])
+            pk.r_tab = np.zeros((1, 8))
+            advance(pk, [0], 8, threads=1, generic=False, lanes=True)
+    for key in paths.compiled()[before:]:
+        path, _, _, variant = key
+        kind = "lane simulation kernel" if path == paths.LANES else "simulation kernel"
+        what = f"the {kind} for a {npl}-state plant and a {nc}-state controller"
+        if path == paths.LANES:
+            what += f" ({'reference tables' if variant[1] else 'sine reference'}{', noise' if variant[0] else ''})"
+        done.append(what)
+    return done
