@@ -21,6 +21,7 @@ _EXPORTS = {
     "design.cglp_pid": ("DesignError", "DesignResult", "DesignWarning", "design_cglp_pid"),
     "design.identify": ("FRFEstimate", "IdentificationWarning", "TFFit", "chirp", "excitation_kind", "fit_tf",
         "frf_estimate"),
+    "design.synthesis": ("SynthesisResult", "SynthesisWarning", "synthesize"),
     "design.tuning": ("RobustTRChoice", "TRTuning", "tune_time_regularization"),
     "elements": ("ResetElement", "cglp", "cglp2", "clegg_integrator", "gfore", "gsore", "pi_ci"),
     "export": ("CExport", "ControllerState", "ControllerStepper", "OpCount", "export_c"),
@@ -74,6 +75,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, linear_controller, pid
     from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
     from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
+    from .design.synthesis import SynthesisResult, SynthesisWarning, synthesize
     from .design.tuning import RobustTRChoice, TRTuning, tune_time_regularization
     from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
     from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
@@ -122,6 +124,7 @@ __all__ = [
     "dask_executor", "warm_workers", "ClusterError", "ResultFileError",
     "hbeta", "theta_n_test", "HBetaResult", "ThetaNResult", "closed_loop_matrix",
     "design_cglp_pid", "DesignResult", "DesignError", "DesignWarning", "tune_time_regularization", "TRTuning",
+    "synthesize", "SynthesisResult", "SynthesisWarning",
     "RobustTRChoice",
     "degraded_band", "measured_degraded_band", "DegradedBand",
     "load_frf", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit", "IdentificationWarning",

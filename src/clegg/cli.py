@@ -161,6 +161,47 @@ class _Version(argparse.Action):
         parser.exit(0)
 
 
+def _cmd_design(args):
+    import numpy as np
+
+    from .design.synthesis import synthesize
+    from .studyfile.study_file import build, load
+    study = load(args.study)
+    if "synthesis" not in study:
+        raise UsageError(f"{args.study} has no [synthesis] section (fc_hz, pm_deg, freqs_hz and the grids to search; "
+                         "see docs/study-files.md)")
+    loop, opt = build(study)
+    sy = study["synthesis"]
+    start, stop, n = sy["freqs_hz"]
+    res = synthesize(loop.plant, fs=loop.fs, sensor=loop.sensor, amplitude=opt["amplitude"],
+                     freqs_hz=np.geomspace(start, stop, n), fc_hz=sy["fc_hz"], pm_deg=sy["pm_deg"],
+                     gamma=sy["gamma"], cglp_share=sy["cglp_share"], wi_factor=sy["wi_factor"],
+                     wf_factor=sy["wf_factor"], k=sy["tr_k"], sampling=sy["sampling"], n_samples=sy["n_samples"],
+                     seed=sy["seed"], gm_min_db=sy["gm_min_db"], ms_max=sy.get("ms_max"),
+                     require_certificate=sy["certificate"] != "none",
+                     certificate="any" if sy["certificate"] == "none" else sy["certificate"],
+                     n_simulate=sy["n_simulate"], refine=bool(sy["refine"]),
+                     min_improvement_db=sy["min_improvement_db"], threads=args.threads, progress=not args.quiet)
+    c = res.counts
+    print(f"{study.get('name', Path(args.study).stem)}: {c['total']} candidates, {c['predicted']} predicted, "
+          f"{c['simulated']} simulated in {res.seconds['total']:.1f} s")
+    print(f"start (design_cglp_pid defaults): worst S_sigma {res.start_objective_db:.2f} dB")
+    if res.chosen is not None:
+        row = res.candidates[res.chosen]
+        print("chosen: " + ", ".join(f"{k} = {v:g}" for k, v in res.chosen_params.items())
+              + f"; worst S_sigma {res.objective_db:.2f} dB ({res.improvement_db:+.2f} dB), certificate "
+              f"{row['certificate']}, gain margin {row['gm_db']:.2f} dB, peak |S_DF| {row['ms']:.3f}")
+    if args.out is not None:
+        from .fileio import ensure_folder
+        folder = ensure_folder(args.out, "--out")
+        res.save(folder / "synthesis.npz")
+        print(folder.resolve())
+    if not res.improved:
+        print(f"clegg: failed: {res.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _command(sub, name, func, help, description, examples):
     """A subcommand whose --help ends with usage examples."""
     sp = sub.add_parser(name, help=help, description=description,
@@ -226,6 +267,16 @@ def build_parser():
     pe.add_argument("--allow-unstable", action="store_true",
                     help="export even when the sampled closed loop with the study's plant is unstable at its fs "
                          "(refused otherwise); the header carries a warning")
+    pd = _command(sub, "design", _cmd_design, "synthesize a CgLp-PID for the study's plant and sensor",
+                  "Search the CgLp-PID's parameters of STUDY.toml's [synthesis] section for the smallest worst "
+                  "simulated S_sigma (clegg.synthesize) and print the chosen parameters beside the starting "
+                  "design's objective. Exit 1 when no certified candidate beats the start.",
+                  ["clegg design examples/design_stage.toml", "clegg design examples/design_stage.toml --out "
+                   "results/design"])
+    pd.add_argument("study", help="study file (.toml) with a [synthesis] section")
+    pd.add_argument("--out", default=None, help="folder for synthesis.npz (SynthesisResult.load)")
+    pd.add_argument("--threads", type=int, default=None, metavar="N", help="kernel threads (default: all cores)")
+    pd.add_argument("--quiet", action="store_true", help="no progress output")
     return p
 
 

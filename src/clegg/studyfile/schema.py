@@ -219,9 +219,37 @@ KEYS = (
         "with spec_freqs_hz"),
     Key("uncertainty", "chunk", "integer", "samples", "samples per chunk of work (shipped to a worker, stored "
         "for --resume)", default=8, low=1),
+    # synthesis (optional section: clegg design STUDY.toml, clegg.synthesize on the study's plant and sensor)
+    Key("synthesis", "fc_hz", "number", "Hz", "requested crossover", "yes", low=0, open_low=True),
+    Key("synthesis", "pm_deg", "number", "deg", "requested phase margin", "yes", low=0, open_low=True, high=180),
+    Key("synthesis", "freqs_hz", "grid", "Hz", "frequencies of the objective (worst S_sigma over them)", "yes"),
+    Key("synthesis", "gamma", "numbers", "", "reset coefficients searched, each < 1", default=[-0.4, 0.0, 0.4],
+        low=-1, high=1),
+    Key("synthesis", "cglp_share", "numbers", "", "CgLp shares of the phase lead searched", default=[0.2, 0.5, 0.8],
+        low=0, high=1),
+    Key("synthesis", "wi_factor", "numbers", "", "PI corner factors searched (wi = wc / wi_factor)",
+        default=[4.0, 10.0], low=0, open_low=True),
+    Key("synthesis", "wf_factor", "numbers", "", "CgLp lead-pole factors searched (wf = wf_factor wc)",
+        default=[10.0], low=0, open_low=True),
+    Key("synthesis", "tr_k", "numbers", "", "TR safety factors searched (0: none)", default=[0.0, 2.5], low=0),
+    Key("synthesis", "sampling", "string", "", "every combination, or a seeded Latin hypercube over the ranges",
+        default="grid", choices=("grid", "lhs")),
+    Key("synthesis", "n_samples", "integer", "candidates", "Latin hypercube points (sampling = \"lhs\")",
+        default=32, low=1),
+    Key("synthesis", "seed", "integer", "", "seed of the Latin hypercube", default=0, low=0, high=2**63 - 1),
+    Key("synthesis", "gm_min_db", "number", "dB", "smallest binding SIDF gain margin |gm_db|", default=3.0, low=0),
+    Key("synthesis", "ms_max", "number", "", "largest peak of |S_DF| (noise amplification bound)", low=1),
+    Key("synthesis", "certificate", "string", "", "stability certificate a candidate needs (\"none\": none)",
+        default="any", choices=("any", "hbeta", "theta_n", "none")),
+    Key("synthesis", "n_simulate", "integer", "candidates", "candidates simulated besides the starting design",
+        default=6, low=1),
+    Key("synthesis", "refine", "integer", "rounds", "local refinement around the best simulated candidate",
+        default=0, low=0, high=1),
+    Key("synthesis", "min_improvement_db", "number", "dB", "smallest improvement over the starting design that "
+        "counts", default=0.5, low=0),
 )
 
-SECTIONS = ("plant", "controller", "sensor", "simulation", "study", "uncertainty")
+SECTIONS = ("plant", "controller", "sensor", "simulation", "study", "uncertainty", "synthesis")
 REQUIRED_SECTIONS = ("plant", "controller", "simulation", "study")
 _TOP = ("name",) + SECTIONS
 
@@ -470,6 +498,13 @@ def validate(d):
     if "uncertainty" in d:
         with problems:
             out["uncertainty"] = _uncertainty(d["uncertainty"], out.get("sensor", d.get("sensor", {})))
+    if "synthesis" in d:
+        with problems:
+            out["synthesis"] = _section(d["synthesis"], "synthesis")
+            fs = out.get("simulation", {}).get("fs")
+            if fs is not None and out["synthesis"]["freqs_hz"][1] >= fs / 2:
+                raise StudyFileError(f"synthesis.freqs_hz: stop must be below fs/2 = {fs / 2:g} Hz "
+                                     f"(simulation.fs = {fs:g}), got {show_value(out['synthesis']['freqs_hz'])}")
     problems.raise_any()
     return out
 

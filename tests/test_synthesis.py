@@ -1,0 +1,255 @@
+"""clegg.synthesize: validation, invariants, feasibility rechecked independently, Pareto front by
+brute force, reproducibility, and ``clegg design``.
+
+Small problems: the paper's stage at 150 Hz / 40 deg with an 80 nm encoder and 30 um, two
+frequencies (10 and 40 Hz), at most four designs per search (a design costs ~2 s, a simulated
+candidate ~0.5 s).
+"""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import clegg
+from clegg import systems
+from clegg.cli import main
+from clegg.design.synthesis import PARAMS, START, _space
+
+P = systems.stage_plant()
+Q80 = clegg.Sensor(clegg.Quantizer(q=80e-9))
+BASE = dict(fs=10e3, sensor=Q80, amplitude=30e-6, freqs_hz=[10.0, 40.0], fc_hz=150.0, pm_deg=40.0)
+
+
+def _run(**kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", clegg.SynthesisWarning)
+        return clegg.synthesize(P, **{**BASE, **kw})
+
+
+@pytest.fixture(scope="module")
+def certified():
+    """Four designs (the start among them), a certificate required, two simulated besides the start."""
+    return _run(gamma=(0.0,), cglp_share=(0.2, 0.5), wi_factor=(4.0, 10.0), wf_factor=(10.0,), k=(0.0,),
+                n_simulate=2)
+
+
+@pytest.fixture(scope="module")
+def uncertified():
+    """Two designs, no certificate required: the start is feasible."""
+    return _run(gamma=(0.0,), cglp_share=(0.2, 0.5), wi_factor=(10.0,), wf_factor=(10.0,), k=(0.0,), n_simulate=1,
+                require_certificate=False)
+
+
+@pytest.mark.parametrize("kw, exc, text", [
+    ({"fs": -1.0}, ValueError, "fs must be > 0"),
+    ({"sensor": "80 nm"}, TypeError, "sensor must be a clegg.Sensor"),
+    ({"amplitude": 0.0}, ValueError, "amplitude must be > 0"),
+    ({"freqs_hz": [10.0, 6000.0]}, ValueError, "freqs_hz must be below the Nyquist frequency"),
+    ({"pm_deg": 200.0}, ValueError, "pm_deg must be <= 180"),
+    ({"gamma": (1.0,)}, ValueError, "gamma must be < 1"),
+    ({"gamma": (0.0, 0.0)}, ValueError, "gamma must not repeat a value"),
+    ({"cglp_share": (1.5,)}, ValueError, "cglp_share"),
+    ({"wi_factor": ()}, ValueError, "wi_factor must not be empty"),
+    ({"k": (0.0, 100.0)}, ValueError, "k: 100 give a hold"),
+    ({"sampling": "random"}, ValueError, "sampling must be one of"),
+    ({"certificate": "lyapunov"}, ValueError, "certificate must be one of"),
+    ({"n_simulate": 0}, ValueError, "n_simulate must be >= 1"),
+    ({"ms_max": 0.5}, ValueError, "ms_max must be >= 1"),
+    ({"require_certificate": "yes"}, TypeError, "require_certificate"),
+    ({"threads": 0}, ValueError, "threads must be >= 1"),
+])
+def test_bad_input_names_the_argument(kw, exc, text):
+    with pytest.raises(exc, match=text):
+        clegg.synthesize(P, **{**BASE, **kw})
+
+
+def test_start_is_a_candidate_and_simulated(certified):
+    s = certified.candidates[certified.start]
+    assert certified.start == 0 and s["origin"] == "start"
+    assert {p: s[p] for p in PARAMS} == START
+    assert s["status"] == "simulated" and math.isfinite(s["objective_db"])
+    assert certified.start_objective_db == s["objective_db"]
+    # the start (design_cglp_pid's defaults) has no certificate on the stage: infeasible, yet compared against
+    assert s["certificate"] == "none" and s["reason"].startswith("no stability certificate")
+
+
+def test_objective_not_above_the_start_when_the_start_is_feasible(uncertified):
+    r = uncertified
+    assert r.candidates[r.start]["reason"] == ""
+    assert r.objective_db <= r.start_objective_db
+    assert r.improvement_db == pytest.approx(r.start_objective_db - r.objective_db, abs=0)
+
+
+def test_chosen_is_feasible_by_an_independent_recheck(certified):
+    r = certified
+    assert r.improved and bool(r) and r.chosen is not None and r.chosen != r.start
+    row = r.candidates[r.chosen]
+    m = clegg.loop_margins(P, r.controller)
+    # the design meets fc and PM by construction (FC_RTOL = 1e-3, PM_TOL_DEG = 0.5); the row's numbers
+    # are those margins (same computation, so equal to round-off)
+    assert m.fc_hz == pytest.approx(150.0, rel=1e-3) and m.pm_deg == pytest.approx(40.0, abs=0.5)
+    for key, val in (("fc_hz", m.fc_hz), ("pm_deg", m.pm_deg), ("gm_db", m.gm_db), ("ms", m.ms)):
+        assert row[key] == pytest.approx(val, rel=1e-9), key
+    assert abs(m.gm_db) >= r.request["gm_min_db"]
+    assert row["certificate"] in ("hbeta", "theta_n")
+    loop = r.loop
+    if row["certificate"] == "hbeta":
+        assert clegg.hbeta(loop.with_(time_regularization=None)).certified
+    else:
+        assert clegg.theta_n_test(P, r.controller).certified and loop.sampled_stability().stable
+    # the objective is the worst simulated S_sigma of the chosen loop: rerun on its own
+    # (pseudo_sensitivity_batch gives each case what pseudo_sensitivity gives it)
+    ps = clegg.pseudo_sensitivity(loop, BASE["freqs_hz"], BASE["amplitude"])
+    assert float(np.max(ps.s_meas_db)) == pytest.approx(r.objective_db, abs=1e-9)
+    assert r.improvement_db >= r.min_improvement_db
+    # every simulated candidate is better than or equal to the chosen one only if infeasible
+    for c in r.candidates:
+        if c["status"] == "simulated" and c["objective_db"] < r.objective_db:
+            assert c["reason"] != ""
+
+
+def test_rows_say_what_was_simulated_and_what_predicted(certified):
+    for c in certified.candidates:
+        assert c["status"] in ("infeasible", "predicted", "simulated")
+        assert math.isnan(c["objective_db"]) == (c["status"] != "simulated")
+        if c["status"] != "infeasible" or c["reason"].startswith("no stability"):
+            assert math.isfinite(c["predicted_db"])
+    assert certified.counts["simulated"] == sum(c["status"] == "simulated" for c in certified.candidates)
+    assert certified.counts["simulated"] <= 1 + certified.request["n_simulate"]
+
+
+def test_prediction_is_the_closed_loop_hosidf(certified):
+    """``predicted_db`` and ``prediction_valid`` are closed_loop_hosidf's on the designed controller.
+    On the stage the loop resets 6 times per period at 10 and 40 Hz (not the two-reset orbit), so
+    the prediction is not valid there and serves as a ranking only: it is within 2 dB of the
+    simulation on the simulated candidates (1.8 dB observed on the start at 40 Hz, 0.2 dB on the
+    others)."""
+    for c in certified.candidates:
+        if c["status"] != "simulated" or c["reason"] == "design":
+            continue
+        d = clegg.design_cglp_pid(P, 150.0, 40.0, c["gamma"], cglp_share=c["cglp_share"],
+                                  wi_factor=c["wi_factor"], wf_factor=c["wf_factor"])
+        h = clegg.closed_loop_hosidf(P, d.controller, BASE["freqs_hz"])
+        assert c["predicted_db"] == pytest.approx(float(np.max(h.s_inf_db)), abs=1e-9)
+        assert c["prediction_valid"] == bool(np.all(h.valid))
+        assert c["objective_db"] == pytest.approx(c["predicted_db"], abs=2.0)
+
+
+def test_time_regularization_cannot_help_an_ideal_sensor():
+    with pytest.warns(clegg.SynthesisWarning, match="no candidate beats the starting design"):
+        r = clegg.synthesize(P, **{**BASE, "sensor": clegg.Sensor()}, gamma=(0.0,), cglp_share=(0.5,),
+                             wi_factor=(10.0,), wf_factor=(10.0,), k=(0.0, 2.5), n_simulate=2,
+                             require_certificate=False)
+    assert not r.improved and not bool(r) and "no candidate beats" in r.message
+    assert len(r.candidates) == 2 and all(c["status"] == "simulated" for c in r.candidates)
+    assert abs(r.improvement_db) < r.min_improvement_db
+
+
+def test_one_point_grid_says_not_improved():
+    with pytest.warns(clegg.SynthesisWarning):
+        r = clegg.synthesize(P, **BASE, gamma=(0.0,), cglp_share=(0.5,), wi_factor=(10.0,), wf_factor=(10.0,),
+                             k=(0.0,), n_simulate=1, require_certificate=False)
+    assert len(r.candidates) == 1 and r.chosen == r.start == 0
+    assert r.improved is False and r.improvement_db == 0.0
+    assert "no candidate beats the starting design by 0.5 dB" in r.message
+
+
+def _dominated(a, b):
+    return b[0] <= a[0] and b[1] <= a[1] and (b[0] < a[0] or b[1] < a[1])
+
+
+def test_pareto_front_is_the_non_dominated_set(certified):
+    pts = {i: (c["objective_db"], c["ms"]) for i, c in enumerate(certified.candidates)
+           if c["status"] == "simulated" and c["reason"] == ""}
+    brute = sorted(i for i, a in pts.items() if not any(_dominated(a, b) for j, b in pts.items() if j != i))
+    assert sorted(certified.pareto) == brute and brute
+    assert all(certified.candidates[i]["pareto"] == (i in brute) for i in range(len(certified.candidates)))
+
+
+def test_latin_hypercube_is_reproducible_with_a_seed():
+    args = ((-0.5, 0.5), (0.1, 0.6), (2.0, 10.0), (10.0,), (0.0, 2.5), "lhs", 8)
+    a, b, c = _space(*args, 3), _space(*args, 3), _space(*args, 4)
+    assert a == b and a != c and len(a) == 8
+    for p in a:
+        assert -0.5 <= p["gamma"] <= 0.5 and 0.1 <= p["cglp_share"] <= 0.6 and 2.0 <= p["wi_factor"] <= 10.0
+        assert p["wf_factor"] == 10.0 and p["k"] in (0.0, 2.5)
+    # stratified: each of the 8 strata of gamma holds one point
+    strata = sorted(int((p["gamma"] + 0.5) / 1.0 * 8) for p in a)
+    assert strata == list(range(8))
+
+
+def test_reproducible_run(uncertified):
+    again = _run(gamma=(0.0,), cglp_share=(0.2, 0.5), wi_factor=(10.0,), wf_factor=(10.0,), k=(0.0,), n_simulate=1,
+                 require_certificate=False)
+    assert again.chosen == uncertified.chosen and again.objective_db == uncertified.objective_db
+
+
+def test_summary_table_plot_and_round_trip(uncertified, tmp_path):
+    text = repr(uncertified)
+    assert "SynthesisResult" in text and "start_objective_db" in text
+    rows = uncertified.rows()
+    assert len(rows) == len(uncertified.candidates) and set(PARAMS) <= set(rows[0])
+    fig = uncertified.plot()
+    assert fig.axes
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    uncertified.save(tmp_path / "s.npz")
+    back = clegg.SynthesisResult.load(tmp_path / "s.npz")
+    assert back.to_dict().keys() == uncertified.to_dict().keys()
+    assert back.objective_db == uncertified.objective_db and back.chosen_params == uncertified.chosen_params
+    assert repr(back.loop) == repr(uncertified.loop)
+
+
+DESIGN_TOML = """
+name = "tiny synthesis"
+[plant]
+num = [3.038e4]
+den = [1.0, 0.7413, 243.3]
+[controller]
+type = "design"
+fc_hz = 150.0
+pm_deg = 40.0
+[sensor]
+q = 80e-9
+[simulation]
+fs = 10000.0
+[study]
+amplitude = 30e-6
+freqs_hz = [10.0, 40.0, 2]
+[synthesis]
+fc_hz = 150.0
+pm_deg = 40.0
+freqs_hz = [10.0, 40.0, 2]
+gamma = [0.0]
+cglp_share = [0.2]
+wi_factor = [4.0]
+tr_k = [0]
+n_simulate = 1
+"""
+
+
+def test_cli_design_prints_the_choice(tmp_path, capsys):
+    path = tmp_path / "d.toml"
+    path.write_text(DESIGN_TOML)
+    assert main(["design", str(path), "--quiet", "--threads", "1", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "start (design_cglp_pid defaults): worst S_sigma" in out
+    assert "chosen: gamma = 0, cglp_share = 0.2, wi_factor = 4, wf_factor = 10, k = 0" in out
+    assert (tmp_path / "o" / "synthesis.npz").exists()
+
+
+@pytest.mark.parametrize("edit, text", [
+    (lambda t: t[:t.index("[synthesis]")], "has no [synthesis] section"),
+    (lambda t: t.replace("n_simulate = 1", "n_simulat = 1"), "synthesis.n_simulat"),
+    (lambda t: t.replace("certificate", "x").replace("n_simulate = 1", 'certificate = "lmi"'),
+     "synthesis.certificate"),
+    (lambda t: t.replace("freqs_hz = [10.0, 40.0, 2]\ngamma", "freqs_hz = [10.0, 6000.0, 2]\ngamma"),
+     "synthesis.freqs_hz: stop must be below fs/2"),
+])
+def test_cli_design_bad_input_one_line_exit_2(tmp_path, capsys, edit, text):
+    path = tmp_path / "bad.toml"
+    path.write_text(edit(DESIGN_TOML))
+    assert main(["design", str(path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and text in err, err
