@@ -28,24 +28,31 @@ if args.quick:
     grid = {"gamma": (0.0,), "cglp_share": (0.2, 0.5), "wi_factor": (4.0, 10.0), "k": (0.0,)}
     n_sim, refine = 2, False
 else:
-    grid = {"gamma": (-0.5, -0.25, 0.0, 0.25), "cglp_share": (0.0, 0.1, 0.2, 0.35), "wi_factor": (2.0, 3.0, 4.0, 6.0),
-            "wf_factor": (5.0, 10.0), "k": (0.0, 2.5)}
+    grid = {"gamma": (-0.5, -0.25, 0.0), "cglp_share": (0.0, 0.1, 0.2, 0.35), "wi_factor": (1.5, 2.0, 3.0, 4.0, 6.0),
+            "wf_factor": (10.0, 14.0, 20.0), "k": (0.0, 2.5)}
     n_sim, refine = 12, True
+#: a smaller grid for the two-mass stage
+GRID_2M = {"gamma": (-0.25, 0.0, 0.25), "cglp_share": (0.1, 0.2, 0.35), "wi_factor": (2.0, 3.0, 4.0, 6.0),
+           "wf_factor": (10.0,), "k": (0.0, 2.5)}
 
 
 def worst(ps):
     return float(np.inf if np.any(ps.diverged) else np.nanmax(ps.s_meas_db))
 
 
-def run(name, plant, fc_hz, pm_deg, q, A, f, hand=None):
+def run(name, plant, fc_hz, pm_deg, q, A, f, hand=None, space=None, require_certificate=True):
     sensor = clegg.Sensor(clegg.Quantizer(q=q))
     t = time.monotonic()
     res = clegg.synthesize(plant, fs=10e3, sensor=sensor, amplitude=A, freqs_hz=f, fc_hz=fc_hz, pm_deg=pm_deg,
-                           n_simulate=n_sim, refine=refine, threads=args.threads, progress=True, **grid)
+                           n_simulate=n_sim, refine=refine, threads=args.threads, progress=True,
+                           require_certificate=require_certificate, **(space or grid))
     secs = time.monotonic() - t
     row = {"plant": name, "q_m": q, "amplitude_m": A, "freqs_hz": list(map(float, f)), "fc_hz": fc_hz,
            "pm_deg": pm_deg, "seconds": secs, "counts": res.counts, "stage_seconds": res.seconds,
-           "improved": res.improved, "message": res.message, "chosen": res.chosen_params,
+           "require_certificate": require_certificate,
+           "certified_candidates": sum(c["certificate"] in ("hbeta", "theta_n") for c in res.candidates),
+           "start_certificate": res.candidates[res.start]["certificate"], "improved": res.improved,
+           "message": res.message, "chosen": res.chosen_params,
            "synthesized_db": res.objective_db, "start_db": res.start_objective_db,
            "chosen_certificate": None if res.chosen is None else res.candidates[res.chosen]["certificate"],
            "chosen_margins": None if res.chosen is None else {
@@ -72,7 +79,10 @@ rows.append(stage)
 wr = 2 * np.pi * 300.0
 two_mass = control.tf([wr**2], [1.0, 2 * 0.05 * wr, wr**2, 0.0, 0.0])
 if not args.quick:
-    tm, rt = run("two-mass, 300 Hz resonance", two_mass, 60.0, 40.0, 10e-9, 30e-6, np.geomspace(2.0, 20.0, 8))
+    # a double integrator with a CgLp-PID has no H_beta or theta_N certificate (the paper's mass loop
+    # has none either): the search runs without one, and the rows say "none"
+    tm, rt = run("two-mass, 300 Hz resonance", two_mass, 60.0, 40.0, 10e-9, 30e-6, np.geomspace(2.0, 20.0, 8),
+                 space=GRID_2M, require_certificate=False)
     rows.append(tm)
 (out / "synthesize_stage.json").write_text(json.dumps(rows, indent=1, default=str))
 rs.plot(title="stage, 80 nm: candidates").savefig(out / "synthesize_stage.png", dpi=120)

@@ -92,6 +92,11 @@ def _make(kind):
         if kind == "SetpointPerformance":
             return clegg.setpoint_performance(_stage_loop(sensor=clegg.Sensor(clegg.Quantizer(q=10e-9))),
                                               clegg.scan(5e-3, 50e-6, 0.5, 200.0), t_after=0.05)
+        if kind == "SynthesisResult":                     # one design, no certificate asked: improved=False
+            return clegg.synthesize(P, fs=10e3, sensor=clegg.Sensor(clegg.Quantizer(q=80e-9)), amplitude=30e-6,
+                                    freqs_hz=[40.0], fc_hz=150.0, pm_deg=40.0, gamma=[0.0], cglp_share=[0.5],
+                                    wi_factor=[10.0], wf_factor=[10.0], k=[0.0], n_simulate=1,
+                                    require_certificate=False)
         if kind == "CumulativePSD":
             return clegg.error_cpsd(clegg.Loop(systems.stage_plant(), C, 10e3,
                                                clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))), 0.5)
@@ -101,11 +106,12 @@ def _make(kind):
 RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins",
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
                 "DesignResult", "TRTuning", "RobustTRChoice", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
-                "MonteCarloResult", "SampleTable", "MultitoneSensitivity", "SetPoint", "SetpointPerformance"]
+                "MonteCarloResult", "SampleTable", "MultitoneSensitivity", "SetPoint", "SetpointPerformance",
+                "SynthesisResult"]
 TABULAR = {"MultitoneSensitivity",
            "PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
            "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",
-           "MonteCarloResult", "SampleTable"}
+           "MonteCarloResult", "SampleTable", "SynthesisResult"}
 PLOTTABLE = (TABULAR - {"SampleTable"}) | {"DesignResult", "SetpointPerformance"}
 
 
@@ -259,11 +265,12 @@ def test_to_pandas(results, kind):
     rows = {"SweepResult": lambda: len(res), "TRTuning": lambda: len(res.k), "SimulationResult": lambda: res.t.size,
             "OpenLoopResult": lambda: res.t.size, "LoopMargins": lambda: res.omega.size,
             "ThetaNResult": lambda: res.omega.size, "DescribingResponse": lambda: res.omega.size,
-            "SampleTable": lambda: len(res)}   # MonteCarloResult: its rows(), one per frequency
+            "SampleTable": lambda: len(res),
+            "SynthesisResult": lambda: len(res.candidates)}   # MonteCarloResult: its rows(), one per frequency
     assert len(df) == rows.get(kind, lambda: res.freqs_hz.size)() > 0
     first = {"SweepResult": "gamma", "TRTuning": "k", "SimulationResult": "t", "OpenLoopResult": "t",
              "LoopMargins": "omega", "ThetaNResult": "omega", "DescribingResponse": "omega",
-             "SampleTable": "sample"}.get(kind, "freq_hz")
+             "SampleTable": "sample", "SynthesisResult": "gamma"}.get(kind, "freq_hz")
     assert df.columns[0] == first
 
 
@@ -467,6 +474,7 @@ HEADLINES = {
     "ThetaNResult": ("verdict", "reason"), "SampledStability": ("stable", "max_abs_z"),
     "SimulationResult": ("n_resets", "diverged", "samples"), "PseudoSensitivity": ("frequencies", "peak_db"),
     "RobustTRChoice": ("recommended_k", "nominal_k"), "TFFit": ("rel_error",), "DegradedBand": ("intervals",),
+    "SynthesisResult": ("improved", "objective_db", "start_objective_db"),
 }
 
 

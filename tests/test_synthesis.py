@@ -253,3 +253,9 @@ def test_cli_design_bad_input_one_line_exit_2(tmp_path, capsys, edit, text):
     assert main(["design", str(path), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and text in err, err
+
+
+def test_example_study_file_has_a_valid_synthesis_section():
+    from clegg.studyfile.schema import load
+    sy = load("examples/design_stage.toml")["synthesis"]
+    assert sy["fc_hz"] == 150.0 and sy["certificate"] == "any" and sy["tr_k"] == [0, 2.5]

@@ -92,7 +92,11 @@ class SynthesisResult(TableResult):
     controller : ResetController or None
         The chosen controller; ``loop`` the chosen loop (with its time regularization).
     plant : control.TransferFunction
-        The plant; ``sensor`` the sensor; ``time_regularization`` the chosen loop's (or None).
+        The plant.
+    sensor : Sensor
+        The sensor of every simulation.
+    time_regularization : TimeRegularization or None
+        The chosen loop's.
     start_controller : ResetController or None
         The starting design's controller.
     pareto : list of int
@@ -107,6 +111,8 @@ class SynthesisResult(TableResult):
         ``certified`` checks run, ``simulated``.
     seconds : dict
         Wall time (s) of the stages ``predict``, ``certify``, ``simulate``, ``total``.
+    min_improvement_db : float
+        The threshold of ``improved`` (dB).
     """
 
     candidates: list
@@ -335,7 +341,9 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     freqs_hz : array_like
         Frequencies in Hz over which the worst S_sigma is the objective.
     fc_hz : float
-        Crossover in Hz; ``pm_deg`` the phase margin in deg (every design meets both on its SIDF loop).
+        Crossover in Hz (every design meets it on its SIDF loop).
+    pm_deg : float
+        Phase margin in deg, in (0, 180] (every design meets it on its SIDF loop).
     gamma, cglp_share, wi_factor, wf_factor : sequence of float
         Values searched (``design_cglp_pid``'s arguments): ``gamma`` in [-1, 1), ``cglp_share`` in
         [0, 1], the factors > 0. With ``sampling="lhs"`` the range from the smallest to the largest
@@ -380,6 +388,16 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     -----
     SynthesisWarning
         When no candidate beats the start by ``min_improvement_db`` (``improved`` False).
+
+    Examples
+    --------
+    >>> import clegg
+    >>> from clegg import systems
+    >>> r = clegg.synthesize(systems.stage_plant(), fs=10e3, sensor=clegg.Sensor(clegg.Quantizer(q=80e-9)),
+    ...                      amplitude=30e-6, freqs_hz=[40.0], fc_hz=150.0, pm_deg=40.0, gamma=[0.0],
+    ...                      cglp_share=[0.2], wi_factor=[4.0], wf_factor=[10.0], k=[0.0], n_simulate=1)
+    >>> r.improved, r.improvement_db > 2, r.candidates[r.chosen]["certificate"]
+    (True, True, 'hbeta')
     """
     from ..loop import Loop
     from ..progress import Stages
@@ -555,7 +573,7 @@ def _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_cert,
     tr = loop_for(cands[best]).time_regularization if best is not None else None
     counts = {"total": len(cands), "designs": len(designs),
               "infeasible": sum(r["status"] == "infeasible" for r in cands),
-              "predicted": sum(np.isfinite(r["predicted_db"]) for r in cands),
+              "predicted": sum(bool(np.isfinite(r["predicted_db"])) for r in cands),
               "certificate_checks": len(certs), "simulated": sum(r["status"] == "simulated" for r in cands)}
     secs["total"] = time.monotonic() - t0
     req = {"fc_hz": fc, "pm_deg": pm, "amplitude": A, "fs": fs, "q": sensor.q, "gm_min_db": gm_min_db,
