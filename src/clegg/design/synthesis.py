@@ -561,6 +561,9 @@ def _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_cert,
         r["row"] = i
     if best is None:
         msg = "no feasible candidate: none met the bounds with a certificate and a bounded simulation"
+    elif not np.isfinite(s_obj):
+        msg = (f"the starting design has no simulated objective ({start['reason'] or 'not simulated'}); candidate "
+               f"{best} gives {obj:.2f} dB over {f.min():g}-{f.max():g} Hz")
     elif improved:
         msg = (f"candidate {best} lowers the worst S_sigma over {f.min():g}-{f.max():g} Hz from {s_obj:.2f} dB "
                f"(start) to {obj:.2f} dB ({gain:+.2f} dB)")
@@ -579,9 +582,19 @@ def _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_cert,
     req = {"fc_hz": fc, "pm_deg": pm, "amplitude": A, "fs": fs, "q": sensor.q, "gm_min_db": gm_min_db,
            "ms_max": ms_max, "require_certificate": require_cert, "certificate": certificate,
            "n_simulate": n_simulate, "refine": refine}
-    import control
-    return SynthesisResult(cands, best, 0, obj, s_obj, gain, improved, msg, ctrl, control.ss2tf(P), sensor, tr,
+    return SynthesisResult(cands, best, 0, obj, s_obj, gain, improved, msg, ctrl, _as_tf(P), sensor, tr,
                            start_ctrl, pareto, f, req, counts, secs, min_impr)
+
+
+def _as_tf(P):
+    """The plant as a transfer function (what a result file holds), without the round-off leading
+    numerator coefficients of a state-space conversion (relative 1e-12 of the largest: a strictly
+    proper plant's leading zeros)."""
+    import control
+    tf = control.ss2tf(P)
+    num, den = np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
+    num = np.where(np.abs(num) <= 1e-12 * np.max(np.abs(num)), 0.0, num)
+    return control.tf(np.trim_zeros(num, "f"), den)
 
 
 def _feasible_simulated(r, require_cert):
