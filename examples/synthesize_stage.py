@@ -31,6 +31,8 @@ else:
     grid = {"gamma": (-0.5, -0.25, 0.0), "cglp_share": (0.0, 0.1, 0.2, 0.35), "wi_factor": (1.5, 2.0, 3.0, 4.0, 6.0),
             "wf_factor": (10.0, 14.0, 20.0), "k": (0.0, 2.5)}
     n_sim, refine = 12, True
+#: noise amplification bound: the peak of |S_DF| at most 2 (6 dB)
+MS_MAX = 2.0
 #: a smaller grid for the two-mass stage
 GRID_2M = {"gamma": (-0.25, 0.0, 0.25), "cglp_share": (0.1, 0.2, 0.35), "wi_factor": (2.0, 3.0, 4.0, 6.0),
            "wf_factor": (10.0,), "k": (0.0, 2.5)}
@@ -45,7 +47,7 @@ def run(name, plant, fc_hz, pm_deg, q, A, f, hand=None, space=None, require_cert
     t = time.monotonic()
     res = clegg.synthesize(plant, fs=10e3, sensor=sensor, amplitude=A, freqs_hz=f, fc_hz=fc_hz, pm_deg=pm_deg,
                            n_simulate=n_sim, refine=refine, threads=args.threads, progress=True,
-                           require_certificate=require_certificate, **(space or grid))
+                           require_certificate=require_certificate, ms_max=MS_MAX, **(space or grid))
     secs = time.monotonic() - t
     row = {"plant": name, "q_m": q, "amplitude_m": A, "freqs_hz": list(map(float, f)), "fc_hz": fc_hz,
            "pm_deg": pm_deg, "seconds": secs, "counts": res.counts, "stage_seconds": res.seconds,
