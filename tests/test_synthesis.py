@@ -259,3 +259,26 @@ def test_example_study_file_has_a_valid_synthesis_section():
     from clegg.studyfile.schema import load
     sy = load("examples/design_stage.toml")["synthesis"]
     assert sy["fc_hz"] == 150.0 and sy["certificate"] == "any" and sy["tr_k"] == [0, 2.5]
+
+
+def test_another_executor_gives_the_same_result(uncertified):
+    """The per-task path (any concurrent.futures executor) against the in-process batch: each
+    simulated point runs on its own in both, so the numbers are the same."""
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(1) as ex:
+        again = _run(gamma=(0.0,), cglp_share=(0.2, 0.5), wi_factor=(10.0,), wf_factor=(10.0,), k=(0.0,),
+                     n_simulate=1, require_certificate=False, executor=ex)
+    assert [c["objective_db"] for c in again.candidates] == [c["objective_db"] for c in uncertified.candidates]
+    with pytest.raises(ValueError, match="give executor or threads, not both"):
+        clegg.synthesize(P, **BASE, executor=ThreadPoolExecutor(1), threads=1)
+
+
+def test_refinement_moves_around_the_best(uncertified):
+    r = _run(gamma=(0.0,), cglp_share=(0.2, 0.5), wi_factor=(10.0,), wf_factor=(10.0,), k=(0.0,), n_simulate=1,
+             require_certificate=False, refine=True)
+    best = uncertified.candidates[uncertified.chosen]
+    new = [c for c in r.candidates if c["origin"] == "refine"]
+    # one parameter has two grid values: half its step (0.15) either side of the best, clipped to [0, 1]
+    assert sorted(c["cglp_share"] for c in new) == pytest.approx(
+        sorted({min(max(best["cglp_share"] + d, 0.0), 1.0) for d in (-0.15, 0.15)} - {best["cglp_share"]}))
+    assert r.objective_db <= uncertified.objective_db
