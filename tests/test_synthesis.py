@@ -282,3 +282,27 @@ def test_refinement_moves_around_the_best(uncertified):
     assert sorted(c["cglp_share"] for c in new) == pytest.approx(
         sorted({min(max(best["cglp_share"] + d, 0.0), 1.0) for d in (-0.15, 0.15)} - {best["cglp_share"]}))
     assert r.objective_db <= uncertified.objective_db
+
+
+def test_the_loop_options_reach_every_candidate():
+    # delay and reset coordinates are the user's: each simulated objective is that of the loop with them
+    r = _run(gamma=(0.0,), cglp_share=(0.2,), wi_factor=(4.0,), wf_factor=(10.0,), k=(0.0,), n_simulate=1,
+             require_certificate=False, delay=1, reset_coordinates="physical")
+    loop = r.loop
+    assert (loop.delay, loop.reset_coordinates) == (1, "physical")
+    ps = clegg.pseudo_sensitivity(loop, BASE["freqs_hz"], BASE["amplitude"])
+    assert float(np.max(ps.s_meas_db)) == pytest.approx(r.objective_db, abs=1e-9)
+    plain = clegg.pseudo_sensitivity(loop.with_(delay=0, reset_coordinates="tustin"), BASE["freqs_hz"],
+                                     BASE["amplitude"])
+    assert not np.array_equal(ps.s_meas_db, plain.s_meas_db)     # the options change the numbers
+    with pytest.raises(ValueError, match="delay must be"):
+        _run(delay=2)
+
+
+def test_cli_design_refuses_another_reset_law(tmp_path, capsys):
+    path = tmp_path / "law.toml"
+    path.write_text(DESIGN_TOML.replace('pm_deg = 40.0\n[sensor]', 'pm_deg = 40.0\nreset_law = "band"\n'
+                                                                    'reset_delta = 8e-8\n[sensor]'))
+    assert main(["design", str(path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "zero-crossing reset law" in err, err

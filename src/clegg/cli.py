@@ -183,12 +183,16 @@ def _cmd_design(args):
         raise UsageError(f"{args.study} has no [synthesis] section (fc_hz, pm_deg, freqs_hz and the grids to search; "
                          "see docs/study-files.md)")
     loop, opt = build(study)
+    if loop.reset_law.kind != "zero_crossing":
+        raise UsageError(f"{args.study}: the synthesis searches CgLp-PIDs under the zero-crossing reset law, "
+                         f"not {loop.reset_law}; remove controller.reset_law for clegg design")
     sy = study["synthesis"]
     start, stop, n = sy["freqs_hz"]
     res = synthesize(loop.plant, fs=loop.fs, sensor=loop.sensor, amplitude=opt["amplitude"],
                      freqs_hz=np.geomspace(start, stop, n), fc_hz=sy["fc_hz"], pm_deg=sy["pm_deg"],
                      gamma=sy["gamma"], cglp_share=sy["cglp_share"], wi_factor=sy["wi_factor"],
-                     wf_factor=sy["wf_factor"], k=sy["tr_k"], sampling=sy["sampling"], n_samples=sy["n_samples"],
+                     wf_factor=sy["wf_factor"], k=sy["tr_k"], reset_coordinates=loop.reset_coordinates,
+                     delay=loop.delay, sampling=sy["sampling"], n_samples=sy["n_samples"],
                      seed=sy["seed"], gm_min_db=sy["gm_min_db"], ms_max=sy.get("ms_max"),
                      require_certificate=sy["certificate"] != "none",
                      certificate="any" if sy["certificate"] == "none" else sy["certificate"],

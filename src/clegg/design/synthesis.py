@@ -147,7 +147,9 @@ class SynthesisResult(TableResult):
         if self.controller is None:
             return None
         from ..loop import Loop
-        return Loop(self.plant, self.controller, self.request["fs"], self.sensor, self.time_regularization)
+        return Loop(self.plant, self.controller, self.request["fs"], self.sensor, self.time_regularization,
+                    reset_coordinates=self.request.get("reset_coordinates", "tustin"),
+                    delay=self.request.get("delay", 0))
 
     @property
     def chosen_params(self):
@@ -322,7 +324,8 @@ def _certify(loop, certificate):
 # ----------------------------------------------------------------------------- the search
 def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=DEFAULT_GRID["gamma"],
                cglp_share=DEFAULT_GRID["cglp_share"], wi_factor=DEFAULT_GRID["wi_factor"],
-               wf_factor=DEFAULT_GRID["wf_factor"], k=DEFAULT_GRID["k"], sampling="grid", n_samples=32, seed=0,
+               wf_factor=DEFAULT_GRID["wf_factor"], k=DEFAULT_GRID["k"], reset_coordinates="tustin", delay=0,
+               sampling="grid", n_samples=32, seed=0,
                gm_min_db=3.0, ms_max=None, require_certificate=True, certificate="any", n_simulate=6,
                refine=False, min_improvement_db=MIN_IMPROVEMENT_DB, steady=None, threads=None, workers=None,
                executor=None, progress=False):
@@ -351,6 +354,11 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     k : sequence of float
         Time-regularization safety factors (``rho = 1/(2 k fc_hz)``), 0 for none; each > 0 at most
         ``fs / (2 fc_hz)`` (a shorter hold than one sample does nothing).
+    reset_coordinates : {"tustin", "physical"}
+        Coordinates the reset acts on in the sampled controller (``clegg.Loop``), for every
+        candidate's simulation and certificate.
+    delay : int
+        Computational delay in samples, 0 or 1 (``clegg.Loop``), for every candidate.
     sampling : {"grid", "lhs"}
         Every combination, or ``n_samples`` points of a Latin hypercube drawn from ``seed``.
     n_samples, seed : int
@@ -399,7 +407,6 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     >>> r.improved, r.improvement_db > 2, r.candidates[r.chosen]["certificate"]
     (True, True, 'hbeta')
     """
-    from ..loop import Loop
     from ..progress import Stages
     from ..scale.executors import InProcessExecutor, executor_for, owned
     from ..sensor import Quantizer, Sensor
@@ -423,6 +430,8 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     V.choice("certificate", certificate, set(CERTIFICATES))
     n_simulate = V.integer("n_simulate", n_simulate, low=1)
     refine = V.boolean("refine", refine)
+    reset_coordinates = V.choice("reset_coordinates", reset_coordinates, {"tustin", "physical"})
+    delay = V.integer("delay", delay, low=0, high=1)
     min_impr = V.real_scalar("min_improvement_db", min_improvement_db, nonnegative=True)
     V.boolean("progress", progress)
     space = _space(gamma, cglp_share, wi_factor, wf_factor, k, sampling, n_samples, seed)
@@ -434,14 +443,19 @@ def synthesize(plant, *, fs, sensor, amplitude, freqs_hz, fc_hz, pm_deg, gamma=D
     ex = executor_for("synthesize", threads, workers, executor)
     say = Stages(quiet=not progress)
     with owned(ex, executor):
+        opts = {"reset_coordinates": reset_coordinates, "delay": delay}
         return _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_certificate, certificate,
-                       n_simulate, refine, min_impr, steady, ex, say, progress, t0, Loop, InProcessExecutor,
+                       n_simulate, refine, min_impr, steady, ex, say, progress, t0, opts, InProcessExecutor,
                        {"gamma": gamma, "cglp_share": cglp_share, "wi_factor": wi_factor, "wf_factor": wf_factor})
 
 
 def _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_cert, certificate, n_simulate, refine,
-            min_impr, steady, ex, say, progress, t0, Loop, InProcessExecutor, axes):
+            min_impr, steady, ex, say, progress, t0, opts, InProcessExecutor, axes):
+    from ..loop import Loop as _Loop
     from ..timereg import TimeRegularization
+
+    def Loop(P, C, fs, *args):     # noqa: N802 -- every candidate's loop, with the user's loop options
+        return _Loop(P, C, fs, *args, **opts)
     cands = [{**START, "origin": "start"}] + [p for p in space if {n: p[n] for n in PARAMS} != START]
     designs = {}      # design key -> (row fields, controller)
     secs = {"predict": 0.0, "certify": 0.0, "simulate": 0.0}
@@ -581,7 +595,7 @@ def _search(P, fs, sensor, A, f, fc, pm, space, gm_min_db, ms_max, require_cert,
     secs["total"] = time.monotonic() - t0
     req = {"fc_hz": fc, "pm_deg": pm, "amplitude": A, "fs": fs, "q": sensor.q, "gm_min_db": gm_min_db,
            "ms_max": ms_max, "require_certificate": require_cert, "certificate": certificate,
-           "n_simulate": n_simulate, "refine": refine}
+           "n_simulate": n_simulate, "refine": refine, **opts}
     return SynthesisResult(cands, best, 0, obj, s_obj, gain, improved, msg, ctrl, _as_tf(P), sensor, tr,
                            start_ctrl, pareto, f, req, counts, secs, min_impr)
 
