@@ -85,6 +85,24 @@ def test_single_precision_deviation_from_double(system, tr, tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("system", ["mass", "stage"])
+def test_single_precision_does_not_drift_over_a_minute(system, tmp_path):
+    """The long-run check of float arithmetic: 60 s at 10 kHz (600 000 samples, tens of thousands
+    of resets) of the double run's e_meas replayed through the single-precision controller, its
+    deviation from the double output in 10 s windows. Measured on this machine: 2.7e-7 to 5.5e-7
+    of max |u| in the first window (the transient), 0.5e-7 to 1.9e-7 in the others, not growing.
+    A deviation growing linearly in time would make the last window 3 x the first 20 s; the bound
+    2 x allows the sqrt(t) growth of a random walk of round-off (1.7 x) but not drift."""
+    loop = paper_loop(system, tr=True)
+    res = run(loop, f_hz=5.0, n=600_000)
+    ex = clegg.export_c(loop, tmp_path, name="ctrl_f", precision="single")
+    us = build.CompiledController(ex).run(res.e_meas)
+    windows = np.abs(us - res.u).reshape(6, -1).max(axis=1) / np.max(np.abs(res.u))
+    assert np.all(windows < 1e-5), windows
+    assert windows[-1] <= 2 * windows[:2].max(), windows
+
+
+@needs_cc
 def test_generated_object_calls_nothing(tmp_path):
     """No library call in the step (no libm, no malloc): the object file has no undefined symbol."""
     nm = shutil.which("nm")
