@@ -21,10 +21,11 @@ extensions = [
     "sphinx-mathjax-offline",      # MathJax 3 copied into _static: equations render without a network
     "numpydoc",
     "myst_parser",
+    "sphinx_gallery.gen_gallery",
 ]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "generated/README.md"]
+exclude_patterns = ["_build", "generated/README.md", "gallery/*.ipynb", "gallery/*.py"]
 templates_path = ["_templates"]
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
@@ -38,6 +39,21 @@ autosummary_imported_members = False
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
+
+# the example gallery: one page per script of examples/; the quick ones (a few seconds) run at
+# build time and show their output and figures, the others are shown as code (they run for
+# minutes: their figures are what they write into results/ when you run them)
+sphinx_gallery_conf = {
+    "examples_dirs": "../examples",
+    "gallery_dirs": "gallery",
+    "filename_pattern": r"[\\/](design_stage|identify_stage)\.py$",
+    "download_all_examples": False,
+    "show_memory": False,
+    "show_signature": False,
+    "min_reported_time": 1e9,
+    "capture_repr": (),
+    "matplotlib_animations": False,
+}
 
 html_theme = "furo"
 html_static_path = []

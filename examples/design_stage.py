@@ -1,8 +1,19 @@
-"""Design a CgLp-PID for the paper's precision stage and compare it with Table II."""
+"""
+Design a CgLp-PID for the precision stage
+=========================================
+
+The paper's precision stage: its Table II controller from the design rule, and a fresh design with
+half of the phase lead from the CgLp, compared.
+"""
+from pathlib import Path
+
 import numpy as np
 
 import clegg
 from clegg import systems
+
+OUT = Path("results")       # the figure goes into results/ of the folder it runs in
+OUT.mkdir(exist_ok=True)
 
 plant = systems.stage_plant()
 # the paper's choices: a = sqrt(wt/wd), wr = 812.1 rad/s, wf = 9420 rad/s, gamma = 0
@@ -15,4 +26,4 @@ d = clegg.design_cglp_pid(plant, fc_hz=150.0, pm_deg=40.0, gamma=0.0, cglp_share
 print(f"50/50 split: fc = {d.fc_hz:.2f} Hz, PM = {d.pm_deg:.2f} deg, lead D/CgLp = "
       f"{d.phase_split_deg['D']:.1f}/{d.phase_split_deg['CgLp']:.1f} deg")
 print(clegg.hbeta(plant, d.controller))
-d.plot().savefig("design_stage.png")
+d.plot().savefig(OUT / "design_stage.png")

@@ -1,4 +1,8 @@
-"""Your own plant, end to end: design, certify, simulate, S_sigma, time regularization, Monte Carlo,
+"""
+Your own plant, end to end
+==========================
+
+Your own plant, end to end: design, certify, simulate, S_sigma, time regularization, Monte Carlo,
 C code.
 
 The plant is a two-mass stage (motor mass, flexible coupling, load; position measured on the

@@ -1,4 +1,8 @@
-"""Reset laws on the paper's mass loop (9-bit sensor, Q = 9.77 um, 1 mm reference): the worst
+"""
+Reset laws under quantization
+=============================
+
+Reset laws on the paper's mass loop (9-bit sensor, Q = 9.77 um, 1 mm reference): the worst
 S_sigma over the quantization-degraded band, the S_sigma peak and the resets per period, for the
 zero crossing, time regularization (k = 2.5 at the paper's 150 Hz), reset bands, hysteresis, and
 time regularization with a band.

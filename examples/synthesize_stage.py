@@ -1,4 +1,8 @@
-"""Synthesize a CgLp-PID for the paper's stage (80 nm encoder) and for a two-mass stage (10 nm),
+"""
+Synthesize a CgLp-PID
+=====================
+
+Synthesize a CgLp-PID for the paper's stage (80 nm encoder) and for a two-mass stage (10 nm),
 and compare the worst simulated S_sigma over the band with the hand design.
 
 Writes ``results/synthesize_stage.json`` (numbers) and ``results/synthesize_stage.png``.

@@ -1,8 +1,18 @@
-"""Choose the time-regularization hold for the paper's mass loop (k study + robustness)."""
+"""
+Choose the time-regularization hold
+===================================
+
+The k study of the paper's mass loop, nominal and robust to plant gain changes.
+"""
+from pathlib import Path
+
 import numpy as np
 
 import clegg
 from clegg import systems
+
+OUT = Path("results")       # the figure goes into results/ of the folder it runs in
+OUT.mkdir(exist_ok=True)
 
 if __name__ == "__main__":
     loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), fs=10e3,
@@ -17,4 +27,4 @@ if __name__ == "__main__":
         print("recommended k:", tu.recommended_k, "-> rho =", clegg.rho_for(tu.fc_hz, tu.recommended_k), "s")
     for r in tu.robustness:
         print(r)
-    tu.plot().savefig("tune_tr.png")
+    tu.plot().savefig(OUT / "tune_tr.png")

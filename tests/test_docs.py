@@ -6,6 +6,7 @@ fails here. The build takes about a minute (one page per API object); it runs on
 """
 import importlib.util
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -22,7 +23,7 @@ DOCS = ROOT / "docs"
 def site(tmp_path_factory):
     """The site built once for this module: ``(sphinx run, html folder)``."""
     # not skipped when Sphinx is missing: the `test` extra installs the `docs` one, so CI builds them
-    for module in ("sphinx", "numpydoc", "myst_parser", "furo"):
+    for module in ("sphinx", "numpydoc", "myst_parser", "furo", "sphinx_gallery"):
         assert importlib.util.find_spec(module), f"{module} is missing: pip install -e '.[test]' (docs extra)"
     html = tmp_path_factory.mktemp("docs") / "html"
     run = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS),
@@ -52,6 +53,13 @@ def test_docs_build_without_warnings(site):
     # the notes' display equations are MathJax math, not code blocks
     note = (html / "notes" / "describing-functions.html").read_text()
     assert 'class="math notranslate nohighlight"' in note and "mathjax" in note
+    # the example gallery: a page per script of examples/, the quick ones run with their figures
+    gallery = (html / "gallery" / "index.html").read_text()
+    scripts = sorted(p.stem for p in (ROOT / "examples").glob("*.py"))
+    assert all(f'href="{s}.html"' in gallery for s in scripts), scripts
+    ran = (html / "gallery" / "design_stage.html").read_text()
+    assert "sphx_glr_design_stage_001.png" in ran and (html / "_images" / "sphx_glr_design_stage_001.png").is_file()
+    assert re.search(r"paper's choices: K = \d+\.\d\d \(table 16\.41\)", ran), "the script's output is missing"
     # MathJax ships with the site (offline reading): the page loads the local copy, which is there
     assert 'src="../_static/mathjax/tex-chtml.js"' in note and (html / "_static" / "mathjax" / "tex-chtml.js").is_file()
 
