@@ -229,14 +229,127 @@ n_simulate = 1
 """
 
 
-def test_cli_design_prints_the_choice(tmp_path, capsys):
-    path = tmp_path / "d.toml"
+@pytest.fixture(scope="module")
+def design_out(tmp_path_factory):
+    """``clegg design DESIGN_TOML --out DIR``: (exit code, stdout, DIR)."""
+    import contextlib
+    import io
+    tmp = tmp_path_factory.mktemp("design")
+    path = tmp / "d.toml"
     path.write_text(DESIGN_TOML)
-    assert main(["design", str(path), "--quiet", "--threads", "1", "--out", str(tmp_path / "o")]) == 0
-    out = capsys.readouterr().out
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["design", str(path), "--quiet", "--threads", "1", "--out", str(tmp / "o")])
+    return rc, buf.getvalue(), tmp / "o"
+
+
+def test_cli_design_prints_the_choice(design_out):
+    rc, out, folder = design_out
+    assert rc == 0, out
     assert "start (design_cglp_pid defaults): worst S_sigma" in out
     assert "chosen: gamma = 0, cglp_share = 0.2, wi_factor = 4, wf_factor = 10, k = 0" in out
-    assert (tmp_path / "o" / "synthesis.npz").exists()
+    assert (folder / "synthesis.npz").exists()
+
+
+def test_cli_design_writes_the_report_page(design_out, tmp_path):
+    """index.html sets both designs' numbers side by side; the figures and the tables exist; the
+    page's C cost is what ``clegg export`` writes for each loop; its simulated S_sigma is the search's."""
+    import csv
+    import json
+
+    from clegg.design.synthesis_report import report_loops
+    rc, _, folder = design_out
+    assert rc == 0
+    res = clegg.SynthesisResult.load(folder / "synthesis.npz")
+    page = (folder / "index.html").read_text()
+    start, chosen = res.candidates[res.start], res.candidates[res.chosen]
+    for row in (start, chosen):
+        for v in (row["objective_db"], row["predicted_db"], row["gm_db"]):
+            assert f"<td>{v:.2f}</td>" in page, v
+        assert f"<td>{row['ms']:.3f}</td>" in page
+    assert "<td>hbeta</td>" in page and "<td>none</td>" in page     # the chosen's certificate, the start's lack
+    assert html_escape(res.message) in page
+    for stem in ("pareto", "bode", "s_sigma"):
+        for ext in ("png", "svg"):
+            assert (folder / f"{stem}.{ext}").stat().st_size > 1000, (stem, ext)
+        assert f'src="{stem}.png"' in page
+    with open(folder / "candidates.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["status"] for r in rows] == [c["status"] for c in res.candidates]
+    assert len(json.loads((folder / "candidates.json").read_text())) == len(res.candidates)
+    designs = json.loads((folder / "designs.json").read_text())["designs"]
+    # the page's run is the search's seeded simulation again, each point on its own: the same numbers
+    assert max(designs["start"]["s_sigma_db"]) == pytest.approx(res.start_objective_db, abs=1e-9)
+    assert max(designs["chosen"]["s_sigma_db"]) == pytest.approx(res.objective_db, abs=1e-9)
+    assert all(r > 0 for d in designs.values() for r in d["resets_per_period"])
+    for key, loop in report_loops(res).items():
+        ex = clegg.export_c(loop, tmp_path / key)
+        header = ex.header.read_text()
+        worst = designs[key]["ops"]["worst"]
+        assert f"worst case (a step that resets): {worst['multiplies']} multiplies, {worst['adds']} adds" in header
+        assert f"{worst['multiplies']} mul, {worst['adds']} add, {worst['compares']} cmp" in page
+
+
+def test_report_refuses_what_is_not_a_synthesis_result(tmp_path):
+    from clegg.design.synthesis_report import write_synthesis_report
+    with pytest.raises(TypeError, match="result must be a clegg.SynthesisResult, got dict"):
+        write_synthesis_report({}, tmp_path)
+
+
+def html_escape(s):
+    import html
+    return html.escape(s)
+
+
+@pytest.mark.browser
+def test_report_page_fits_a_1400_px_window_in_headless_chromium(design_out, tmp_path):
+    import json
+    import shutil
+    import subprocess
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+    if exe is None:
+        pytest.skip("no headless Chromium on this machine")
+    _, _, folder = design_out
+    probe_js = """<script>window.addEventListener('load', function () {
+  var d = document.documentElement, out = {page_width: d.scrollWidth, view_width: d.clientWidth, tables: [],
+      images: []};
+  document.querySelectorAll('table').forEach(function (t) {
+    var box = t.parentElement;
+    out.tables.push({width: t.getBoundingClientRect().width, box_width: box.clientWidth,
+                     box_right: box.getBoundingClientRect().right, box_overflow: getComputedStyle(box).overflowX});
+  });
+  document.querySelectorAll('img').forEach(function (i) { out.images.push(i.naturalWidth); });
+  var p = document.createElement('pre'); p.id = 'clegg-probe'; p.textContent = JSON.stringify(out);
+  document.body.appendChild(p);
+});</script>"""
+
+    def measure(page):
+        probe = page.with_name(page.stem + ".probe.html")      # beside the page: its figures resolve
+        probe.write_text(page.read_text().replace("</body>", probe_js + "</body>"))
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'p'}",
+               "--host-resolver-rules=MAP * ~NOTFOUND", "--window-size=1400,900", "--virtual-time-budget=5000",
+               "--dump-dom", probe.as_uri()]
+        dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+        probe.unlink()
+        assert '<pre id="clegg-probe">' in dom, dom[-2000:]
+        return json.loads(dom.split('<pre id="clegg-probe">', 1)[1].split("</pre>", 1)[0])
+
+    m = measure(folder / "index.html")
+    # the page does not scroll sideways (the scrollbar, if any, takes a few px of the width)
+    assert 1360 <= m["view_width"] <= 1400 and m["page_width"] <= m["view_width"], m
+    assert len(m["tables"]) == 3 and len(m["images"]) == 3 and min(m["images"]) > 0, m   # every figure loaded
+    for t in m["tables"]:   # a table wider than its box scrolls inside the box, which stays inside the window
+        assert t["box_right"] <= m["view_width"] and (t["width"] <= t["box_width"] + 1
+                                                      or t["box_overflow"] in ("auto", "scroll")), t
+    # the measurement sees an overflow: the same page with a block wider than the window scrolls sideways
+    wide = folder / "wide.html"
+    wide.write_text((folder / "index.html").read_text().replace("</body>", '<div style="width:2400px">x</div></body>'))
+    try:
+        m_wide = measure(wide)
+    finally:
+        wide.unlink()
+    assert m_wide["page_width"] > m_wide["view_width"], m_wide
 
 
 @pytest.mark.parametrize("edit, text", [

@@ -211,6 +211,16 @@ def _cmd_design(args):
         from .fileio import ensure_folder
         folder = ensure_folder(args.out, "--out")
         res.save(folder / "synthesis.npz")
+        from .design.synthesis_report import report_loops, write_synthesis_report
+        from .export.c99 import render
+        ops = {}
+        for key, lp in report_loops(res).items():
+            if lp is not None:   # the cost of one step as `clegg export` counts it, no files written
+                info = render(lp)[2]
+                ops[key] = {"worst": info["ops"].to_dict(), "no_reset": info["ops_no_reset"].to_dict()}
+        page = write_synthesis_report(res, folder, ops, threads=args.threads)
+        if not args.quiet:
+            print(f"report: {page}")
         print(folder.resolve())
     if not res.improved:
         print(f"clegg: failed: {res.message}", file=sys.stderr)
@@ -290,7 +300,8 @@ def build_parser():
                   ["clegg design examples/design_stage.toml", "clegg design examples/design_stage.toml --out "
                    "results/design"])
     pd.add_argument("study", help="study file (.toml) with a [synthesis] section")
-    pd.add_argument("--out", default=None, help="folder for synthesis.npz (SynthesisResult.load)")
+    pd.add_argument("--out", default=None, help="folder for synthesis.npz (SynthesisResult.load) and the report page "
+                         "(index.html, figures, candidates.csv)")
     pd.add_argument("--threads", type=int, default=None, metavar="N", help="kernel threads (default: all cores)")
     pd.add_argument("--quiet", action="store_true", help="no progress output")
     return p
