@@ -296,6 +296,21 @@ def test_report_refuses_what_is_not_a_synthesis_result(tmp_path):
         write_synthesis_report({}, tmp_path)
 
 
+def test_report_of_a_synthesis_without_a_feasible_candidate(tmp_path):
+    """Every design over the |S_DF| peak bound: no chosen loop, no start controller; the page says
+    so and shows the start's predicted numbers only."""
+    from clegg.design.synthesis_report import write_synthesis_report
+    r = _run(gamma=(0.0,), cglp_share=(0.2,), wi_factor=(4.0,), wf_factor=(10.0,), k=(0.0,), n_simulate=1,
+             ms_max=1.01)
+    assert r.chosen is None and r.start_controller is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # nothing to plot is no reason for a warning
+        page = write_synthesis_report(r, tmp_path).read_text()
+    assert html_escape(r.message) in page and "NOT improved" in page
+    assert f"<td>{r.candidates[r.start]['predicted_db']:.2f}</td>" in page
+    assert "<th>chosen</th>" not in page and (tmp_path / "s_sigma.png").exists()
+
+
 def html_escape(s):
     import html
     return html.escape(s)

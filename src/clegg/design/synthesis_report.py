@@ -100,8 +100,10 @@ def _s_sigma_figure(result, sims):
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("S_sigma (dB)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("simulated S_sigma over the objective's frequencies", fontsize=9)
+    if sims:
+        ax.legend(fontsize=8)
+    ax.set_title("simulated S_sigma over the objective's frequencies" if sims else
+                 "no loop to simulate: neither design is feasible", fontsize=9)
     return fig
 
 
@@ -138,7 +140,8 @@ def write_synthesis_report(result, folder, op_counts=None, *, threads=None):
     A = result.request["amplitude"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = pseudo_sensitivity_batch([(loops[k], result.freqs_hz, A, k) for k in keys], threads=threads)
+        res = pseudo_sensitivity_batch([(loops[k], result.freqs_hz, A, k) for k in keys],
+                                       threads=threads) if keys else []
     sims = dict(zip(keys, res))
     rows = {"start": result.candidates[result.start],
             "chosen": None if result.chosen is None else result.candidates[result.chosen]}
