@@ -596,3 +596,24 @@ def test_cumulative_psd_axis_in_the_prefixed_squared_unit(results):
     # the last value is the mean square: rms^2 in the axis unit
     np.testing.assert_allclose(ax.get_lines()[0].get_ydata()[-1], (r.rms / factor) ** 2, rtol=1e-9)
     plt.close("all")
+
+
+def test_every_saved_result_loads_in_a_new_process(results, tmp_path):
+    # a new interpreter has loaded only what `import clegg` loads (nothing, lazily): a file holding a
+    # ResetController or a Sensor must still load through the result's class alone
+    import os
+    import subprocess
+    from pathlib import Path
+    for kind in RESULT_TYPES:
+        results[kind].save(tmp_path / f"{kind}.npz")
+    code = ("import pathlib, sys, clegg\n"
+            "for kind in sys.argv[2:]:\n"
+            "    r = getattr(clegg, kind).load(pathlib.Path(sys.argv[1]) / f'{kind}.npz')\n"
+            "    assert type(r).__name__ == kind, kind\n"
+            "print('ok')\n")
+    script = tmp_path / "load_all.py"
+    script.write_text(code)
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    run = subprocess.run([sys.executable, str(script), str(tmp_path), *RESULT_TYPES], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": src}, timeout=600)
+    assert run.stdout.strip() == "ok", run.stderr[-2000:]

@@ -46,7 +46,8 @@ def saved_types():
     A file names each type by its class name only (never its module), so moving a type to
     another module keeps every saved file readable; two clegg dataclasses with one name would be
     ambiguous, and ``save`` refuses them (``tests/test_results.py`` checks there are none).
-    ``import clegg`` loads every module of the public API, so each of its types is here.
+    A name not among the loaded modules' types is looked up again after the modules of the public
+    API are loaded (``import clegg`` loads them on first use only): ``_load_public_modules``.
     """
     import sys
     registry = {}
@@ -69,9 +70,23 @@ def _type_name(cls):
     return cls.__qualname__
 
 
+def _load_public_modules():
+    """Import every module of clegg's public API (``clegg._EXPORTS``), whose types a result file
+    may hold: a file read in a new process may hold a type (a ``ResetController``, a
+    ``Sensor``) whose module nothing has imported yet."""
+    import importlib
+    import sys
+    package = sys.modules[__package__]     # loaded already: this module is part of it
+    for module in package._EXPORTS:
+        importlib.import_module(f"{__package__}.{module}")
+
+
 def _resolve(name, path):
     """The class a file's type name stands for."""
     found = saved_types().get(str(name), set())
+    if not found:
+        _load_public_modules()
+        found = saved_types().get(str(name), set())
     if len(found) != 1:
         raise ResultFileError(f"{path}: holds {str(name)!r}, which is not a clegg result type")
     return next(iter(found))
