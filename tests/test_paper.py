@@ -185,7 +185,7 @@ def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
     for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_amplitude_map", "mass_band_law",
                  "mass_s_sigma", "mass_periods", "mass_tr_effects", "mass_k_study", "stage_10nm", "stage_80nm",
-                 "stage_noise_cpsd", "prediction_stage", "prediction_mass", "multitone"):
+                 "stage_noise_cpsd", "prediction_stage", "prediction_mass", "multitone", "reset_laws"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 
@@ -236,3 +236,58 @@ def test_report_has_the_multitone_study(paper):
     assert "superposition defect" in multi["summary"]
     text = (out / "index.html").read_text()
     assert 'id="fig-multitone"' in text and 'id="multitone"' in text and 'href="#multitone"' in text
+
+
+def test_report_has_the_reset_law_study(paper):
+    """Every law of the study has finite numbers and boolean steady-state flags; the finding
+    names the law with the lowest worst-in-band value (recomputed here from the rows); where the
+    error is far above the bands (2Q = 20 um against about 1 mm at 300 Hz) every law resets at the
+    error's two zero crossings or band entries per period (oracle: a sinusoid of amplitude E >> delta
+    enters abs(v) < delta twice per period)."""
+    from clegg.paper.mass import mass_loops
+    from clegg.paper.reset_laws import law_loops
+    out, _ = paper
+    laws = json.loads((out / "summary.json").read_text())["reset_laws"]
+    rows = laws["rows"]
+    names = [r["law"] for r in rows]
+    assert names == list(law_loops(mass_loops()[1])) and len(names) == 8
+    for r in rows:
+        for k in ("worst_band_db", "at_10hz_db", "peak_db", "resets_min", "resets_max", "resets_10hz"):
+            assert np.isfinite(r[k]), (r["law"], k)
+        for k in ("converged", "worst_band_converged", "at_10hz_converged", "peak_converged",
+                  "band_points_converged"):
+            assert isinstance(r[k], bool), (r["law"], k)
+        assert r["converged"] == (not r["unconverged_hz"])
+        lo, hi = laws["band_hz"]
+        assert lo <= r["worst_band_hz"] <= hi and 80 <= r["peak_hz"] <= 300
+    best = min(rows, key=lambda r: r["worst_band_db"])
+    assert laws["finding"].startswith(best["law"] if best is not rows[0] else "no law")
+    top = [r for r in csv_rows(out / "reset_laws.csv") if float(r["freq_hz"]) == 300.0]
+    assert len(top) == 8
+    for r in top:
+        assert abs(float(r["resets_per_period"]) - 2) < 0.1, r["case"]
+    for ext in ("png", "svg", "csv", "json"):
+        assert (out / f"reset_laws.{ext}").stat().st_size > 0
+    text = (out / "index.html").read_text()
+    assert 'id="fig-reset_laws"' in text and 'id="reset-laws"' in text and 'href="#reset-laws"' in text
+
+
+def test_reset_law_table_marks_points_without_steady_state():
+    """A value whose point has no established steady state is never a plain number in the table
+    (synthetic rows: one settled law, one with an unsettled worst band point, one with an
+    unsettled point elsewhere in the band)."""
+    from clegg.paper.report import _law_rows
+    base = {"law": "a", "worst_band_db": -16.46, "worst_band_hz": 30.8, "worst_band_converged": True,
+            "band_points_converged": True, "band_points": 4, "band_points_unsettled": 0, "at_10hz_db": -30.8,
+            "at_10hz_converged": True, "peak_db": 3.5, "peak_hz": 300.0, "peak_converged": True,
+            "resets_min": 2.0, "resets_max": 330.7, "resets_10hz": 151.8, "converged": True, "unconverged_hz": []}
+    worst_bad = {**base, "law": "b", "worst_band_converged": False, "band_points_converged": False,
+                 "band_points_unsettled": 1, "converged": False, "unconverged_hz": [30.8]}
+    other_bad = {**base, "law": "c", "band_points_converged": False, "band_points_unsettled": 1,
+                 "at_10hz_converged": False, "converged": False, "unconverged_hz": [10.0]}
+    a, b, c = _law_rows([base, worst_bad, other_bad])
+    assert a["worst in band [dB]"] == "-16.5 at 30.8 Hz" and a["steady state"] == "yes"
+    assert "steady state" not in a["at 10 Hz [dB]"] + a["peak [dB]"] + a["resets / period"]
+    assert b["worst in band [dB]"].endswith("(no steady state)") and b["steady state"] == "no at 30.8 Hz"
+    assert "1 of 4 band points without steady state" in c["worst in band [dB]"]
+    assert c["at 10 Hz [dB]"] == "-30.8 (no steady state)" and "not all in steady state" in c["resets / period"]

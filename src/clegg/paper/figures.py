@@ -189,3 +189,27 @@ def plot_k_studies(tunings, labels, jumps):
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
     return fig
+
+
+def plot_reset_laws(curves, band_hz, peak_hz, title):
+    """S_sigma of one loop under several reset laws with the floor Q/A (top), and their resets
+    per period (bottom); shaded: the degraded band ``band_hz`` and the peak region ``peak_hz`` (Hz)."""
+    fig, (a1, a2) = _figure(2, 1, height_ratios=[2.2, 1])
+    plot_pseudo_sensitivity(curves, ax=a1, title=title)
+    a1.set_xlabel("")
+    for n, r in enumerate(curves):
+        a2.semilogx(r.freqs_hz, r.resets_per_period, marker=".", ms=3, color=f"C{n}", label=r.label)
+        bad = ~r.converged
+        if np.any(bad):
+            a2.semilogx(r.freqs_hz[bad], r.resets_per_period[bad], "x", color=f"C{n}", ms=5)
+    a2.set_yscale("symlog", linthresh=1.0)  # a law that stops resetting shows 0
+    a2.set_ylim(0, None)
+    a2.axhline(2, color="gray", ls="--", lw=0.8, label="2 per period (nominal)")
+    a2.set_ylabel("resets / period")
+    a2.set_xlabel("f [Hz]")
+    for a in (a1, a2):  # labelled once, in the lower legend (the upper one is drawn already)
+        a.axvspan(*band_hz, color="gold", alpha=0.2, lw=0, label="degraded band (zero crossing)" if a is a2 else None)
+        a.axvspan(*peak_hz, color="C7", alpha=0.12, lw=0, label="peak region" if a is a2 else None)
+    a2.grid(True, which="both", alpha=0.3)
+    a2.legend(fontsize=6, ncol=3, loc="upper right")
+    return fig
