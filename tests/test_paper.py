@@ -240,7 +240,8 @@ def test_report_has_the_multitone_study(paper):
 
 def test_report_has_the_reset_law_study(paper):
     """Every law of the study has finite numbers and boolean steady-state flags; the finding
-    names the law with the lowest worst-in-band value (recomputed here from the rows); where the
+    names the law with the lowest worst-in-band value among the laws settled at every point
+    (recomputed here from the rows); where the
     error is far above the bands (2Q = 20 um against about 1 mm at 300 Hz) every law resets at the
     error's two zero crossings or band entries per period (oracle: a sinusoid of amplitude E >> delta
     enters abs(v) < delta twice per period)."""
@@ -260,8 +261,10 @@ def test_report_has_the_reset_law_study(paper):
         assert r["converged"] == (not r["unconverged_hz"])
         lo, hi = laws["band_hz"]
         assert lo <= r["worst_band_hz"] <= hi and 80 <= r["peak_hz"] <= 300
-    best = min(rows, key=lambda r: r["worst_band_db"])
+    settled = [r for r in rows if r["band_points_converged"] and r["peak_points_converged"]]
+    best = min(settled, key=lambda r: r["worst_band_db"])
     assert laws["finding"].startswith(best["law"] if best is not rows[0] else "no law")
+    assert f"{best['worst_band_db']:.1f} dB" in laws["finding"]
     top = [r for r in csv_rows(out / "reset_laws.csv") if float(r["freq_hz"]) == 300.0]
     assert len(top) == 8
     for r in top:
@@ -291,3 +294,22 @@ def test_reset_law_table_marks_points_without_steady_state():
     assert b["worst in band [dB]"].endswith("(no steady state)") and b["steady state"] == "no at 30.8 Hz"
     assert "1 of 4 band points without steady state" in c["worst in band [dB]"]
     assert c["at 10 Hz [dB]"] == "-30.8 (no steady state)" and "not all in steady state" in c["resets / period"]
+
+
+def test_reset_law_finding_is_computed_from_the_rows():
+    """Synthetic rows (oracle: by hand): the lowest settled law is named with its gain and its
+    peak change; a lower value of an unsettled law is named beside it, never as the finding."""
+    from clegg.paper.reset_laws import finding
+
+    def row(law, band, peak, settled=True):
+        return {"law": law, "worst_band_db": band, "peak_db": peak, "band_points_converged": settled,
+                "peak_points_converged": True}
+
+    rows = [row("zero crossing", -16.5, 3.5), row("a", -19.0, 4.0), row("b", -21.0, 3.0, settled=False)]
+    line = finding(rows)
+    assert line.startswith("a gives the lowest worst S_sigma over the degraded band: -19.0 dB, 2.5 dB below")
+    assert "at a peak of 4.0 dB (+0.5 dB against" in line and "b reads -21.0 dB, but not every one of its points" in line
+    tie = finding(rows + [row("d", -18.97, 3.0)])
+    assert tie.startswith("a (and d, within 0.05 dB) gives the lowest")
+    assert finding(rows[:1] + [row("c", -10.0, 3.5)]).startswith("no law with a steady state everywhere lowers")
+    assert finding([row("zero crossing", -16.5, 3.5, settled=False)]).startswith("no law has a steady state")

@@ -28,6 +28,8 @@ AMPLITUDE_M = 1e-3
 K_TR = 2.5
 #: A frequency inside the degraded band (Hz): the quantization bump.
 F_MID_HZ = 10.0
+#: Worst-in-band values closer than this (dB, the table's resolution) are named together.
+TIE_DB = 0.05
 #: Where the peak of S_sigma is looked for (Hz).
 PEAK_HZ = (80.0, 300.0)
 
@@ -98,20 +100,35 @@ def compare_laws(loop, amplitude=AMPLITUDE_M, quick=False, threads=None):
     return curves, rows, band
 
 
+def _settled(r):
+    return r["band_points_converged"] and r["peak_points_converged"]
+
+
 def finding(rows):
-    """One line: the law with the lowest worst-in-band S_sigma, its gain over the zero crossing
-    and its change of the peak (from ``rows`` of ``compare_laws``)."""
+    """One line: the law with the lowest worst-in-band S_sigma among those whose band and peak
+    points all reached a steady state (an unsettled value is a running maximum that was still
+    growing; laws within ``TIE_DB`` of it are named with it), its gain over the zero crossing (``rows[0]``) and its change of the peak; a lower
+    value of an unsettled law is named beside it (from ``rows`` of ``compare_laws``)."""
     base = rows[0]
-    best = min(rows, key=lambda r: r["worst_band_db"])
-    unsure = "" if best["band_points_converged"] and best["peak_points_converged"] else (
-        " (some of its points have no established steady state)")
+    settled = [r for r in rows if _settled(r)]
+    lowest = min(rows, key=lambda r: r["worst_band_db"])
+    if not settled:
+        return "no law has a steady state at every point of the degraded band and the peak region"
+    best = min(settled, key=lambda r: r["worst_band_db"])
+    aside = "" if lowest is best or _settled(lowest) else (
+        f"; {lowest['law']} reads {lowest['worst_band_db']:.1f} dB, but not every one of its points has an "
+        "established steady state")
     if best is base:
-        return (f"no law lowers the worst S_sigma over the degraded band below the zero crossing's "
-                f"{base['worst_band_db']:.1f} dB{unsure}")
-    return (f"{best['law']} gives the lowest worst S_sigma over the degraded band: {best['worst_band_db']:.1f} dB, "
-            f"{base['worst_band_db'] - best['worst_band_db']:.1f} dB below the zero crossing, at a peak of "
+        return (f"no law with a steady state everywhere lowers the worst S_sigma over the degraded band below the "
+                f"zero crossing's {base['worst_band_db']:.1f} dB{aside}")
+    tied = [r["law"] for r in settled if r is not best and r is not base
+            and abs(r["worst_band_db"] - best["worst_band_db"]) < TIE_DB]
+    name = best["law"] + (f" (and {', '.join(tied)}, within {TIE_DB:g} dB)" if tied else "")
+    unsure = "" if _settled(base) else " (the zero crossing's has points without established steady state)"
+    return (f"{name} gives the lowest worst S_sigma over the degraded band: {best['worst_band_db']:.1f} dB, "
+            f"{base['worst_band_db'] - best['worst_band_db']:.1f} dB below the zero crossing{unsure}, at a peak of "
             f"{best['peak_db']:.1f} dB ({best['peak_db'] - base['peak_db']:+.1f} dB against the zero crossing's)"
-            f"{unsure}")
+            f"{aside}")
 
 
 def study_reset_laws(out, quick, threads, quant):
