@@ -107,7 +107,7 @@ def test_example_scripts_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for name in ("design_stage", "identify_stage", "tune_tr"):
         runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name="__main__")
-        assert (tmp_path / f"{name}.png").is_file()
+        assert (tmp_path / "results" / f"{name}.png").is_file()     # examples write into results/
 
 
 def _strict_json(path):
