@@ -128,3 +128,23 @@ def test_each_lane_variant_says_what_it_is_compiled_for():
     assert "with sensor noise, once" in texts[1] and "with sensor noise and reference tables" in texts[2]
     assert "with reset laws other than the zero crossing" in texts[4]
     assert compile_notice.message(2, 4, "scalar", variant=(1, 0, 0)) == compile_notice.message(2, 4)
+
+
+@pytest.mark.parametrize("lanes", [False, True])
+def test_the_notice_names_the_loops_orders(lanes, caplog, monkeypatch):
+    # the announced orders come from the call itself, whatever shape markers its arguments end with
+    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      reset_law=clegg.ResetBand(1e-6))              # the lane kernel's law variant too
+    pk = batch.Packed([batch.loop_arrays(loop)] * 4, amp=[1e-3] * 4, fT=[0.01] * 4, capacity=1)
+    act = np.arange(4)
+    call = (batch._lane_call(pk, act, np.full(4, 8), 1, 1) if lanes
+            else batch._scalar_call(pk, act, np.full(4, 8), 1, False))
+    call.run = lambda: 0                                               # announce, do not run
+    monkeypatch.setattr(compile_notice, "_checked", set())
+    monkeypatch.setattr(batch.paths, "is_ready", lambda *args: False)   # as on a machine without the kernel
+    monkeypatch.setattr(batch.paths, "mark_ready", lambda key: None)
+    with caplog.at_level(logging.INFO, logger="clegg.simulation"):
+        batch._run(call)
+    said = [r.getMessage() for r in caplog.records if r.getMessage().startswith("compiling")]
+    assert said and "for a 2-state plant and a 4-state controller" in said[0], said
+    assert ("with reset laws other than the zero crossing" in said[0]) == lanes

@@ -141,8 +141,11 @@ def _choose_scalar(packed, act, tgt, threads, generic, steps):
 def _run(call, progress=False):
     """Run a prepared call, announced if it compiles (``compile_notice``); returns what its
     ``run()`` returns."""
-    zp, zc = call.args[-4:-2] if call.path == paths.LANES else call.args[-2:]
-    L = (len(zp), len(zc))
+    if call.path == paths.LANES:      # its key holds the orders (its arguments end with five shape markers)
+        L = (call.key[1], call.key[2])
+    else:
+        zp, zc = call.args[-2:]
+        L = (len(zp), len(zc))
     kernel = "lanes" if call.path == paths.LANES else "scalar"
     with compile_notice.notice(kernel, call.dispatcher, call.args, *L, call.variant, progress=progress,
                                will=not call.ready, path=call.path, why=call.why):
