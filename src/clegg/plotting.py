@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _axes(ax, figsize):
+def figure_axes(ax, figsize):
     """``(figure, axes)``: those of ``ax``, or a new figure of ``figsize`` (inches) with one axes."""
     if ax is not None:
         if not callable(getattr(ax, "semilogx", None)) or getattr(ax, "figure", None) is None:
@@ -193,7 +193,7 @@ def plot_pseudo_sensitivity(results, ax=None, title=None, true_error=False):
     loop's steady state is a distribution; the line is its maximum); points whose steady state
     was not established are marked x, diverged points as a triangle at the top of the axes.
     """
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     floors = {}
     seen = set()  # which kinds of marking appear: each gets one grey entry in the legend
     for i, r in enumerate(results):
@@ -248,7 +248,7 @@ def plot_monte_carlo(results, ax=None, title=None, nominal=None):
     nominal : sequence of PseudoSensitivity, optional
         Curves to draw beside the bands (e.g. the nominal loop's), thin and dotted.
     """
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     specs = set()
     for i, r in enumerate(results):
         pc = r.s_meas_pct_db if r.which == "meas" else r.s_true_pct_db
@@ -293,7 +293,7 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
     pseudo_sensitivity : PseudoSensitivity or list of them, optional
         Time-domain results to draw beside it (measured-error S_sigma).
     """
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     f, y = cl.freqs_hz, cl.s_inf_db
     ok = np.where(cl.valid, y, np.nan)
     line, = ax.semilogx(f, ok, lw=2, label=f"S_inf ({cl.method})")
@@ -313,7 +313,7 @@ def plot_closed_loop_hosidf(cl, pseudo_sensitivity=None, ax=None, title=None):
 
 def _plot_traces(ax, t, traces, reset_times, ylabel, title):
     """Traces ``{label: values}`` over ``t`` (s) with the reset instants as thin red lines."""
-    fig, ax = _axes(ax, (7.0, 3.5))
+    fig, ax = figure_axes(ax, (7.0, 3.5))
     for label, v in traces.items():
         ax.plot(t, v, lw=0.8, label=label)
     for tr in reset_times:
@@ -340,7 +340,7 @@ def plot_open_loop(res, ax=None, title=None):
 
 def plot_sweep(res, ax=None, title=None, true_error=False):
     """S_sigma in dB over frequency (Hz) of a SweepResult: one curve per setting of its grid."""
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     column = "s_true_db" if true_error else "s_meas_db"
     curves = {}
     for r in res.rows:
@@ -356,7 +356,7 @@ def plot_sweep(res, ax=None, title=None, true_error=False):
 
 def plot_degraded_band(band, ax=None, title=None):
     """A DegradedBand's level over frequency (Hz), its intervals shaded."""
-    fig, ax = _axes(ax, (7.0, 3.5))
+    fig, ax = figure_axes(ax, (7.0, 3.5))
     ax.semilogx(band.freqs_hz, band.level, marker=".", ms=3)
     for lo, hi in band.intervals:
         ax.axvspan(lo, hi, color="C3", alpha=0.15, lw=0)
@@ -399,7 +399,7 @@ def _prefix(x):
 def plot_cpsd(results, ax=None, title=None, unit="m"):
     """Cumulative PSD of the error for CumulativePSD results (the error in ``unit``, m by
     default; the legend gives each rms with an SI prefix)."""
-    fig, ax = _axes(ax, (7.0, 4.0))
+    fig, ax = figure_axes(ax, (7.0, 4.0))
     rms = [abs(float(r.rms)) for r in results if np.isfinite(r.rms) and r.rms != 0]
     # the axis in the squared unit whose prefix suits the largest rms (nm^2 for errors of ~100 nm)
     factor, prefix = _prefix(max(rms)) if rms else (1.0, "")

@@ -189,11 +189,8 @@ class SynthesisResult(TableResult):
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-        if ax is None:
-            fig, ax = plt.subplots(figsize=(6.4, 4.4))
-        else:
-            fig = ax.figure
+        from ..plotting import figure_axes
+        fig, ax = figure_axes(ax, (6.4, 4.4))
         ok = [c for c in self.candidates if c["status"] != "infeasible"]
         ax.scatter([c["ms"] for c in ok], [c["predicted_db"] for c in ok], facecolors="none", edgecolors="0.5",
                    label="predicted (ideal sensor)")

@@ -312,11 +312,8 @@ class MultitoneSensitivity(TableResult):
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-        if ax is None:
-            fig, ax = plt.subplots(figsize=(7, 4))
-        else:
-            fig = ax.figure
+        from ..plotting import figure_axes
+        fig, ax = figure_axes(ax, (7, 4))
         ref = float(np.max(self.amplitudes))
         f = self.line_freqs_hz[1:]
         lv = _db(self.lines[1:] / ref)

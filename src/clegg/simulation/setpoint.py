@@ -279,11 +279,8 @@ class SetpointPerformance(Result):
         -------
         matplotlib.figure.Figure
         """
-        import matplotlib.pyplot as plt
-        if ax is None:
-            fig, ax = plt.subplots(figsize=(7, 3.5))
-        else:
-            fig = ax.figure
+        from ..plotting import figure_axes
+        fig, ax = figure_axes(ax, (7, 3.5))
         ax.plot(self.t, self.e, lw=0.8, label=f"e ({self.which})")
         for s in (1, -1):
             ax.axhline(s * self.band, color="0.4", ls=":", lw=0.8, label="band" if s == 1 else None)
