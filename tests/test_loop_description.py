@@ -30,10 +30,13 @@ def full_loop(mode="floor"):
                               post=clegg.pid(16.41, 94.25, 529.2, 1679.0),
                               name="test controller", params={"K": 16.41, "gamma": 0.3}, shaping=lead)
     sensor = clegg.Sensor(clegg.Quantizer(full_scale=1e-3, bits=9, mode=mode), clegg.uniform_noise(1e-7, seed=3))
-    return clegg.Loop(systems.stage_plant(), C, 10e3, sensor, clegg.TimeRegularization(1e-3))
+    fixed = clegg.FixedPoint(24, 12, input=(20, 30), states=(24, (30, 31, 32, 33, 34)), output=(24, 8),
+                             coefficient_frac_bits=10, accumulator_bits=48, guard_bits=8)
+    return clegg.Loop(systems.stage_plant(), C, 10e3, sensor, clegg.TimeRegularization(1e-3), arithmetic=fixed)
 
 
-CHOICES = {"mode": ("round", "floor"), "kind": ("gaussian", "uniform"), "reset_coordinates": ("tustin", "physical")}
+CHOICES = {"mode": ("round", "floor"), "kind": ("gaussian", "uniform"), "reset_coordinates": ("tustin", "physical"),
+           "rounding": ("round", "floor"), "overflow": ("saturate", "wrap")}
 
 
 def perturbed(name, v):
@@ -52,6 +55,8 @@ def perturbed(name, v):
         return w
     if isinstance(v, dict):
         return {**v, "perturbed": 1.0}
+    if isinstance(v, tuple):   # a fixed-point format (word_bits, frac_bits or one per state)
+        return (v[0], tuple(f + 1 for f in v[1]) if isinstance(v[1], tuple) else v[1] + 1)
     if isinstance(v, control.StateSpace):
         A = np.array(v.A, float)
         A[0, 0] += 0.125
@@ -92,7 +97,7 @@ FIELDS = list(leaf_fields(BASE))
 def test_the_walk_sees_every_component():
     kinds = {type(component(BASE, p[:i])).__name__ for p, _ in FIELDS for i in range(len(p) + 1)}
     assert kinds == {"Loop", "ResetController", "ResetElement", "LinearBlock", "Sensor", "Quantizer", "Noise",
-                     "TimeRegularization"}
+                     "TimeRegularization", "FixedPoint"}
 
 
 @pytest.mark.parametrize("path, name", FIELDS, ids=[".".join(p + (n,)) for p, n in FIELDS])

@@ -18,6 +18,7 @@ _EXPORTS = {
     "analysis.stability": ("HBetaResult", "ThetaNResult", "closed_loop_matrix", "hbeta", "theta_n_test"),
     "controller": ("ControllerRealization", "ResetController", "as_controller", "cglp_pid", "linear_controller",
                    "pid"),
+    "arithmetic": ("FixedPoint",),
     "design.cglp_pid": ("DesignError", "DesignResult", "DesignWarning", "design_cglp_pid"),
     "design.identify": ("FRFEstimate", "IdentificationWarning", "TFFit", "chirp", "excitation_kind", "fit_tf",
         "frf_estimate"),
@@ -74,6 +75,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .analysis.describing import DescribingResponse, describing_response, hosidf, sidf, sidf_frd, theta
     from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
     from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
+    from .arithmetic import FixedPoint
     from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, linear_controller, pid
     from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
     from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
@@ -92,20 +94,20 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .scale.uncertainty import Distribution, Uncertainty
     from .sensor import Noise, Quantizer, Sensor, quantize, uniform_noise, white_noise
     from .simulation import (
-                          ConvergenceWarning,
-                          DivergenceWarning,
-                          OpenLoopResult,
-                          SimulationResult,
-                          simulate,
-                          simulate_open_loop,
+        ConvergenceWarning,
+        DivergenceWarning,
+        OpenLoopResult,
+        SimulationResult,
+        simulate,
+        simulate_open_loop,
     )
     from .simulation.metrics import (
-                          CumulativePSD,
-                          PseudoSensitivity,
-                          cumulative_psd,
-                          error_cpsd,
-                          pseudo_sensitivity,
-                          quantization_floor_db,
+        CumulativePSD,
+        PseudoSensitivity,
+        cumulative_psd,
+        error_cpsd,
+        pseudo_sensitivity,
+        quantization_floor_db,
     )
     from .simulation.multitone import MultitoneSensitivity, multitone_sensitivity
     from .simulation.setpoint import SetPoint, SetpointPerformance, point_to_point, scan, setpoint_performance
@@ -134,5 +136,5 @@ __all__ = [
     "load_frf", "MeasuredResponse", "chirp", "excitation_kind", "frf_estimate", "fit_tf", "FRFEstimate", "TFFit",
     "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
-    "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset",
+    "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset", "FixedPoint",
 ]

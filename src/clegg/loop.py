@@ -11,6 +11,7 @@ import numpy as np
 
 from . import _validate as V
 from ._describe import describe_fields
+from .arithmetic import check_arithmetic
 from .controller import ResetController, as_controller, linear_controller
 from .discretize import COORDINATES, sampled_loop_matrices, sampled_settling_time, tustin_controller, zoh
 from .elements import ResetElement
@@ -221,6 +222,11 @@ class Loop:
         paper's law). Composes with ``time_regularization``: whatever the law, a reset needs more
         than ``hold_samples`` samples since the last one. ``SectorReset`` is refused for a
         reset-shaped controller.
+    arithmetic : FixedPoint, optional
+        The controller's arithmetic in sampled mode: ``None`` (the default) is double precision;
+        a ``clegg.FixedPoint`` runs the controller's sample in integers (``clegg.arithmetic``,
+        ``docs/notes/fixed-point.md``) while the plant, the sensor and the reference stay as
+        they are.
     """
 
     plant: object
@@ -231,6 +237,7 @@ class Loop:
     reset_coordinates: str = "tustin"
     delay: int = 0
     reset_law: object = field(default_factory=ZeroCrossing)
+    arithmetic: object = None
 
     def __post_init__(self):
         if is_measured(self.plant):
@@ -274,6 +281,7 @@ class Loop:
                              "controller has a reset-shaping filter (its trigger is the shaped signal); use another "
                              "law or no shaping")
         object.__setattr__(self, "reset_law", law)
+        object.__setattr__(self, "arithmetic", check_arithmetic(self.arithmetic))
         if tr is not None:
             try:
                 hold = self.hold_samples
@@ -306,7 +314,8 @@ class Loop:
             f"  plant: {self.plant.summary() if self.measured_plant else f'{self.plant.nstates} states'}",
             f"  sensor: {', '.join(parts)}",
             f"  time regularization: {tr}"]
-            + ([] if isinstance(self.reset_law, ZeroCrossing) else [f"  reset law: {self.reset_law}"]))
+            + ([] if isinstance(self.reset_law, ZeroCrossing) else [f"  reset law: {self.reset_law}"])
+            + ([] if self.arithmetic is None else [f"  arithmetic: {self.arithmetic}"]))
 
     # ---------------------------------------------------------------- per-loop cache
     def _plant_token(self):
