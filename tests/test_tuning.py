@@ -148,3 +148,14 @@ BAD_INPUTS = [
 @pytest.mark.parametrize("call, exc, match", [c[1:] for c in BAD_INPUTS], ids=[c[0] for c in BAD_INPUTS])
 def test_bad_input_case(call, exc, match):
     refuses(call, exc, match)
+
+
+def test_another_reset_law_needs_fc_hz_and_then_tunes():
+    """The default fc_hz (the SIDF crossover) assumes the zero crossing: another law is refused
+    naming fc_hz; with fc_hz given, the k study runs by simulation, which covers every law."""
+    loop = clegg.Loop(systems.mass_plant(), systems.mass_controller(), 10e3,
+                      clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9)), reset_law=clegg.ResetBand(5e-6))
+    with pytest.raises(ValueError, match=r"fc_hz: its default.*ResetBand"):
+        clegg.tune_time_regularization(loop, [2.5], [10.0, 100.0], 1e-3)
+    tu = clegg.tune_time_regularization(loop, [2.5], [10.0, 100.0], 1e-3, fc_hz=100.0, refine=False)
+    assert np.all(np.isfinite(tu.peak_db))

@@ -261,6 +261,10 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     nominal = loop.with_(time_regularization=None)
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
+    if fc_hz is None and loop.reset_law.kind != "zero_crossing":
+        raise ValueError(f"fc_hz: its default, the loop's SIDF crossover (loop_margins), assumes the zero-crossing "
+                         f"reset law, but the loop's reset_law is {loop.reset_law!r}; give fc_hz (Hz), e.g. the "
+                         "crossover of the loop with the zero crossing")
     fc = loop_margins(nominal).fc_hz if fc_hz is None else fc_hz
     idle = [float(k) for k in ks if hold_samples(rho_for(fc, k), loop.fs) == 0]
     if idle:  # TR asked for by name, that cannot act: a refusal, not a row equal to the no-TR one
