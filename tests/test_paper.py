@@ -239,40 +239,50 @@ def test_report_has_the_multitone_study(paper):
 
 
 def test_report_has_the_reset_law_study(paper):
-    """Every law of the study has finite numbers and boolean steady-state flags; the finding
-    names the law with the lowest worst-in-band value among the laws settled at every point
-    (recomputed here from the rows); where the
-    error is far above the bands (2Q = 20 um against about 1 mm at 300 Hz) every law resets at the
-    error's two zero crossings or band entries per period (oracle: a sinusoid of amplitude E >> delta
-    enters abs(v) < delta twice per period)."""
-    from clegg.paper.mass import mass_loops
-    from clegg.paper.reset_laws import law_loops
+    """Both loops of the paper (the mass loop, the stage at 10 nm and 80 nm), every law of the
+    study on each, with finite numbers and boolean steady-state flags; each loop's finding names
+    the law with the lowest worst-in-band value among the laws settled at every point
+    (recomputed here from the rows); where the error is far above the bands (2 Q against an
+    error of about the reference amplitude at 300 Hz, S_sigma near 0 dB) every law resets at the
+    error's two zero crossings or band entries per period (oracle: a sinusoid of amplitude
+    E >> delta enters abs(v) < delta twice per period)."""
+    from clegg.paper.reset_laws import finding, law_loops, study_loops
     out, _ = paper
     laws = json.loads((out / "summary.json").read_text())["reset_laws"]
     rows = laws["rows"]
-    names = [r["law"] for r in rows]
-    assert names == list(law_loops(mass_loops()[1])) and len(names) == 8
-    for r in rows:
-        for k in ("worst_band_db", "at_10hz_db", "peak_db", "resets_min", "resets_max", "resets_10hz"):
-            assert np.isfinite(r[k]), (r["law"], k)
-        for k in ("converged", "worst_band_converged", "at_10hz_converged", "peak_converged",
-                  "band_points_converged"):
-            assert isinstance(r[k], bool), (r["law"], k)
-        assert r["converged"] == (not r["unconverged_hz"])
-        lo, hi = laws["band_hz"]
-        assert lo <= r["worst_band_hz"] <= hi and 80 <= r["peak_hz"] <= 300
-    settled = [r for r in rows if r["band_points_converged"] and r["peak_points_converged"]]
-    best = min(settled, key=lambda r: r["worst_band_db"])
-    assert laws["finding"].startswith(best["law"] if best is not rows[0] else "no law")
-    assert f"{best['worst_band_db']:.1f} dB" in laws["finding"]
+    loops = study_loops()
+    assert [i["loop"] for i in laws["loops"]] == [c.name for c in loops] and len(loops) == 3
+    assert [c.loop.sensor.q for c in loops[1:]] == [10e-9, 80e-9]
+    for c, info in zip(loops, laws["loops"]):
+        mine = [r for r in rows if r["loop"] == c.name]
+        assert [r["law"] for r in mine] == list(law_loops(c.loop, c.fc_hz)) and len(mine) == 8
+        lo, hi = info["band_hz"]
+        for r in mine:
+            for k in ("worst_band_db", "at_mid_db", "peak_db", "resets_min", "resets_max", "resets_mid"):
+                assert np.isfinite(r[k]), (c.name, r["law"], k)
+            for k in ("converged", "worst_band_converged", "at_mid_converged", "peak_converged",
+                      "band_points_converged"):
+                assert isinstance(r[k], bool), (c.name, r["law"], k)
+            assert r["converged"] == (not r["unconverged_hz"])
+            assert lo <= r["worst_band_hz"] <= hi and 80 <= r["peak_hz"] <= 300
+            assert lo <= r["mid_hz"] == c.f_mid_hz <= hi
+        assert info["finding"] == finding(mine)
+        settled = [r for r in mine if r["band_points_converged"] and r["peak_points_converged"]]
+        best = min(settled, key=lambda r: r["worst_band_db"])
+        if best["worst_band_db"] < mine[0]["worst_band_db"] - 0.05:
+            assert info["finding"].startswith(best["law"]) and f"{best['worst_band_db']:.1f} dB" in info["finding"]
+        else:
+            assert info["finding"].startswith("no law")
     top = [r for r in csv_rows(out / "reset_laws.csv") if float(r["freq_hz"]) == 300.0]
-    assert len(top) == 8
+    assert sorted({r["loop"] for r in top}) == sorted(c.name for c in loops) and len(top) == 24
     for r in top:
-        assert abs(float(r["resets_per_period"]) - 2) < 0.1, r["case"]
+        assert abs(float(r["resets_per_period"]) - 2) < 0.1, (r["loop"], r["case"])
     for ext in ("png", "svg", "csv", "json"):
         assert (out / f"reset_laws.{ext}").stat().st_size > 0
     text = (out / "index.html").read_text()
     assert 'id="fig-reset_laws"' in text and 'id="reset-laws"' in text and 'href="#reset-laws"' in text
+    for c in loops:
+        assert f"<td>{c.name}</td>" in text
 
 
 def test_reset_law_table_marks_points_without_steady_state():
@@ -280,20 +290,21 @@ def test_reset_law_table_marks_points_without_steady_state():
     (synthetic rows: one settled law, one with an unsettled worst band point, one with an
     unsettled point elsewhere in the band)."""
     from clegg.paper.report import _law_rows
-    base = {"law": "a", "worst_band_db": -16.46, "worst_band_hz": 30.8, "worst_band_converged": True,
-            "band_points_converged": True, "band_points": 4, "band_points_unsettled": 0, "at_10hz_db": -30.8,
-            "at_10hz_converged": True, "peak_db": 3.5, "peak_hz": 300.0, "peak_converged": True,
-            "resets_min": 2.0, "resets_max": 330.7, "resets_10hz": 151.8, "converged": True, "unconverged_hz": []}
+    base = {"loop": "mass", "law": "a", "worst_band_db": -16.46, "worst_band_hz": 30.8, "worst_band_converged": True,
+            "band_points_converged": True, "band_points": 4, "band_points_unsettled": 0, "mid_hz": 10.0,
+            "at_mid_db": -30.8, "at_mid_converged": True, "peak_db": 3.5, "peak_hz": 300.0, "peak_converged": True,
+            "resets_min": 2.0, "resets_max": 330.7, "resets_mid": 151.8, "converged": True, "unconverged_hz": []}
     worst_bad = {**base, "law": "b", "worst_band_converged": False, "band_points_converged": False,
                  "band_points_unsettled": 1, "converged": False, "unconverged_hz": [30.8]}
     other_bad = {**base, "law": "c", "band_points_converged": False, "band_points_unsettled": 1,
-                 "at_10hz_converged": False, "converged": False, "unconverged_hz": [10.0]}
+                 "at_mid_converged": False, "converged": False, "unconverged_hz": [10.0]}
     a, b, c = _law_rows([base, worst_bad, other_bad])
     assert a["worst in band [dB]"] == "-16.5 at 30.8 Hz" and a["steady state"] == "yes"
-    assert "steady state" not in a["at 10 Hz [dB]"] + a["peak [dB]"] + a["resets / period"]
+    assert a["loop"] == "mass" and a["in band [dB]"] == "-30.8 at 10 Hz"
+    assert "steady state" not in a["in band [dB]"] + a["peak [dB]"] + a["resets / period"]
     assert b["worst in band [dB]"].endswith("(no steady state)") and b["steady state"] == "no at 30.8 Hz"
     assert "1 of 4 band points without steady state" in c["worst in band [dB]"]
-    assert c["at 10 Hz [dB]"] == "-30.8 (no steady state)" and "not all in steady state" in c["resets / period"]
+    assert c["in band [dB]"] == "-30.8 at 10 Hz (no steady state)" and "not all in steady state" in c["resets / period"]
 
 
 def test_reset_law_finding_is_computed_from_the_rows():
@@ -301,9 +312,9 @@ def test_reset_law_finding_is_computed_from_the_rows():
     peak change; a lower value of an unsettled law is named beside it, never as the finding."""
     from clegg.paper.reset_laws import finding
 
-    def row(law, band, peak, settled=True):
+    def row(law, band, peak, settled=True, mid=-30.0):
         return {"law": law, "worst_band_db": band, "peak_db": peak, "band_points_converged": settled,
-                "peak_points_converged": True}
+                "peak_points_converged": True, "mid_hz": 10.0, "at_mid_db": mid, "at_mid_converged": True}
 
     rows = [row("zero crossing", -16.5, 3.5), row("a", -19.0, 4.0), row("b", -21.0, 3.0, settled=False)]
     line = finding(rows)
@@ -312,4 +323,10 @@ def test_reset_law_finding_is_computed_from_the_rows():
     tie = finding(rows + [row("d", -18.97, 3.0)])
     assert tie.startswith("a (and d, within 0.05 dB) gives the lowest")
     assert finding(rows[:1] + [row("c", -10.0, 3.5)]).startswith("no law with a steady state everywhere lowers")
+    # a settled law within 0.05 dB of a settled zero crossing is no gain
+    assert finding(rows[:1] + [row("e", -16.53, 3.5)]).startswith("no law with a steady state everywhere lowers")
+    # the in-band frequency: the lowest settled value there, by hand
+    assert line.endswith("; at 10 Hz none is 0.05 dB or more below the zero crossing's -30.0 dB")
+    mid = finding(rows + [row("f", -10.0, 3.5, mid=-34.0), {**row("g", -10.0, 3.5, mid=-40.0), "at_mid_converged": False}])
+    assert mid.endswith("; at 10 Hz f is lowest: -34.0 dB, 4.0 dB below the zero crossing")
     assert finding([row("zero crossing", -16.5, 3.5, settled=False)]).startswith("no law has a steady state")

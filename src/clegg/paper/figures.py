@@ -191,25 +191,41 @@ def plot_k_studies(tunings, labels, jumps):
     return fig
 
 
-def plot_reset_laws(curves, band_hz, peak_hz, title):
-    """S_sigma of one loop under several reset laws with the floor Q/A (top), and their resets
-    per period (bottom); shaded: the degraded band ``band_hz`` and the peak region ``peak_hz`` (Hz)."""
-    fig, (a1, a2) = _figure(2, 1, height_ratios=[2.2, 1])
-    plot_pseudo_sensitivity(curves, ax=a1, title=title)
-    a1.set_xlabel("")
-    for n, r in enumerate(curves):
-        a2.semilogx(r.freqs_hz, r.resets_per_period, marker=".", ms=3, color=f"C{n}", label=r.label)
-        bad = ~r.converged
-        if np.any(bad):
-            a2.semilogx(r.freqs_hz[bad], r.resets_per_period[bad], "x", color=f"C{n}", ms=5)
-    a2.set_yscale("symlog", linthresh=1.0)  # a law that stops resetting shows 0
-    a2.set_ylim(0, None)
-    a2.axhline(2, color="gray", ls="--", lw=0.8, label="2 per period (nominal)")
-    a2.set_ylabel("resets / period")
-    a2.set_xlabel("f [Hz]")
-    for a in (a1, a2):  # labelled once, in the lower legend (the upper one is drawn already)
-        a.axvspan(*band_hz, color="gold", alpha=0.2, lw=0, label="degraded band (zero crossing)" if a is a2 else None)
-        a.axvspan(*peak_hz, color="C7", alpha=0.12, lw=0, label="peak region" if a is a2 else None)
-    a2.grid(True, which="both", alpha=0.3)
-    a2.legend(fontsize=6, ncol=3, loc="upper right")
+def plot_reset_laws(panels, peak_hz):
+    """One panel per loop, ``panels`` a sequence of ``(title, curves, band_hz)``: S_sigma of the
+    loop under several reset laws (``curves``, PseudoSensitivity) with the floor Q/A, and beneath
+    it their resets per period; shaded: the loop's degraded band ``band_hz`` and the peak region
+    ``peak_hz`` (Hz). The laws' legend is drawn once, in the first panel."""
+    import matplotlib.pyplot as plt
+    n = len(panels)
+    fig, axes = plt.subplots(2 * n, 1, figsize=(FIGSIZE[0], 4.4 * n), constrained_layout=True,
+                             gridspec_kw={"height_ratios": [2.2, 1] * n})
+    for i, (title, curves, band_hz) in enumerate(panels):
+        a1, a2 = axes[2 * i], axes[2 * i + 1]
+        a2.sharex(a1)
+        plot_pseudo_sensitivity(curves, ax=a1, title=title)
+        a1.set_xlabel("")
+        if i:
+            a1.get_legend().remove()
+        else:
+            a1.legend(fontsize=6, ncol=2)
+        for k, r in enumerate(curves):
+            a2.semilogx(r.freqs_hz, r.resets_per_period, marker=".", ms=3, color=f"C{k}", label=r.label)
+            bad = ~r.converged
+            if np.any(bad):
+                a2.semilogx(r.freqs_hz[bad], r.resets_per_period[bad], "x", color=f"C{k}", ms=5)
+        a2.set_yscale("symlog", linthresh=1.0)  # a law that stops resetting shows 0
+        a2.set_ylim(0, None)
+        a2.axhline(2, color="gray", ls="--", lw=0.8, label="2 per period (nominal)")
+        a2.set_ylabel("resets / period")
+        a2.set_xlabel("f [Hz]")
+        for a in (a1, a2):  # the shading labelled once, in the first lower legend
+            a.axvspan(*band_hz, color="gold", alpha=0.2, lw=0,
+                      label="degraded band (zero crossing)" if a is a2 else None)
+            a.axvspan(*peak_hz, color="C7", alpha=0.12, lw=0, label="peak region" if a is a2 else None)
+        a2.grid(True, which="both", alpha=0.3)
+        if i == 0:
+            handles, labels = a2.get_legend_handles_labels()
+            keep = [j for j, lab in enumerate(labels) if lab not in {r.label for r in curves}]
+            a2.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=6, ncol=3, loc="upper right")
     return fig

@@ -100,8 +100,8 @@ def _multitone_section(multi):
 
 
 def _law_rows(rows):
-    """The reset-law table's rows: a value whose point (or, for the worst in band, some point of
-    the band) has no established steady state says so beside the number."""
+    """The reset-law table's rows (one per loop and law): a value whose point (or, for the worst
+    in band, some point of the band) has no established steady state says so beside the number."""
     def val(x, ok, where=""):
         return f"{x:.1f}{where}" + ("" if ok else " (no steady state)")
 
@@ -110,9 +110,9 @@ def _law_rows(rows):
         worst = val(r["worst_band_db"], r["worst_band_converged"], f" at {r['worst_band_hz']:.3g} Hz")
         if r["worst_band_converged"] and not r["band_points_converged"]:
             worst += f" ({r['band_points_unsettled']} of {r['band_points']} band points without steady state)"
-        resets = f"{r['resets_min']:.3g}-{r['resets_max']:.3g}; {r['resets_10hz']:.3g} at 10 Hz"
-        out.append({"law": r["law"], "worst in band [dB]": worst,
-                    "at 10 Hz [dB]": val(r["at_10hz_db"], r["at_10hz_converged"]),
+        resets = f"{r['resets_min']:.3g}-{r['resets_max']:.3g}; {r['resets_mid']:.3g} at {r['mid_hz']:.3g} Hz"
+        out.append({"loop": r["loop"], "law": r["law"], "worst in band [dB]": worst,
+                    "in band [dB]": val(r["at_mid_db"], r["at_mid_converged"], f" at {r['mid_hz']:.3g} Hz"),
                     "peak [dB]": val(r["peak_db"], r["peak_converged"], f" at {r['peak_hz']:.3g} Hz"),
                     "resets / period": resets + ("" if r["converged"] else " (not all in steady state)"),
                     "steady state": "yes" if r["converged"] else
@@ -121,15 +121,19 @@ def _law_rows(rows):
 
 
 def _reset_law_section(laws):
-    """The reset-law table (worst S_sigma in the degraded band, at 10 Hz, peak, resets), or ""."""
+    """The reset-law table over the study's loops (worst S_sigma in the degraded band, in band,
+    peak, resets) and a finding per loop, or ""."""
     if not laws:
         return ""
-    lo, hi = laws["band_hz"]
     rows = _law_rows(laws["rows"])
-    return (f'<h2 id="reset-laws">Reset laws (beyond the paper)</h2><p>The mass loop at A = '
-            f'{laws["amplitude_m"] * 1e3:g} mm, S_sigma on the measured error; degraded band of the zero-crossing '
-            f'loop {lo:.3g}-{hi:.3g} Hz; peak over 80-300 Hz (figure <a href="#fig-reset_laws">reset_laws</a>). '
-            f'{html.escape(laws["finding"][:1].upper() + laws["finding"][1:])}.</p>' + _table(rows, list(rows[0])))
+    lo, hi = laws["peak_hz"]
+    items = "".join(f"<li><b>{html.escape(i['loop'])}</b>, A = {i['amplitude_m'] * 1e6:.3g} um, degraded band of the "
+                    f"zero-crossing loop {i['band_hz'][0]:.3g}-{i['band_hz'][1]:.3g} Hz: "
+                    f"{html.escape(i['finding'][:1].upper() + i['finding'][1:])}.</li>" for i in laws["loops"])
+    return (f'<h2 id="reset-laws">Reset laws (beyond the paper)</h2><p>The paper\'s loops at its quantization '
+            f'levels, S_sigma on the measured error; bands and hysteresis in units of each loop\'s Q; peak over '
+            f'{lo:g}-{hi:g} Hz (figure <a href="#fig-reset_laws">reset_laws</a>).</p><ul>{items}</ul>'
+            + _table(rows, list(rows[0])))
 
 
 def write_report(out: Path, studies, claims, controllers, summary):

@@ -1,43 +1,80 @@
-"""Reset laws on the paper's mass loop: which law lowers S_sigma over the quantization-degraded
+"""Reset laws on the paper's two loops: which law lowers S_sigma over the quantization-degraded
 band, and at what cost to the peak near crossover?
 
-Not a claim of the paper (its law is the zero crossing of R's input): the mass loop with its
-9-bit sensor (Q = 9.77 um) at A = 1 mm, under the zero crossing, time regularization
-(TR - 2.5 f_c), reset bands of 0.5, 1 and 2 Q, hysteresis of 1 and 2 Q, and TR - 2.5 f_c with a
-band of 1 Q. Per law: the worst S_sigma over the degraded band (``degraded_band`` of the
-zero-crossing loop), S_sigma at 10 Hz (inside the band), the peak over 80-300 Hz and the
-resets per period, each with whether its steady state was established. All points run in one
-batched ``pseudo_sensitivity_batch`` call.
+Not a claim of the paper (its law is the zero crossing of R's input). The loops are those of the
+paper's studies: the mass loop with its 9-bit sensor (Q = 9.77 um) at A = 1 mm, and the precision
+stage with its 10 nm and 80 nm encoders at the stage study's constant 30 um. Each runs under the
+zero crossing, time regularization (TR - 2.5 f_c, f_c the loop's design crossover), reset bands of
+0.5, 1 and 2 Q, hysteresis of 1 and 2 Q, and TR - 2.5 f_c with a band of 1 Q (Q: that loop's
+quantization step). Per loop and law: the worst S_sigma over the degraded band (``degraded_band``
+of the zero-crossing loop), S_sigma at one frequency inside the band, the peak over 80-300 Hz and
+the resets per period, each with whether its steady state was established. All S_sigma points of
+every loop run in one batched ``pseudo_sensitivity_batch`` call.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from .. import systems
 from ..analysis.bands import degraded_band
+from ..loop import Loop
 from ..plotting import with_prefix
 from ..reset_law import Hysteresis, ResetBand
+from ..sensor import Quantizer, Sensor
 from ..simulation.metrics import pseudo_sensitivity_batch
 from ..timereg import TimeRegularization
-from . import mass
+from . import mass, stage
 from .common import ps_rows, save_study
 from .figures import plot_reset_laws
 
-#: Reference amplitude of the study (m).
+#: Reference amplitude of the mass loop (m).
 AMPLITUDE_M = 1e-3
-#: TR - k f_c of the study (f_c: the mass table's design crossover).
+#: TR - k f_c of the study (f_c: each loop's design crossover).
 K_TR = 2.5
-#: A frequency inside the degraded band (Hz): the quantization bump.
+#: A frequency inside the mass loop's degraded band (Hz): the quantization bump.
 F_MID_HZ = 10.0
+#: A frequency inside the stage's degraded bands at 10 nm and 80 nm (Hz; the measured bands are
+#: 5-7.9 Hz and 5-60 Hz).
+F_MID_STAGE_HZ = 6.0
 #: Worst-in-band values closer than this (dB, the table's resolution) are named together.
 TIE_DB = 0.05
-#: Where the peak of S_sigma is looked for (Hz).
+#: Where the peak of S_sigma is looked for (Hz; both loops cross over near 150 Hz).
 PEAK_HZ = (80.0, 300.0)
 
 
-def law_loops(loop):
-    """``{name: loop}`` of the study's laws on ``loop`` (its sensor's ``q`` sets the bands)."""
+@dataclass(frozen=True)
+class LawLoop:
+    """One loop of the study: its name in the table, the quantized ``loop`` (its sensor's ``q``
+    sets the bands), the reference ``amplitude_m`` (m), the design crossover ``fc_hz`` of its TR
+    and the in-band frequency ``f_mid_hz`` (Hz)."""
+
+    name: str
+    loop: Loop
+    amplitude_m: float
+    fc_hz: float
+    f_mid_hz: float
+
+
+def study_loops(quant=None):
+    """The study's loops: the quantized mass loop ``quant`` (default: the paper's, ``mass.mass_loops``)
+    at ``AMPLITUDE_M``, and the stage at each of the stage study's encoder steps at its constant
+    amplitude (``systems.STAGE``)."""
+    quant = mass.mass_loops()[1] if quant is None else quant
+    out = [LawLoop(f"mass, Q = {with_prefix(quant.sensor.q)}", quant, AMPLITUDE_M, mass.design_fc_hz(), F_MID_HZ)]
+    base = stage.stage_loop()
+    for q in systems.STAGE["q_m"]:
+        out.append(LawLoop(f"stage, Q = {with_prefix(q)}", base.with_(sensor=Sensor(Quantizer(q=q))),
+                           systems.STAGE["amplitude_m"], stage.design_fc_hz(), F_MID_STAGE_HZ))
+    return out
+
+
+def law_loops(loop, fc_hz):
+    """``{name: loop}`` of the study's laws on ``loop`` (its sensor's ``q`` sets the bands; ``fc_hz``
+    the crossover of its TR - ``K_TR`` f_c)."""
     q = loop.sensor.q
-    tr = TimeRegularization.from_crossover(mass.design_fc_hz(), K_TR)
+    tr = TimeRegularization.from_crossover(fc_hz, K_TR)
     return {"zero crossing": loop,
             f"TR - {K_TR:g} f_c": loop.with_(time_regularization=tr),
             "band 0.5 Q": loop.with_(reset_law=ResetBand(0.5 * q)),
@@ -48,11 +85,11 @@ def law_loops(loop):
             f"TR - {K_TR:g} f_c + band 1 Q": loop.with_(time_regularization=tr, reset_law=ResetBand(q))}
 
 
-def grids(loop, amplitude, quick):
+def grids(loop, amplitude, f_mid_hz, quick):
     """``(band, f_band, f_peak)``: the degraded band of the zero-crossing ``loop`` at
-    ``amplitude`` and the frequency grids (Hz) over it (with ``F_MID_HZ``) and over ``PEAK_HZ``."""
+    ``amplitude`` and the frequency grids (Hz) over it (with ``f_mid_hz``) and over ``PEAK_HZ``."""
     band = degraded_band(loop, amplitude)
-    f_band = np.union1d(np.geomspace(band.lower_hz, band.upper_hz, 3 if quick else 8), [F_MID_HZ])
+    f_band = np.union1d(np.geomspace(band.lower_hz, band.upper_hz, 3 if quick else 8), [f_mid_hz])
     f_peak = np.geomspace(*PEAK_HZ, 3 if quick else 10)
     return band, f_band, f_peak
 
@@ -64,40 +101,50 @@ def _worst(ps, mask):
     return float(ps.s_meas_db[i]), float(ps.freqs_hz[i]), bool(ps.converged[i])
 
 
-def compare_laws(loop, amplitude=AMPLITUDE_M, quick=False, threads=None):
-    """S_sigma of every law of ``law_loops(loop)`` over the degraded band and the peak region.
+def _row(name, ps, in_band, in_peak, m):
+    wb, fb, cb = _worst(ps, in_band)
+    wp, fp, cp = _worst(ps, in_peak)
+    rpp = ps.resets_per_period
+    return {"law": name, "worst_band_db": wb, "worst_band_hz": fb, "worst_band_converged": cb,
+            "band_points_converged": bool(ps.converged[in_band].all()),
+            "mid_hz": float(ps.freqs_hz[m]), "at_mid_db": float(ps.s_meas_db[m]),
+            "at_mid_converged": bool(ps.converged[m]),
+            "peak_db": wp, "peak_hz": fp, "peak_converged": cp,
+            "peak_points_converged": bool(ps.converged[in_peak].all()),
+            "resets_min": float(np.nanmin(rpp)), "resets_max": float(np.nanmax(rpp)),
+            "resets_mid": float(rpp[m]), "converged": bool(ps.converged.all()),
+            "band_points": int(in_band.sum()), "band_points_unsettled": int((~ps.converged[in_band]).sum()),
+            "unconverged_hz": [float(x) for x in ps.freqs_hz[~ps.converged]],
+            "finite": bool(np.all(np.isfinite(ps.s_meas_db)))}
 
-    Returns ``(curves, rows, band)``: the PseudoSensitivity per law (dict, the study's order),
-    one row per law (``law``; ``worst_band_db`` at ``worst_band_hz``; ``at_10hz_db``;
-    ``peak_db`` at ``peak_hz``; ``resets_min``, ``resets_max`` over the band and peak points,
-    ``resets_10hz``; ``*_converged`` for each value, ``band_points_converged`` and
-    ``band_points_unsettled`` (how many of ``band_points`` have no established steady state),
-    ``converged`` for all the law's points and ``unconverged_hz`` where not)
-    and the degraded band (``DegradedBand``)."""
-    band, f_band, f_peak = grids(loop, amplitude, quick)
-    f = np.union1d(f_band, f_peak)
-    laws = law_loops(loop)
-    res = pseudo_sensitivity_batch([(lp, f, amplitude, name) for name, lp in laws.items()], threads=threads,
-                                   what="reset-law study")
-    curves = dict(zip(laws, res))
-    in_band, in_peak = np.isin(f, f_band), np.isin(f, f_peak)
-    m = int(np.flatnonzero(f == F_MID_HZ)[0])
-    rows = []
-    for name, ps in curves.items():
-        wb, fb, cb = _worst(ps, in_band)
-        wp, fp, cp = _worst(ps, in_peak)
-        rpp = ps.resets_per_period
-        rows.append({"law": name, "worst_band_db": wb, "worst_band_hz": fb, "worst_band_converged": cb,
-                     "band_points_converged": bool(ps.converged[in_band].all()),
-                     "at_10hz_db": float(ps.s_meas_db[m]), "at_10hz_converged": bool(ps.converged[m]),
-                     "peak_db": wp, "peak_hz": fp, "peak_converged": cp,
-                     "peak_points_converged": bool(ps.converged[in_peak].all()),
-                     "resets_min": float(np.nanmin(rpp)), "resets_max": float(np.nanmax(rpp)),
-                     "resets_10hz": float(rpp[m]), "converged": bool(ps.converged.all()),
-                     "band_points": int(in_band.sum()), "band_points_unsettled": int((~ps.converged[in_band]).sum()),
-                     "unconverged_hz": [float(x) for x in ps.freqs_hz[~ps.converged]],
-                     "finite": bool(np.all(np.isfinite(ps.s_meas_db)))})
-    return curves, rows, band
+
+def compare_laws(loops=None, quick=False, threads=None):
+    """S_sigma of every law of ``law_loops`` on each of ``loops`` (``LawLoop``, default
+    ``study_loops()``) over its degraded band and the peak region, all in one batch.
+
+    Returns ``(curves, rows, bands)``: per loop name, the PseudoSensitivity per law (dict of dicts,
+    the study's order); one row per loop and law (``loop``; ``law``; ``worst_band_db`` at
+    ``worst_band_hz``; ``at_mid_db`` at ``mid_hz``; ``peak_db`` at ``peak_hz``; ``resets_min``,
+    ``resets_max`` over the band and peak points, ``resets_mid``; ``*_converged`` for each value,
+    ``band_points_converged`` and ``band_points_unsettled`` (how many of ``band_points`` have no
+    established steady state), ``converged`` for all the law's points and ``unconverged_hz`` where
+    not); and per loop name the degraded band (``DegradedBand``)."""
+    loops = study_loops() if loops is None else list(loops)
+    plan, runs = [], []
+    for c in loops:
+        band, f_band, f_peak = grids(c.loop, c.amplitude_m, c.f_mid_hz, quick)
+        f = np.union1d(f_band, f_peak)
+        laws = law_loops(c.loop, c.fc_hz)
+        plan.append((c, band, np.isin(f, f_band), np.isin(f, f_peak), int(np.flatnonzero(f == c.f_mid_hz)[0]),
+                     list(laws)))
+        runs += [(lp, f, c.amplitude_m, name) for name, lp in laws.items()]
+    res = iter(pseudo_sensitivity_batch(runs, threads=threads, what="reset-law study"))
+    curves, rows, bands = {}, [], {}
+    for c, band, in_band, in_peak, m, names in plan:
+        curves[c.name] = {name: next(res) for name in names}
+        bands[c.name] = band
+        rows += [{"loop": c.name, **_row(name, ps, in_band, in_peak, m)} for name, ps in curves[c.name].items()]
+    return curves, rows, bands
 
 
 def _settled(r):
@@ -105,10 +152,18 @@ def _settled(r):
 
 
 def finding(rows):
-    """One line: the law with the lowest worst-in-band S_sigma among those whose band and peak
-    points all reached a steady state (an unsettled value is a running maximum that was still
-    growing; laws within ``TIE_DB`` of it are named with it), its gain over the zero crossing (``rows[0]``) and its change of the peak; a lower
-    value of an unsettled law is named beside it (from ``rows`` of ``compare_laws``)."""
+    """One line on one loop's rows of ``compare_laws`` (``rows[0]``: the zero crossing).
+
+    First the law with the lowest worst-in-band S_sigma among those whose band and peak points
+    all reached a steady state (an unsettled value is a running maximum that was still growing;
+    laws within ``TIE_DB`` of it are named with it; none if it is not ``TIE_DB`` below a settled
+    zero crossing), its gain over the zero crossing and its change of the peak; a lower value of
+    an unsettled law is named beside it. Then the same at the in-band frequency (``at_mid_db``,
+    among the laws settled there)."""
+    return _band_finding(rows) + _mid_finding(rows)
+
+
+def _band_finding(rows):
     base = rows[0]
     settled = [r for r in rows if _settled(r)]
     lowest = min(rows, key=lambda r: r["worst_band_db"])
@@ -118,9 +173,9 @@ def finding(rows):
     aside = "" if lowest is best or _settled(lowest) else (
         f"; {lowest['law']} reads {lowest['worst_band_db']:.1f} dB, but not every one of its points has an "
         "established steady state")
-    if best is base:
+    if best is base or (_settled(base) and best["worst_band_db"] > base["worst_band_db"] - TIE_DB):
         return (f"no law with a steady state everywhere lowers the worst S_sigma over the degraded band below the "
-                f"zero crossing's {base['worst_band_db']:.1f} dB{aside}")
+                f"zero crossing's {base['worst_band_db']:.1f} dB by {TIE_DB:g} dB or more{aside}")
     tied = [r["law"] for r in settled if r is not best and r is not base
             and abs(r["worst_band_db"] - best["worst_band_db"]) < TIE_DB]
     name = best["law"] + (f" (and {', '.join(tied)}, within {TIE_DB:g} dB)" if tied else "")
@@ -131,22 +186,45 @@ def finding(rows):
             f"{aside}")
 
 
+def _mid_finding(rows):
+    base = rows[0]
+    at = f"; at {base['mid_hz']:.3g} Hz"
+    settled = [r for r in rows if r["at_mid_converged"]]
+    if not settled:
+        return f"{at} no law has an established steady state"
+    best = min(settled, key=lambda r: r["at_mid_db"])
+    if best is base or (base["at_mid_converged"] and best["at_mid_db"] > base["at_mid_db"] - TIE_DB):
+        return f"{at} none is {TIE_DB:g} dB or more below the zero crossing's {base['at_mid_db']:.1f} dB"
+    unsure = "" if base["at_mid_converged"] else " (whose steady state is not established)"
+    return (f"{at} {best['law']} is lowest: {best['at_mid_db']:.1f} dB, "
+            f"{base['at_mid_db'] - best['at_mid_db']:.1f} dB below the zero crossing{unsure}")
+
+
 def study_reset_laws(out, quick, threads, quant):
-    """Figure ``reset_laws`` on the quantized mass loop ``quant``; returns ``(studies, values)``
-    with the per-law rows, the band (Hz), the amplitude and a one-line finding."""
-    curves, rows, band = compare_laws(quant, AMPLITUDE_M, quick, threads)
-    line = finding(rows)
-    fig = plot_reset_laws(list(curves.values()), (band.lower_hz, band.upper_hz), PEAK_HZ,
-                          f"mass loop, Q = {with_prefix(quant.sensor.q)}, A = {AMPLITUDE_M * 1e3:g} mm: reset laws")
-    settings = {"amplitude_m": AMPLITUDE_M, "k_tr": K_TR, "f_mid_hz": F_MID_HZ, "peak_hz": PEAK_HZ,
-                "band_hz": [band.lower_hz, band.upper_hz],
-                "laws": {name: ps.settings for name, ps in curves.items()}}
-    study = save_study(out, "reset_laws", fig, ps_rows(curves.values()), settings,
+    """Figure ``reset_laws`` on the quantized mass loop ``quant`` and the stage at 10 nm and 80 nm;
+    returns ``(studies, values)``: ``values["rows"]`` the rows of every loop (``loop`` names it),
+    ``values["loops"]`` per loop its name, Q (m), amplitude (m), band and in-band frequency (Hz)
+    and a one-line finding."""
+    loops = study_loops(quant)
+    curves, rows, bands = compare_laws(loops, quick, threads)
+    info = []
+    for c in loops:
+        b = bands[c.name]
+        info.append({"loop": c.name, "q_m": c.loop.sensor.q, "amplitude_m": c.amplitude_m, "fc_hz": c.fc_hz,
+                     "band_hz": [b.lower_hz, b.upper_hz], "f_mid_hz": c.f_mid_hz,
+                     "finding": finding([r for r in rows if r["loop"] == c.name])})
+    panels = [(f"{c.name}, A = {with_prefix(c.amplitude_m)}", list(curves[c.name].values()),
+               (bands[c.name].lower_hz, bands[c.name].upper_hz)) for c in loops]
+    fig = plot_reset_laws(panels, PEAK_HZ)
+    settings = {"k_tr": K_TR, "peak_hz": PEAK_HZ,
+                "loops": [{**i, "laws": {name: ps.settings for name, ps in curves[i["loop"]].items()}} for i in info]}
+    data = [{"loop": c.name, **row} for c in loops for row in ps_rows(curves[c.name].values())]
+    lines = " ".join(f"{i['loop']}: {i['finding']}." for i in info)
+    study = save_study(out, "reset_laws", fig, data, settings,
                        "Reset laws (beyond the paper): S_sigma on the measured error per law against the floor Q/A "
-                       "(top) and the resets per period (bottom) for the mass loop at A = "
-                       f"{AMPLITUDE_M * 1e3:g} mm; shaded: the degraded band of the zero-crossing loop "
-                       f"({band.lower_hz:.3g}-{band.upper_hz:.3g} Hz) and the peak region. Look at which law comes "
-                       f"down toward the floor in the band and what it does to the peak. x: no established "
-                       f"steady state. {line}.")
-    return [study], {"rows": rows, "band_hz": [band.lower_hz, band.upper_hz], "amplitude_m": AMPLITUDE_M,
-                     "finding": line}
+                       "and, beneath, the resets per period, one panel per loop: "
+                       + "; ".join(f"{i['loop']} at A = {with_prefix(i['amplitude_m'])} (degraded band of the "
+                                   f"zero-crossing loop {i['band_hz'][0]:.3g}-{i['band_hz'][1]:.3g} Hz)" for i in info)
+                       + ". Shaded: that band and the peak region. Look at which law comes down toward the floor "
+                       f"in the band and what it does to the peak. x: no established steady state. {lines}")
+    return [study], {"rows": rows, "loops": info, "peak_hz": list(PEAK_HZ)}

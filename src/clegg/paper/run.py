@@ -86,7 +86,7 @@ def run_paper(out: Path, quick=False, threads=None, quiet=False):
              "precision stage at 10 nm and 80 nm", "noise study",
              "frequency-domain prediction of S_sigma (closed-loop HOSIDF, exact orbit)",
              "sums of sines: mass and stage, two and three tones, with and without TR",
-             "reset laws on the mass loop: zero crossing, TR, bands, hysteresis"]
+             "reset laws on the mass loop and the stage: zero crossing, TR, bands, hysteresis"]
     prog = _Progress(steps, quiet)
     timings, claims, studies = {}, [], []
     seen = []
