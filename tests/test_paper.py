@@ -285,6 +285,30 @@ def test_report_has_the_reset_law_study(paper):
         assert f"<td>{c.name}</td>" in text
 
 
+def test_reset_law_noise_figure_is_the_noise_study_per_law(paper, monkeypatch):
+    """The noise figure of the reset-law study is the paper's noise study run per law: with the
+    noise study's one seed, the stage at 10 nm gives the claim-7 rms of the zero crossing and of
+    TR - 5/2 f_c (oracle: the noise study's own loops, built separately; the same simulation, so
+    equal to rounding, rtol 1e-12). In the report's rows every law has a finite noise figure, the
+    zero crossing's ratio is exactly 1, and a change is claimed only beyond its standard error."""
+    from clegg.paper import reset_laws
+    out, claims = paper
+    rows = json.loads((out / "summary.json").read_text())["reset_laws"]["rows"]
+    for r in rows:
+        assert np.isfinite(r["noise_rms_m"]) and r["noise_diverged"] == 0, (r["loop"], r["law"])
+        if r["law"] == "zero crossing":
+            assert r["noise_ratio"] == 1.0 and r["noise_ratio_se"] == 0.0 and not r["noise_changed"]
+        if r["noise_changed"]:
+            assert abs(r["noise_ratio"] - 1) > max(2 * r["noise_ratio_se"], 0.01)
+    monkeypatch.setitem(reset_laws.NOISE_SEEDS, True, (1,))
+    stage10 = [c for c in reset_laws.study_loops() if c.loop.sensor.q == 10e-9][0]
+    noise = reset_laws.noise_figures(stage10, quick=True)
+    seven = claims["7"]["values"]
+    np.testing.assert_allclose(noise["zero crossing"]["noise_rms_m"], seven["standard reset"], rtol=1e-12)
+    np.testing.assert_allclose(noise[f"TR - {reset_laws.K_TR:g} f_c"]["noise_rms_m"], seven["TR - 5/2 fc"],
+                               rtol=1e-12)
+
+
 def test_reset_law_table_marks_points_without_steady_state():
     """A value whose point has no established steady state is never a plain number in the table
     (synthetic rows: one settled law, one with an unsettled worst band point, one with an
@@ -293,14 +317,19 @@ def test_reset_law_table_marks_points_without_steady_state():
     base = {"loop": "mass", "law": "a", "worst_band_db": -16.46, "worst_band_hz": 30.8, "worst_band_converged": True,
             "band_points_converged": True, "band_points": 4, "band_points_unsettled": 0, "mid_hz": 10.0,
             "at_mid_db": -30.8, "at_mid_converged": True, "peak_db": 3.5, "peak_hz": 300.0, "peak_converged": True,
-            "resets_min": 2.0, "resets_max": 330.7, "resets_mid": 151.8, "converged": True, "unconverged_hz": []}
+            "resets_min": 2.0, "resets_max": 330.7, "resets_mid": 151.8, "converged": True, "unconverged_hz": [],
+            "noise_rms_m": 8.26e-5, "noise_ratio": 1.0, "noise_ratio_se": 0.0, "noise_diverged": 0}
     worst_bad = {**base, "law": "b", "worst_band_converged": False, "band_points_converged": False,
+                 "noise_rms_m": 1.25e-4, "noise_ratio": 1.524, "noise_ratio_se": 0.018,
                  "band_points_unsettled": 1, "converged": False, "unconverged_hz": [30.8]}
     other_bad = {**base, "law": "c", "band_points_converged": False, "band_points_unsettled": 1,
                  "at_mid_converged": False, "converged": False, "unconverged_hz": [10.0]}
-    a, b, c = _law_rows([base, worst_bad, other_bad])
+    a, b, c = _law_rows([{**base, "law": "zero crossing"}, worst_bad, other_bad])
     assert a["worst in band [dB]"] == "-16.5 at 30.8 Hz" and a["steady state"] == "yes"
     assert a["loop"] == "mass" and a["in band [dB]"] == "-30.8 at 10 Hz"
+    # the noise figure with its unit; beside the zero crossing's, the paired ratio +- its standard error
+    assert a["noise figure (true-error rms)"] == "82.6 um"
+    assert b["noise figure (true-error rms)"] == "125 um (+52.4 +- 1.8 %)"
     assert "steady state" not in a["in band [dB]"] + a["peak [dB]"] + a["resets / period"]
     assert b["worst in band [dB]"].endswith("(no steady state)") and b["steady state"] == "no at 30.8 Hz"
     assert "1 of 4 band points without steady state" in c["worst in band [dB]"]
@@ -314,7 +343,8 @@ def test_reset_law_finding_is_computed_from_the_rows():
 
     def row(law, band, peak, settled=True, mid=-30.0):
         return {"law": law, "worst_band_db": band, "peak_db": peak, "band_points_converged": settled,
-                "peak_points_converged": True, "mid_hz": 10.0, "at_mid_db": mid, "at_mid_converged": True}
+                "peak_points_converged": True, "mid_hz": 10.0, "at_mid_db": mid, "at_mid_converged": True,
+                "noise_ratio": 1.0, "noise_ratio_se": 0.0, "noise_changed": False}
 
     rows = [row("zero crossing", -16.5, 3.5), row("a", -19.0, 4.0), row("b", -21.0, 3.0, settled=False)]
     line = finding(rows)
@@ -326,7 +356,13 @@ def test_reset_law_finding_is_computed_from_the_rows():
     # a settled law within 0.05 dB of a settled zero crossing is no gain
     assert finding(rows[:1] + [row("e", -16.53, 3.5)]).startswith("no law with a steady state everywhere lowers")
     # the in-band frequency: the lowest settled value there, by hand
-    assert line.endswith("; at 10 Hz none is 0.05 dB or more below the zero crossing's -30.0 dB")
+    assert "; at 10 Hz none is 0.05 dB or more below the zero crossing's -30.0 dB;" in line
+    assert line.endswith("; no law changes the noise figure (the true error's rms under sensor noise)")
     mid = finding(rows + [row("f", -10.0, 3.5, mid=-34.0), {**row("g", -10.0, 3.5, mid=-40.0), "at_mid_converged": False}])
-    assert mid.endswith("; at 10 Hz f is lowest: -34.0 dB, 4.0 dB below the zero crossing")
+    assert "; at 10 Hz f is lowest: -34.0 dB, 4.0 dB below the zero crossing;" in mid
+    noisy = finding(rows + [{**row("h", -10.0, 3.5), "noise_ratio": 1.524, "noise_ratio_se": 0.018,
+                             "noise_changed": True},
+                            {**row("i", -10.0, 3.5), "noise_ratio": 0.95, "noise_ratio_se": 0.01,
+                             "noise_changed": True}])
+    assert noisy.endswith("against the zero crossing's: i -5.0 % (+- 1.0), h +52.4 % (+- 1.8)")
     assert finding([row("zero crossing", -16.5, 3.5, settled=False)]).startswith("no law has a steady state")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..fileio import atomic_write
+from ..plotting import with_prefix
 from .common import VERDICT_KINDS, verdict_counts, verdict_kind
 
 _CSS = """body{font-family:sans-serif;max-width:1280px;margin:auto;padding:1em;line-height:1.35}
@@ -115,9 +116,24 @@ def _law_rows(rows):
                     "in band [dB]": val(r["at_mid_db"], r["at_mid_converged"], f" at {r['mid_hz']:.3g} Hz"),
                     "peak [dB]": val(r["peak_db"], r["peak_converged"], f" at {r['peak_hz']:.3g} Hz"),
                     "resets / period": resets + ("" if r["converged"] else " (not all in steady state)"),
+                    "noise figure (true-error rms)": _noise_cell(r),
                     "steady state": "yes" if r["converged"] else
                     "no at " + ", ".join(f"{f:.3g}" for f in r["unconverged_hz"]) + " Hz"})
     return out
+
+
+def _noise_cell(r):
+    """The noise figure of a reset-law row: the rms with its unit and, beside the zero crossing's,
+    the mean paired ratio to it (percent, +- its standard error over the seeds)."""
+    if not math.isfinite(r["noise_rms_m"]):
+        return "diverged"
+    text = with_prefix(r["noise_rms_m"])
+    if r["law"] != "zero crossing" and math.isfinite(r["noise_ratio"]):
+        se = "" if not math.isfinite(r["noise_ratio_se"]) else f" +- {100 * r['noise_ratio_se']:.1f}"
+        text += f" ({100 * (r['noise_ratio'] - 1):+.1f}{se} %)"
+    if r["noise_diverged"]:
+        text += f" ({r['noise_diverged']} seeds diverged)"
+    return text
 
 
 def _reset_law_section(laws):
@@ -128,11 +144,16 @@ def _reset_law_section(laws):
     rows = _law_rows(laws["rows"])
     lo, hi = laws["peak_hz"]
     items = "".join(f"<li><b>{html.escape(i['loop'])}</b>, A = {i['amplitude_m'] * 1e6:.3g} um, degraded band of the "
-                    f"zero-crossing loop {i['band_hz'][0]:.3g}-{i['band_hz'][1]:.3g} Hz: "
+                    f"zero-crossing loop {i['band_hz'][0]:.3g}-{i['band_hz'][1]:.3g} Hz, sensor noise of the noise "
+                    f"figure uniform within +-{html.escape(with_prefix(i['noise_max_m']))}: "
                     f"{html.escape(i['finding'][:1].upper() + i['finding'][1:])}.</li>" for i in laws["loops"])
     return (f'<h2 id="reset-laws">Reset laws (beyond the paper)</h2><p>The paper\'s loops at its quantization '
             f'levels, S_sigma on the measured error; bands and hysteresis in units of each loop\'s Q; peak over '
-            f'{lo:g}-{hi:g} Hz (figure <a href="#fig-reset_laws">reset_laws</a>).</p><ul>{items}</ul>'
+            f'{lo:g}-{hi:g} Hz (figure <a href="#fig-reset_laws">reset_laws</a>). The noise figure is the paper\'s '
+            f'noise study per law: the rms of the true error under white uniform sensor noise with a zero reference '
+            f'({laws["noise_duration_s"]:g} s after the transient, the mean over {len(laws["noise_seeds"])} noise seeds; '
+            f'in brackets the mean ratio to the zero crossing\'s with the same seed, +- its standard error).</p>'
+            f'<ul>{items}</ul>'
             + _table(rows, list(rows[0])))
 
 

@@ -8,8 +8,10 @@ zero crossing, time regularization (TR - 2.5 f_c, f_c the loop's design crossove
 0.5, 1 and 2 Q, hysteresis of 1 and 2 Q, and TR - 2.5 f_c with a band of 1 Q (Q: that loop's
 quantization step). Per loop and law: the worst S_sigma over the degraded band (``degraded_band``
 of the zero-crossing loop), S_sigma at one frequency inside the band, the peak over 80-300 Hz and
-the resets per period, each with whether its steady state was established. All S_sigma points of
-every loop run in one batched ``pseudo_sensitivity_batch`` call.
+the resets per period, each with whether its steady state was established; and the noise figure
+of the paper's noise study (claim 7): the rms of the true error under white uniform sensor noise
+with a zero reference (``error_cpsd``), per law and relative to the zero crossing's. All S_sigma
+points of every loop run in one batched ``pseudo_sensitivity_batch`` call.
 """
 from __future__ import annotations
 
@@ -22,8 +24,8 @@ from ..analysis.bands import degraded_band
 from ..loop import Loop
 from ..plotting import with_prefix
 from ..reset_law import Hysteresis, ResetBand
-from ..sensor import Quantizer, Sensor
-from ..simulation.metrics import pseudo_sensitivity_batch
+from ..sensor import Quantizer, Sensor, uniform_noise
+from ..simulation.metrics import error_cpsd, pseudo_sensitivity_batch
 from ..timereg import TimeRegularization
 from . import mass, stage
 from .common import ps_rows, save_study
@@ -42,31 +44,49 @@ F_MID_STAGE_HZ = 6.0
 TIE_DB = 0.05
 #: Where the peak of S_sigma is looked for (Hz; both loops cross over near 150 Hz).
 PEAK_HZ = (80.0, 300.0)
+#: Sensor noise of the mass loop's noise figure, in units of its Q: the ratio of the paper's noise
+#: study (700 nm at most on the stage's 10 nm encoder). The stage keeps the study's 700 nm.
+NOISE_MAX_Q = systems.STAGE["noise_max_m"] / systems.STAGE["q_m"][0]
+#: Noise figure: seconds simulated after the transient (as the paper's noise study) and seeds of
+#: the noise (the same seeds for every law: the ratios to the zero crossing are paired), quick and full.
+NOISE_DURATION_S = {True: 1.0, False: 4.0}
+NOISE_SEEDS = {True: (1, 2, 3), False: (1, 2, 3, 4, 5)}
+#: A law changes the noise figure when its mean ratio to the zero crossing's differs from 1 by more
+#: than this many standard errors of the mean over the seeds and by more than ``NOISE_MIN_CHANGE``
+#: (over seeds the paired ratio spreads by up to 2.5 % at 4 s and 10 % at 1 s on these loops).
+NOISE_SE = 2.0
+NOISE_MIN_CHANGE = 0.01
 
 
 @dataclass(frozen=True)
 class LawLoop:
     """One loop of the study: its name in the table, the quantized ``loop`` (its sensor's ``q``
-    sets the bands), the reference ``amplitude_m`` (m), the design crossover ``fc_hz`` of its TR
-    and the in-band frequency ``f_mid_hz`` (Hz)."""
+    sets the bands), the reference ``amplitude_m`` (m), the design crossover ``fc_hz`` of its TR,
+    the in-band frequency ``f_mid_hz`` (Hz) and the bound ``noise_max_m`` (m) of the uniform
+    sensor noise of its noise figure."""
 
     name: str
     loop: Loop
     amplitude_m: float
     fc_hz: float
     f_mid_hz: float
+    noise_max_m: float
 
 
 def study_loops(quant=None):
     """The study's loops: the quantized mass loop ``quant`` (default: the paper's, ``mass.mass_loops``)
     at ``AMPLITUDE_M``, and the stage at each of the stage study's encoder steps at its constant
-    amplitude (``systems.STAGE``)."""
+    amplitude (``systems.STAGE``); the noise of the mass loop is ``NOISE_MAX_Q`` of its Q, the
+    stage's that of the paper's noise study."""
     quant = mass.mass_loops()[1] if quant is None else quant
-    out = [LawLoop(f"mass, Q = {with_prefix(quant.sensor.q)}", quant, AMPLITUDE_M, mass.design_fc_hz(), F_MID_HZ)]
+    q = quant.sensor.q
+    out = [LawLoop(f"mass, Q = {with_prefix(q)}", quant, AMPLITUDE_M, mass.design_fc_hz(), F_MID_HZ,
+                   NOISE_MAX_Q * q)]
     base = stage.stage_loop()
     for q in systems.STAGE["q_m"]:
         out.append(LawLoop(f"stage, Q = {with_prefix(q)}", base.with_(sensor=Sensor(Quantizer(q=q))),
-                           systems.STAGE["amplitude_m"], stage.design_fc_hz(), F_MID_STAGE_HZ))
+                           systems.STAGE["amplitude_m"], stage.design_fc_hz(), F_MID_STAGE_HZ,
+                           systems.STAGE["noise_max_m"]))
     return out
 
 
@@ -118,6 +138,42 @@ def _row(name, ps, in_band, in_peak, m):
             "finite": bool(np.all(np.isfinite(ps.s_meas_db)))}
 
 
+def noise_figures(c, quick=False):
+    """The noise figure of each law of ``law_loops`` on the ``LawLoop`` ``c``: the rms (m) of the
+    true error under ``uniform_noise(c.noise_max_m)`` with a zero reference over
+    ``NOISE_DURATION_S`` after the transient (``error_cpsd``, as the paper's noise study), for each
+    seed of ``NOISE_SEEDS``.
+
+    Returns ``{law: {"noise_rms_m": mean rms over the seeds, "noise_ratio": mean of the rms over the
+    zero crossing's with the same seed, "noise_ratio_se": its standard error over the seeds,
+    "noise_changed": whether the ratio differs from 1 (``NOISE_SE``, ``NOISE_MIN_CHANGE``),
+    "noise_diverged": seeds whose run diverged (their rms is left out)}}``."""
+    seeds, dur = NOISE_SEEDS[bool(quick)], NOISE_DURATION_S[bool(quick)]
+    rms = {}
+    for seed in seeds:
+        noisy = c.loop.with_(sensor=Sensor(c.loop.sensor.quantizer, uniform_noise(c.noise_max_m, seed=seed)))
+        for name, lp in law_loops(noisy, c.fc_hz).items():
+            try:
+                value = error_cpsd(lp, dur, which="true").rms
+            except RuntimeError:  # diverged
+                value = np.nan
+            rms.setdefault(name, []).append(value)
+    zc = np.array(rms["zero crossing"])
+    out = {}
+    for name, v in rms.items():
+        v = np.array(v)
+        ratio = v / zc
+        ok = np.isfinite(ratio)
+        mean = float(np.mean(ratio[ok])) if ok.any() else np.nan
+        se = float(np.std(ratio[ok], ddof=1) / np.sqrt(ok.sum())) if ok.sum() > 1 else np.nan
+        # one seed has no standard error: no change is claimed
+        changed = bool(np.isfinite(mean) and np.isfinite(se) and abs(mean - 1) > max(NOISE_SE * se, NOISE_MIN_CHANGE))
+        out[name] = {"noise_rms_m": float(np.mean(v[np.isfinite(v)])) if np.isfinite(v).any() else np.nan,
+                     "noise_ratio": mean, "noise_ratio_se": se, "noise_changed": changed,
+                     "noise_diverged": int((~np.isfinite(v)).sum())}
+    return out
+
+
 def compare_laws(loops=None, quick=False, threads=None):
     """S_sigma of every law of ``law_loops`` on each of ``loops`` (``LawLoop``, default
     ``study_loops()``) over its degraded band and the peak region, all in one batch.
@@ -128,7 +184,8 @@ def compare_laws(loops=None, quick=False, threads=None):
     ``resets_max`` over the band and peak points, ``resets_mid``; ``*_converged`` for each value,
     ``band_points_converged`` and ``band_points_unsettled`` (how many of ``band_points`` have no
     established steady state), ``converged`` for all the law's points and ``unconverged_hz`` where
-    not); and per loop name the degraded band (``DegradedBand``)."""
+    not; and the noise figure of ``noise_figures``); and per loop name the degraded band
+    (``DegradedBand``)."""
     loops = study_loops() if loops is None else list(loops)
     plan, runs = [], []
     for c in loops:
@@ -143,7 +200,9 @@ def compare_laws(loops=None, quick=False, threads=None):
     for c, band, in_band, in_peak, m, names in plan:
         curves[c.name] = {name: next(res) for name in names}
         bands[c.name] = band
-        rows += [{"loop": c.name, **_row(name, ps, in_band, in_peak, m)} for name, ps in curves[c.name].items()]
+        noise = noise_figures(c, quick)
+        rows += [{"loop": c.name, **_row(name, ps, in_band, in_peak, m), **noise[name]}
+                 for name, ps in curves[c.name].items()]
     return curves, rows, bands
 
 
@@ -159,8 +218,9 @@ def finding(rows):
     laws within ``TIE_DB`` of it are named with it; none if it is not ``TIE_DB`` below a settled
     zero crossing), its gain over the zero crossing and its change of the peak; a lower value of
     an unsettled law is named beside it. Then the same at the in-band frequency (``at_mid_db``,
-    among the laws settled there)."""
-    return _band_finding(rows) + _mid_finding(rows)
+    among the laws settled there). Last, the laws that change the noise figure (``noise_changed``)
+    with their ratio to the zero crossing's."""
+    return _band_finding(rows) + _mid_finding(rows) + _noise_finding(rows)
 
 
 def _band_finding(rows):
@@ -200,6 +260,15 @@ def _mid_finding(rows):
             f"{base['at_mid_db'] - best['at_mid_db']:.1f} dB below the zero crossing{unsure}")
 
 
+def _noise_finding(rows):
+    changed = [r for r in rows[1:] if r["noise_changed"]]
+    if not changed:
+        return "; no law changes the noise figure (the true error's rms under sensor noise)"
+    parts = ", ".join(f"{r['law']} {100 * (r['noise_ratio'] - 1):+.1f} % (+- {100 * r['noise_ratio_se']:.1f})"
+                      for r in sorted(changed, key=lambda r: r["noise_ratio"]))
+    return f"; the noise figure (the true error's rms under sensor noise) against the zero crossing's: {parts}"
+
+
 def study_reset_laws(out, quick, threads, quant):
     """Figure ``reset_laws`` on the quantized mass loop ``quant`` and the stage at 10 nm and 80 nm;
     returns ``(studies, values)``: ``values["rows"]`` the rows of every loop (``loop`` names it),
@@ -211,12 +280,13 @@ def study_reset_laws(out, quick, threads, quant):
     for c in loops:
         b = bands[c.name]
         info.append({"loop": c.name, "q_m": c.loop.sensor.q, "amplitude_m": c.amplitude_m, "fc_hz": c.fc_hz,
-                     "band_hz": [b.lower_hz, b.upper_hz], "f_mid_hz": c.f_mid_hz,
+                     "band_hz": [b.lower_hz, b.upper_hz], "f_mid_hz": c.f_mid_hz, "noise_max_m": c.noise_max_m,
                      "finding": finding([r for r in rows if r["loop"] == c.name])})
     panels = [(f"{c.name}, A = {with_prefix(c.amplitude_m)}", list(curves[c.name].values()),
                (bands[c.name].lower_hz, bands[c.name].upper_hz)) for c in loops]
     fig = plot_reset_laws(panels, PEAK_HZ)
-    settings = {"k_tr": K_TR, "peak_hz": PEAK_HZ,
+    settings = {"k_tr": K_TR, "peak_hz": PEAK_HZ, "noise_duration_s": NOISE_DURATION_S[bool(quick)],
+                "noise_seeds": list(NOISE_SEEDS[bool(quick)]),
                 "loops": [{**i, "laws": {name: ps.settings for name, ps in curves[i["loop"]].items()}} for i in info]}
     data = [{"loop": c.name, **row} for c in loops for row in ps_rows(curves[c.name].values())]
     lines = " ".join(f"{i['loop']}: {i['finding']}." for i in info)
@@ -227,4 +297,5 @@ def study_reset_laws(out, quick, threads, quant):
                                    f"zero-crossing loop {i['band_hz'][0]:.3g}-{i['band_hz'][1]:.3g} Hz)" for i in info)
                        + ". Shaded: that band and the peak region. Look at which law comes down toward the floor "
                        f"in the band and what it does to the peak. x: no established steady state. {lines}")
-    return [study], {"rows": rows, "loops": info, "peak_hz": list(PEAK_HZ)}
+    return [study], {"rows": rows, "loops": info, "peak_hz": list(PEAK_HZ),
+                     "noise_duration_s": NOISE_DURATION_S[bool(quick)], "noise_seeds": list(NOISE_SEEDS[bool(quick)])}
