@@ -4,7 +4,9 @@ Oracles: today's zero crossing (the parameter-free laws must equal it bit for bi
 scalar kernel, lanes, generic specialisation, stepper, C); the independent python-control
 reference (clegg.simulation.reference, the laws written from their statements); trigger
 sequences checked against the rules on paper; the analytic reset instants of a Clegg integrator
-driven by a sine in continuous mode; the sampled mode converging to the continuous one as fs grows."""
+driven by a sine in continuous mode; the sampled mode converging to the continuous one as fs grows;
+the describing functions under a law against the harmonics of the continuous simulation and a
+closed form."""
 import dataclasses
 import re
 import warnings
@@ -431,6 +433,133 @@ def test_study_with_a_reset_law_needs_the_tr_crossover_and_runs_without_sidf(tmp
     assert summary["margins"] is None and summary["hbeta"]["verdict"] == "not covered"
 
 
+# ----------------------------------------------------------------------------- describing functions
+
+def first_harmonics(obj, w, A, law, ns=(1, 3), periods=6, n_per=1000):
+    """``H_n`` per unit amplitude of ``obj`` driven by ``A sin(w t)`` under ``law``, from the last of
+    ``periods`` periods of the exact continuous simulation (``simulate_open_loop``) with ``n_per``
+    samples per period. The input's phase is offset by 0.3 of a step so that no zero crossing
+    falls on a grid point; the Fourier integral is the trapezoid rule with the interval holding a
+    reset split at the located instant (each side held at its end value), second order in the step."""
+    T = 2 * np.pi / w
+    N = periods * n_per
+    t = np.arange(N + 1) * (T / n_per)
+    ph = w * t + 0.3 * w * T / n_per
+    res = clegg.simulate_open_loop(obj, t, A * np.sin(ph), reset_law=law)
+    tt, u, p = t[N - n_per:], res.u[N - n_per:], ph[N - n_per:]
+    h = tt[1] - tt[0]
+    out = []
+    for n in ns:
+        g = u * np.exp(-1j * n * p)   # u = sum Im(H_n e^{j n p}): (1/T) int u e^{-j n p} = H_n / (2 j)
+        integral = h * (g[:-1] + g[1:]).sum() / 2
+        for tau in res.reset_times[(res.reset_times > tt[0]) & (res.reset_times < tt[-1])]:
+            i = int(np.searchsorted(tt, tau)) - 1
+            integral += g[i] * (tau - tt[i]) + g[i + 1] * (tt[i + 1] - tau) - h * (g[i] + g[i + 1]) / 2
+        out.append(2j * integral / T / A)
+    return np.array(out), res.reset_times
+
+
+SHAPED = clegg.ResetController(clegg.gfore(2.0, 0.3), pre=control.tf([1, 3], [1, 6]),
+                               shaping=control.tf([1, 0.5], [1, 5]))
+CTRL = clegg.ResetController(clegg.gfore(2.0, 0.3), pre=control.tf([1, 3], [1, 6]), parallel=0.5,
+                             post=control.tf([4], [1, 4]))
+
+
+def trigger_gain(obj, w):
+    """|C_pre(jw)| (times |C_s(jw)| when shaped): the trigger's amplitude per unit input amplitude."""
+    if isinstance(obj, clegg.ResetElement):
+        return 1.0
+    g = abs(complex(control.evalfr(obj.pre, 1j * w)))
+    return g * (abs(complex(control.evalfr(obj.shaping, 1j * w))) if obj.is_shaped else 1.0)
+
+
+@pytest.mark.parametrize("obj, law, ratio", [
+    (clegg.clegg_integrator(), clegg.ResetBand(0.3), 1.001),
+    (clegg.clegg_integrator(), clegg.ResetBand(0.3), 1.01),
+    (clegg.clegg_integrator(), clegg.ResetBand(0.3), 2.0),
+    (clegg.clegg_integrator(), clegg.ResetBand(0.3), 10.0),
+    (clegg.clegg_integrator(), clegg.ResetBand(0.3), 0.8),
+    (clegg.gfore(1.0, 0.5), clegg.ResetBand(0.3), 1.01),
+    (clegg.gfore(1.0, 0.5), clegg.ResetBand(0.3), 2.0),
+    (CTRL, clegg.ResetBand(0.3), 1.2),
+    (SHAPED, clegg.ResetBand(0.3), 1.01),
+    (SHAPED, clegg.ResetBand(0.3), 2.0),
+    (clegg.gfore(1.0, 0.5), clegg.Hysteresis(0.3), 1.01),
+    (SHAPED, clegg.Hysteresis(0.3), 2.0),
+    (SHAPED, clegg.Hysteresis(0.3), 0.8),
+], ids=lambda x: x if isinstance(x, float) else (type(x).__name__ if not isinstance(x, clegg.ResetController)
+                                                   else ("shaped" if x.is_shaped else "controller")))
+def test_law_sidf_equals_the_first_harmonic_of_a_simulation(obj, law, ratio):
+    """SIDF and H_3 under ResetBand / Hysteresis at the trigger amplitude ``ratio * delta``
+    (from just above the band, where the entry phase asin(delta/A_t) moves fastest, to 10 delta,
+    and below it, where the element never resets) against the harmonics of the exact continuous
+    simulation of the element or controller alone. Tolerance 3e-4 of |H_1|: the quadrature errors
+    measured at 1000 samples per period are 1e-6 to 9e-5 (largest at ratio 1.001, where the
+    piecewise-linear input moves the entry into the band), falling as the step squared; the
+    transient (full or partial resets, poles at 1 rad/s and faster) is below 1e-12 after 5 periods.
+    Where the law resets, the value differs from the zero crossing's by more than the tolerance
+    for the band (so the comparison tells the laws apart), and the simulation resets twice per period."""
+    w = 1.0
+    A = ratio * law.delta / trigger_gain(obj, w)
+    h, resets = first_harmonics(obj, w, A, law)
+    df = np.array([clegg.sidf(obj, w, law, amplitude=A)[0], clegg.hosidf(obj, w, 3, law, amplitude=A)[0]])
+    tol = 3e-4 * abs(df[0])
+    assert abs(h[0] - df[0]) < tol and abs(h[1] - df[1]) < tol, (h, df)
+    zc = clegg.sidf(obj, w)[0]
+    if ratio > 1:
+        assert len(resets) == 12
+        if isinstance(law, clegg.ResetBand):
+            assert abs(df[0] - zc) > 30 * tol
+    else:
+        assert len(resets) == 0
+        assert abs(df[0] - zc) > 30 * tol   # no reset: the base-linear response, not the SIDF
+
+
+def test_band_sidf_of_a_clegg_integrator_in_closed_form():
+    """A Clegg integrator (x' = v, reset to 0) under ResetBand(delta) at amplitude A resets at
+    w t = k pi - a, a = asin(delta / A); integrating cos(a) - cos(w t) over a half period by hand
+    gives H_1 = (4 cos^2 a / pi + j (2 sin 2a / pi - 1)) / w (a = 0: the Clegg integrator's
+    4/pi - j). Rounding only: rtol 1e-12."""
+    w = np.array([0.5, 1.0, 3.0])
+    for A in (0.31, 0.5, 1.0, 7.0):
+        a = np.arcsin(0.3 / A)
+        expected = (4 * np.cos(a) ** 2 / np.pi + 1j * (2 * np.sin(2 * a) / np.pi - 1)) / w
+        np.testing.assert_allclose(clegg.sidf(clegg.clegg_integrator(), w, clegg.ResetBand(0.3), amplitude=A),
+                                   expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("obj", [clegg.clegg_integrator(), clegg.cglp(160, 172, 9420, 0.5), CTRL, SHAPED,
+                                 systems.mass_controller()], ids=["ci", "cglp", "controller", "shaped", "mass"])
+def test_zero_parameter_laws_give_the_zero_crossing_describing_function_exactly(obj):
+    """ResetBand(0) and Hysteresis(0) are the zero crossing: the same SIDF and H_3 bit for bit at
+    any amplitude; so is Hysteresis(delta) wherever the trigger's amplitude exceeds delta (armed at
+    every half period, it resets at the zero crossings); a trigger at or below delta never resets
+    and gives the base-linear response exactly (H_3 = 0)."""
+    w = np.geomspace(1.0, 1e4, 9)
+    for law in (clegg.ResetBand(0.0), clegg.Hysteresis(0.0)):
+        for A in (1e-9, 1.0):
+            assert np.array_equal(clegg.sidf(obj, w, law, amplitude=A), clegg.sidf(obj, w))
+            assert np.array_equal(clegg.hosidf(obj, w, 3, law, amplitude=A), clegg.hosidf(obj, w, 3))
+    gain = np.array([trigger_gain(obj, x) for x in w])
+    base = control.ss(*obj.abcd()) if isinstance(obj, clegg.ResetElement) else obj.base_linear()
+    bl = np.array([complex(control.evalfr(base, 1j * x)) for x in w])
+    delta = 0.3
+    seen = set()
+    # the trigger below and above delta (a controller: both, over frequency), and an element's exactly on the edge
+    for scale in (0.5, 2.0) + ((1.0,) if isinstance(obj, clegg.ResetElement) else ()):
+        A = scale * delta / float(np.median(gain))
+        over = A * gain > delta
+        seen |= set(over.tolist())
+        for law in (clegg.Hysteresis(delta), clegg.ResetBand(delta)):
+            s1, s3 = clegg.sidf(obj, w, law, amplitude=A), clegg.hosidf(obj, w, 3, law, amplitude=A)
+            np.testing.assert_allclose(s1[~over], bl[~over], rtol=1e-9)
+            assert np.all(s3[~over] == 0)
+            if isinstance(law, clegg.Hysteresis) and over.any():
+                assert np.array_equal(s1[over], clegg.sidf(obj, w[over]))
+                assert np.array_equal(s3[over], clegg.hosidf(obj, w[over], 3))
+    assert seen == {True, False}
+
+
 # ----------------------------------------------------------------------------- analyses, bad input
 
 @pytest.mark.parametrize("call", [
@@ -466,6 +595,25 @@ def test_law_free_analyses_accept_every_law():
      "reset_law: SectorReset.*reset-shaping filter"),
     (lambda: clegg.simulate_open_loop(clegg.clegg_integrator(), np.linspace(0, 1, 11), 1.0, reset_law=0.1),
      TypeError, "reset_law must be a reset law"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.1)), ValueError,
+     r"amplitude is required for reset_law=ResetBand\(delta=0.1\)"),
+    (lambda: clegg.hosidf(clegg.clegg_integrator(), 1.0, 3, clegg.Hysteresis(0.1)), ValueError,
+     "amplitude is required"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.1), amplitude=0.0), ValueError,
+     "amplitude must be > 0, got 0.0"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.1), amplitude=-1.0), ValueError,
+     "amplitude must be > 0"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.1), amplitude=float("inf")), ValueError,
+     "amplitude must be a finite number"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.1), amplitude="1"), TypeError,
+     "amplitude must be a real number"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, amplitude=-1.0), ValueError, "amplitude must be > 0"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.SectorReset(), amplitude=1.0), ValueError,
+     r"reset_law: SectorReset\(eps=0.0\) has no describing function"),
+    (lambda: clegg.hosidf(clegg.clegg_integrator(), 1.0, 3, clegg.SectorReset(0.1)), ValueError,
+     "SectorReset.*no describing function"),
+    (lambda: clegg.sidf(clegg.clegg_integrator(), 1.0, "band", amplitude=1.0), TypeError,
+     "reset_law must be a reset law"),
     (lambda: make_law("band:x"), ValueError, "must be a number"),
     (lambda: make_law("zero_crossing:1e-6"), ValueError, "has no parameter"),
     (lambda: make_law(3), TypeError, "must be a string"),

@@ -16,6 +16,12 @@ amplitude: the output's n-th harmonic is ``Im(H_n e^{j n w t})``.
 For a controller ``e -> C_pre -> [R (+) C_par] -> C_post``, R's input is
 ``|C_pre(jw)| sin(w t + phi)`` with ``phi = angle C_pre(jw)``, so R's n-th harmonic
 carries ``|C_pre(jw)| e^{j n phi}`` (not ``C_pre(jw)``) before ``C_post(j n w)``.
+
+Under ``ResetBand(delta)`` a trigger ``A_t sin(w t)`` enters the band ``|v| < delta`` at
+``w t = k pi - asin(delta / A_t)``: the resets move ahead by ``asin(delta / A_t)`` (the shaped
+formula with that trigger phase), none when ``A_t <= delta`` (the base-linear response); under
+``Hysteresis(delta)`` the resets stay at the zero crossings when ``A_t > delta`` and vanish
+otherwise. Both depend on the amplitude.
 """
 from __future__ import annotations
 
@@ -28,6 +34,7 @@ from .. import _validate as V
 from ..controller import as_controller
 from ..elements import ResetElement
 from ..lti import MODAL_CONDITION, abcd, break_frequencies, freqresp, frequency_grid
+from ..reset_law import Hysteresis, ResetBand, SectorReset, ZeroCrossing, check_law
 from ..results import TableResult
 
 #: Largest effective condition number ``(1 + ||T||) / sigma_min(I + T)`` of a matrix
@@ -255,21 +262,77 @@ def _lin(block, w):
     return freqresp(*abcd(block), w)
 
 
-def _harmonic(obj, w, n):
+def _check_law_amplitude(reset_law, amplitude):
+    """``(law, amplitude)`` validated: a law with a describing function (``SectorReset`` has none),
+    and ``amplitude`` (> 0, finite; ``None`` allowed only under the zero crossing)."""
+    law = check_law(reset_law, "reset_law")
+    if isinstance(law, SectorReset):
+        raise ValueError(f"reset_law: {law!r} has no describing function in clegg (its reset instants depend on "
+                         "the element's output, not only on the input's phase and amplitude); simulate instead "
+                         "(clegg.simulate_open_loop, clegg.pseudo_sensitivity)")
+    if amplitude is None:
+        if not isinstance(law, ZeroCrossing):
+            raise ValueError(f"amplitude is required for reset_law={law!r}: its describing function depends on the "
+                             "input amplitude (> 0, in the unit of the input; delta is in the unit of the trigger)")
+        return law, None
+    return law, V.real_scalar("amplitude", amplitude, positive=True)
+
+
+def _law_element_hn(element, w, n, ts, gain, law, amplitude):
+    """``H_n`` of R under ``law`` with the input amplitude ``amplitude``: the trigger is
+    ``amplitude * gain`` (per frequency) times ``sin(w t + ts)`` relative to R's input."""
+    delta = getattr(law, "delta", 0.0)
+    if isinstance(law, ZeroCrossing) or delta == 0.0:   # ResetBand(0), Hysteresis(0): the zero crossing
+        return _element_hn(element, w, n, ts)
+    trig = amplitude * np.broadcast_to(gain, w.shape)
+    resets = trig > delta              # |v| > delta somewhere in the period: the law ever fires
+    out = np.zeros(w.shape, complex)
+    if n == 1 and not resets.all():    # never resets: the linear response
+        out[~resets] = freqresp(*element.abcd(), w[~resets])
+    if resets.any():
+        t0 = np.zeros(w.shape) if ts is None else np.broadcast_to(np.asarray(ts, float), w.shape)
+        if isinstance(law, ResetBand):  # the band is entered asin(delta / A_t) ahead of the zero crossing
+            phase = t0[resets] + np.arcsin(delta / trig[resets])
+            out[resets] = _element_hn(element, w[resets], n, phase)
+        elif isinstance(law, Hysteresis):  # armed every half period: the zero crossings
+            out[resets] = _element_hn(element, w[resets], n, None if ts is None else t0[resets])
+        else:  # pragma: no cover - refused by _check_law_amplitude
+            raise AssertionError(law)
+    return out
+
+
+def _harmonic(obj, w, n, law=None, amplitude=None):
+    law = ZeroCrossing() if law is None else law
     if isinstance(obj, ResetElement):
-        return _element_hn(obj, w, n)
+        return _law_element_hn(obj, w, n, None, 1.0, law, amplitude)
     c = as_controller(obj, "obj")
-    # a shaped trigger C_s v leads R's input v by angle C_s(jw)
-    ts = np.angle(_lin(c.shaping_block, w)) if c.is_shaped else None
-    hr = _element_hn(c.reset, w, n, ts)
     pre = _lin(c.pre_block, w)
+    # a shaped trigger C_s v leads R's input v by angle C_s(jw)
+    shaping = _lin(c.shaping_block, w) if c.is_shaped else None
+    ts = None if shaping is None else np.angle(shaping)
+    gain = np.abs(pre) * (1.0 if shaping is None else np.abs(shaping))   # trigger amplitude per input amplitude
+    hr = _law_element_hn(c.reset, w, n, ts, gain, law, amplitude)
     if n == 1:
         return pre * (hr + _lin(c.parallel_block, w)) * _lin(c.post_block, w)
     # R's input is |pre| sin(w t + phi), phi = angle pre(jw): its n-th harmonic is shifted by n phi
     return np.abs(pre) * np.exp(1j * n * np.angle(pre)) * hr * _lin(c.post_block, n * w)
 
 
-def sidf(obj, omega):
+_LAW_PARAMETERS = """    reset_law : ZeroCrossing, ResetBand or Hysteresis, optional
+        The reset law (``clegg.reset_law``; default the zero crossing). ``ResetBand(delta)``
+        resets where the trigger ``A_t sin(w t)`` enters ``|v| < delta``, ``asin(delta / A_t)``
+        ahead of its zero crossing, and never when ``A_t <= delta``; ``Hysteresis(delta)`` at the
+        zero crossings when ``A_t > delta`` and never otherwise (never resetting, the element is
+        its base-linear system). ``ResetBand(0)`` and ``Hysteresis(0)`` give the zero crossing's
+        value exactly. ``SectorReset`` has no describing function and is refused.
+    amplitude : float, optional
+        Amplitude of the input sinusoid, > 0, in the unit of ``obj``'s input (for an element its
+        trigger, for a controller its input ``e``; the trigger is then ``amplitude |C_pre(jw)|``,
+        times ``|C_s(jw)|`` when shaped), the unit of ``delta``. Required for ``ResetBand`` and
+        ``Hysteresis``; the zero crossing's describing function does not depend on it."""
+
+
+def sidf(obj, omega, reset_law=None, amplitude=None):
     """Sinusoidal-input describing function (first harmonic), complex array.
 
     Parameters
@@ -277,22 +340,33 @@ def sidf(obj, omega):
     obj : ResetElement or ResetController
     omega : array_like
         Input frequencies in rad/s.
+{law}
 
     Returns
     -------
-    ndarray of complex, shape ``(len(omega),)``.
+    ndarray of complex, shape ``(len(omega),)``
+        The output's first harmonic per unit input amplitude.
 
     Examples
     --------
     >>> import clegg, numpy as np
     >>> np.round(clegg.sidf(clegg.clegg_integrator(), 1.0), 4)
     array([1.2732-1.j])
+
+    A reset band of half the amplitude resets 30 deg (``asin(1/2)``) ahead of the zero crossing:
+
+    >>> np.round(clegg.sidf(clegg.clegg_integrator(), 1.0, clegg.ResetBand(0.5), amplitude=1.0), 4)
+    array([0.9549-0.4487j])
     """
     w = V.frequencies("omega", omega)
-    return _harmonic(obj, w, 1)
+    law, amplitude = _check_law_amplitude(reset_law, amplitude)
+    return _harmonic(obj, w, 1, law, amplitude)
 
 
-def hosidf(obj, omega, n):
+sidf.__doc__ = sidf.__doc__.replace("{law}", _LAW_PARAMETERS)
+
+
+def hosidf(obj, omega, n, reset_law=None, amplitude=None):
     """Higher-order sinusoidal-input describing function ``H_n`` (complex array).
 
     Parameters
@@ -303,6 +377,7 @@ def hosidf(obj, omega, n):
         post-filter at ``n * omega``).
     n : int
         Harmonic number, >= 1. Even harmonics are exactly zero.
+{law}
 
     Returns
     -------
@@ -318,9 +393,13 @@ def hosidf(obj, omega, n):
     """
     n = V.integer("n", n, low=1)
     w = V.frequencies("omega", omega)
+    law, amplitude = _check_law_amplitude(reset_law, amplitude)
     if n % 2 == 0:
         return np.zeros(w.shape, complex)
-    return _harmonic(obj, w, n)
+    return _harmonic(obj, w, n, law, amplitude)
+
+
+hosidf.__doc__ = hosidf.__doc__.replace("{law}", _LAW_PARAMETERS)
 
 
 def sidf_frd(obj, omega, n=1):
