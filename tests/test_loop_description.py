@@ -118,7 +118,9 @@ def leaves(d, prefix=""):
 
 
 VALUES = {"k": 1.0, "rho": 2e-3, "q": 3e-6, "bits": 7, "noise_level": 2e-7, "noise_seed": 9, "plant_gain": 1.5,
-          "gamma": 0.6, "amplitude": 1e-5, "reset_law": "band:1e-06"}
+          "gamma": 0.6, "amplitude": 1e-5, "reset_law": "band:1e-06", "reset_delta_q": 2.0}
+#: The loop a setting is applied to, where it is not BASE (reset_delta_q sets the delta of a band).
+BASES = {"reset_delta_q": BASE.with_(reset_law=clegg.ResetBand(1e-6))}
 
 
 def test_every_setting_has_a_row():
@@ -129,8 +131,9 @@ def test_every_setting_has_a_row():
 def test_a_setting_keeps_every_field_it_does_not_set(name):
     """The description's leaves that change are those the setting declares (``Setting.sets``);
     the quantizer's mode survives ``q`` and ``bits``, the noise's kind and seed its level, ..."""
-    loop = apply_setting(BASE, name, VALUES[name], fc_hz=150.0)
-    old, new = leaves(BASE.fingerprint_parts()), leaves(loop.fingerprint_parts())
+    base = BASES.get(name, BASE)
+    loop = apply_setting(base, name, VALUES[name], fc_hz=150.0)
+    old, new = leaves(base.fingerprint_parts()), leaves(loop.fingerprint_parts())
     changed = [p for p in old if old[p] != new.get(p)] + [p for p in new if p not in old]
     sets = SETTINGS[name].sets
     assert all(any(p == s or p.startswith(s + ".") for s in sets) for p in changed), (name, changed)
@@ -154,9 +157,12 @@ def test_a_monte_carlo_sample_keeps_every_field_it_does_not_draw(unc, sets):
     assert (loop.sensor.quantizer.mode, loop.sensor.noise.kind) == ("floor", "uniform")
 
 
-@pytest.mark.parametrize("a, b, overlap", [(a, b, {a, b} in ({"k", "rho"}, {"q", "bits"}))
+PAIRS = ({"k", "rho"}, {"q", "bits"}, {"reset_law", "reset_delta_q"})
+
+
+@pytest.mark.parametrize("a, b, overlap", [(a, b, {a, b} in PAIRS)
                                            for i, a in enumerate(SETTINGS) for b in list(SETTINGS)[i + 1:]])
-def test_only_k_rho_and_q_bits_set_the_same_thing(a, b, overlap):
+def test_only_k_rho_q_bits_and_the_law_pair_set_the_same_thing(a, b, overlap):
     assert SETTINGS[a].overlaps(SETTINGS[b]) == overlap
 
 

@@ -382,6 +382,41 @@ def test_reset_law_is_a_sweep_setting():
     assert row["s_true_db"] == float(want.s_true_db[0])
 
 
+def test_reset_delta_q_is_a_sweep_setting_in_units_of_q():
+    """reset_delta_q sets the delta of the loop's band or hysteresis to reset_delta_q * Q (oracle:
+    the same loops built with the law's delta written out, bit for bit), with the Q that q or bits of
+    the same grid set; refused for a loop without a quantizer or with another law, and beside
+    reset_law."""
+    from clegg.scale.sweeps import apply_setting
+    q = 80e-9
+    loop = clegg.Loop(systems.stage_plant(), systems.stage_controller(), FS, clegg.Sensor(clegg.Quantizer(q=q)))
+    band, hyst = loop.with_(reset_law=clegg.ResetBand(0.0)), loop.with_(reset_law=clegg.Hysteresis(1.0))
+    assert apply_setting(band, "reset_delta_q", 2.5).reset_law == clegg.ResetBand(2.5 * q)
+    assert apply_setting(hyst, "reset_delta_q", 0).reset_law == clegg.Hysteresis(0.0)
+    rows = clegg.sweep(band, {"reset_delta_q": [0.0, 1.0, 2.0]}, [20.0], 30e-6, progress=False).rows
+    want = [clegg.pseudo_sensitivity(loop.with_(reset_law=clegg.ResetBand(m * q)), [20.0], 30e-6) for m in (0, 1, 2)]
+    assert [row["s_true_db"] for row in rows] == [float(w.s_true_db[0]) for w in want]
+    assert len({row["s_true_db"] for row in rows}) == 3   # the setting changes the run
+    # with q in the same grid, delta follows each Q of the grid whatever the order of the keys
+    rows = clegg.sweep(hyst, {"reset_delta_q": [2.0], "q": [40e-9, 160e-9]}, [20.0], 30e-6, progress=False).rows
+    want = [clegg.pseudo_sensitivity(loop.with_(sensor=clegg.Sensor(clegg.Quantizer(q=x)),
+                                                reset_law=clegg.Hysteresis(2.0 * x)), [20.0], 30e-6)
+            for x in (40e-9, 160e-9)]
+    assert [row["s_true_db"] for row in rows] == [float(w.s_true_db[0]) for w in want]
+    with pytest.raises(ValueError, match=r"reset_delta_q sets delta .* reset_law is ZeroCrossing\(\)"):
+        clegg.sweep(loop, {"reset_delta_q": [1.0]}, [20.0], 30e-6, progress=False)
+    with pytest.raises(ValueError, match="reset_delta_q: .* Q, which must be > 0; the loop has no quantizer"):
+        apply_setting(band.with_(sensor=clegg.Sensor()), "reset_delta_q", 1.0)
+    with pytest.raises(ValueError, match="reset_delta_q: .* the loop has Q = 0.0"):
+        clegg.sweep(band, {"q": [0.0, q], "reset_delta_q": [1.0]}, [20.0], 30e-6, progress=False)
+    with pytest.raises(ValueError, match="reset_delta_q must be >= 0"):
+        clegg.sweep(band, {"reset_delta_q": [-1.0]}, [20.0], 30e-6, progress=False)
+    with pytest.raises(TypeError, match="reset_delta_q must be a real number"):
+        apply_setting(band, "reset_delta_q", "1")
+    with pytest.raises(ValueError, match="'reset_law' and 'reset_delta_q' both set the reset law"):
+        clegg.sweep(band, {"reset_law": ["band:0"], "reset_delta_q": [1.0]}, [20.0], 30e-6, progress=False)
+
+
 def test_study_file_reset_law(tmp_path):
     import tomllib
 

@@ -9,28 +9,32 @@ ones on disk (``clegg.scale.store``).
 
 Settings a grid may vary (``apply_setting``, the registry ``SETTINGS``):
 
-=============== ==========================================================
-``k``           TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
-                crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
-                crossover); ``0`` means no time regularization
-``rho``         TR hold in s (``0``: none)
-``q``           quantization step (``0``: none); the quantizer's other
-                fields (``mode``) are kept
-``bits``        quantizer bits over the loop's quantizer ``full_scale``; the
-                other fields (``mode``) are kept
-``noise_level`` noise std (gaussian) or max amplitude (uniform)
-``noise_seed``  noise seed
-``plant_gain``  multiplies the plant
-``gamma``       reset coefficient of the controller
-``amplitude``   reference amplitude
-``reset_law``   the reset law as text (``clegg.reset_law.make_law``):
-                ``"zero_crossing"``, ``"band:DELTA"``, ``"hysteresis:DELTA"``,
-                ``"sector:EPS"``
-=============== ==========================================================
+================= ==========================================================
+``k``             TR safety factor: ``rho = 1/(2 k f_c)``, ``f_c`` the design
+                  crossover ``fc_hz`` of ``sweep`` (default: the loop's SIDF
+                  crossover); ``0`` means no time regularization
+``rho``           TR hold in s (``0``: none)
+``q``             quantization step (``0``: none); the quantizer's other
+                  fields (``mode``) are kept
+``bits``          quantizer bits over the loop's quantizer ``full_scale``; the
+                  other fields (``mode``) are kept
+``noise_level``   noise std (gaussian) or max amplitude (uniform)
+``noise_seed``    noise seed
+``plant_gain``    multiplies the plant
+``gamma``         reset coefficient of the controller
+``amplitude``     reference amplitude
+``reset_law``     the reset law as text (``clegg.reset_law.make_law``):
+                  ``"zero_crossing"``, ``"band:DELTA"``, ``"hysteresis:DELTA"``,
+                  ``"sector:EPS"``
+``reset_delta_q`` ``delta`` of the loop's ``ResetBand`` or ``Hysteresis`` in
+                  units of its quantization step: ``delta = reset_delta_q * Q``
+                  (>= 0; Q > 0, after ``q`` or ``bits`` of the same grid)
+================= ==========================================================
 
 Each setting rebuilds the one component it sets with ``with_``/``dataclasses.replace``, so every
 field it does not set is kept; ``k`` and ``rho`` both set the hold, ``q`` and ``bits`` both the
-quantization step: a grid may give only one of each pair.
+quantization step, ``reset_law`` and ``reset_delta_q`` both the reset law: a grid may give only one
+of each pair.
 """
 from __future__ import annotations
 
@@ -109,6 +113,19 @@ def _with_noise(loop, **changes):
     return loop.with_(sensor=with_fields(loop.sensor, noise=with_fields(nz, **changes)))
 
 
+def _set_reset_delta_q(loop, value, fc_hz):
+    m = V.real_scalar("reset_delta_q", value, nonnegative=True)
+    law = loop.reset_law
+    if law.kind not in ("band", "hysteresis"):
+        raise ValueError(f"reset_delta_q sets delta = reset_delta_q * Q of the loop's ResetBand or Hysteresis; the "
+                         f"loop's reset_law is {law!r}: give the loop one (e.g. reset_law=clegg.ResetBand(0.0))")
+    q = loop.sensor.q
+    if not q > 0:
+        raise ValueError(f"reset_delta_q: delta is in units of the loop's quantization step Q, which must be > 0; "
+                         f"the loop has {'no quantizer' if loop.sensor.quantizer is None else f'Q = {q!r}'}")
+    return loop.with_(reset_law=type(law)(m * q))
+
+
 def _set_plant_gain(loop, value, fc_hz):
     return loop.with_(plant=V.real_scalar("plant_gain", value, positive=True) * loop.plant)
 
@@ -149,6 +166,7 @@ SETTINGS = {s.name: s for s in (
     Setting("amplitude", (), "the reference amplitude", lambda loop, v, fc: loop),  # not a loop setting
     Setting("reset_law", ("reset_law",), "the reset law",
             lambda loop, v, fc: loop.with_(reset_law=make_law(v, name="reset_law"))),
+    Setting("reset_delta_q", ("reset_law",), "the reset law", _set_reset_delta_q),
 )}
 
 
@@ -224,8 +242,9 @@ def check_budget(grid, chunk, steady, max_steps, done=()):
 
 def _chunk_loop(ch):
     loop = ch.loop
-    # plant gain first so that k refers to the nominal crossover (the paper's robustness question)
-    for name in sorted(ch.settings, key=lambda n: n != "plant_gain"):
+    # plant gain first so that k refers to the nominal crossover (the paper's robustness question);
+    # reset_delta_q last, in units of the Q the grid's q or bits set
+    for name in sorted(ch.settings, key=lambda n: (n != "plant_gain", n == "reset_delta_q")):
         loop = apply_setting(loop, name, ch.settings[name], ch.fc_hz)
     return loop, float(ch.settings.get("amplitude", ch.amplitude))
 
@@ -530,9 +549,16 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
     fc = (fc_hz if fc_hz is not None else default_fc_hz(loop)) if "k" in lists else None
+    steps = [n for n in ("q", "bits") if n in lists]
     for name, vals in lists.items():  # every value is checked before anything runs
+        if name == "reset_delta_q" and steps:
+            continue   # in units of Q: checked under every step of the grid, below
         for v in vals:
             apply_setting(loop, name, v, fc)
+    for name in steps if "reset_delta_q" in lists else ():
+        for v in lists[name]:
+            for m in lists["reset_delta_q"]:
+                apply_setting(apply_setting(loop, name, v, fc), "reset_delta_q", m, fc)
     ff = tuple(map(float, f))
 
     def chunk(i):
