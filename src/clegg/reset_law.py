@@ -23,8 +23,30 @@ from typing import ClassVar
 from . import _validate as V
 
 
-def _parameter(name, value):
-    return V.real_scalar(name, value, nonnegative=True)
+@dataclass(frozen=True)
+class _ParameterLaw:
+    """What the laws with one float parameter (>= 0) share: its check, ``parameter``,
+    ``describe`` and ``str``. A subclass declares the field and names it in ``_field``, with
+    ``kind`` and the ``_label`` of its text."""
+
+    _field: ClassVar[str]
+    _label: ClassVar[str]
+
+    def __post_init__(self):
+        object.__setattr__(self, self._field, V.real_scalar(self._field, getattr(self, self._field),
+                                                            nonnegative=True))
+
+    @property
+    def parameter(self):
+        """The law's one float parameter (``delta`` or ``eps``, packed for the kernels)."""
+        return getattr(self, self._field)
+
+    def describe(self):
+        """Plain data: kind and the parameter by name."""
+        return {"law": self.kind, self._field: self.parameter}
+
+    def __str__(self):
+        return f"{self._label} {self._field} = {self.parameter:.4g}"
 
 
 @dataclass(frozen=True)
@@ -51,7 +73,7 @@ class ZeroCrossing:
 
 
 @dataclass(frozen=True)
-class ResetBand:
+class ResetBand(_ParameterLaw):
     """Reset when the trigger ``v`` enters the band ``|v| < delta`` (a reset band).
 
     With ``a`` the side (+1 or -1) on which ``v`` was last seen outside the band (``|v| > delta``)
@@ -70,25 +92,12 @@ class ResetBand:
 
     delta: float
     kind: ClassVar[str] = "band"
-
-    def __post_init__(self):
-        object.__setattr__(self, "delta", _parameter("delta", self.delta))
-
-    @property
-    def parameter(self):
-        """``delta`` (the packed float parameter)."""
-        return self.delta
-
-    def describe(self):
-        """Plain data: kind and ``delta``."""
-        return {"law": self.kind, "delta": self.delta}
-
-    def __str__(self):
-        return f"reset band delta = {self.delta:.4g}"
+    _field: ClassVar[str] = "delta"
+    _label: ClassVar[str] = "reset band"
 
 
 @dataclass(frozen=True)
-class Hysteresis:
+class Hysteresis(_ParameterLaw):
     """The zero crossing, armed only once ``|v| > delta`` has been seen since the last reset.
 
     At sample k a reset is wanted when ``v_k`` is nonzero, its sign differs from the last nonzero
@@ -105,25 +114,12 @@ class Hysteresis:
 
     delta: float
     kind: ClassVar[str] = "hysteresis"
-
-    def __post_init__(self):
-        object.__setattr__(self, "delta", _parameter("delta", self.delta))
-
-    @property
-    def parameter(self):
-        """``delta`` (the packed float parameter)."""
-        return self.delta
-
-    def describe(self):
-        """Plain data: kind and ``delta``."""
-        return {"law": self.kind, "delta": self.delta}
-
-    def __str__(self):
-        return f"hysteresis delta = {self.delta:.4g}"
+    _field: ClassVar[str] = "delta"
+    _label: ClassVar[str] = "hysteresis"
 
 
 @dataclass(frozen=True)
-class SectorReset:
+class SectorReset(_ParameterLaw):
     """Reset while the reset element's input ``v`` and its output before the reset ``w`` leave
     the sector where they agree in sign: ``v w < -eps w**2``; flow otherwise.
 
@@ -140,21 +136,8 @@ class SectorReset:
 
     eps: float = 0.0
     kind: ClassVar[str] = "sector"
-
-    def __post_init__(self):
-        object.__setattr__(self, "eps", _parameter("eps", self.eps))
-
-    @property
-    def parameter(self):
-        """``eps`` (the packed float parameter)."""
-        return self.eps
-
-    def describe(self):
-        """Plain data: kind and ``eps``."""
-        return {"law": self.kind, "eps": self.eps}
-
-    def __str__(self):
-        return f"sector reset eps = {self.eps:.4g}"
+    _field: ClassVar[str] = "eps"
+    _label: ClassVar[str] = "sector reset"
 
 
 #: The reset laws, by ``kind`` (study files, sweeps).
