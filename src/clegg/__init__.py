@@ -18,7 +18,7 @@ _EXPORTS = {
     "analysis.stability": ("HBetaResult", "ThetaNResult", "closed_loop_matrix", "hbeta", "theta_n_test"),
     "controller": ("ControllerRealization", "ResetController", "as_controller", "cglp_pid", "linear_controller",
                    "pid"),
-    "arithmetic": ("FixedPoint",),
+    "arithmetic": ("FixedPoint", "FixedPointOverflowWarning", "FixedPointWarning"),
     "design.cglp_pid": ("DesignError", "DesignResult", "DesignWarning", "design_cglp_pid"),
     "design.identify": ("FRFEstimate", "IdentificationWarning", "TFFit", "chirp", "excitation_kind", "fit_tf",
         "frf_estimate"),
@@ -75,7 +75,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .analysis.describing import DescribingResponse, describing_response, hosidf, sidf, sidf_frd, theta
     from .analysis.margins import LoopMargins, loop_grid, loop_margins, open_loop
     from .analysis.stability import HBetaResult, ThetaNResult, closed_loop_matrix, hbeta, theta_n_test
-    from .arithmetic import FixedPoint
+    from .arithmetic import FixedPoint, FixedPointOverflowWarning, FixedPointWarning
     from .controller import ControllerRealization, ResetController, as_controller, cglp_pid, linear_controller, pid
     from .design.cglp_pid import DesignError, DesignResult, DesignWarning, design_cglp_pid
     from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
@@ -137,4 +137,5 @@ __all__ = [
     "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
     "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset", "FixedPoint",
+    "FixedPointWarning", "FixedPointOverflowWarning",
 ]

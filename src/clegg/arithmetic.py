@@ -195,6 +195,18 @@ class FixedPoint:
                 f"{self.overflow}")
 
 
+class FixedPointWarning(RuntimeWarning):
+    """A fixed-point controller is not the designed one: a nonzero coefficient of the discretized
+    controller rounds to 0 in its word (``FixedPoint.coefficient_bits``), or (the subclass
+    ``FixedPointOverflowWarning``) a run overflowed."""
+
+
+class FixedPointOverflowWarning(FixedPointWarning):
+    """A fixed-point controller overflowed in a run: a value left its word and was saturated or
+    wrapped (``FixedPoint.overflow``). The results are those of the target with those overflows;
+    the run's ``overflows`` and ``first_overflow_s`` say how many and when."""
+
+
 def check_arithmetic(value):
     """``value`` if it is ``None`` (double precision) or a ``FixedPoint``, else a ``TypeError``."""
     if value is None or isinstance(value, FixedPoint):

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as V
+from ..arithmetic import FixedPointOverflowWarning, FixedPointWarning
 from ..controller import as_controller
 from ..loop import Loop
 from ..lti import abcd
@@ -19,6 +20,7 @@ from ..results import TableResult
 from . import batch
 from .batch import compile_kernels
 from .continuous import propagate_hybrid
+from .fixed import coefficient_report, warn_overflows
 from .pack import OVERFLOW_BOUND, SIGNAL_HEADROOM, check_signal_scale
 from .paths import kernel_policy
 from .sinusoid import ConvergenceWarning, DivergenceWarning
@@ -66,6 +68,15 @@ class SimulationResult(TableResult):
         ``Loop.describe()`` of the simulated loop.
     decimate : int
         Decimation factor ``N`` of the traces (1: every sample).
+    overflows : int
+        Overflows of a fixed-point controller (``Loop.arithmetic``) in the run: fittings that
+        changed a value (``clegg.arithmetic``); 0 in double precision.
+    first_overflow_s : float
+        Time of the first overflow in s; NaN if none.
+    arithmetic : dict
+        ``{"arithmetic": "double"}``, or the ``FixedPoint``'s fields with
+        ``max_coefficient_error`` (largest relative error of a quantized nonzero coefficient) and
+        ``zeroed_coefficients`` (nonzero coefficients quantized to 0).
     """
 
     t: np.ndarray
@@ -81,6 +92,9 @@ class SimulationResult(TableResult):
     diverged_value: float = np.nan
     settings: dict = field(default_factory=dict, repr=False)
     decimate: int = 1
+    overflows: int = 0
+    first_overflow_s: float = np.nan
+    arithmetic: dict = field(default_factory=lambda: {"arithmetic": "double"}, repr=False)
 
     @property
     def e_meas(self):
@@ -99,7 +113,7 @@ class SimulationResult(TableResult):
     def n_resets(self):
         return int(self.reset_times.size)
 
-    _headline = ("n_resets", "diverged", "diverged_at", "mode", "reset_coordinates", "decimate")
+    _headline = ("n_resets", "diverged", "diverged_at", "mode", "reset_coordinates", "decimate", "overflows")
 
     def __iter__(self):
         """``t, y = res``, as python-control's ``TimeResponseData`` of a SISO system unpacks
@@ -208,6 +222,8 @@ def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAUL
     d : array_like, float or callable, optional
         Input disturbance (added to the plant input), on ``t``.
     mode : {"sampled", "continuous"}
+        ``"continuous"`` refuses a loop with ``arithmetic`` (it has no controller samples to run
+        in fixed point).
     decimate : int
         Keep every ``decimate``-th sample of the traces (sampled mode; reset instants stay exact),
         for long runs; 1 to ``len(t)``.
@@ -240,6 +256,9 @@ def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAUL
             raise ValueError(f"max_bytes: simulating {t.size:.3g} samples needs about {need / 1e9:.3g} GB (reference "
                              f"and reset flags at every sample, traces at every {decimate}-th), more than "
                              f"max_bytes = {max_bytes / 1e9:.3g} GB; use decimate=N, a shorter t, or raise max_bytes")
+    elif loop.arithmetic is not None:
+        raise ValueError(f"arithmetic: mode='continuous' simulates the ideal controller and cannot run "
+                         f"{loop.arithmetic}; use mode='sampled' or a loop with arithmetic=None")
     elif decimate != 1:
         raise ValueError("decimate: continuous mode keeps every grid point; use a coarser t instead")
     r = _signal("r", r, t)
@@ -249,8 +268,13 @@ def simulate(loop, t, r, d=None, mode="sampled", *, decimate=1, max_bytes=DEFAUL
     return _simulate_continuous(loop, t, r, d)
 
 
-def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v, decimate=1):
+def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v, decimate=1, overflows=0, first_k=-1):
     diverged = div_k >= 0
+    first_s = float(t[first_k]) if first_k >= 0 else np.nan
+    warn_overflows("simulate", overflows, first_s, stacklevel=5)
+    arith = {"arithmetic": "double"}
+    if loop.arithmetic is not None:
+        arith = {**loop.arithmetic.describe(), **coefficient_report(batch.loop_arrays(loop))}
     at = np.nan
     if diverged:
         at = float(t[div_k])
@@ -260,7 +284,8 @@ def _finish(loop, t, r, y, ym, u, reset_times, mode, div_k, div_v, decimate=1):
                       "traces are NaN from there on", DivergenceWarning, stacklevel=3)
     return SimulationResult(t[::decimate], r[::decimate], y, ym, u, reset_times, mode,
                             loop.reset_coordinates if mode == "sampled" else "exact",
-                            bool(diverged), at, float(div_v) if diverged else np.nan, loop.describe(), decimate)
+                            bool(diverged), at, float(div_v) if diverged else np.nan, loop.describe(), decimate,
+                            int(overflows), first_s, arith)
 
 
 def _simulate_sampled(loop, t, r, d, decimate=1):
@@ -271,8 +296,9 @@ def _simulate_sampled(loop, t, r, d, decimate=1):
     check_signal_scale(a, DIVERGENCE_FACTOR, {"r": float(np.max(np.abs(r))),
                                               **({} if d is None else {"d": float(np.max(np.abs(d)))})})
     thr = divergence_threshold(r, d if d is not None else [], q=loop.sensor.q, noise=loop.sensor.noise_level)
-    y, ym, u, resets, div_k, div_v = batch.simulate_traces(a, r, d, thr, decimate=decimate)
-    return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v, decimate)
+    y, ym, u, resets, div_k, div_v, n_ovf, first_k = batch.simulate_traces(a, r, d, thr, decimate=decimate)
+    return _finish(loop, t, r, y, ym, u, t[np.flatnonzero(resets)], "sampled", div_k, div_v, decimate, n_ovf,
+                   first_k)
 
 
 def _simulate_continuous(loop, t, r, d):
@@ -394,5 +420,4 @@ def simulate_open_loop(obj, t, e, rho=0.0, reset_law=None):
 
 
 __all__ = ["simulate", "simulate_open_loop", "compile_kernels", "kernel_policy", "SimulationResult", "OpenLoopResult",
-           "DivergenceWarning",
-           "ConvergenceWarning"]
+           "DivergenceWarning", "ConvergenceWarning", "FixedPointWarning", "FixedPointOverflowWarning"]

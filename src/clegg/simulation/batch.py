@@ -9,7 +9,7 @@ import numba
 import numpy as np
 
 from .. import _validate as V
-from . import compile_notice, pack, paths, products, rng, scalar, step
+from . import compile_notice, fixed, fixed_step, pack, paths, products, rng, scalar, step
 from . import lanes as lanes_kernel
 from .cache import call_rebuilding
 from .pack import OVERFLOW_BOUND, LoopArrays, Packed, sampled_closed_loop  # noqa: F401 (re-exported)
@@ -24,7 +24,7 @@ MIN_SLICE = 4096
 #: so one function of ``pack``, ``step`` and ``rng`` stands for theirs).
 _DISPATCHERS = (scalar.run_batch, scalar.run_one, products._affine_arrays, products._dot_acc_arrays,
                 products._store_array, lanes_kernel._run_share, lanes_kernel._segment, pack.offsets, step.noise,
-                rng.splitmix)
+                rng.splitmix, fixed.run_batch_fixed, fixed_step.controller_step_fixed)
 _NO_TABLE = np.zeros((1, 1))
 _ONE_INDEX = np.zeros(1, np.int64)
 
@@ -56,12 +56,17 @@ def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None,
     (and no traces are recorded) and it is compiled or worth compiling, the scalar kernel for
     the rest; ``True`` / ``False`` force one or the other throughout. All give the same numbers
     bit for bit, so the choice may change from one kernel call to the next.
+
+    A fixed-point batch (``packed.fixed``) always runs the fixed-point kernel
+    (``clegg.simulation.fixed``): ``generic=False`` and ``lanes=True`` are refused for it.
     """
     threads = V.threads(threads)
     if generic is not None:
         generic = V.boolean("generic", generic)
     if lanes is not None:
         lanes = V.boolean("lanes", lanes)
+    _check_fixed(packed, generic, lanes)
+    if lanes is not None:
         if lanes and (generic or packed.trace.shape[2] > 0):
             raise ValueError("lanes: the lane kernel has no generic form and records no traces; "
                              "use lanes=None or False with generic=True or traces")
@@ -83,8 +88,8 @@ def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None,
         steps = int(tgt.sum()) - before
         scalar_call = _choose_scalar(packed, act, tgt, threads, generic, steps + paths.steps_run(order_key))
         done, lane_call = 0, None
-        if lanes or (lanes is None and generic is not True and packed.trace.shape[2] == 0
-                     and act.size >= lanes_kernel.MIN_ACTIVE * min(act.size, threads)):
+        if not packed.fixed and (lanes or (lanes is None and generic is not True and packed.trace.shape[2] == 0
+                                           and act.size >= lanes_kernel.MIN_ACTIVE * min(act.size, threads))):
             lane_call = _lane_call(packed, act, tgt, threads, 1 if lanes else lanes_kernel.MIN_ACTIVE)
             if lanes is None:
                 best, why = paths.choose({scalar_call.path: scalar_call.ready, paths.LANES: lane_call.ready},
@@ -115,6 +120,43 @@ class _Call:
         return paths.is_ready(self.key, self.dispatcher, self.args)
 
 
+def _check_fixed(packed, generic, lanes):
+    """Refuse a kernel that does not run fixed point for a fixed-point batch."""
+    if packed.fixed and (generic is False or lanes):
+        what = "generic=False (the unrolled kernels)" if generic is False else "lanes=True (the lane kernel)"
+        raise ValueError(f"{what}: the loops have arithmetic=FixedPoint(...), which only the fixed-point kernel "
+                         "runs; use generic=None and lanes=None")
+
+
+def _fixed_call(packed, act, tgt, threads):
+    zp, zc = packed.likes(True)
+    key = (paths.FIXED, 0, 0, ())
+    args = (packed.P, packed.IP, packed.S, packed.IS, packed.FP, packed.FS, packed.stats, packed.trace,
+            packed.trace_reset, packed.r_tab, packed.d_tab, _ONE_INDEX, _ONE_INDEX, 1, zp, zc)
+    return _Call(paths.FIXED, key, fixed.run_batch_fixed, args,
+                 lambda: _call_fixed(packed, act, tgt, threads, zp, zc), ())
+
+
+def _call_fixed(packed, act, tgt, threads, zp, zc):
+    """One fixed-point kernel call: every loop advanced by at most one time slice."""
+    k_stop, order, n_chunks = _slices(packed, act, tgt, threads)
+    args = (packed.P, packed.IP, packed.S, packed.IS, packed.FP, packed.FS, packed.stats, packed.trace,
+            packed.trace_reset, packed.r_tab, packed.d_tab, order, k_stop, n_chunks, zp, zc)
+    with kernel_threads(n_chunks):
+        call_rebuilding(fixed.run_batch_fixed, _DISPATCHERS, *args)
+
+
+def _slices(packed, act, tgt, threads):
+    """``(k_stop, order, n_chunks)`` of one scalar or fixed-point call: every loop of ``act``
+    advanced by at most one time slice, the longest first."""
+    slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
+    k_stop = packed.k.copy()
+    k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
+    todo = k_stop[act] - packed.k[act]
+    order = act[np.argsort(-todo, kind="stable")]
+    return k_stop, order, int(min(act.size, threads))
+
+
 def _scalar_call(packed, act, tgt, threads, generic):
     zp, zc = packed.likes(generic)
     L = packed.layout
@@ -127,7 +169,9 @@ def _scalar_call(packed, act, tgt, threads, generic):
 
 def _choose_scalar(packed, act, tgt, threads, generic, steps):
     """The scalar kernel call that ``generic`` forces, or (``None``) the one of least expected
-    time for ``steps`` loop-steps (``paths.choose``)."""
+    time for ``steps`` loop-steps (``paths.choose``). A fixed-point batch: the fixed-point kernel."""
+    if packed.fixed:
+        return _fixed_call(packed, act, tgt, threads)
     if generic is not None:
         return _scalar_call(packed, act, tgt, threads, generic)
     calls = {paths.GENERIC: _scalar_call(packed, act, tgt, threads, True),
@@ -146,7 +190,7 @@ def _run(call, progress=False):
     else:
         zp, zc = call.args[-2:]
         L = (len(zp), len(zc))
-    kernel = "lanes" if call.path == paths.LANES else "scalar"
+    kernel = {paths.LANES: "lanes", paths.FIXED: "fixed"}.get(call.path, "scalar")
     with compile_notice.notice(kernel, call.dispatcher, call.args, *L, call.variant, progress=progress,
                                will=not call.ready, path=call.path, why=call.why):
         out = call.run()
@@ -156,12 +200,7 @@ def _run(call, progress=False):
 
 def _call_scalar(packed, act, tgt, threads, zp, zc):
     """One scalar kernel call: every loop advanced by at most one time slice."""
-    slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
-    k_stop = packed.k.copy()
-    k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
-    todo = k_stop[act] - packed.k[act]
-    order = act[np.argsort(-todo, kind="stable")]
-    n_chunks = int(min(act.size, threads))
+    k_stop, order, n_chunks = _slices(packed, act, tgt, threads)
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.stats, packed.trace, packed.trace_reset, packed.r_tab,
             packed.d_tab, order, k_stop, n_chunks, zp, zc)
     with kernel_threads(n_chunks):
@@ -200,6 +239,7 @@ def _lane_call(packed, act, tgt, threads, min_active):
 
 def _discretize(loop):
     a = pack.loop_arrays(loop)
+    fixed.warn_zeroed(a, stacklevel=6)
     for f in dataclasses.fields(a):
         v = getattr(a, f.name)
         if isinstance(v, np.ndarray):
@@ -246,9 +286,11 @@ def trace_bytes(n_samples, decimate=1, disturbance=False):
 def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, decimate=1):
     """Simulate one loop on the sample grid with reference table ``r`` (and disturbance ``d``).
 
-    Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there)``: the
-    traces at every ``decimate``-th sample, the reset flags at every sample; trace samples from
-    a divergence on are NaN (they were never computed). ``generic``: as in ``advance``.
+    Returns ``(y, y_meas, u, reset flags, divergence index or -1, value of y there, overflows,
+    sample of the first overflow or -1)``: the traces at every ``decimate``-th sample, the reset
+    flags at every sample; trace samples from a divergence on are NaN (they were never computed);
+    the overflows of a fixed-point controller (0 and -1 in double precision). ``generic``: as in
+    ``advance`` (a fixed-point loop refuses ``False``).
     """
     N = r.size
     pk = Packed([arrays], thresh=[thresh], r_rows=[0], d_rows=[-1 if d is None else 0], record_steps=N,
@@ -257,9 +299,10 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, d
     if d is not None:
         pk.d_tab = np.ascontiguousarray(d[None], dtype=float)
     # advance(pk, [0], N, threads=1, generic=generic), without its batch bookkeeping: one loop
-    # with traces always runs the scalar kernel, in slices of STEPS_PER_CALL
+    # with traces always runs the scalar (or the fixed-point) kernel, in slices of STEPS_PER_CALL
     if generic is not None:
         generic = V.boolean("generic", generic)
+    _check_fixed(pk, generic, None)
     act, tgt = np.zeros(1, np.int64), np.full(1, N, np.int64)
     order_key = arrays.orders
     while pk.IS[0, pack.J_K] < N and pk.IS[0, pack.J_STATUS] != pack.DIVERGED:
@@ -271,7 +314,8 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, d
     if div_k >= 0:
         for a in (y, ym, u):
             a[-(-div_k // decimate):] = np.nan
-    return y, ym, u, pk.trace_reset[0], div_k, float(pk.div_v[0])
+    return (y, ym, u, pk.trace_reset[0], div_k, float(pk.div_v[0]), int(pk.overflows[0]),
+            int(pk.first_overflow[0]))
 
 
 __all__ = ["advance", "simulate_traces", "Packed", "LoopArrays", "loop_arrays", "sampled_closed_loop",

@@ -55,7 +55,8 @@ GENERIC_COMPILE_S = 12.0
 #: states, measured in one process at load 12).
 LANES_FACTOR = 3.0
 
-_KERNELS = {"scalar": "the simulation kernel", "lanes": "the lane simulation kernel"}
+_KERNELS = {"scalar": "the simulation kernel", "lanes": "the lane simulation kernel",
+            "fixed": "the fixed-point simulation kernel"}
 _checked = set()
 _lock = threading.Lock()
 
@@ -100,6 +101,9 @@ def _lane_variant(variant):
 def message(npl, nc, kernel="scalar", path=None, why="", variant=()):
     """The notice's text: the kernel compiled, for which loop, and why (``path``, ``why``: the
     choice of ``clegg.simulation.paths``; ``variant``: the lane kernel's noise/table variant)."""
+    if path == "fixed" or kernel == "fixed":
+        return (f"compiling the fixed-point simulation kernel (Loop.arithmetic), once for every plant and controller "
+                f"order (~{GENERIC_COMPILE_S:.0f} s), for a {npl}-state plant and a {nc}-state controller")
     if path == "generic":
         return (f"compiling the generic simulation kernel, once for every plant and controller order "
                 f"(~{GENERIC_COMPILE_S:.0f} s), for a {npl}-state plant and a {nc}-state controller: their unrolled "
@@ -131,7 +135,7 @@ def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False, wil
 
     Parameters
     ----------
-    kernel : {"scalar", "lanes"}
+    kernel : {"scalar", "lanes", "fixed"}
     dispatcher : numba dispatcher
         The compiled function that the call enters, with ``args`` its arguments.
     npl, nc : int
@@ -162,6 +166,8 @@ def notice(kernel, dispatcher, args, npl, nc, variant=(), *, progress=False, wil
         yield
         return
     what = "the generic simulation kernel" if path == "generic" else _KERNELS[kernel]
+    if path == "fixed":
+        what = _KERNELS["fixed"]
     _say(message(npl, nc, kernel, path, why, variant), progress)
     t0 = time.monotonic()
     yield

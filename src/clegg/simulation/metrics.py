@@ -18,6 +18,7 @@ from ..results import TableResult
 from ..sensor import quantizer_step
 from . import DEFAULT_MAX_BYTES, simulate
 from .batch import trace_bytes
+from .fixed import warn_overflows
 from .sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .steady import SteadyState
 
@@ -49,6 +50,9 @@ class PseudoSensitivity(TableResult):
     n_periods : steady-state periods each value rests on.
     period : detected steady-state period in input periods (0: none, e.g. quantized loops).
     reasons : why a point is not converged or diverged ("" where it is fine).
+    overflows : overflows of a fixed-point controller (``Loop.arithmetic``) per point over its
+        whole run (0 in double precision; ``FixedPointOverflowWarning`` where any).
+    first_overflow_s : time of each point's first overflow, s (NaN: none).
     """
 
     freqs_hz: np.ndarray
@@ -68,10 +72,16 @@ class PseudoSensitivity(TableResult):
     n_periods: np.ndarray | None = field(default=None, repr=False)
     period: np.ndarray | None = field(default=None, repr=False)
     reasons: tuple = field(default=(), repr=False)
+    overflows: np.ndarray | None = field(default=None, repr=False)
+    first_overflow_s: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         f = np.asarray(self.freqs_hz, float)
         n = f.size
+        object.__setattr__(self, "overflows", np.zeros(n, np.int64) if self.overflows is None
+                           else np.asarray(self.overflows, np.int64).reshape(n))
+        object.__setattr__(self, "first_overflow_s", np.full(n, np.nan) if self.first_overflow_s is None
+                           else np.asarray(self.first_overflow_s, float).reshape(n))
         object.__setattr__(self, "amplitude", np.broadcast_to(np.asarray(self.amplitude, float), (n,)).copy())
         object.__setattr__(self, "floor_db", np.broadcast_to(np.asarray(self.floor_db, float), (n,)).copy())
         for name in ("s_meas_band", "s_true_band"):
@@ -119,7 +129,11 @@ class PseudoSensitivity(TableResult):
 
     def _summary_lines(self):
         n, conv, div = self.freqs_hz.size, int(np.sum(self.converged)), int(np.sum(self.diverged))
-        return [f"steady state established at {conv} of {n} frequencies, diverged at {div}"]
+        lines = [f"steady state established at {conv} of {n} frequencies, diverged at {div}"]
+        bad = int(np.sum(self.overflows > 0))
+        if bad:
+            lines.append(f"the fixed-point controller overflowed at {bad} of {n} frequencies")
+        return lines
 
     def to_dict(self):
         return {"freqs_hz": self.freqs_hz.tolist(), "amplitude": self.amplitude.tolist(),
@@ -128,17 +142,18 @@ class PseudoSensitivity(TableResult):
                 "diverged": self.diverged.tolist(), "floor_db": self.floor_db.tolist(), "t_ss": self.t_ss.tolist(),
                 "w_df_max": self.w_df_max, "settings": self.settings, "label": self.label,
                 "s_meas_band": self.s_meas_band.tolist(), "s_true_band": self.s_true_band.tolist(),
-                "n_periods": self.n_periods.tolist(), "period": self.period.tolist(), "reasons": list(self.reasons)}
+                "n_periods": self.n_periods.tolist(), "period": self.period.tolist(), "reasons": list(self.reasons),
+                "overflows": self.overflows.tolist(), "first_overflow_s": self.first_overflow_s.tolist()}
 
     def rows(self):
         b = self.s_meas_band_db
         return [{"freq_hz": f, "amplitude": a, "s_meas_db": sm, "s_true_db": st, "s_meas_p05_db": b[i, 0],
                  "s_meas_median_db": b[i, 1], "s_meas_p95_db": b[i, 2], "resets_per_period": rp,
                  "converged": bool(c), "diverged": bool(d), "n_periods": int(npd), "reason": why,
-                 "floor_db": fl}
-                for i, (f, a, sm, st, rp, c, d, npd, why, fl) in enumerate(zip(
+                 "floor_db": fl, "overflows": int(ov)}
+                for i, (f, a, sm, st, rp, c, d, npd, why, fl, ov) in enumerate(zip(
                     self.freqs_hz, self.amplitude, self.s_meas_db, self.s_true_db, self.resets_per_period,
-                    self.converged, self.diverged, self.n_periods, self.reasons, self.floor_db))]
+                    self.converged, self.diverged, self.n_periods, self.reasons, self.floor_db, self.overflows))]
 
     def plot(self, ax=None, **kwargs):
         """S_sigma in dB over frequency (Hz); returns the figure.
@@ -298,12 +313,14 @@ def _run_cases(cases, steady, threads, max_steps, progress, what, stacklevel):
         sl = slice(o, o + f.size)
         r = {k: v[sl] for k, v in res.items()}
         warn_about(r, f, what, stacklevel=stacklevel)
+        warn_overflows(what, r["overflows"], r["first_overflow_s"], stacklevel=stacklevel)
         out.append(PseudoSensitivity(
             f, A, r["s_meas"], r["s_true"], r["resets_per_period"], r["converged"], r["diverged"],
             quantization_floor_db(loop.sensor.q, A), r["t_ss"],
             loop.time_regularization.w_df_max if loop.time_regularization else np.inf,
             {**loop.describe(), "amplitude": A.tolist(), "steady": opts.to_dict()}, label,
-            r["s_meas_band"], r["s_true_band"], r["n_periods"], r["period"], tuple(r["reason"])))
+            r["s_meas_band"], r["s_true_band"], r["n_periods"], r["period"], tuple(r["reason"]), r["overflows"],
+            r["first_overflow_s"]))
     return out
 
 

@@ -16,6 +16,7 @@ Nothing above ``clegg.simulation`` knows this layout.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -25,6 +26,7 @@ from numba import njit
 from ..discretize import sampled_loop_matrices, tustin_controller, zoh
 from ..lti import abcd
 from ..sensor import NOISE_KINDS
+from .fixed_step import COEFFICIENTS, fixed_coefficients
 from .step import LAW_CODES, rng_state
 
 # float parameters: fixed scalars first (F_LAW_P: the reset law's parameter, delta or eps; F_WD:
@@ -42,6 +44,15 @@ N_SSCALAR = 8
 # integer state
 J_K, J_K_LAST, J_RNG, J_RESETS, J_CUR_P, J_CUR_RES, J_DIV_K, J_STATUS = range(8)
 N_ISTATE = 8
+# fixed-point batches (``Packed.fixed``): after the integer coefficients and their shifts
+# (``fixed_offsets``), the formats in ``FP`` (G_W_*: the words of input, states, output, sums;
+# G_DELTA: the law's parameter at the trigger sum's scale), and the integer state ``FS``: the
+# overflows counted so far and the sample of the first (-1: none). The controller's integer
+# state is held in ``S`` where the double kernels hold ``x`` (exact as float64: |X| < 2**31).
+G_F_IN, G_F_OUT, G_GUARD, G_W_IN, G_W_X, G_W_U, G_W_ACC, G_ROUND, G_OVERFLOW, G_DELTA = range(10)
+N_GFIXED = 10
+H_OVERFLOWS, H_FIRST_OVERFLOW = range(2)
+N_FSTATE = 2
 #: ``IS[:, J_STATUS]``: still running / reached its stop sample / diverged.
 RUNNING, DIVERGED = 0, 2
 #: ``stats[b, p, :]``: the columns of the per-period statistics, and their number
@@ -85,6 +96,30 @@ def offsets(npl, nc):
     WC = TC + nc
     SS = npl + nc
     return Offsets(PA, PB, PC, KA, KB, KC, RM, RN, TC, WC, WC + nc, 0, npl, SS, SS + N_SSCALAR)
+
+
+#: Start of each coefficient block of a row of ``FP`` in ``fixed_step.COEFFICIENTS`` order
+#: (``Ka Kb Kc Kd Rm Rn Tc Td Wc Wd``; ``Kd Td Wd`` one entry): ``C`` the integer coefficients,
+#: ``S`` their products' shifts (the same blocks, ``n_coef`` later), ``G`` the formats (``G_*``).
+FixedOffsets = namedtuple("FixedOffsets", ("KA", "KB", "KC", "KD", "RM", "RN", "TC", "TD", "WC", "WD", "n_coef",
+                                           "G", "n_fixed"))
+
+
+@njit(cache=True, inline="always")
+def fixed_offsets(nc):
+    """``FixedOffsets`` of a ``nc``-state controller: the one definition of ``FP``'s layout."""
+    KA = 0
+    KB = KA + nc * nc
+    KC = KB + nc
+    KD = KC + nc
+    RM = KD + 1
+    RN = RM + nc * nc
+    TC = RN + nc
+    TD = TC + nc
+    WC = TD + 1
+    WD = WC + nc
+    n = WD + 1
+    return FixedOffsets(KA, KB, KC, KD, RM, RN, TC, TD, WC, WD, n, 2 * n, 2 * n + N_GFIXED)
 
 
 class Layout(Offsets):
@@ -200,10 +235,17 @@ class LoopArrays:
     law_param: float = 0.0
     Wc: np.ndarray = None
     Wd: float = 0.0
+    fixed: object = None
 
     @property
     def orders(self):
         return self.Pa.shape[0], self.Ka.shape[0]
+
+    @property
+    def batch_key(self):
+        """What loops that share a batch have in common: the orders, and whether the controller
+        runs in fixed point (``fixed``: its ``fixed_step.FixedCoefficients``, else ``None``)."""
+        return self.Pa.shape[0], self.Ka.shape[0], self.fixed is not None
 
     @property
     def deterministic(self):
@@ -216,10 +258,13 @@ class LoopArrays:
 
 
 def loop_arrays(loop):
-    """Discretize ``loop`` (exact ZOH plant, Tustin controller) into ``LoopArrays``.
+    """Discretize ``loop`` (exact ZOH plant, Tustin controller) into ``LoopArrays``; with
+    ``loop.arithmetic`` its controller quantized too (``LoopArrays.fixed``,
+    ``fixed_step.fixed_coefficients``).
 
     Raises ``ValueError`` when a discretized matrix is not finite (gains whose products with the
-    sample time overflow floating point)."""
+    sample time overflow floating point), or when the controller does not fit the loop's
+    fixed-point formats."""
     T = loop.T
     Ap, Bp, Cp, _ = abcd(loop.plant)
     with np.errstate(over="ignore", invalid="ignore"):
@@ -236,12 +281,16 @@ def loop_arrays(loop):
     nz = s.noise
     qz = s.quantizer
     mode = "round" if qz is None else qz.mode
-    return LoopArrays(Pa, Pb, Cp[0].copy(), dc.Ad, dc.Bd, dc.Cd, dc.Dd, dc.Rm, dc.Rn, dc.Ctd, dc.Dtd,
-                      s.q, 1 if mode == "floor" else 0,
-                      0 if s.noise_level == 0 else NOISE_KINDS[nz.kind],
-                      s.noise_level, 0 if nz is None else nz.seed,
-                      loop.hold_samples, loop.delay, loop.reset_coordinates,
-                      LAW_CODES[loop.reset_law.kind], float(loop.reset_law.parameter), dc.Cwd, dc.Dwd)
+    a = LoopArrays(Pa, Pb, Cp[0].copy(), dc.Ad, dc.Bd, dc.Cd, dc.Dd, dc.Rm, dc.Rn, dc.Ctd, dc.Dtd,
+                   s.q, 1 if mode == "floor" else 0,
+                   0 if s.noise_level == 0 else NOISE_KINDS[nz.kind],
+                   s.noise_level, 0 if nz is None else nz.seed,
+                   loop.hold_samples, loop.delay, loop.reset_coordinates,
+                   LAW_CODES[loop.reset_law.kind], float(loop.reset_law.parameter), dc.Cwd, dc.Dwd)
+    arithmetic = getattr(loop, "arithmetic", None)
+    if arithmetic is None:
+        return a
+    return dataclasses.replace(a, fixed=fixed_coefficients(a, arithmetic))
 
 
 #: Decades kept free between the largest value a run may legitimately reach (its divergence bound
@@ -294,6 +343,19 @@ def sampled_closed_loop(a):
     return sampled_loop_matrices(a.Pa, a.Pb, a.Pc, a.Ka, a.Kb, a.Kc, a.Kd, a.delay)[0]
 
 
+def pack_fixed(row, FO, fc):
+    """Write a ``fixed_step.FixedCoefficients`` into a row of ``FP`` (layout ``FO``)."""
+    starts = (FO.KA, FO.KB, FO.KC, FO.KD, FO.RM, FO.RN, FO.TC, FO.TD, FO.WC, FO.WD, FO.n_coef)
+    for j, name in enumerate(COEFFICIENTS):
+        a, z = starts[j], starts[j + 1]
+        row[a:z] = np.ravel(fc.ints[name])
+        row[FO.n_coef + a:FO.n_coef + z] = np.ravel(fc.shifts[name])
+    g = row[FO.G:FO.n_fixed]
+    g[G_F_IN], g[G_F_OUT], g[G_GUARD] = fc.f_in, fc.f_out, fc.guard
+    g[G_W_IN], g[G_W_X], g[G_W_U], g[G_W_ACC] = fc.words
+    g[G_ROUND], g[G_OVERFLOW], g[G_DELTA] = fc.rounding, fc.overflow, fc.delta
+
+
 class Packed:
     """The packed buffers of one batch (same orders), ready for ``clegg.simulation.scalar``."""
 
@@ -305,7 +367,13 @@ class Packed:
         orders = {a.orders for a in arrays}
         if len(orders) != 1:
             raise ValueError(f"all loops of a batch need the same plant and controller orders, got {orders}")
+        kinds = {a.fixed is not None for a in arrays}
+        if len(kinds) != 1:
+            raise ValueError("a batch holds either fixed-point loops (Loop.arithmetic) or double-precision loops, "
+                             "not both (group them by LoopArrays.batch_key)")
         L = self.layout = Layout(*next(iter(orders)))
+        #: the controllers run in fixed point (``clegg.simulation.fixed``)
+        self.fixed = kinds == {True}
         self.n = nb
         P = np.zeros((nb, L.n_float))
         IP = np.zeros((nb, N_IPARAM), np.int64)
@@ -341,6 +409,14 @@ class Packed:
                                                                                   a.hold_samples, a.delay)
             IP[b, I_SEED] = rng_state(a.seed)
             IP[b, I_LAW] = a.law
+        FO = self.fixed_layout = FixedOffsets(*getattr(fixed_offsets, "py_func", fixed_offsets)(L.nc))
+        FP = np.zeros((nb, FO.n_fixed if self.fixed else 0), np.int64)
+        FS = np.zeros((nb, N_FSTATE if self.fixed else 0), np.int64)
+        if self.fixed:
+            for b, a in enumerate(arrays):
+                pack_fixed(FP[b], FO, a.fixed)
+            FS[:, H_FIRST_OVERFLOW] = -1
+        self.FP, self.FS = FP, FS
         IS[:, J_K_LAST] = NO_RESET_YET
         IS[:, J_RNG] = IP[:, I_SEED]
         IS[:, J_CUR_P] = NO_PERIOD_YET
@@ -375,6 +451,16 @@ class Packed:
     @property
     def n_resets(self):
         return self.IS[:, J_RESETS]
+
+    @property
+    def overflows(self):
+        """Overflows (fittings that changed a value) of each loop so far; zeros in double precision."""
+        return self.FS[:, H_OVERFLOWS] if self.fixed else np.zeros(self.n, np.int64)
+
+    @property
+    def first_overflow(self):
+        """Sample index of each loop's first overflow, -1 if none."""
+        return self.FS[:, H_FIRST_OVERFLOW] if self.fixed else np.full(self.n, -1, np.int64)
 
     def likes(self, generic=False):
         """The shape markers that select the kernel specialisation: fixed-size tuples (fast,

@@ -1,5 +1,6 @@
 """Which kernel runs a batch: the generic scalar kernel, the unrolled scalar kernel or the lane
-kernel -- the same numbers bit for bit, at different speeds and compile costs.
+kernel -- the same numbers bit for bit, at different speeds and compile costs. A batch of
+fixed-point loops (``Loop.arithmetic``) has one path, the fixed-point kernel (``FIXED``).
 
 * The generic scalar kernel (``scalar.run_batch`` with zero *arrays* as shape markers) is
   compiled once for every plant and controller order and kept in numba's disk cache.
@@ -47,6 +48,9 @@ POLICIES = ("auto", "fast")
 UNROLLED_STEPS_PER_S = 3e7
 
 GENERIC, UNROLLED, LANES = "generic", "unrolled", "lanes"
+#: The fixed-point kernel (``clegg.simulation.fixed``): the one path of a batch whose loops have
+#: ``arithmetic=FixedPoint(...)``, compiled once for every order, never chosen for another batch.
+FIXED = "fixed"
 
 _lock = threading.Lock()
 _ready = set()        # kernels run (so compiled) in this process: (path, npl, nc, variant)
@@ -102,7 +106,7 @@ def compile_steps(path, npl, nc):
     """The compile of ``path`` for a ``npl``-state plant and a ``nc``-state controller, in
     unrolled-scalar loop-steps."""
     from .compile_notice import GENERIC_COMPILE_S, estimate_s
-    s = GENERIC_COMPILE_S if path == GENERIC else estimate_s(npl, nc, "lanes" if path == LANES else "scalar")
+    s = GENERIC_COMPILE_S if path in (GENERIC, FIXED) else estimate_s(npl, nc, "lanes" if path == LANES else "scalar")
     return s * UNROLLED_STEPS_PER_S
 
 
@@ -110,7 +114,7 @@ def step_cost(path):
     """CPU time of one loop-step on ``path``, in unrolled-scalar loop-steps."""
     if path == LANES:
         return lanes_cost()
-    return {GENERIC: GENERIC_COST, UNROLLED: 1.0}[path]
+    return {GENERIC: GENERIC_COST, FIXED: GENERIC_COST, UNROLLED: 1.0}[path]
 
 
 def is_ready(key, dispatcher, args):
@@ -175,4 +179,4 @@ def _break_even(slow, fast, npl, nc):
     return compile_steps(fast, npl, nc) / (step_cost(slow) - step_cost(fast))
 
 
-_NAMES = {GENERIC: "generic kernel", UNROLLED: "unrolled kernel", LANES: "lane kernel"}
+_NAMES = {GENERIC: "generic kernel", UNROLLED: "unrolled kernel", LANES: "lane kernel", FIXED: "fixed-point kernel"}

@@ -95,20 +95,27 @@ def _pack(runs, idx, arrays, rec_from, fT, capacity, record_steps=0):
     return pk, rows
 
 
+def _overflows(o, n, first_k, fs):
+    o["overflows"] = n
+    o["first_overflow_s"] = first_k / fs if first_k >= 0 else np.nan
+
+
 def run_periodic(runs, steady, *, threads=None, max_steps, progress=None):
     """Steady states and whole-period traces of ``runs`` (a list of ``PeriodicRun``).
 
     Returns a list of dicts, one per run: ``e_max_meas``, ``e_max_true`` (largest ``|e|`` over the
     judged steady state), ``resets_per_period`` (per statistics period), ``converged``,
     ``diverged``, ``reason``, ``n_periods``, ``period`` (steady-state period in statistics
-    periods, 0 if none), ``t_ss`` (s), and, where it did not diverge, ``r``, ``y``, ``y_meas``
-    (the window, ``window`` samples starting at sample ``k_window`` of the run).
+    periods, 0 if none), ``t_ss`` (s), ``overflows`` and ``first_overflow_s`` (a fixed-point
+    controller's overflows over the whole run and the time of the first, s; 0 and NaN in double
+    precision or without any), and, where it did not diverge, ``r``, ``y``, ``y_meas`` (the
+    window, ``window`` samples starting at sample ``k_window`` of the run).
     """
     opts = steady
     n = len(runs)
     out = [dict(e_max_meas=np.nan, e_max_true=np.nan, resets_per_period=np.nan, converged=False, diverged=False,
                 reason="", n_periods=0, period=0, t_ss=np.nan, k_window=-1, window=0, r=None, y=None,
-                y_meas=None) for _ in range(n)]
+                y_meas=None, overflows=0, first_overflow_s=np.nan) for _ in range(n)]
     if n == 0:
         return out
     points = [SigmaPoint(r.loop, r.f_stat_hz, r.amplitude) for r in runs]
@@ -129,7 +136,7 @@ def run_periodic(runs, steady, *, threads=None, max_steps, progress=None):
         out[i]["t_ss"] = float(rec_from[i] / (fT[i] * fs[i]))
     groups = {}
     for i, r in enumerate(runs):
-        groups.setdefault(prepared[id(r.loop)].arrays.orders, []).append(i)
+        groups.setdefault(prepared[id(r.loop)].arrays.batch_key, []).append(i)
     packs = []
     for idx in groups.values():
         arrays = [prepared[id(runs[i].loop)].arrays for i in idx]
@@ -177,6 +184,9 @@ def run_periodic(runs, steady, *, threads=None, max_steps, progress=None):
                 o.update(e_max_meas=am.value, e_max_true=at.value, converged=am.converged and at.converged,
                          resets_per_period=float(np.mean(pk.stats[j, am.start:m, ST_RESETS])),
                          reason=am.reason or at.reason, n_periods=m - am.start, period=am.period)
+    for idx, pk, _, _ in packs:
+        for j, i in enumerate(idx):
+            _overflows(out[i], int(pk.overflows[j]), int(pk.first_overflow[j]), fs[i])
     # to the next whole reference period, then the recorded window
     for idx, pk, rows, arrays in packs:
         live = np.array([j for j, i in enumerate(idx) if not out[i]["diverged"]], np.int64)
@@ -197,6 +207,7 @@ def run_periodic(runs, steady, *, threads=None, max_steps, progress=None):
                            record_steps=int(windows.max()))
         pk2.S[:] = pk.S[live]
         pk2.IS[:] = pk.IS[live]
+        pk2.FS[:] = pk.FS[live]
         k0 = pk.k[live].copy()
         last = pk2.IS[:, J_K_LAST]
         pk2.IS[:, J_K_LAST] = np.where(last <= NO_RESET_YET, last, last - k0)
@@ -208,6 +219,10 @@ def run_periodic(runs, steady, *, threads=None, max_steps, progress=None):
         for jj, j in enumerate(live):
             i = idx[j]
             o = out[i]
+            first = int(pk.first_overflow[j])
+            if first < 0 and pk2.first_overflow[jj] >= 0:      # pk2 counts its samples from k0
+                first = int(k0[jj] + pk2.first_overflow[jj])
+            _overflows(o, int(pk2.overflows[jj]), first, fs[i])
             if pk2.IS[jj, J_STATUS] == DIVERGED:
                 o["diverged"] = True
                 o["reason"] = f"diverged at t = {(k0[jj] + pk2.div_k[jj]) / fs[i]:.4g} s"
