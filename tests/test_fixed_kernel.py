@@ -266,3 +266,51 @@ def test_the_double_path_has_no_fixed_buffers():
     assert not pk.fixed and pk.FP.shape == (1, 0) and pk.overflows.tolist() == [0]
     res = clegg.simulate(mass(), *sine(100))
     assert res.overflows == 0 and res.arithmetic == {"arithmetic": "double"}
+
+
+def test_the_analyses_of_the_ideal_controller_refuse_a_fixed_point_loop(sixteen_bit):
+    """Margins, H_beta, the HOSIDF and the degraded band are of the ideal controller: a loop with
+    arithmetic is refused, naming it; with arithmetic=None the same call is the ideal one."""
+    lf = mass(arithmetic=sixteen_bit["quantized"])
+    for call in (lambda lp: clegg.loop_margins(lp), lambda lp: clegg.hbeta(lp),
+                 lambda lp: clegg.degraded_band(lp, 1e-3)):
+        with pytest.raises(ValueError, match="arithmetic"):
+            call(lf)
+    assert clegg.loop_margins(lf.with_(arithmetic=None)).fc_hz == clegg.loop_margins(mass()).fc_hz
+
+
+@pytest.mark.filterwarnings("ignore:setpoint_performance:RuntimeWarning")   # the overflowing loop does not settle
+def test_sweep_multitone_and_setpoint_rows_carry_the_overflows():
+    """Every driver reports a fixed-point loop's overflows: a sweep's rows, the multitone result
+    and the set-point result (formats 8x too small: overflows; each warns)."""
+    lp = mass(sensor=clegg.Sensor())
+    t, r = sine(2000, 50.0)
+    lf = lp.with_(arithmetic=formats(lp, [(t, r)], 12, shrink=8.0))
+    with pytest.warns(clegg.FixedPointOverflowWarning, match="sweep"):
+        sw = clegg.sweep(lf, {"gamma": [0.0, 0.5]}, [50.0], 1e-3, progress=False)
+    assert all(row["overflows"] > 0 for row in sw.rows)
+    plain = clegg.sweep(lp, {"gamma": [0.0]}, [50.0], 1e-3, progress=False)
+    assert "overflows" not in plain.rows[0]          # the double path's table is unchanged
+    with pytest.warns(clegg.FixedPointOverflowWarning, match="multitone"):
+        m = clegg.multitone_sensitivity(lf, [50.0, 120.0], [1e-3, 0.5e-3])
+    assert m.overflows > 0 and (m.overflows_single > 0).all()
+    sp = clegg.point_to_point(1e-3, v_max=0.05, a_max=2.0, j_max=500.0)     # formats of a 1 um sine: a 1 mm move
+    lf = lp.with_(arithmetic=formats(lp, [sine(2000, 50.0, 1e-6)], 12))
+    with pytest.warns(clegg.FixedPointOverflowWarning):
+        perf = clegg.setpoint_performance(lf, sp, band=1e-5, t_after=0.05)
+    assert perf.overflows > 0 and np.isfinite(perf.first_overflow_s)
+
+
+def test_the_command_fails_when_a_reported_run_overflowed(monkeypatch, capsys):
+    """The CLI's rule for results that may be wrong: an overflow warning shown during a command
+    makes it exit 1 ("failed"), after its output."""
+    from clegg import cli
+
+    def fake_check(args):
+        warnings.warn("simulate: the fixed-point controller overflowed", clegg.FixedPointOverflowWarning, stacklevel=2)
+        print("result")
+        return 0
+    monkeypatch.setattr(cli, "_cmd_check", fake_check)
+    assert cli.main(["check", "mass"]) == 1
+    err = capsys.readouterr().err
+    assert "clegg: failed: simulate: the fixed-point controller overflowed" in err

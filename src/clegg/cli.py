@@ -331,7 +331,14 @@ def _check_study_file(args):
         load(path)
 
 
+#: Warnings shown during a command whose results are then not to be trusted: the command exits 1.
+_FAILED_BY = []
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    from .arithmetic import FixedPointOverflowWarning
+    if isinstance(category, type) and issubclass(category, FixedPointOverflowWarning):
+        _FAILED_BY.append(str(message).splitlines()[0])
     print(f"clegg: warning: {str(message).splitlines()[0]}", file=file or sys.stderr)
 
 
@@ -355,9 +362,14 @@ def main(argv=None):
     old_notices = notices_on_stderr(not getattr(args, "quiet", False))  # e.g. "compiling the simulation kernel ..."
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _terminate)  # stop as Ctrl-C does: finished points stay
+    _FAILED_BY.clear()
     try:
         _check_study_file(args)
-        return args.func(args)
+        rc = args.func(args)
+        if rc == 0 and _FAILED_BY:   # a fixed-point controller overflowed in a reported result
+            print(f"clegg: failed: {_FAILED_BY[0]}", file=sys.stderr)
+            return 1
+        return rc
     except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
         # one line per problem: a study file's problems are all reported at once
         for problem in getattr(exc, "problems", None) or [str(exc).splitlines()[0] if str(exc) else type(exc).__name__]:

@@ -30,7 +30,10 @@ def loop_analysis(func=None, *, any_reset_law=False):
     """Decorate ``func(plant, controller, ..., *, loop=None)`` to take a ``Loop`` in place of the two.
 
     A ``Loop`` whose ``reset_law`` is not the zero crossing is refused (``ValueError`` naming the
-    law): the describing-function and stability analyses assume the zero-crossing law. An analysis
+    law): the describing-function and stability analyses assume the zero-crossing law. A ``Loop``
+    with ``arithmetic`` (a fixed-point controller) is refused by every analysis (``ValueError``
+    naming ``arithmetic``): they are analyses of the ideal controller, which
+    ``loop.with_(arithmetic=None)`` states explicitly. An analysis
     that does not depend on the law (the base-linear loop) is decorated with ``any_reset_law=True``.
 
     The public signature is ``func``'s without ``loop``: ``plant`` and ``controller`` are
@@ -68,6 +71,10 @@ def loop_analysis(func=None, *, any_reset_law=False):
                                 f"{name}(loop{', ' + shape if shape else ''}): {e}") from None
             if not any_reset_law:
                 require_zero_crossing(loop.reset_law, name)
+            if getattr(loop, "arithmetic", None) is not None:
+                raise ValueError(f"arithmetic: {name} analyses the ideal (double-precision) controller and does not "
+                                 f"model the loop's {loop.arithmetic}; call {name}(loop.with_(arithmetic=None), ...) "
+                                 "for the ideal controller's result, or simulate the fixed-point loop")
             bound = public.bind(loop.plant, loop.controller, *rest, **kwargs)
         else:
             try:

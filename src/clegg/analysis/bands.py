@@ -255,6 +255,11 @@ def degraded_band(sensitivity, amplitude, q=None, freqs_hz=None, *, basis="sidf"
     if c_high <= c_low:
         raise ValueError(f"c_high must be > c_low = {c_low:g}, got {c_high!r}")
     is_loop = isinstance(sensitivity, Loop)
+    if is_loop and sensitivity.arithmetic is not None:
+        raise ValueError(f"arithmetic: degraded_band predicts from the ideal (double-precision) controller's "
+                         f"sensitivity and does not model the loop's {sensitivity.arithmetic}; pass "
+                         "loop.with_(arithmetic=None) for the ideal controller's band, or use measured_degraded_band "
+                         "on a simulated S_sigma of the fixed-point loop")
     if q is None:
         if not is_loop:
             raise ValueError("q: give the quantization step (only a Loop carries its own)")

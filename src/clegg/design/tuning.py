@@ -261,7 +261,7 @@ def tune_time_regularization(loop, k_grid, freqs_hz, amplitude, *, peak_tol_db=0
     nominal = loop.with_(time_regularization=None)
     if fc_hz is not None:
         fc_hz = V.real_scalar("fc_hz", fc_hz, positive=True)
-    fc = loop_margins(nominal).fc_hz if fc_hz is None else fc_hz
+    fc = loop_margins(nominal.with_(arithmetic=None)).fc_hz if fc_hz is None else fc_hz  # the ideal design crossover
     idle = [float(k) for k in ks if hold_samples(rho_for(fc, k), loop.fs) == 0]
     if idle:  # TR asked for by name, that cannot act: a refusal, not a row equal to the no-TR one
         raise ValueError(f"k_grid: k = {', '.join(f'{k:g}' for k in idle)} give rho = 1/(2 k fc_hz) shorter than one "

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _validate as V
+from ..arithmetic import FixedPointOverflowWarning
 from ..loop import Loop
 from ..results import TableResult, import_pandas
 from ..simulation import ConvergenceWarning, DivergenceWarning
@@ -700,6 +701,11 @@ def _check_picklable(uncertainty, where):
 
 
 def _warn(res):
+    ov = res.samples.per_point.get("overflows")
+    if ov is not None and np.any(ov > 0):
+        bad = int(np.sum(np.any(ov > 0, axis=1)))
+        warnings.warn(f"monte_carlo: the fixed-point controller overflowed in {bad} of {res.n} samples; the sample "
+                      "table's column overflows says how often", FixedPointOverflowWarning, stacklevel=3)
     if res.diverged_fraction > 0:
         warnings.warn(f"monte_carlo: {round(res.diverged_fraction * res.n)} of {res.n} samples diverged "
                       "(unstable or growing loops); they count as +inf in the S_sigma percentiles and as "

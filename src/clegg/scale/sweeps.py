@@ -44,6 +44,7 @@ import numpy as np
 from .. import _validate as V
 from .._describe import with_fields
 from ..analysis.margins import loop_margins
+from ..arithmetic import FixedPointOverflowWarning
 from ..fileio import write_csv
 from ..loop import Loop
 from ..reset_law import make_law
@@ -71,7 +72,7 @@ def default_fc_hz(loop):
     if loop.reset_law.kind != "zero_crossing":
         raise ValueError(f"fc_hz: the default design crossover of k is the loop's SIDF crossover, which assumes the "
                          f"zero-crossing reset law; give fc_hz (Hz) for a loop with reset_law = {loop.reset_law!r}")
-    return loop_margins(loop).fc_hz
+    return loop_margins(loop.with_(arithmetic=None)).fc_hz    # the design crossover: the ideal controller's
 
 
 def _set_k(loop, value, fc_hz):
@@ -554,6 +555,11 @@ def sweep(loop, grid, freqs_hz, amplitude, *, out=None, resume=True, threads=Non
         bad = [{k: r[k] for k in lists} for r in rows if r["diverged"]]
         warnings.warn(f"sweep: {n_div} of {len(rows)} points diverged (first at {bad[0]}); their S_sigma is NaN "
                       "and their rows are marked diverged=True", DivergenceWarning, stacklevel=2)
+    ov = [r for r in rows if r.get("overflows", 0) > 0]
+    if ov:
+        warnings.warn(f"sweep: the fixed-point controller overflowed at {len(ov)} of {len(rows)} points (first at "
+                      f"{ {k: ov[0][k] for k in lists} }, {ov[0]['overflows']} overflows); their rows say how many "
+                      "(column overflows)", FixedPointOverflowWarning, stacklevel=2)
     return SweepResult(rows, lists, f)
 
 

@@ -313,14 +313,14 @@ def _run_cases(cases, steady, threads, max_steps, progress, what, stacklevel):
         sl = slice(o, o + f.size)
         r = {k: v[sl] for k, v in res.items()}
         warn_about(r, f, what, stacklevel=stacklevel)
-        warn_overflows(what, r["overflows"], r["first_overflow_s"], stacklevel=stacklevel)
+        ov, first = r.get("overflows", np.zeros(f.size, np.int64)), r.get("first_overflow_s", np.full(f.size, np.nan))
+        warn_overflows(what, ov, first, stacklevel=stacklevel)
         out.append(PseudoSensitivity(
             f, A, r["s_meas"], r["s_true"], r["resets_per_period"], r["converged"], r["diverged"],
             quantization_floor_db(loop.sensor.q, A), r["t_ss"],
             loop.time_regularization.w_df_max if loop.time_regularization else np.inf,
             {**loop.describe(), "amplitude": A.tolist(), "steady": opts.to_dict()}, label,
-            r["s_meas_band"], r["s_true_band"], r["n_periods"], r["period"], tuple(r["reason"]), r["overflows"],
-            r["first_overflow_s"]))
+            r["s_meas_band"], r["s_true_band"], r["n_periods"], r["period"], tuple(r["reason"]), ov, first))
     return out
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from .. import _validate as V
 from ..loop import Loop
 from ..results import TableResult
+from .fixed import warn_overflows
 from .metrics import steady_options
 from .periodic import PeriodicRun, run_periodic
 from .sinusoid import DEFAULT_MAX_STEPS, ConvergenceWarning, DivergenceWarning
@@ -178,6 +179,9 @@ class MultitoneSensitivity(TableResult):
     window_periods : common periods the Fourier coefficients are taken over.
     reasons : why the multitone run (first entry) and each single-tone run are not converged.
     settings, label : the loop's ``describe()`` with the options; name in plots.
+    overflows : overflows of a fixed-point controller (``Loop.arithmetic``) in the multitone run
+        (0 in double precision; ``FixedPointOverflowWarning`` when it or a single-tone run has any).
+    overflows_single : the same per single-tone run.
     """
 
     freqs_hz: np.ndarray
@@ -206,6 +210,8 @@ class MultitoneSensitivity(TableResult):
     reasons: tuple = field(default=(), repr=False)
     settings: dict = field(default_factory=dict, repr=False)
     label: str = ""
+    overflows: int = 0
+    overflows_single: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def s_tone_db(self):
@@ -465,6 +471,9 @@ def multitone_sensitivity(loop, freqs_hz, amplitudes, phases="schroeder", *, ste
         k = int(bad[0])
         warnings.warn(f"multitone_sensitivity: {bad.size} single-tone runs without an established steady state "
                       f"(e.g. {f[k]:g} Hz: {res[k + 1]['reason']})", ConvergenceWarning, stacklevel=2)
+    ov_single = np.array([int(o["overflows"]) for o in res[1:]], np.int64)
+    warn_overflows("multitone_sensitivity", [int(o["overflows"]) for o in res],
+                   [o["first_overflow_s"] for o in res], stacklevel=3)
     settings = {**loop.describe(), "freqs_hz": f.tolist(), "amplitudes": A.tolist(), "phases": ph.tolist(),
                 "steady": opts.to_dict(), "window_periods": window_periods,
                 "max_period_samples": int(max_period_samples)}
@@ -472,7 +481,8 @@ def multitone_sensitivity(loop, freqs_hz, amplitudes, phases="schroeder", *, ste
         f, A, ph, harm, float(f0), int(N), s_tone, s_tone_true, s_single, sigma_single, lines,
         float(m["e_max_meas"]), float(m["e_max_true"]), float(np.max(np.abs(table))), e_rms,
         float(m["resets_per_period"]), bool(m["converged"]) and not diverged, diverged, single_conv, single_div,
-        int(m["n_periods"]), int(m["period"]), int(wp), tuple(o["reason"] for o in res), settings, label)
+        int(m["n_periods"]), int(m["period"]), int(wp), tuple(o["reason"] for o in res), settings, label,
+        int(m["overflows"]), ov_single)
 
 
 __all__ = ["MultitoneSensitivity", "multitone_sensitivity", "common_period", "schroeder_phases"]

@@ -245,6 +245,9 @@ class SetpointPerformance(Result):
     setpoint : the ``SetPoint``.
     settings : the loop's ``describe()``.
     label : name in plots.
+    overflows, first_overflow_s : overflows of a fixed-point controller (``Loop.arithmetic``) in
+        the run and the time of the first (s); 0 and NaN in double precision or without any
+        (``simulate`` warns with ``FixedPointOverflowWarning``).
     """
 
     e_max_move: float
@@ -264,6 +267,8 @@ class SetpointPerformance(Result):
     setpoint: SetPoint = field(repr=False)
     settings: dict = field(default_factory=dict, repr=False)
     label: str = ""
+    overflows: int = 0
+    first_overflow_s: float = np.nan
 
     _headline = ("e_max_move", "e_rms_move", "settling_time", "settled", "band", "resets_move", "resets_after")
 
@@ -356,7 +361,7 @@ def setpoint_performance(loop, setpoint, *, n_q=2.0, band=None, t_after=None, wh
     if res.diverged:
         nan = np.nan
         return SetpointPerformance(nan, nan, nan, nan, nan, False, float(band), float(n_q), n_move, n_after, which,
-                                   True, t, e, setpoint, loop.describe(), label)
+                                   True, t, e, setpoint, loop.describe(), label, res.overflows, res.first_overflow_s)
     out_idx = np.flatnonzero(after & (ea > band))
     if out_idx.size == 0:
         settle, settled = 0.0, True
@@ -375,7 +380,7 @@ def setpoint_performance(loop, setpoint, *, n_q=2.0, band=None, t_after=None, wh
     mx, rms = stats(move)
     cmx, crms = stats(cv)
     return SetpointPerformance(mx, rms, cmx, crms, settle, settled, float(band), float(n_q), n_move, n_after, which,
-                               False, t, e, setpoint, loop.describe(), label)
+                               False, t, e, setpoint, loop.describe(), label, res.overflows, res.first_overflow_s)
 
 
 __all__ = ["SetPoint", "SetpointPerformance", "point_to_point", "scan", "setpoint_performance"]

@@ -168,8 +168,10 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
     / A), ``resets_per_period``, ``converged``, ``diverged``, ``reason`` (list of str),
     ``n_periods`` (steady-state periods the values rest on), ``period`` (detected steady-state
     period in input periods, 0 if none), ``t_ss`` (s, transient skipped), ``n_steps``,
-    ``base_linear_stable``, ``overflows`` and ``first_overflow_s`` (a fixed-point controller's
-    overflows over the whole run and the time of the first, s; 0 and NaN in double precision).
+    ``base_linear_stable``; when any point's loop has ``arithmetic``, also ``overflows`` and
+    ``first_overflow_s`` (a fixed-point controller's overflows over the whole run and the time of
+    the first, s; 0 and NaN for double-precision points), so that the tables of double-precision
+    runs keep their columns.
     """
     opts = steady if steady is not None else SteadyState()
     if not isinstance(opts, SteadyState):
@@ -188,8 +190,6 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
     res["n_periods"] = np.zeros(n, np.int64)
     res["period"] = np.zeros(n, np.int64)
     res["n_steps"] = np.zeros(n, np.int64)
-    res["overflows"] = np.zeros(n, np.int64)
-    res["first_overflow_s"] = np.full(n, np.nan)
     res["reason"] = [""] * n
     if n == 0:
         return res
@@ -261,9 +261,13 @@ def s_sigma_points(points, *, steady=None, threads=None, max_steps=DEFAULT_MAX_S
                 res["period"][i] = am.period
     for idx, pk, _ in runs:
         res["n_steps"][idx] = pk.k
-        res["overflows"][idx] = pk.overflows
-        fs = np.array([points[i].loop.fs for i in idx])
-        res["first_overflow_s"][idx] = np.where(pk.first_overflow >= 0, pk.first_overflow / fs, np.nan)
+    if any(pk.fixed for _, pk, _ in runs):
+        res["overflows"] = np.zeros(n, np.int64)
+        res["first_overflow_s"] = np.full(n, np.nan)
+        for idx, pk, _ in runs:
+            res["overflows"][idx] = pk.overflows
+            fs = np.array([points[i].loop.fs for i in idx])
+            res["first_overflow_s"][idx] = np.where(pk.first_overflow >= 0, pk.first_overflow / fs, np.nan)
     for i in np.flatnonzero(~res["base_linear_stable"]):
         note = (f"sampled base-linear loop unstable (largest |z| = {prepared[id(points[i].loop)].rho_max:.6g}): "
                 "the transient length is unknown")

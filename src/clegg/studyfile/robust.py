@@ -12,7 +12,7 @@ from .schema import StudyFileError
 
 
 def _tr_fc(loop, opt):
-    return opt.get("tr_fc_hz") or (loop_margins(loop).fc_hz if any(opt["tr_k"]) else None)
+    return opt.get("tr_fc_hz") or (loop_margins(loop.with_(arithmetic=None)).fc_hz if any(opt["tr_k"]) else None)
 
 
 def check_budget(loop, opt, out, resume):
