@@ -212,6 +212,8 @@ def test_thirty_two_bits_give_the_double_s_sigma():
     ref = clegg.pseudo_sensitivity(lp, f, A)
     got = clegg.pseudo_sensitivity(lf, f, A)
     assert (got.overflows == 0).all() and got.converged.all()
+    # each coefficient in its own binary point: |n| >= 2**30 in a 32-bit word, half a step off at most
+    assert 0 < got.settings["coefficients"]["max_coefficient_error"] <= 2.0 ** -31
     np.testing.assert_allclose(got.s_meas_db, ref.s_meas_db, atol=0.05)
     np.testing.assert_allclose(got.s_true_db, ref.s_true_db, atol=0.05)
 
@@ -314,3 +316,11 @@ def test_the_command_fails_when_a_reported_run_overflowed(monkeypatch, capsys):
     assert cli.main(["check", "mass"]) == 1
     err = capsys.readouterr().err
     assert "clegg: failed: simulate: the fixed-point controller overflowed" in err
+
+
+def test_compile_kernels_of_a_fixed_point_loop_compiles_its_kernel(sixteen_bit):
+    from clegg.simulation import paths
+    lf = mass(arithmetic=sixteen_bit["quantized"])
+    done = clegg.simulation.compile_kernels(lf)
+    assert done in ([], ["the fixed-point simulation kernel (every order)"])
+    assert paths.is_ready((paths.FIXED, 0, 0, ()), None, None)

@@ -161,7 +161,18 @@ class FixedPoint:
         return SATURATE if self.overflow == "saturate" else WRAP
 
     def state_frac_bits(self, nc):
-        """Fractional bits of each of ``nc`` controller states (an int64 array)."""
+        """Fractional bits of each controller state.
+
+        Parameters
+        ----------
+        nc : int
+            Number of states of the discretized controller.
+
+        Returns
+        -------
+        ndarray of int64
+            ``nc`` fractional bits, in the discretized controller's state order.
+        """
         fr = self.states[1]
         if isinstance(fr, tuple):
             if len(fr) != nc:

@@ -113,7 +113,13 @@ class SimulationResult(TableResult):
     def n_resets(self):
         return int(self.reset_times.size)
 
-    _headline = ("n_resets", "diverged", "diverged_at", "mode", "reset_coordinates", "decimate", "overflows")
+    _headline = ("n_resets", "diverged", "diverged_at", "mode", "reset_coordinates", "decimate")
+
+    def _summary_lines(self):
+        if self.arithmetic.get("arithmetic") != "fixed point":
+            return []
+        first = "" if not self.overflows else f", the first at t = {self.first_overflow_s:.6g} s"
+        return [f"fixed-point controller: {self.overflows} overflows{first}"]
 
     def __iter__(self):
         """``t, y = res``, as python-control's ``TimeResponseData`` of a SISO system unpacks

@@ -77,7 +77,7 @@ def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None,
     _check_tables(packed, idx, target)
     threads = int(threads or numba.get_num_threads())
     L = packed.layout
-    order_key = (L.npl, L.nc)
+    order_key = _work_key(packed.fixed, (L.npl, L.nc))
     while True:
         k = packed.k[idx]
         live = (k < target) & ~packed.diverged[idx]
@@ -118,6 +118,12 @@ class _Call:
     @property
     def ready(self):
         return paths.is_ready(self.key, self.dispatcher, self.args)
+
+
+def _work_key(fixed, orders):
+    """The key the work of a batch is counted under (``paths.count``): its orders, or the
+    fixed-point kernel's own (whose work pays for no unrolled compile)."""
+    return (paths.FIXED,) if fixed else orders
 
 
 def _check_fixed(packed, generic, lanes):
@@ -304,7 +310,7 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, d
         generic = V.boolean("generic", generic)
     _check_fixed(pk, generic, None)
     act, tgt = np.zeros(1, np.int64), np.full(1, N, np.int64)
-    order_key = arrays.orders
+    order_key = _work_key(pk.fixed, arrays.orders)
     while pk.IS[0, pack.J_K] < N and pk.IS[0, pack.J_STATUS] != pack.DIVERGED:
         k0 = int(pk.IS[0, pack.J_K])
         _run(_choose_scalar(pk, act, tgt, 1, generic, N - k0 + paths.steps_run(order_key)))
@@ -329,6 +335,9 @@ def compile_kernels(loop, *, lanes=True):
     Without this, a loop whose orders have no compiled unrolled kernel runs on the generic
     kernel (the same numbers, about ``GENERIC_COST`` times the time per step), and the unrolled
     kernel is compiled by the first run long enough to pay for its compile.
+
+    A loop with ``arithmetic`` (fixed point) runs the fixed-point kernel only: it is compiled
+    instead (once for every order; ``lanes`` does not apply).
 
     Parameters
     ----------
@@ -358,6 +367,9 @@ def compile_kernels(loop, *, lanes=True):
     npl, nc = a.orders
     done = []
     before = len(paths.compiled())
+    if a.fixed is not None:   # a fixed-point loop runs one kernel only, the same for every order
+        advance(Packed([a], amp=[1.0], fT=[0.01], capacity=1), [0], 8, threads=1)
+        return ["the fixed-point simulation kernel (every order)"] if len(paths.compiled()) > before else []
     pk = Packed([a], amp=[1.0], fT=[0.01], capacity=1)
     advance(pk, [0], 8, threads=1, generic=False, lanes=False)
     if lanes:

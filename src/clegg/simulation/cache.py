@@ -25,8 +25,10 @@ class KernelCacheWarning(RuntimeWarning):
 
 _warned = False
 #: The modules of ``clegg.simulation`` whose text is compiled into the kernels: a kernel's own
-#: module and every module whose functions it inlines or whose constants it reads.
-KERNEL_SOURCES = ("pack.py", "products.py", "rng.py", "step.py", "scalar.py", "lanes.py")
+#: module and every module whose functions it inlines or whose constants it reads (the fixed-point
+#: kernel's rounding and overflow codes are ``clegg.arithmetic``'s).
+KERNEL_SOURCES = ("pack.py", "products.py", "rng.py", "step.py", "scalar.py", "lanes.py", "fixed_step.py", "fixed.py",
+                  "../arithmetic.py")
 #: Suffix of the stamp file beside a module's cache files (``<module>.<suffix>``).
 STAMP_SUFFIX = "clegg-sources"
 _stamp = None

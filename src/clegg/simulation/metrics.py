@@ -18,7 +18,7 @@ from ..results import TableResult
 from ..sensor import quantizer_step
 from . import DEFAULT_MAX_BYTES, simulate
 from .batch import trace_bytes
-from .fixed import warn_overflows
+from .fixed import coefficient_report, warn_overflows
 from .sinusoid import DEFAULT_MAX_STEPS, SigmaPoint, estimate_steps, s_sigma_points, warn_about
 from .steady import SteadyState
 
@@ -43,7 +43,9 @@ class PseudoSensitivity(TableResult):
     floor_db : quantization floor ``20 log10(Q/A)`` per frequency (``-inf`` without quantizer).
     t_ss : transient skipped at each frequency, s.
     w_df_max : SIDF validity limit ``pi/rho`` in rad/s.
-    settings : the loop's ``describe()`` with the amplitude and the ``SteadyState`` options used.
+    settings : the loop's ``describe()`` with the amplitude and the ``SteadyState`` options used
+        (and, for a fixed-point loop, ``coefficients``: its ``max_coefficient_error`` and
+        ``zeroed_coefficients``).
     label : name of the result in plots and legends.
     s_meas_band, s_true_band : (n, 3) arrays, the 5 %, 50 % and 95 % quantiles of the per-period
         maxima of ``|e|`` / A over the steady state: the spread of a quantized loop's steady state.
@@ -280,6 +282,14 @@ def pseudo_sensitivity_batch(cases, *, steady=None, threads=None, max_steps=DEFA
     return _run_cases(cases, steady, threads, max_steps, progress, what, 4)
 
 
+def _coefficients(loop):
+    """``{"coefficients": ...}`` of a fixed-point loop (``fixed.coefficient_report``), else ``{}``."""
+    if loop.arithmetic is None:
+        return {}
+    from .batch import loop_arrays
+    return {"coefficients": coefficient_report(loop_arrays(loop))}
+
+
 def _run_cases(cases, steady, threads, max_steps, progress, what, stacklevel):
     if not isinstance(cases, (list, tuple)):
         raise TypeError(f"cases must be a list of (loop, freqs_hz, amplitude, label), got {type(cases).__name__}")
@@ -319,7 +329,7 @@ def _run_cases(cases, steady, threads, max_steps, progress, what, stacklevel):
             f, A, r["s_meas"], r["s_true"], r["resets_per_period"], r["converged"], r["diverged"],
             quantization_floor_db(loop.sensor.q, A), r["t_ss"],
             loop.time_regularization.w_df_max if loop.time_regularization else np.inf,
-            {**loop.describe(), "amplitude": A.tolist(), "steady": opts.to_dict()}, label,
+            {**loop.describe(), "amplitude": A.tolist(), "steady": opts.to_dict(), **_coefficients(loop)}, label,
             r["s_meas_band"], r["s_true_band"], r["n_periods"], r["period"], tuple(r["reason"]), ov, first))
     return out
 
