@@ -283,8 +283,8 @@ def test_the_analyses_of_the_ideal_controller_refuse_a_fixed_point_loop(sixteen_
 
 @pytest.mark.filterwarnings("ignore:setpoint_performance:RuntimeWarning")   # the overflowing loop does not settle
 def test_sweep_multitone_and_setpoint_rows_carry_the_overflows():
-    """Every driver reports a fixed-point loop's overflows: a sweep's rows, the multitone result
-    and the set-point result (formats 8x too small: overflows; each warns)."""
+    """Every driver reports a fixed-point loop's overflows: a sweep's rows, Monte Carlo samples,
+    the multitone result and the set-point result (formats 8x too small: overflows; each warns)."""
     lp = mass(sensor=clegg.Sensor())
     t, r = sine(2000, 50.0)
     lf = lp.with_(arithmetic=formats(lp, [(t, r)], 12, shrink=8.0))
@@ -296,6 +296,10 @@ def test_sweep_multitone_and_setpoint_rows_carry_the_overflows():
     with pytest.warns(clegg.FixedPointOverflowWarning, match="multitone"):
         m = clegg.multitone_sensitivity(lf, [50.0, 120.0], [1e-3, 0.5e-3])
     assert m.overflows > 0 and (m.overflows_single > 0).all()
+    unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2))
+    with pytest.warns(clegg.FixedPointOverflowWarning, match="monte_carlo"):
+        mc = clegg.monte_carlo(lf, unc, [50.0], 1e-3, n=3, progress=False)
+    assert (mc.samples.per_point["overflows"] > 0).all()
     sp = clegg.point_to_point(1e-3, v_max=0.05, a_max=2.0, j_max=500.0)     # formats of a 1 um sine: a 1 mm move
     lf = lp.with_(arithmetic=formats(lp, [sine(2000, 50.0, 1e-6)], 12))
     with pytest.warns(clegg.FixedPointOverflowWarning):

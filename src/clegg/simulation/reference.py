@@ -67,6 +67,9 @@ def reference_system(loop):
     c = loop.controller
     if loop.sensor.noise_level > 0:
         raise ValueError("the reference has no sensor noise")
+    if loop.arithmetic is not None:
+        raise ValueError("arithmetic: the reference runs the controller in double precision; use "
+                         "loop.with_(arithmetic=None)")
     if c.is_shaped:
         raise ValueError("the reference has no reset-shaping filter (its trigger is C_pre's output)")
     Pd = control.c2d(control.ss(loop.plant), T, "zoh")
