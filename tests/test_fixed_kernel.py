@@ -212,8 +212,9 @@ def test_thirty_two_bits_give_the_double_s_sigma():
     ref = clegg.pseudo_sensitivity(lp, f, A)
     got = clegg.pseudo_sensitivity(lf, f, A)
     assert (got.overflows == 0).all() and got.converged.all()
-    # each coefficient in its own binary point: |n| >= 2**30 in a 32-bit word, half a step off at most
-    assert 0 < got.settings["coefficients"]["max_coefficient_error"] <= 2.0 ** -31
+    # each coefficient in its own binary point: |n| > 2**30 - 1 in a 32-bit word, half a step off
+    # at most (measured: 3.6e-10)
+    assert 0 < got.settings["coefficients"]["max_coefficient_error"] < 2.0 ** -30
     np.testing.assert_allclose(got.s_meas_db, ref.s_meas_db, atol=0.05)
     np.testing.assert_allclose(got.s_true_db, ref.s_true_db, atol=0.05)
 

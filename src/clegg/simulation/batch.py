@@ -19,6 +19,10 @@ from .pack import OVERFLOW_BOUND, LoopArrays, Packed, sampled_closed_loop  # noq
 STEPS_PER_CALL = 10_000_000
 #: Smallest slice a loop is advanced by in one call (keeps the per-call overhead negligible).
 MIN_SLICE = 4096
+#: Loop-steps of the fixed-point kernel per call are ``STEPS_PER_CALL`` divided by this: it runs
+#: a loop-step in about 26x the unrolled kernel's time (1.2e6 against 3.1e7 loop-steps per
+#: CPU-second on the mass loop), so that a call still takes about the same time.
+FIXED_STEP_COST = 25
 #: The compiled functions whose cache files are rebuilt when numba finds them damaged or compiled
 #: from other sources (``cache.ensure_fresh``; the files of a function's whole module are deleted,
 #: so one function of ``pack``, ``step`` and ``rng`` stands for theirs).
@@ -145,17 +149,19 @@ def _fixed_call(packed, act, tgt, threads):
 
 def _call_fixed(packed, act, tgt, threads, zp, zc):
     """One fixed-point kernel call: every loop advanced by at most one time slice."""
-    k_stop, order, n_chunks = _slices(packed, act, tgt, threads)
+    k_stop, order, n_chunks = _slices(packed, act, tgt, threads, max(1, STEPS_PER_CALL // FIXED_STEP_COST))
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.FP, packed.FS, packed.stats, packed.trace,
             packed.trace_reset, packed.r_tab, packed.d_tab, order, k_stop, n_chunks, zp, zc)
     with kernel_threads(n_chunks):
         call_rebuilding(fixed.run_batch_fixed, _DISPATCHERS, *args)
 
 
-def _slices(packed, act, tgt, threads):
+def _slices(packed, act, tgt, threads, steps_per_call=None):
     """``(k_stop, order, n_chunks)`` of one scalar or fixed-point call: every loop of ``act``
-    advanced by at most one time slice, the longest first."""
-    slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
+    advanced by at most one time slice (``steps_per_call`` loop-steps together, default
+    ``STEPS_PER_CALL``), the longest first."""
+    per_call = STEPS_PER_CALL if steps_per_call is None else steps_per_call
+    slice_ = max(MIN_SLICE, per_call // act.size)
     k_stop = packed.k.copy()
     k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
     todo = k_stop[act] - packed.k[act]
