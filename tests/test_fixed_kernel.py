@@ -329,3 +329,25 @@ def test_compile_kernels_of_a_fixed_point_loop_compiles_its_kernel(sixteen_bit):
     done = clegg.simulation.compile_kernels(lf)
     assert done in ([], ["the fixed-point simulation kernel (every order)"])
     assert paths.is_ready((paths.FIXED, 0, 0, ()), None, None)
+
+
+def test_the_compile_notice_names_the_fixed_point_kernel():
+    from clegg.simulation import compile_notice
+    text = compile_notice.message(2, 4, "fixed", "fixed")
+    assert text.startswith("compiling the fixed-point simulation kernel") and "every plant and controller order" in text
+
+
+@pytest.mark.filterwarnings("ignore::clegg.FixedPointOverflowWarning")   # formats of a 10 Hz sine: a few at 150 Hz
+def test_a_batch_of_fixed_point_and_double_loops_runs_each_in_its_arithmetic(sixteen_bit):
+    """pseudo_sensitivity_batch with a fixed-point and a double loop of the same orders: two
+    kernel batches (LoopArrays.batch_key), each case equal to its own pseudo_sensitivity."""
+    lp = mass()
+    lf = lp.with_(arithmetic=sixteen_bit["quantized"])
+    f = [20.0, 150.0]
+    from clegg.simulation.metrics import pseudo_sensitivity_batch
+    both = pseudo_sensitivity_batch([(lf, f, 1e-3, "fixed"), (lp, f, 1e-3, "double")])
+    for got, loop in zip(both, (lf, lp)):
+        alone = clegg.pseudo_sensitivity(loop, f, 1e-3)
+        np.testing.assert_array_equal(got.s_meas, alone.s_meas)
+        np.testing.assert_array_equal(got.s_true, alone.s_true)
+    assert not np.array_equal(both[0].s_meas_band, both[1].s_meas_band)
