@@ -161,7 +161,18 @@ class FixedPoint:
         return SATURATE if self.overflow == "saturate" else WRAP
 
     def state_frac_bits(self, nc):
-        """Fractional bits of each of ``nc`` controller states (an int64 array)."""
+        """Fractional bits of each controller state.
+
+        Parameters
+        ----------
+        nc : int
+            Number of states of the discretized controller.
+
+        Returns
+        -------
+        ndarray of int64
+            ``nc`` fractional bits, in the discretized controller's state order.
+        """
         fr = self.states[1]
         if isinstance(fr, tuple):
             if len(fr) != nc:
@@ -193,6 +204,18 @@ class FixedPoint:
                 f"{self.output[0]}/{self.output[1]} (word/fractional bits); coefficients {self.coefficient_bits}-bit, "
                 f"{cf}; sums {self.accumulator_bits}-bit, {self.guard_bits} guard bits; {self.rounding}, "
                 f"{self.overflow}")
+
+
+class FixedPointWarning(RuntimeWarning):
+    """A fixed-point controller is not the designed one: a nonzero coefficient of the discretized
+    controller rounds to 0 in its word (``FixedPoint.coefficient_bits``), or (the subclass
+    ``FixedPointOverflowWarning``) a run overflowed."""
+
+
+class FixedPointOverflowWarning(FixedPointWarning):
+    """A fixed-point controller overflowed in a run: a value left its word and was saturated or
+    wrapped (``FixedPoint.overflow``). The results are those of the target with those overflows;
+    the run's ``overflows`` and ``first_overflow_s`` say how many and when."""
 
 
 def check_arithmetic(value):
