@@ -69,6 +69,11 @@ def compile_shared(export, out=None, flags=EXACT_FLAGS + STRICT_FLAGS, cc=None):
 class CompiledController:
     """An exported controller compiled and loaded with ctypes: ``init``, ``step``, ``run``.
 
+    For an integer export (``precision == "fixed"``) ``step`` and ``run`` take the error in the
+    input format's integers ``E`` and return the integer outputs ``U``; ``input`` and ``output``
+    call ``NAME_input`` / ``NAME_output``; ``x`` is the integer state and ``overflows`` the
+    state's overflow counter.
+
     Parameters
     ----------
     export : CExport
@@ -79,14 +84,20 @@ class CompiledController:
     def __init__(self, export, library=None):
         lib_path = Path(library) if library is not None else compile_shared(export)
         self.export = export
-        self._real = ctypes.c_float if export.precision == "single" else ctypes.c_double
-        self._dtype = np.float32 if export.precision == "single" else np.float64
+        self.fixed = export.precision == "fixed"
+        if self.fixed:
+            self._real, self._dtype = ctypes.c_int32, np.int32
+        elif export.precision == "single":
+            self._real, self._dtype = ctypes.c_float, np.float32
+        else:
+            self._real, self._dtype = ctypes.c_double, np.float64
 
         armed = [("armed", ctypes.c_int)] if export.loop["reset_law"]["law"] == "hysteresis" else []
+        counter = [("overflows", ctypes.c_uint64)] if self.fixed else []
 
         class State(ctypes.Structure):
             _fields_ = [("x", self._real * export.nstates), ("last_sign", ctypes.c_int),
-                        ("since", ctypes.c_ulong)] + armed
+                        ("since", ctypes.c_ulong)] + armed + counter
 
         self.lib = ctypes.CDLL(str(lib_path))
         n = export.name
@@ -98,6 +109,11 @@ class CompiledController:
         self._step.argtypes, self._step.restype = [ptr, self._real], self._real
         rp = ctypes.POINTER(self._real)
         self._run.argtypes, self._run.restype = [ptr, rp, rp, ctypes.c_size_t], None
+        if self.fixed:
+            self._input = getattr(self.lib, f"{n}_input")
+            self._input.argtypes, self._input.restype = [ptr, ctypes.c_double], ctypes.c_int32
+            self._output = getattr(self.lib, f"{n}_output")
+            self._output.argtypes, self._output.restype = [ctypes.c_int32], ctypes.c_double
         self.state = State()
         self.init()
 
@@ -106,17 +122,38 @@ class CompiledController:
         self._init(ctypes.byref(self.state))
 
     def step(self, e):
-        """``NAME_step`` for one error sample."""
-        return float(self._step(ctypes.byref(self.state), e))
+        """``NAME_step`` for one error sample (an integer ``E`` for an integer export)."""
+        r = self._step(ctypes.byref(self.state), e)
+        return int(r) if self.fixed else float(r)
 
     def run(self, e):
-        """``NAME_run`` over an array (converted to the export's precision); returns ``u`` as float64."""
+        """``NAME_run`` over an array (converted to the export's type); returns ``u`` as float64, or
+        ``U`` as int64 for an integer export (whose ``e`` must be integers of ``int32_t``)."""
+        if self.fixed:
+            ev = np.asarray(e)
+            if ev.dtype.kind not in "iu" or (ev.size and (ev.min() < -2**31 or ev.max() > 2**31 - 1)):
+                raise ValueError("e: an integer export's run takes integers of int32_t (the error in the input "
+                                 "format)")
         ev = np.ascontiguousarray(e, dtype=self._dtype)
         u = np.empty_like(ev)
         rp = ctypes.POINTER(self._real)
         self._run(ctypes.byref(self.state), ev.ctypes.data_as(rp), u.ctypes.data_as(rp), ev.size)
-        return u.astype(float)
+        return u.astype(np.int64 if self.fixed else float)
+
+    def input(self, e):
+        """Integer export: ``NAME_input``, the double ``e`` as the input format's integer ``E``."""
+        return int(self._input(ctypes.byref(self.state), float(e)))
+
+    def output(self, U):
+        """Integer export: ``NAME_output``, the integer ``U`` as the double ``u``."""
+        return float(self._output(int(U)))
 
     @property
     def x(self):
-        return np.array(self.state.x[:], dtype=float)
+        """The state's ``x`` (int64 for an integer export, else float64)."""
+        return np.array(self.state.x[:], dtype=np.int64 if self.fixed else float)
+
+    @property
+    def overflows(self):
+        """Integer export: the state's overflow counter."""
+        return int(self.state.overflows)

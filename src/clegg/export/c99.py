@@ -5,7 +5,8 @@ the order-of-evaluation contract in ``clegg.simulation.step``) with the loop's d
 coefficients (``clegg.simulation.pack.loop_arrays``) written as C99 hexadecimal floating
 literals, every sum in the contract's order, so that in double precision it returns clegg's
 ``u`` bit for bit. The C text lives in ``templates/`` (package data); this module only
-writes the expressions, the comments and the operation count into it.
+writes the expressions, the comments and the operation count into it. A loop with
+``arithmetic=FixedPoint(...)`` is written as integer C (``clegg.export.fixed_c``).
 """
 from __future__ import annotations
 
@@ -18,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _validate as V
 from ..loop import Loop
 from ..simulation.batch import loop_arrays
 
 PRECISIONS = ("double", "single")
+#: ``precision`` of the export of a loop with ``arithmetic=FixedPoint(...)``: integer C.
+FIXED = "fixed"
 #: The hold counter is a C ``unsigned long`` (at least 32 bits) saturated at ``hold_samples + 1``.
 MAX_HOLD = 2**32 - 2
 _C_KEYWORDS = {
@@ -84,7 +86,8 @@ class CExport:
         ``NAME.h`` and ``NAME.c``.
     name : str
         C prefix of every identifier.
-    precision : {"double", "single"}
+    precision : {"double", "single", "fixed"}
+        ``"fixed"``: integer C of a loop with ``arithmetic=FixedPoint(...)``.
     nstates, hold_samples, delay : int
         Controller states, time-regularization hold in samples, computational delay in samples.
     ops : OpCount
@@ -98,7 +101,13 @@ class CExport:
     coefficients : dict
         Range of the step's coefficients (``coefficient_range``): ``n_nonzero``, ``min_abs``,
         ``max_abs`` and, in single precision, ``max_rel_rounding`` (largest relative error of a
-        coefficient rounded to float).
+        coefficient rounded to float), in fixed point ``max_rel_quantization`` (of a coefficient
+        quantized to its integer).
+    arithmetic : dict or None
+        Fixed point: the formats (``FixedPoint.describe()``) with the fractional bits of the input
+        ``f_in``, of each state ``f_x`` and of the output ``f_out``, the ``guard_bits``, the law's
+        ``delta`` at the trigger's scale and ``max_rel_error`` of the coefficients; ``None``
+        otherwise.
     """
 
     header: Path
@@ -112,10 +121,12 @@ class CExport:
     ops_no_reset: OpCount
     loop: dict
     coefficients: dict
+    arithmetic: dict = None
 
     def summary(self):
         """Lines for the command line: files, the cost of one step and the coefficients' range."""
-        return [f"wrote {self.header} and {self.source} ({self.precision} precision, "
+        what = "fixed point, integer C" if self.precision == FIXED else f"{self.precision} precision"
+        return [f"wrote {self.header} and {self.source} ({what}, "
                 f"{self.nstates} states, hold {self.hold_samples} samples)",
                 f"one step, worst case (with a reset): {self.ops}",
                 f"one step without a reset: {self.ops_no_reset}",
@@ -153,6 +164,8 @@ def _range_text(r):
             + (f" (a span of {r['max_abs'] / r['min_abs']:.3g})" if r["min_abs"] else ""))
     if "max_rel_rounding" in r:
         text += f"; rounded to float, each within {r['max_rel_rounding']:.2g} (relative)"
+    if "max_rel_quantization" in r:
+        text += f"; quantized, each within {r['max_rel_quantization']:.2g} (relative)"
     return text
 
 
@@ -400,7 +413,25 @@ def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordina
             "init_extra": "\n    s->armed = 0;" if kind == "hysteresis" else ""}
 
 
-def render(loop, name="reset_ctrl", precision="double"):
+def _precision(loop, precision):
+    """The export's precision: ``"fixed"`` for a fixed-point loop, else ``precision``
+    (``None``: ``"double"``)."""
+    if precision is not None and (not isinstance(precision, str) or precision not in (*PRECISIONS, FIXED)):
+        raise ValueError(f"precision must be one of {[*PRECISIONS, FIXED]} or None (the loop's own: 'fixed' for a "
+                         f"loop with arithmetic, else 'double'), got {precision!r}")
+    if loop.arithmetic is not None:
+        if precision not in (None, FIXED):
+            raise ValueError(f"precision={precision!r}: this loop's controller runs in fixed point "
+                             f"(loop.arithmetic = {loop.arithmetic}); its export is integer C: leave precision out "
+                             "(or give 'fixed'), or export loop.with_(arithmetic=None)")
+        return FIXED
+    if precision == FIXED:
+        raise ValueError("precision='fixed' needs a loop with arithmetic=clegg.FixedPoint(...); this one runs in "
+                         "double precision (give 'double' or 'single')")
+    return "double" if precision is None else precision
+
+
+def render(loop, name="reset_ctrl", precision=None):
     """The text of ``NAME.h`` and ``NAME.c`` for ``loop`` without writing files.
 
     Returns ``(header text, source text, info)``, ``info`` the fields of ``CExport`` other than
@@ -410,11 +441,15 @@ def render(loop, name="reset_ctrl", precision="double"):
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
     name = _check_name(name)
-    V.choice("precision", precision, set(PRECISIONS))
+    precision = _precision(loop, precision)
     a = loop_arrays(loop)
     if a.hold_samples > MAX_HOLD:
         raise ValueError(f"the time-regularization hold of {a.hold_samples} samples (rho = {loop.rho:g} s at fs = "
                          f"{loop.fs:g} Hz) exceeds {MAX_HOLD}, the largest the C counter holds")
+    if precision == FIXED:
+        from . import fixed_c
+        from .stepper import fixed_arrays
+        return fixed_c.render(loop, a, fixed_arrays(loop, a), name)
     n = a.Ka.shape[0]
     code, ops, ops_no_reset = _step_code(a, name, precision, loop.reset_law.kind)
     real = "float" if precision == "single" else "double"
@@ -467,7 +502,7 @@ def _loop_dict(loop, a):
             "max_abs_z": st.max_abs_z}
 
 
-def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
+def export_c(loop, out_dir, name="reset_ctrl", precision=None):
     """Write the loop's sampled reset controller as C99: ``out_dir/NAME.h`` and ``out_dir/NAME.c``.
 
     The code has a state struct ``NAME_state``, ``NAME_init``, ``NAME_step`` (one sample:
@@ -489,14 +524,23 @@ def export_c(loop, out_dir, name="reset_ctrl", precision="double"):
         Folder (created if missing); existing ``NAME.h``/``NAME.c`` are overwritten.
     name : str
         Prefix of the files and of every C identifier (a C identifier, at most 31 characters).
-    precision : {"double", "single"}
+    precision : {None, "double", "single", "fixed"}
+        ``None`` (default): ``"double"``, or ``"fixed"`` for a loop with ``arithmetic``.
         ``"single"``: ``float`` coefficients and arithmetic, for targets without a double FPU
-        (not bit-identical with the simulation; the tests measure the deviation).
+        (not bit-identical with the simulation; the tests measure the deviation). ``"fixed"``:
+        integer C99 of ``loop.arithmetic`` (``clegg.FixedPoint``): ``int32_t`` signals and
+        coefficients, ``int64_t`` products and sums, the step
+        ``int32_t NAME_step(NAME_state *s, int32_t E)`` on the error in the input format,
+        returning the output in the output format, an overflow counter in the state, and
+        helpers ``NAME_input`` / ``NAME_output`` between those integers and doubles; bit for bit
+        ``clegg.simulation.fixed_step.controller_step_fixed`` (``ControllerStepper``) on every
+        C99 compiler (``docs/notes/fixed-point-export.md``).
 
     Returns
     -------
     CExport
-        Paths, operation counts (``ops``: worst case) and the loop's description.
+        Paths, operation counts (``ops``: worst case), the loop's description and, in fixed
+        point, its formats (``arithmetic``).
 
     Examples
     --------
