@@ -63,3 +63,71 @@ def run(loop, f_hz=20.0, n=N):
         res = clegg.simulate(loop, t, amp * np.sin(2 * np.pi * f_hz * t))
     assert res.n_resets > 10, "a test run must exercise the reset"
     return res
+
+
+# ----------------------------------------------------------------------------- fixed point
+
+#: Reset laws of the fixed-point cases (delta in the trigger's unit: the mass loop's trigger is e).
+FIXED_LAWS = {"zero_crossing": lambda amp: clegg.ZeroCrossing(), "band": lambda amp: clegg.ResetBand(0.2 * amp),
+              "hysteresis": lambda amp: clegg.Hysteresis(0.3 * amp), "sector": lambda amp: clegg.SectorReset(0.0)}
+FIXED_AMP = 1e-4     # the error's sinusoid, m (the mass loop's scale)
+
+
+def fixed_errors(n=20000, amp=FIXED_AMP, seed=5):
+    """A long error sequence: a slow sinusoid (resets at its crossings), a faster one, white noise
+    and a few spikes of 30 x the amplitude (they overflow the input word and kick the states)."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(n)
+    e = amp * (np.sin(2 * np.pi * 0.002 * k) + 0.3 * np.sin(2 * np.pi * 0.031 * k)) \
+        + 0.05 * amp * rng.standard_normal(n)
+    spikes = rng.choice(n, size=max(1, n // 2000), replace=False)
+    e[spikes] += 30 * amp * rng.choice([-1.0, 1.0], size=spikes.size)
+    return e
+
+
+def fixed_loop(law="zero_crossing", rounding="round", overflow="saturate", coords="tustin", tr=True, delay=0,
+               word=16, squeeze=4.0, accumulator_bits=None, guard_bits=None):
+    """The mass loop with a ``FixedPoint`` of ``word``-bit words sized from a double-precision run
+    on ``fixed_errors()``: the input and the output with one bit of headroom over their largest
+    value without the spikes, the states ``squeeze`` x too small (they overflow), sums of
+    ``word + 12`` bits (6 guard bits) unless given."""
+    loop = paper_loop("mass", coords, delay=delay, tr=tr, noise=False).with_(reset_law=FIXED_LAWS[law](FIXED_AMP))
+    es = fixed_errors()
+    st = clegg.ControllerStepper(loop)
+    u, xmax = 0.0, np.zeros(st.nstates)
+    for chunk in np.array_split(np.clip(es, -1.5 * FIXED_AMP, 1.5 * FIXED_AMP), 200):
+        u = max(u, float(np.max(np.abs(st.run(chunk)))))
+        xmax = np.maximum(xmax, np.abs(st.state.x))
+    xmax = np.where(xmax > 0, xmax / squeeze, 1.0)
+
+    def frac(m):
+        return int(word - 2 - np.floor(np.log2(m)))
+
+    fp = clegg.FixedPoint(word, frac(1.5 * FIXED_AMP), states=(word, [frac(m) for m in xmax]),
+                          output=(word, frac(u)),
+                          accumulator_bits=word + 12 if accumulator_bits is None else accumulator_bits,
+                          guard_bits=guard_bits, rounding=rounding, overflow=overflow)
+    return loop.with_(arithmetic=fp)
+
+
+def fixed_reference(loop, e):
+    """A plain Python loop over ``controller_step_fixed`` (the one integer step) on the errors ``e``
+    (floats), from the loop's freshly quantized coefficients: per sample ``U``, the state ``X``
+    after it, whether it reset, and the overflows counted so far."""
+    from clegg.simulation import fixed_step, pack
+    a = pack.loop_arrays(loop)
+    fc = fixed_step.fixed_coefficients(a, loop.arithmetic)
+    C, SH = fixed_step.step_arguments(fc)
+    X = np.zeros(a.Ka.shape[0], np.int64)
+    ls, armed, k_last, total = 0.0, 0.0, pack.NO_RESET_YET, 0
+    U, Xs, resets, ovs = [], [], [], []
+    for k, ek in enumerate(e):
+        _, Uk, X, r, ls, armed, k_last, ov = fixed_step.controller_step_fixed(
+            C, SH, a.law, fc.delta, X, float(ek), ls, armed, k, k_last, a.hold_samples, fc.f_in, fc.f_out, fc.guard,
+            fc.words, fc.rounding, fc.overflow)
+        total += ov
+        U.append(int(Uk))
+        Xs.append(X.copy())
+        resets.append(bool(r))
+        ovs.append(total)
+    return np.array(U, np.int64), np.array(Xs), np.array(resets), np.array(ovs), fc

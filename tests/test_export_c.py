@@ -9,11 +9,11 @@ import subprocess
 import numpy as np
 import pytest
 from bad_input_cases import refuses, stage
-from export_cases import other_loop, paper_loop, run
+from export_cases import FIXED_LAWS, fixed_errors, fixed_loop, fixed_reference, other_loop, paper_loop, run
 
 import clegg
 from clegg.cli import main
-from clegg.export import build, c99
+from clegg.export import build, c99, fixed_c
 from clegg.simulation.pack import loop_arrays
 
 try:
@@ -252,6 +252,225 @@ def test_cli_export_mistakes_are_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
+# ---------------------------------------------------------------- fixed point
+#: (law, rounding, overflow, reset coordinates, delay): every law under both roundings and both
+#: overflow behaviours, TR on, delay 0 and 1 among them. Tustin coordinates: in 'physical' ones
+#: the mass loop's reset map has round-off entries of 1e-20 and less, which fixed_coefficients
+#: refuses (their products would be shifted by more than 62 bits).
+FIXED_CASES = [(law, rnd, ov, "tustin", (i + j) % 2)
+               for i, law in enumerate(FIXED_LAWS) for j, (rnd, ov) in
+               enumerate([("round", "saturate"), ("round", "wrap"), ("floor", "saturate"), ("floor", "wrap")])]
+
+
+def _fixed_step_body(src, name):
+    return src[src.index(f"int32_t {name}_step("):src.index(f"void {name}_run(")]
+
+
+@needs_cc
+@pytest.mark.parametrize("law, rounding, overflow, coords, delay", FIXED_CASES,
+                         ids=["-".join(map(str, c)) for c in FIXED_CASES])
+def test_integer_c_equals_the_integer_step_bit_for_bit(law, rounding, overflow, coords, delay, tmp_path):
+    """Oracles: a plain Python loop over clegg.simulation.fixed_step.controller_step_fixed
+    (export_cases.fixed_reference) and ControllerStepper. Integers, so equal with no tolerance:
+    on 20 000 samples (sinusoids, noise, spikes beyond the 16-bit input word; states sized too
+    small so that they overflow; TR on) NAME_run gives the same U, and NAME_step sample by sample
+    the same state X, reset instants and overflow count; on the double errors, NAME_input then
+    NAME_step gives the integer step's float path (its input conversion) exactly. Compiled with
+    the strict warnings (-Wall -Wextra -Werror -pedantic)."""
+    loop = fixed_loop(law, rounding, overflow, coords, delay=delay)
+    es = fixed_errors()
+    fc = clegg.ControllerStepper(loop).coefficients
+    E = np.clip(np.floor(es * 2.0 ** fc.f_in + 0.5), -2 ** 31, 2 ** 31 - 1).astype(np.int64)
+    assert np.abs(E).max() > 2 ** 15                                  # beyond the input word
+    U, X, resets, ovs, _ = fixed_reference(loop, E * 2.0 ** -fc.f_in)  # exactly E after conversion
+    assert resets.sum() > 20 and ovs[-1] > 0, (resets.sum(), ovs[-1])
+    ex = clegg.export_c(loop, tmp_path, name="fx")
+    assert ex.precision == "fixed" and ex.delay == delay and ex.hold_samples == loop.hold_samples > 0
+    c = build.CompiledController(ex)
+    np.testing.assert_array_equal(c.run(E), U)
+    st = clegg.ControllerStepper(loop)
+    np.testing.assert_array_equal(st.run_counts(E), U)
+    np.testing.assert_array_equal(c.x, st.state.X)
+    assert c.overflows == st.overflows == ovs[-1]
+    assert c.state.last_sign == st.state.last_sign
+    c.init()
+    for k in range(E.size):   # after a reset the hold counter is 1; else above (hold > 0, it starts at hold + 1)
+        assert (c.step(int(E[k])), c.overflows, c.state.since == 1) == (U[k], ovs[k], resets[k]), k
+        np.testing.assert_array_equal(c.x, X[k])
+    # the double errors through NAME_input: the integer step's own input conversion
+    Uf, Xf, _, ovf, _ = fixed_reference(loop, es[:5000])
+    c.init()
+    Uc = [c.step(c.input(e)) for e in es[:5000]]
+    np.testing.assert_array_equal(Uc, Uf)
+    assert c.overflows == ovf[-1] and np.array_equal(c.x, Xf[-1])
+    st.reset_state()
+    np.testing.assert_array_equal([c.output(u) for u in Uc], st.run(es[:5000]))
+
+
+@needs_cc
+@pytest.mark.parametrize("rounding", ["round", "floor"])
+@pytest.mark.parametrize("overflow", ["saturate", "wrap"])
+def test_integer_primitives_equal_fixed_step(rounding, overflow, tmp_path):
+    """The C helpers NAME_shr, NAME_fit, NAME_shift_fit and NAME_mac (a program that includes
+    NAME.c) against fixed_step's shift, fit, shift_fit and mac on random and extreme operands:
+    negative values, halves, every shift from -62 to 62 (left shifts beyond int64, which the
+    controllers above rarely reach), words from 2 to 62 bits. Integers: equal."""
+    from clegg.simulation import fixed_step as F
+    loop = fixed_loop("zero_crossing", rounding, overflow)
+    fc = clegg.ControllerStepper(loop).coefficients
+    clegg.export_c(loop, tmp_path, name="hx")  # hx.h, hx.c
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "hx.c"\nint main(void)\n{\n    long long p, a, c, x;\n    int sh, bits;\n'
+        '    while (scanf("%lld %lld %d %d %lld %lld", &a, &p, &sh, &bits, &c, &x) == 6) {\n'
+        '        uint64_t o1 = 0U, o2 = 0U;\n'
+        '        const int64_t f = hx_fit(p, bits, &o1);\n        const int64_t s = hx_shift_fit(p, sh, bits, &o2);\n'
+        '        uint64_t o3 = 0U;\n        const int64_t m = hx_mac(a, c, x, sh, &o3);\n'
+        '        printf("%lld %d %lld %d %lld %d %lld\\n", (long long)f, (int)o1, (long long)s, (int)o2,\n'
+        '               (long long)m, (int)o3, (long long)(sh > 0 ? hx_shr(p, sh) : 0));\n    }\n    return 0;\n}\n')
+    exe = tmp_path / "prog"
+    subprocess.run([CC, *build.EXACT_FLAGS, str(tmp_path / "main.c"), "-I", str(tmp_path), "-o", str(exe)],
+                   check=True)
+    rng = np.random.default_rng(11)
+    n = 6000
+    mag = rng.integers(0, 62, n)
+    p = np.array([int(rng.integers(-(2 ** int(b)), 2 ** int(b))) for b in mag], np.int64)
+    p[:8] = [0, 1, -1, 2 ** 61, -(2 ** 61), 2 ** 62 - 1, -(2 ** 62), 3]
+    sh = rng.integers(-62, 63, n)
+    bits = rng.integers(2, 63, n)
+    acc_bits = fc.words[3]
+    acc = np.array([int(rng.integers(-(2 ** (acc_bits - 1)), 2 ** (acc_bits - 1))) for _ in range(n)], np.int64)
+    c = rng.integers(-(2 ** 31) + 1, 2 ** 31, n)       # the mac's operands: a coefficient and a signal
+    x = rng.integers(-(2 ** 31), 2 ** 31, n)
+    rows = "\n".join(" ".join(map(str, v)) for v in zip(acc, p, sh, bits, c, x))
+    out = subprocess.run([str(exe)], input=rows, capture_output=True, text=True, check=True).stdout.split("\n")
+    r, o = fc.rounding, fc.overflow
+    for i in range(n):
+        q, s_, b = np.int64(p[i]), int(sh[i]), int(bits[i])
+        want = (*F.fit(q, b, o), *F.shift_fit(q, s_, r, b, o),
+                *F.mac(np.int64(acc[i]), np.int64(c[i]), np.int64(x[i]), s_, r, acc_bits, o),
+                int(p[i]) >> s_ if s_ > 0 else 0)
+        assert tuple(int(v) for v in out[i].split()) == tuple(int(v) for v in want), (i, int(p[i]), s_, b)
+    assert sum(1 for s_, q in zip(sh, p) if s_ < 0 and abs(int(q)) >= 2 ** (62 + int(s_))) > 100  # beyond int64
+
+
+@needs_cc
+def test_integer_input_conversion_by_hand(tmp_path):
+    """NAME_input against fixed_step.convert_input on the edge cases: halves (rounded up, or
+    floored), negatives, values beyond the word and beyond 2**62, +-inf and NaN; each counted
+    overflow appears in the state's counter."""
+    from clegg.simulation.fixed_step import convert_input
+    for rounding, overflow in (("round", "saturate"), ("floor", "wrap")):
+        loop = fixed_loop("zero_crossing", rounding, overflow)
+        fc = clegg.ControllerStepper(loop).coefficients
+        c = build.CompiledController(clegg.export_c(loop, tmp_path / rounding, name="cv"))
+        lsb = 2.0 ** -fc.f_in
+        for t in (0.5, -0.5, 1.5, -1.5, 2.49, -2.51, 0.0, -0.0, 32767.4, 32767.5, -32768.5, -32769.0, 40000.0,
+                  -1e6, 2.0 ** 62, 2.0 ** 63, -2.0 ** 70, 1e300, float("inf"), float("-inf"), float("nan")):
+            before = c.overflows
+            want, o = convert_input(t * lsb, fc.f_in, fc.words[0], fc.rounding, fc.overflow)
+            assert (c.input(t * lsb), c.overflows - before) == (int(want), o), (rounding, t)
+
+
+@pytest.mark.parametrize("law", list(FIXED_LAWS))
+def test_integer_step_has_no_floating_point(law):
+    """grep: the text of NAME_step, NAME_init and NAME_run has no double, no float and no
+    floating literal; the shifts are literals (one NAME_mac per nonzero coefficient, counted
+    as ops.multiplies) and the reset decision's comparisons are the counted ones."""
+    _, src, info = c99.render(fixed_loop(law), "k")
+    body = _fixed_step_body(src, "k")
+    init_run = src[src.index("void k_init("):src.index("#ifndef K_NO_FLOAT")]
+    for text in (body, init_run):
+        assert not re.search(r"\b(double|float)\b|0x1p|\d\.\d", text)
+    calls = re.findall(r"k_mac\((?:0|acc|v|w), (-?\d+), (\w+), (-?\d+), &ov\)", body)
+    assert len(calls) == body.count("k_mac(") == info["ops"].multiplies
+    assert all(int(c) != 0 for c, _, _ in calls)
+    decision = body[body.index("{"):body.index("/* output and state update */")] + body[body.index("if (s->since"):]
+    n_cmp = len(re.findall(r" (?:[<>]=?|[!=]=) ", decision))
+    assert n_cmp == info["ops"].compares == fixed_c.LAW_COMPARES[law]
+
+
+@needs_cc
+def test_integer_export_without_float_compiles_for_integer_only_targets(tmp_path):
+    """With NAME_NO_FLOAT defined the whole translation unit compiles with -mgeneral-regs-only
+    (gcc, clang: any floating-point operation is an error) and calls nothing (no undefined
+    symbol); without it the double helpers use no library function either."""
+    nm = shutil.which("nm")
+    ex = clegg.export_c(fixed_loop("hysteresis", overflow="wrap"), tmp_path, name="ix")
+    for extra in (["-DIX_NO_FLOAT", "-mgeneral-regs-only"], []):
+        obj = tmp_path / "ix.o"
+        p = subprocess.run([CC, *build.EXACT_FLAGS, *build.STRICT_FLAGS, *extra, "-c", str(ex.source), "-o", str(obj)],
+                           capture_output=True, text=True)
+        if p.returncode and "general-regs-only" in p.stderr:
+            pytest.skip(f"{CC} has no -mgeneral-regs-only on this target")
+        assert p.returncode == 0, p.stderr
+        if nm:
+            assert subprocess.run([nm, "-u", str(obj)], capture_output=True, text=True, check=True).stdout.strip() == ""
+
+
+@needs_cc
+def test_integer_export_is_free_of_undefined_behaviour(tmp_path):
+    """Compiled with -fsanitize=undefined (signed overflow, shifts of negative values or by too
+    much, out-of-range conversions abort the program), a program steps the wrapping and the
+    saturating controller through the error sequence with its overflows: it runs to the end and
+    prints the U of the integer step."""
+    for ov in ("wrap", "saturate"):
+        loop = fixed_loop("band", "floor" if ov == "wrap" else "round", ov)
+        es = fixed_errors(6000)
+        U = fixed_reference(loop, es)[0]
+        d = tmp_path / ov
+        ex = clegg.export_c(loop, d, name="ub")
+        (d / "main.c").write_text(
+            '#include <stdio.h>\n#include "ub.h"\nint main(void)\n{\n    ub_state s;\n    double e;\n'
+            '    ub_init(&s);\n    while (scanf("%lf", &e) == 1) {\n        printf("%ld\\n", (long)ub_step(&s, '
+            'ub_input(&s, e)));\n    }\n    return 0;\n}\n')
+        exe = d / "prog"
+        p = subprocess.run([CC, "-std=c99", "-O1", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                            str(d / "main.c"), str(ex.source), "-o", str(exe)], capture_output=True, text=True)
+        if p.returncode:
+            pytest.skip(f"no undefined-behaviour sanitizer here: {p.stderr.strip().splitlines()[-1:]}")
+        out = subprocess.run([str(exe)], input="\n".join(float.hex(float(e)) for e in es), capture_output=True,
+                             text=True, check=True)
+        assert out.stderr == ""
+        np.testing.assert_array_equal(np.array(out.stdout.split(), np.int64), U)
+
+
+def test_integer_header_states_the_formats():
+    """The #defines and the comment give the formats of clegg.FixedPoint; the LSB defines are
+    2**-frac exactly; the hold and the law's delta at the trigger's scale are there."""
+    loop = fixed_loop("band", delay=1)
+    h, src, info = c99.render(loop, "fxb")
+    fc = clegg.ControllerStepper(loop).coefficients
+    defs = dict(re.findall(r"#define (FXB_\w+) (\S+)", h))
+    assert int(defs["FXB_IN_BITS"]) == fc.words[0] and int(defs["FXB_IN_FRAC"]) == fc.f_in
+    assert float.fromhex(defs["FXB_IN_LSB"]) == 2.0 ** -fc.f_in
+    assert [int(defs[f"FXB_X{i}_FRAC"]) for i in range(len(fc.f_x))] == fc.f_x.tolist()
+    assert float.fromhex(defs["FXB_U_LSB"]) == 2.0 ** -fc.f_out and int(defs["FXB_U_FRAC"]) == fc.f_out
+    assert int(defs["FXB_ACC_BITS"]) == 28 and int(defs["FXB_GUARD_BITS"]) == fc.guard == 6
+    assert defs["FXB_DELTA"] == f"INT64_C({fc.delta})" and fc.delta > 0
+    assert defs["FXB_HOLD"] == f"{loop.hold_samples}UL" and defs["FXB_OVERFLOW_WRAP"] == "0"
+    assert "int32_t fxb_step(fxb_state *s, int32_t e);" in h and "uint64_t overflows;" in h
+    assert "apply the U" in h and "6 guard bits" in h
+    assert info["arithmetic"]["f_x"] == fc.f_x.tolist() and info["arithmetic"]["overflow"] == "saturate"
+    # every integer coefficient and shift of the step is in the source's comment
+    for name in ("Ka", "Kb", "Kc", "Kd", "Tc", "Td", "Rm", "Rn"):
+        assert f" *   {name}" in src
+
+
+def test_integer_export_precision():
+    """A fixed-point loop exports integer C; a float precision for it, or 'fixed' for a double
+    loop, is refused naming both; the double export of the same loop without arithmetic is
+    unchanged (the render of loop.with_(arithmetic=None) is the double one)."""
+    loop = fixed_loop("zero_crossing")
+    assert c99.render(loop, "k", "fixed")[2]["precision"] == "fixed"
+    with pytest.raises(ValueError, match="precision='single': this loop's controller runs in fixed point"):
+        c99.render(loop, "k", "single")
+    with pytest.raises(ValueError, match="precision='fixed' needs a loop with arithmetic"):
+        c99.render(paper_loop("mass"), "k", "fixed")
+    base = loop.with_(arithmetic=None)
+    assert c99.render(base, "k")[1] == c99.render(base, "k", "double")[1]
+    assert "typedef double k_real;" in c99.render(base, "k")[0]
+
+
 # ---------------------------------------------------------------- bad inputs
 BAD_INPUTS = [
     ("export name a keyword", lambda: clegg.export_c(stage(), "/tmp/never", name="int"), ValueError,
@@ -264,6 +483,11 @@ BAD_INPUTS = [
      "1-31 characters"),
     ("export precision", lambda: clegg.export_c(stage(), "/tmp/never", precision="half"), ValueError,
      r"precision must be one of .*got 'half'"),
+    ("export precision fixed, double loop", lambda: clegg.export_c(stage(), "/tmp/never", precision="fixed"),
+     ValueError, "precision='fixed' needs a loop with arithmetic=clegg.FixedPoint"),
+    ("export precision double, fixed loop",
+     lambda: clegg.export_c(stage().with_(arithmetic=clegg.FixedPoint(32, 30)), "/tmp/never", precision="double"),
+     ValueError, "precision='double': this loop's controller runs in fixed point"),
     ("export out a file", lambda: clegg.export_c(stage(), __file__), ValueError, "out_dir must be a folder"),
     ("export out a number", lambda: clegg.export_c(stage(), 3), TypeError, "out_dir must be a path"),
     ("export loop not a Loop", lambda: clegg.export_c("x", "/tmp/never"), TypeError, "loop must be a clegg.Loop"),

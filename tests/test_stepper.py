@@ -4,7 +4,7 @@ batched kernel itself (clegg.simulate); fed a run's e_meas it must give that run
 import numpy as np
 import pytest
 from bad_input_cases import refuses, stage
-from export_cases import other_loop, paper_loop, run
+from export_cases import FIXED_LAWS, fixed_errors, fixed_loop, fixed_reference, other_loop, paper_loop, run
 
 import clegg
 
@@ -87,6 +87,79 @@ def test_bad_arguments():
     with pytest.raises(TypeError, match=r"e must be measured errors \(a 1-D array\), got strings"):
         st.run(["a"])
     assert st.state.k == 0           # nothing ran
+
+
+# ---------------------------------------------------------------- fixed point
+@pytest.mark.parametrize("law", list(FIXED_LAWS))
+@pytest.mark.parametrize("rounding, overflow", [("round", "saturate"), ("floor", "wrap")])
+def test_fixed_stepper_equals_a_python_loop_over_the_integer_step(law, rounding, overflow):
+    """Oracle: a plain Python loop over clegg.simulation.fixed_step.controller_step_fixed on
+    freshly quantized coefficients (export_cases.fixed_reference). Integers: equal, no tolerance,
+    on 20 000 samples of sinusoids, noise and input-overflowing spikes with TR on, resets and
+    overflows; u is U 2**-f_out exactly, the state and the overflow count after each chunk agree."""
+    loop = fixed_loop(law, rounding, overflow)
+    es = fixed_errors()
+    U, X, resets, ovs, fc = fixed_reference(loop, es)
+    assert resets.sum() > 20 and ovs[-1] > 0
+    st = clegg.ControllerStepper(loop)
+    assert st.hold_samples == loop.hold_samples > 0 and st.arithmetic is loop.arithmetic
+    ends = [0, 1, 7000, 7001, 20000]
+    u = []
+    for a, b in zip(ends[:-1], ends[1:]):            # run, step and run mixed
+        u.append(st.run(es[a:b]) if b - a > 1 else [st.step(es[a])])
+        s = st.state
+        np.testing.assert_array_equal(s.X, X[b - 1])
+        assert s.overflows == st.overflows == ovs[b - 1] and s.k == b
+        np.testing.assert_array_equal(s.x, X[b - 1] * 2.0 ** -fc.f_x)
+    np.testing.assert_array_equal(np.concatenate(u), U * 2.0 ** -fc.f_out)
+    assert s.k_last == int(np.flatnonzero(resets)[-1])
+
+
+def test_fixed_counts_are_the_float_path():
+    """step_counts / run_counts on E give the U of step / run on e = E 2**-f_in (the input
+    conversion maps that e back to E exactly), also for E beyond the input word (fitted, counted)."""
+    loop = fixed_loop("band", "round", "wrap")
+    fc = clegg.ControllerStepper(loop).coefficients
+    rng = np.random.default_rng(2)
+    E = rng.integers(-(2**17), 2**17, 3000)          # the 16-bit input word overflows
+    a, b = clegg.ControllerStepper(loop), clegg.ControllerStepper(loop)
+    U = a.run_counts(E)
+    u = b.run(E * 2.0 ** -fc.f_in)
+    np.testing.assert_array_equal(U * 2.0 ** -fc.f_out, u)
+    assert a.overflows == b.overflows > 0
+    np.testing.assert_array_equal(a.state.X, b.state.X)
+    assert a.step_counts(np.int32(5)) == int(round(b.step(5 * 2.0 ** -fc.f_in) * 2.0 ** fc.f_out))
+    assert U.dtype == np.int64 and a.state.X.dtype == np.int64
+
+
+def test_fixed_reset_state_and_double_fields():
+    loop = fixed_loop("zero_crossing")
+    st = clegg.ControllerStepper(loop)
+    st.run(fixed_errors(3000))
+    assert st.overflows > 0
+    st.reset_state()
+    s = st.state
+    assert st.overflows == s.overflows == 0 and s.k == 0 and s.k_last is None and not s.X.any()
+    assert "fixed point: input 16/" in repr(st)
+    d = clegg.ControllerStepper(paper_loop("mass"))
+    assert d.state.X is None and d.state.overflows is None and d.overflows is None and d.coefficients is None
+
+
+def test_fixed_bad_arguments():
+    st = clegg.ControllerStepper(fixed_loop("zero_crossing"))
+    with pytest.raises(TypeError, match="E must be an integer"):
+        st.step_counts(1.5)
+    with pytest.raises(TypeError, match="E must be an integer"):
+        st.step_counts(True)
+    with pytest.raises(ValueError, match=r"E: 2147483648 is outside \[-2147483648, 2147483647\]"):
+        st.step_counts(2**31)
+    with pytest.raises(TypeError, match="E must be a 1-D array of integers"):
+        st.run_counts([0.5, 1.0])
+    with pytest.raises(TypeError, match="E must be a 1-D array of integers"):
+        st.run_counts(np.zeros((2, 2), int))
+    with pytest.raises(ValueError, match="run_counts: this loop's controller runs in double precision"):
+        clegg.ControllerStepper(paper_loop("mass")).run_counts([1])
+    assert st.state.k == 0
 
 
 # ---------------------------------------------------------------- bad inputs

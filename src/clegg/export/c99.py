@@ -11,16 +11,31 @@ writes the expressions, the comments and the operation count into it. A loop wit
 from __future__ import annotations
 
 import re
-import string
 import warnings
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from ..loop import Loop
 from ..simulation.batch import loop_arrays
+from . import fixed_c
+from .ctext import (  # noqa: F401 (OpCount, STEP_COMPARES, coefficient_range: clegg.export.c99's names)
+    COEFFICIENTS,
+    LAW_COMPARES,
+    NO_OPS,
+    STEP_COMPARES,
+    OpCount,
+    coefficient_range,
+    comment_block,
+    coordinates_text,
+    decision_code,
+    literal,
+    loop_dict,
+    loop_lines,
+    range_text,
+    template,
+)
 
 PRECISIONS = ("double", "single")
 #: ``precision`` of the export of a loop with ``arithmetic=FixedPoint(...)``: integer C.
@@ -33,47 +48,10 @@ _C_KEYWORDS = {
     "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while",
     "_Bool", "_Complex", "_Imaginary",
 }
-#: Comparisons written in the step under the zero-crossing law, whatever the path: sign of the
-#: trigger (2), nonzero sign (1), the reset condition (last sign seen, sign changed, hold passed:
-#: 3), the saturation of the hold counter (1).
-STEP_COMPARES = 7
-#: ... under the other reset laws (``_decision``): ResetBand (last side seen, its sign, the band
-#: test, hold, the two sides of |v| > delta, saturation), Hysteresis (the zero crossing's 7, the
-#: arming in the reset condition, the two sides of |v| > delta), SectorReset (the sector test,
-#: hold, saturation).
-LAW_COMPARES = {"zero_crossing": STEP_COMPARES, "band": 7, "hysteresis": 10, "sector": 3}
 
 
-@dataclass(frozen=True)
-class OpCount:
-    """Arithmetic of one controller step: floating-point multiplies and adds (subtractions
-    included; sign flips not counted), and comparisons (floating-point and integer).
-
-    Attributes
-    ----------
-    multiplies : int
-        Floating-point multiplications.
-    adds : int
-        Floating-point additions and subtractions.
-    compares : int
-        Comparisons, floating-point and integer.
-    """
-
-    multiplies: int
-    adds: int
-    compares: int
-
-    def __add__(self, other):
-        return OpCount(self.multiplies + other.multiplies, self.adds + other.adds, self.compares + other.compares)
-
-    def __str__(self):
-        return f"{self.multiplies} multiplies, {self.adds} adds, {self.compares} compares"
-
-    def to_dict(self):
-        return {"multiplies": self.multiplies, "adds": self.adds, "compares": self.compares}
 
 
-_NONE = OpCount(0, 0, 0)
 
 
 @dataclass(frozen=True)
@@ -130,58 +108,17 @@ class CExport:
                 f"{self.nstates} states, hold {self.hold_samples} samples)",
                 f"one step, worst case (with a reset): {self.ops}",
                 f"one step without a reset: {self.ops_no_reset}",
-                f"coefficients: {_range_text(self.coefficients)}"]
+                f"coefficients: {range_text(self.coefficients)}"]
 
 
-#: The coefficients of one step: (how the header names them, field of ``loop_arrays``).
-COEFFICIENTS = (("Ad (Ka)", "Ka"), ("Bd (Kb, a column)", "Kb"), ("Cd (Kc)", "Kc"), ("Dd (Kd)", "Kd"),
-                ("Ct (Tc)", "Tc"), ("Dt (Td)", "Td"), ("Rm", "Rm"), ("Rn (a column)", "Rn"))
 
 
-def coefficient_range(a, precision="double"):
-    """Range of the coefficients of one step (``Ka, Kb, Kc, Kd, Tc, Td, Rm, Rn`` of
-    ``loop_arrays``): what a fixed-point or single-precision target must represent.
-
-    Returns
-    -------
-    dict
-        ``n_nonzero``, ``min_abs`` and ``max_abs`` (of the nonzero ones; 0 when there are none)
-        and, for ``precision="single"``, ``max_rel_rounding``: the largest ``|float(c) - c| / |c|``.
-    """
-    c = np.concatenate([np.ravel(np.asarray(getattr(a, field), float)) for _, field in COEFFICIENTS])
-    nz = np.abs(c[c != 0])
-    out = {"n_nonzero": int(nz.size), "min_abs": float(nz.min()) if nz.size else 0.0,
-           "max_abs": float(nz.max()) if nz.size else 0.0}
-    if precision == "single":
-        cz = c[c != 0]
-        out["max_rel_rounding"] = float(np.max(np.abs(cz.astype(np.float32).astype(float) - cz) / np.abs(cz))) \
-            if cz.size else 0.0
-    return out
 
 
-def _range_text(r):
-    text = (f"{r['n_nonzero']} nonzero, |c| from {r['min_abs']:.3g} to {r['max_abs']:.3g}"
-            + (f" (a span of {r['max_abs'] / r['min_abs']:.3g})" if r["min_abs"] else ""))
-    if "max_rel_rounding" in r:
-        text += f"; rounded to float, each within {r['max_rel_rounding']:.2g} (relative)"
-    if "max_rel_quantization" in r:
-        text += f"; quantized, each within {r['max_rel_quantization']:.2g} (relative)"
-    return text
 
 
 # ----------------------------------------------------------------------------- numbers
 
-def _literal(c, precision):
-    """``c`` as a C99 hexadecimal floating literal (exact; ``f``-suffixed in single precision).
-
-    >>> _literal(0.5, "double"), _literal(-0.1, "double"), _literal(0.1, "single")
-    ('0x1p-1', '-0x1.999999999999ap-4', '0x1.99999ap-4f')
-    """
-    if precision == "single":
-        c = float(np.float32(c))
-    mant, exp = float.hex(c).split("p")
-    mant = mant.rstrip("0").rstrip(".")
-    return f"{mant}p{exp}" + ("f" if precision == "single" else "")
 
 
 def _rounded(a, precision):
@@ -212,14 +149,14 @@ def _linear(acc_coef, acc_var, coefs, names, precision):
             continue
         used.add(var)
         mag = abs(c)
-        prod = var if mag == 1.0 else f"{_literal(mag, precision)} * {var}"
+        prod = var if mag == 1.0 else f"{literal(mag, precision)} * {var}"
         mul += mag != 1.0
         if not pieces:
             pieces.append(prod if c > 0 else f"-{prod}")
         else:
             pieces.append(f"{'+' if c > 0 else '-'} {prod}")
     if not pieces:
-        return [("0.0f" if precision == "single" else "0.0")], _NONE, used
+        return [("0.0f" if precision == "single" else "0.0")], NO_OPS, used
     return pieces, OpCount(mul, len(pieces) - 1, 0), used
 
 
@@ -253,55 +190,14 @@ def _matrix_comment(label, a):
 
 # ----------------------------------------------------------------------------- text
 
-def _template(fname):
-    return string.Template((resources.files(__package__) / "templates" / fname).read_text(encoding="utf-8"))
 
 
-def _loop_lines(loop, a):
-    c = loop.controller
-    real = c.realization()
-    params = ", ".join(f"{k} = {v:.10g}" if isinstance(v, float) else f"{k} = {v}" for k, v in c.params.items())
-    rp = ", ".join(f"{k} = {v:.10g}" for k, v in c.reset.params.items())
-    lines = [f"Controller: {c.name}" + (f" ({params})" if params else ""),
-             f"  reset element {c.reset.name}" + (f" ({rp})" if rp else "")
-             + f"; {real.nstates} states, {real.n_reset} of them resetting (ordered last)",
-             f"Sampling: fs = {loop.fs:.10g} Hz, Tustin discretization",
-             ("Time regularization: rho = %.10g s, hold = %d samples" % (loop.rho, a.hold_samples)) if loop.rho > 0
-             else "Time regularization: none (hold = 0 samples)",
-             f"Reset law: {_law_text(loop.reset_law)}",
-             f"Reset coordinates: {_coordinates(loop.reset_coordinates)}",
-             f"Computational delay in the simulated loop: {loop.delay} sample(s)",
-             "Plant-independent: the plant, the sensor (quantizer, noise) and the reference are not part of it."]
-    st = loop.sampled_stability()
-    if st.stable:
-        lines.append("With the simulated plant, the sampled base-linear closed loop is stable "
-                     f"(max |z| = {st.max_abs_z:.6g}).")
-    else:
-        lines += ["WARNING: with the simulated plant, the sampled base-linear closed loop is UNSTABLE "
-                  f"at fs = {loop.fs:.10g} Hz",
-                  f"  (max |z| = {st.max_abs_z:.6g}): this controller does not stabilize that plant at this rate."]
-    return lines
 
 
-def _law_text(law):
-    if law.kind == "zero_crossing":
-        return "zero crossing (sign change of the trigger against its last nonzero sign)"
-    if law.kind == "band":
-        return (f"reset band, delta = {law.delta:.17g} (the trigger enters |v| < delta from the side last seen "
-                "outside it)")
-    if law.kind == "hysteresis":
-        return f"hysteresis, delta = {law.delta:.17g} (zero crossing armed once |v| > delta since the last reset)"
-    return f"sector reset, eps = {law.eps:.17g} (reset while v w < -eps w^2, w the reset element's output)"
 
 
-def _coordinates(coords):
-    if coords == "tustin":
-        return "'tustin' (the reset acts on the Tustin state xi)"
-    return "'physical' (the reset acts on the continuous-time state x = W^-1 (xi + T/2 B e))"
 
 
-def _comment(lines):
-    return "\n".join(f" * {ln}".rstrip() for ln in lines)
 
 
 def _check_name(name):
@@ -334,7 +230,7 @@ def _step_code(a, name, precision, kind="zero_crossing"):
     # reset rows that change a state that the output or the update reads (a row that is just
     # x_i leaves it unchanged; a state nothing reads afterwards need not be reset)
     jumps = [i for i, (expr, _, _) in enumerate(rst) if expr != [xs[i]] and xs[i] in used_after]
-    ops_reset = sum((rst[i][1] for i in jumps), _NONE)
+    ops_reset = sum((rst[i][1] for i in jumps), NO_OPS)
     used = used_trig | used_after | set().union(*(rst[i][2] for i in jumps))
     ind = " " * 4
     real = f"{name}_real"
@@ -349,68 +245,22 @@ def _step_code(a, name, precision, kind="zero_crossing"):
         reset_block = f"{deep}/* no state that the output or the update reads jumps */"
     update_block = "\n".join(_statement(f"s->x[{i}]", expr, ind) for i, (expr, _, _) in enumerate(upd))
 
-    ops_no_reset = ops_trig + ops_out + sum((r[1] for r in upd), _NONE) + OpCount(0, 0, LAW_COMPARES[kind])
+    ops_no_reset = ops_trig + ops_out + sum((r[1] for r in upd), NO_OPS) + OpCount(0, 0, LAW_COMPARES[kind])
     trigger = _statement("v", trig, ind)
     if kind == "sector":
         trigger += "\n" + _statement("w", wrow, ind)
     code = {"load_state": "\n".join(load), "output": _statement("u", out, ind), "update_block": update_block,
-            **_decision(kind, trigger, reset_block, _param_literal(a.law_param, precision), real, name.upper(),
+            **decision_code(kind, trigger, reset_block, _param_literal(a.law_param, precision), real, name.upper(),
                         precision, a.coordinates)}
     return code, ops_no_reset + ops_reset, ops_no_reset
 
 
 def _param_literal(c, precision):
-    """The reset law's parameter as a C literal (``_literal``; an exact zero as ``0.0``)."""
+    """The reset law's parameter as a C literal (``literal``; an exact zero as ``0.0``)."""
     c = float(_rounded(c, precision))
-    return _literal(c, precision) if c != 0.0 else ("0.0f" if precision == "single" else "0.0")
+    return literal(c, precision) if c != 0.0 else ("0.0f" if precision == "single" else "0.0")
 
 
-def _decision(kind, trigger, reset_block, param, real, NAME, precision, coordinates):
-    """The declarations, the reset decision and the extra state of ``NAME_step`` under the reset law
-    ``kind`` (``clegg.simulation.step.reset_decision``, the same comparisons); ``param`` is the
-    law's parameter as a C literal."""
-    zero = "0.0f" if precision == "single" else "0.0"
-    ind = " " * 4
-    reset = f"{ind * 2}/* reset map (reset coordinates '{coordinates}') */\n{reset_block}\n{ind * 2}s->since = 0UL;"
-    if kind == "band":
-        body = [f"{ind}/* reset trigger; reset band of half-width delta = {param}: a reset when v enters */",
-                f"{ind}/* the band from the side it was last seen on outside it, or jumps across it */",
-                trigger,
-                f"{ind}hit = s->last_sign != 0 && (s->last_sign > 0 ? v : -v) < {param};",
-                f"{ind}if (hit && s->since > {NAME}_HOLD) {{", reset, f"{ind}}}",
-                f"{ind}if (v > {param}) {{", f"{ind * 2}s->last_sign = 1;",
-                f"{ind}}} else if (v < -{param}) {{", f"{ind * 2}s->last_sign = -1;",
-                f"{ind}}} else if (hit) {{", f"{ind * 2}s->last_sign = 0;", f"{ind}}}"]
-        return {"declarations": f"{ind}{real} v, u;\n{ind}int hit;", "decision": "\n".join(body),
-                "state_extra": "", "init_extra": ""}
-    if kind == "sector":
-        body = [f"{ind}/* reset trigger v and the reset element's output w before the reset */",
-                f"{ind}/* sector reset: a reset while v w is below -eps w^2, eps = {param} */",
-                trigger,
-                f"{ind}if (v * w < -{param} * (w * w) && s->since > {NAME}_HOLD) {{",
-                reset, f"{ind}}}"]
-        return {"declarations": f"{ind}{real} v, w, u;", "decision": "\n".join(body), "state_extra": "",
-                "init_extra": ""}
-    armed = " && s->armed != 0" if kind == "hysteresis" else ""
-    body = [f"{ind}/* reset trigger and its sign (a zero sample neither triggers nor replaces the last sign) */",
-            trigger,
-            f"{ind}if (v > {zero}) {{", f"{ind * 2}sg = 1;", f"{ind}}} else if (v < {zero}) {{", f"{ind * 2}sg = -1;",
-            f"{ind}}} else {{", f"{ind * 2}sg = 0;", f"{ind}}}",
-            f"{ind}if (sg != 0) {{",
-            f"{ind * 2}if (s->last_sign != 0 && sg != s->last_sign{armed} && s->since > {NAME}_HOLD) {{",
-            f"{ind * 3}/* reset map (reset coordinates '{coordinates}') */",
-            reset_block, f"{ind * 3}s->since = 0UL;"]
-    if kind == "hysteresis":
-        body.append(f"{ind * 3}s->armed = 0;")
-    body += [f"{ind * 2}}}", f"{ind * 2}s->last_sign = sg;"]
-    if kind == "hysteresis":
-        body += [f"{ind * 2}/* hysteresis: armed once |v| exceeds delta = {param} since the last reset */",
-                 f"{ind * 2}if (v > {param} || v < -{param}) {{", f"{ind * 3}s->armed = 1;", f"{ind * 2}}}"]
-    body.append(f"{ind}}}")
-    extra = ("\n    int armed;                /* hysteresis: |v| > delta seen since the last reset: 1, else 0 */"
-             if kind == "hysteresis" else "")
-    return {"declarations": f"{ind}{real} v, u;\n{ind}int sg;", "decision": "\n".join(body), "state_extra": extra,
-            "init_extra": "\n    s->armed = 0;" if kind == "hysteresis" else ""}
 
 
 def _precision(loop, precision):
@@ -447,13 +297,12 @@ def render(loop, name="reset_ctrl", precision=None):
         raise ValueError(f"the time-regularization hold of {a.hold_samples} samples (rho = {loop.rho:g} s at fs = "
                          f"{loop.fs:g} Hz) exceeds {MAX_HOLD}, the largest the C counter holds")
     if precision == FIXED:
-        from . import fixed_c
         from .stepper import fixed_arrays
         return fixed_c.render(loop, a, fixed_arrays(loop, a), name)
     n = a.Ka.shape[0]
     code, ops, ops_no_reset = _step_code(a, name, precision, loop.reset_law.kind)
     real = "float" if precision == "single" else "double"
-    lines = _loop_lines(loop, a)
+    lines = loop_lines(loop, a)
     delay = ([" * With one sample of computational delay (as the loop was simulated): apply the u",
               " * returned at sample k during sample k + 1 (hold 0 before the first); clegg's u traces",
               " * are the values returned."] if loop.delay else
@@ -477,29 +326,22 @@ def render(loop, name="reset_ctrl", precision=None):
                  "    plus one integer increment; no division, no library call, no loop)"]
     subs = {
         "name": name, "NAME": name.upper(), "guard": f"{name.upper()}_H", "version": __version__,
-        "loop_comment": _comment(["Exported from a clegg Loop:"] + ["  " + ln for ln in lines]),
-        "ops_comment": _comment(ops_lines), "delay_comment": "\n".join(delay),
-        "range_comment": _comment([f"Coefficients of the step: {_range_text(rng)}."]),
+        "loop_comment": comment_block(["Exported from a clegg Loop:"] + ["  " + ln for ln in lines]),
+        "ops_comment": comment_block(ops_lines), "delay_comment": "\n".join(delay),
+        "range_comment": comment_block([f"Coefficients of the step: {range_text(rng)}."]),
         "precision_comment": prec_h, "precision_contract": "\n".join(prec),
-        "real": real, "nx": n, "hold": a.hold_samples, "coordinates_comment": _coordinates(loop.reset_coordinates),
+        "real": real, "nx": n, "hold": a.hold_samples, "coordinates_comment": coordinates_text(loop.reset_coordinates),
         "coordinates": loop.reset_coordinates,
         "coefficients_comment": "\n".join(coef), "zero": "0.0f" if precision == "single" else "0.0",
         **code,
     }
-    header = _template("controller.h.in").substitute(subs)
-    source = _template("controller.c.in").substitute(subs)
+    header = template("controller.h.in").substitute(subs)
+    source = template("controller.c.in").substitute(subs)
     info = {"name": name, "precision": precision, "nstates": n, "hold_samples": a.hold_samples, "delay": loop.delay,
-            "ops": ops, "ops_no_reset": ops_no_reset, "loop": _loop_dict(loop, a), "coefficients": rng}
+            "ops": ops, "ops_no_reset": ops_no_reset, "loop": loop_dict(loop, a), "coefficients": rng}
     return header, source, info
 
 
-def _loop_dict(loop, a):
-    c = loop.controller
-    st = loop.sampled_stability()
-    return {"controller": {"name": c.name, **c.params}, "fs": loop.fs, "rho": loop.rho, "hold": a.hold_samples,
-            "reset_law": loop.reset_law.describe(),
-            "reset_coordinates": loop.reset_coordinates, "delay": loop.delay, "sampled_stable": st.stable,
-            "max_abs_z": st.max_abs_z}
 
 
 def export_c(loop, out_dir, name="reset_ctrl", precision=None):

@@ -13,12 +13,12 @@ floating point. ``NAME_input`` (double ``e`` to ``E``, as ``fixed_step.convert_i
 from __future__ import annotations
 
 from ..simulation.fixed_step import COEFFICIENTS
-from . import c99
+from . import ctext as ct
 
 #: Comparisons the step writes for each law (the reset decision, the hold and its saturation;
 #: the helpers' range checks not counted): as the double export, and the sector law's sign test
 #: (four signs, the hold, the saturation).
-LAW_COMPARES = {**c99.LAW_COMPARES, "sector": 6}
+LAW_COMPARES = {**ct.LAW_COMPARES, "sector": 6}
 
 _FIT_SATURATE = """/* n fitted to a signed word of bits bits (2 to 62): saturated (clamped), and counted */
 static int64_t ${name}_fit(int64_t n, int bits, uint64_t *ov)
@@ -72,10 +72,10 @@ def _row(lhs, terms, indent, name):
     """``lhs`` = the row's sum in the accumulator, one ``NAME_mac`` per term (left to right, as
     ``fixed_step.row_sum``): ``(lines, OpCount, variables read)``."""
     if not terms:
-        return [f"{indent}{lhs} = 0;"], c99._NONE, set()
+        return [f"{indent}{lhs} = 0;"], ct.NO_OPS, set()
     lines = [f"{indent}{lhs} = {name}_mac({'0' if i == 0 else lhs}, {c}, {v}, {s}, &ov);"
              for i, (c, s, v) in enumerate(terms)]
-    return lines, c99.OpCount(len(terms), len(terms) - 1, 0), {v for _, _, v in terms}
+    return lines, ct.OpCount(len(terms), len(terms) - 1, 0), {v for _, _, v in terms}
 
 
 def _block_comment(label, ints, frac, shifts):
@@ -123,9 +123,9 @@ def _step_code(a, fc, name, kind):
         update += lines + [f"{ind}s->x[{i}] = (int32_t){cast_x};"]
     output = outl + [f"{ind}u = (int32_t){name}_shift_fit(acc, {NAME}_GUARD_BITS, {NAME}_U_BITS, &ov);"]
 
-    ops_no_reset = (ops_trig + ops_out + sum((r[1] for r in upd), c99._NONE)
-                    + c99.OpCount(0, 0, LAW_COMPARES[kind]))
-    ops_reset = sum((r[1] for r in rst), c99._NONE)
+    ops_no_reset = (ops_trig + ops_out + sum((r[1] for r in upd), ct.NO_OPS)
+                    + ct.OpCount(0, 0, LAW_COMPARES[kind]))
+    ops_reset = sum((r[1] for r in rst), ct.NO_OPS)
     trigger = "\n".join(trig)
     reset_block = "\n".join(reset)
     if kind == "sector":
@@ -137,7 +137,7 @@ def _step_code(a, fc, name, kind):
             f"{ind}if (((v > 0 && w < 0) || (v < 0 && w > 0)) && s->since > {NAME}_HOLD) {{", r, f"{ind}}}"]),
             "state_extra": "", "init_extra": ""}
     else:
-        dec = c99._decision(kind, trigger, reset_block, f"{NAME}_DELTA", "int64_t", NAME, "double", a.coordinates)
+        dec = ct.decision_code(kind, trigger, reset_block, f"{NAME}_DELTA", "int64_t", NAME, "double", a.coordinates)
         dec = {**dec, "decision": dec["decision"].replace(" > 0.0)", " > 0)").replace(" < 0.0)", " < 0)")}
     flag = "int hit;" if kind == "band" else ("" if kind == "sector" else "int sg;")
     decl = [f"{ind}int64_t v, {'w, ' if kind == 'sector' else ''}acc;"] + ([f"{ind}{flag}"] if flag else []) \
@@ -176,7 +176,7 @@ def _defines(fp, fc, a, NAME):
     w_in, w_x, w_u, w_acc = fc.words
 
     def lsb(f):
-        return c99._literal(2.0 ** -int(f), "double")
+        return ct.literal(2.0 ** -int(f), "double")
 
     d = [(f"{NAME}_IN_BITS", w_in, "word of the error E"), (f"{NAME}_IN_FRAC", fc.f_in, "its fractional bits"),
          (f"{NAME}_IN_LSB", lsb(fc.f_in), "the value of one count of E"),
@@ -215,7 +215,7 @@ def render(loop, a, fc, name):
     coef = []
     for b in blocks:
         coef += _block_comment(b, fc.ints[b], fc.frac[b], fc.shifts[b])
-    rng = {**c99.coefficient_range(a, "double"), "max_rel_quantization": fc.max_rel_error}
+    rng = {**ct.coefficient_range(a, "double"), "max_rel_quantization": fc.max_rel_error}
     ops_lines = [f"   worst case (a step that resets): {ops}",
                  f"   without a reset:                 {ops_no_reset}",
                  "   (integer products int32 x int32 -> int64 and additions of the sums; compares of the",
@@ -228,10 +228,12 @@ def render(loop, a, fc, name):
             "on every C99 compiler."]
     subs = {
         "name": name, "NAME": NAME, "guard": f"{NAME}_H", "version": __version__,
-        "loop_comment": c99._comment(["Exported from a clegg Loop:"] + ["  " + ln for ln in c99._loop_lines(loop, a)]),
-        "formats_comment": c99._comment(fmt), "format_defines": _defines(fp, fc, a, NAME),
-        "ops_comment": c99._comment(ops_lines), "delay_comment": "\n".join(delay),
-        "range_comment": c99._comment([f"Coefficients of the step (before quantization): {c99._range_text(rng)}."]),
+        "loop_comment": ct.comment_block(["Exported from a clegg Loop:"]
+                                         + ["  " + ln for ln in ct.loop_lines(loop, a)]),
+        "formats_comment": ct.comment_block(fmt), "format_defines": _defines(fp, fc, a, NAME),
+        "ops_comment": ct.comment_block(ops_lines), "delay_comment": "\n".join(delay),
+        "range_comment": ct.comment_block([f"Coefficients of the step (before quantization): "
+                                           f"{ct.range_text(rng)}."]),
         "nx": n, "hold": a.hold_samples, "coefficients_comment": "\n".join(coef),
         "fit_code": (_FIT_WRAP if fp.overflow == "wrap" else _FIT_SATURATE).replace("${name}", name),
         "left_overflow": _LEFT_WRAP if fp.overflow == "wrap" else _LEFT_SATURATE,
@@ -239,14 +241,14 @@ def render(loop, a, fc, name):
         "right_shift_operand": "p + ((int64_t)1 << (sh - 1))" if fp.rounding == "round" else "p",
         "input_rounding": "rounded to nearest (halves up)" if fp.rounding == "round" else "floored",
         "input_offset": "t + 0.5" if fp.rounding == "round" else "t",
-        "in_scale": c99._literal(2.0 ** fc.f_in, "double"),
+        "in_scale": ct.literal(2.0 ** fc.f_in, "double"),
         **code,
     }
-    header = c99._template("fixed.h.in").substitute(subs)
-    source = c99._template("fixed.c.in").substitute(subs)
+    header = ct.template("fixed.h.in").substitute(subs)
+    source = ct.template("fixed.c.in").substitute(subs)
     arith = {**fp.describe(), "f_in": fc.f_in, "f_x": fc.f_x.tolist(), "f_out": fc.f_out, "guard_bits": fc.guard,
              "delta": fc.delta, "max_rel_error": fc.max_rel_error}
     info = {"name": name, "precision": "fixed", "nstates": n, "hold_samples": a.hold_samples, "delay": loop.delay,
-            "ops": ops, "ops_no_reset": ops_no_reset, "loop": c99._loop_dict(loop, a), "coefficients": rng,
+            "ops": ops, "ops_no_reset": ops_no_reset, "loop": ct.loop_dict(loop, a), "coefficients": rng,
             "arithmetic": arith}
     return header, source, info
