@@ -164,9 +164,9 @@ class ControllerStepper:
     >>> ctrl.state.k
     100
 
-    In fixed point (here 32-bit words; the error with 40 fractional bits, ``2**-40`` m steps):
+    In fixed point (32-bit words; the error with 40 fractional bits, steps of ``2**-40`` m):
 
-    >>> fx = clegg.ControllerStepper(loop.with_(arithmetic=clegg.FixedPoint(32, 40, output=(32, 16))))
+    >>> fx = clegg.ControllerStepper(loop.with_(arithmetic=clegg.FixedPoint(32, 40, output=(32, 30))))
     >>> U = fx.run_counts(np.full(100, 2**20))   # e = 2**20 2**-40 m, about 1e-6 m
     >>> fx.state.X.dtype, fx.overflows
     (dtype('int64'), 0)
@@ -319,8 +319,19 @@ class ControllerStepper:
         return int(self._U1[0])
 
     def run_counts(self, E):
-        """Fixed point: ``step_counts`` over a 1-D integer array in one compiled call; returns
-        the integer outputs ``U`` (int64)."""
+        """Fixed point: ``step_counts`` over an array in one compiled call (``NAME_run`` of the
+        exported C).
+
+        Parameters
+        ----------
+        E : array_like of int
+            1-D array of the errors in the input format, in ``[-2**31, 2**31 - 1]``.
+
+        Returns
+        -------
+        ndarray of int64
+            ``U`` for each sample (``u = U 2**-f_out``).
+        """
         self._counts_only("run_counts")
         Ev = np.asarray(E)
         if Ev.ndim != 1 or Ev.dtype.kind not in "iu":
