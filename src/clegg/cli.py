@@ -288,8 +288,9 @@ def build_parser():
                     help="time regularization rho = 1/(2 k f_c) as in the study's tr_k (0: none; "
                          "default: the study's only tr_k)")
     pe.add_argument("--name", default="reset_ctrl", help="file and C identifier prefix (default: reset_ctrl)")
-    pe.add_argument("--precision", choices=("double", "single"), default="double",
-                    help="double (default, bit-identical with clegg) or single (float arithmetic)")
+    pe.add_argument("--precision", choices=("double", "single"), default=None,
+                    help="double (default, bit-identical with clegg) or single (float arithmetic); a loop with "
+                         "fixed-point arithmetic is exported as integer C")
     pe.add_argument("--allow-unstable", action="store_true",
                     help="export even when the sampled closed loop with the study's plant is unstable at its fs "
                          "(refused otherwise); the header carries a warning")
