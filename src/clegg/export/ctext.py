@@ -23,14 +23,17 @@ LAW_COMPARES = {"zero_crossing": STEP_COMPARES, "band": 7, "hysteresis": 10, "se
 @dataclass(frozen=True)
 class OpCount:
     """Arithmetic of one controller step: floating-point multiplies and adds (subtractions
-    included; sign flips not counted), and comparisons (floating-point and integer).
+    included; sign flips not counted), and comparisons (floating-point and integer). In an
+    integer export (``precision="fixed"``) the multiplies and adds are the integer products
+    and additions of the sums, and the compares those of the reset decision (each term's
+    shift and fitting not counted).
 
     Attributes
     ----------
     multiplies : int
-        Floating-point multiplications.
+        Floating-point multiplications (integer products in an integer export).
     adds : int
-        Floating-point additions and subtractions.
+        Floating-point additions and subtractions (integer additions in an integer export).
     compares : int
         Comparisons, floating-point and integer.
     """
