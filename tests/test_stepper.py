@@ -1,6 +1,8 @@
 """ControllerStepper: the kernel's controller arithmetic one sample at a time. Oracle: the
 batched kernel itself (clegg.simulate); fed a run's e_meas it must give that run's u bit for bit
 (np.array_equal, no tolerance: both call clegg.simulation.step.controller_step in the same order)."""
+import warnings
+
 import numpy as np
 import pytest
 from bad_input_cases import refuses, stage
@@ -113,6 +115,27 @@ def test_fixed_stepper_equals_a_python_loop_over_the_integer_step(law, rounding,
         np.testing.assert_array_equal(s.x, X[b - 1] * 2.0 ** -fc.f_x)
     np.testing.assert_array_equal(np.concatenate(u), U * 2.0 ** -fc.f_out)
     assert s.k_last == int(np.flatnonzero(resets)[-1])
+
+
+@pytest.mark.parametrize("law, rounding, overflow, delay", [("zero_crossing", "round", "saturate", 0),
+                                                         ("band", "floor", "wrap", 1),
+                                                         ("sector", "round", "wrap", 0),
+                                                         ("hysteresis", "floor", "saturate", 1)])
+def test_fixed_stepper_reproduces_simulate_bit_for_bit(law, rounding, overflow, delay):
+    """Oracle: the fixed-point kernel (clegg.simulate of a loop with arithmetic): fed a run's
+    e_meas the stepper gives its u exactly and counts the same overflows (9-bit quantizer,
+    noise, TR, states 8 x too small, a reference that drives them into overflow)."""
+    loop = fixed_loop(law, rounding, overflow, delay=delay, squeeze=8.0).with_(
+        sensor=clegg.Sensor(clegg.Quantizer(full_scale=5000e-6, bits=9), clegg.white_noise(2e-6, seed=3)))
+    t = np.arange(12000) / loop.fs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # the run reports its overflows in a warning too
+        res = clegg.simulate(loop, t, 3e-3 * np.sin(2 * np.pi * 40 * t))
+    if getattr(res, "overflows", None) is None:
+        pytest.skip("clegg.simulate has no fixed-point kernel in this tree (its result counts no overflows)")
+    st = clegg.ControllerStepper(loop)
+    np.testing.assert_array_equal(st.run(res.e_meas), res.u)
+    assert st.overflows == res.overflows > 0 and res.n_resets > 10
 
 
 def test_fixed_counts_are_the_float_path():
