@@ -286,6 +286,7 @@ def test_integer_c_equals_the_integer_step_bit_for_bit(law, rounding, overflow, 
     assert resets.sum() > 20 and ovs[-1] > 0, (resets.sum(), ovs[-1])
     ex = clegg.export_c(loop, tmp_path, name="fx")
     assert ex.precision == "fixed" and ex.delay == delay and ex.hold_samples == loop.hold_samples > 0
+    assert "(fixed point, integer C, 4 states" in ex.summary()[0] and ex.arithmetic["rounding"] == rounding
     c = build.CompiledController(ex)
     np.testing.assert_array_equal(c.run(E), U)
     st = clegg.ControllerStepper(loop)
