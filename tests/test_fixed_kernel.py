@@ -351,3 +351,27 @@ def test_a_batch_of_fixed_point_and_double_loops_runs_each_in_its_arithmetic(six
         np.testing.assert_array_equal(got.s_meas, alone.s_meas)
         np.testing.assert_array_equal(got.s_true, alone.s_true)
     assert not np.array_equal(both[0].s_meas_band, both[1].s_meas_band)
+
+
+def test_round_off_coefficients_of_physical_coordinates_are_negligible():
+    """In physical coordinates the mass loop's reset map has round-off entries of 1e-20 and below,
+    whose products lie far below one LSB of their sums: their binary points are capped (no
+    refusal, no warning), and the closed-loop run stays close to double. Tolerance: driven by the
+    same errors, the 32-bit controller's u is within 3e-9 of its range of the double one's (measured,
+    as in Tustin coordinates); in the closed loop those differences grow about 2e4 times on this
+    transient from rest (u up to 6e4 for a 1 mm reference; measured 6e-5, the same reset samples),
+    so 1e-3 of the range, and the reset samples must be the same."""
+    lp = mass(sensor=clegg.Sensor(), reset_coordinates="physical")
+    t, r = sine(4000, 20.0)
+    fp = formats(lp, [(t, r)], 32)
+    a = batch.loop_arrays(lp.with_(arithmetic=fp))
+    neg = a.fixed.negligible
+    assert any(np.any(m) for m in neg.values())
+    assert a.fixed.max_rel_error < 2.0 ** -29
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", clegg.FixedPointWarning)
+        got = clegg.simulate(lp.with_(arithmetic=fp), t, r)
+    ref = clegg.simulate(lp, t, r)
+    assert got.overflows == 0
+    assert np.array_equal(got.reset_times, ref.reset_times)
+    assert np.max(np.abs(got.u - ref.u)) < 1e-3 * np.max(np.abs(ref.u))

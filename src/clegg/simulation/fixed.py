@@ -39,7 +39,8 @@ def zeroed_coefficients(arrays):
             continue
         c = np.asarray(raw, float)
         q = np.asarray(fc.ints[name])
-        for idx in zip(*np.nonzero((c != 0) & (q == 0))) if c.ndim else ([()] if c != 0 and q == 0 else []):
+        lost = (c != 0) & (q == 0) & ~np.asarray(fc.negligible[name])   # negligible terms vanish by design
+        for idx in zip(*np.nonzero(lost)) if c.ndim else ([()] if lost else []):
             out.append(f"{name}[{', '.join(map(str, idx))}]" if idx else name)
     return out
 

@@ -235,7 +235,10 @@ class FixedCoefficients:
     each coefficient's fractional bits. ``f_in``, ``f_out`` and ``f_x`` (per state) are the
     signals' fractional bits, ``words = (input, states, output, accumulator)`` their word bits,
     ``guard`` the sums' guard bits, ``delta`` the law's parameter at the trigger sum's scale.
-    ``max_rel_error`` is the largest ``|c_q - c| / |c|`` over the nonzero coefficients.
+    ``max_rel_error`` is the largest ``|c_q - c| / |c|`` over the nonzero coefficients but the
+    negligible ones: ``negligible[name]`` marks the coefficients whose products would be shifted
+    right by more than ``MAX_SHIFT`` bits (below one LSB of their sum whatever the operand), whose
+    binary point is capped there.
     """
 
     ints: dict
@@ -250,6 +253,7 @@ class FixedCoefficients:
     rounding: int
     overflow: int
     max_rel_error: float
+    negligible: dict = None
 
 
 def fixed_coefficients(arrays, fp):
@@ -257,7 +261,7 @@ def fixed_coefficients(arrays, fp):
     (``FixedPoint``): a ``FixedCoefficients``.
 
     Raises ``ValueError`` naming a coefficient that does not fit its word (with a given
-    ``coefficient_frac_bits``), a product whose shift to its sum exceeds ``MAX_SHIFT`` bits, and a
+    ``coefficient_frac_bits``), a product whose left shift to its sum exceeds ``MAX_SHIFT`` bits, and a
     ``SectorReset`` with ``eps > 0`` (its test ``v w < -eps w**2`` multiplies two sums; ``eps = 0``,
     the sign test, is exact).
     """
@@ -272,7 +276,7 @@ def fixed_coefficients(arrays, fp):
     # fraction of each row's sum: its destination's plus the guard bits
     dest = {"Ka": f_x, "Kb": f_x, "Rm": f_x, "Rn": f_x, "Kc": f_out, "Kd": f_out, "Tc": f_in, "Td": f_in,
             "Wc": f_in, "Wd": f_in}
-    ints, shifts, frac = {}, {}, {}
+    ints, shifts, frac, negligible = {}, {}, {}, {}
     rel = 0.0
     for name in COEFFICIENTS:
         raw = getattr(arrays, name)
@@ -281,6 +285,17 @@ def fixed_coefficients(arrays, fp):
             fc = coefficient_frac_bits(c, word_c)
         else:
             fc = np.full(c.shape, fp.coefficient_frac_bits, np.int64)
+        src = f_in if name in INPUT_BLOCKS else f_x            # fraction of what the coefficient multiplies
+        d = dest[name]
+        # the shift of each product to its sum is fc + base
+        base = src[None, :] - (d[:, None] + g) if name in ("Ka", "Rm") else np.asarray(src - (d + g), np.int64)
+        base = np.broadcast_to(np.asarray(base, np.int64), c.shape)
+        # a product shifted right by more than MAX_SHIFT bits lies below one LSB of its sum for every
+        # operand its word holds: the coefficient's binary point is capped there (its products then
+        # vanish or nearly: round-off entries such as 1e-20 of a physical-coordinates reset map)
+        cap = MAX_SHIFT - base
+        capped = (fc > cap) & (c != 0)
+        fc = np.where(fc > cap, cap, fc).astype(np.int64)
         n = np.floor(c * np.exp2(fc.astype(float)) + 0.5) if fp.rounding == "round" else \
             np.floor(c * np.exp2(fc.astype(float)))
         bad = np.abs(n) > hi
@@ -293,29 +308,20 @@ def fixed_coefficients(arrays, fp):
                              "coefficient its own binary point) or widen coefficient_bits")
         ints[name] = n.astype(np.int64)
         frac[name] = fc
-        nz = c != 0
+        negligible[name] = capped
+        nz = (c != 0) & ~capped
         if np.any(nz):
             rel = max(rel, float(np.max(np.abs(n[nz] * np.exp2(-fc[nz].astype(float)) - c[nz]) / np.abs(c[nz]))))
-        src = f_in if name in INPUT_BLOCKS else f_x            # fraction of what the coefficient multiplies
-        d = dest[name]
-        if name in ("Ka", "Rm"):
-            sh = fc + src[None, :] - (d[:, None] + g)
-        elif name in ("Kb", "Rn"):
-            sh = fc + src - (d + g)
-        elif name in ("Kc", "Tc", "Wc"):
-            sh = fc + src - (d + g)
-        else:
-            sh = np.asarray(fc + src - (d + g), np.int64)
-        sh = np.asarray(sh, np.int64)
-        if np.any(np.abs(sh) > MAX_SHIFT):
-            i = int(np.flatnonzero(np.ravel(np.abs(sh) > MAX_SHIFT))[0])
-            raise ValueError(f"FixedPoint: the product with {name}[{i}] would be shifted by {int(np.ravel(sh)[i])} "
-                             f"bits to its sum (at most {MAX_SHIFT}): the signals' fractional bits are too far apart "
-                             f"(input {f_in}, states {f_x.tolist()}, output {f_out})")
+        sh = np.asarray(fc + base, np.int64)
+        if np.any(sh < -MAX_SHIFT):
+            i = int(np.flatnonzero(np.ravel(sh < -MAX_SHIFT))[0])
+            raise ValueError(f"FixedPoint: the product with {name}[{i}] would be shifted left by "
+                             f"{-int(np.ravel(sh)[i])} bits to its sum (at most {MAX_SHIFT}): the signals' "
+                             f"fractional bits are too far apart (input {f_in}, states {f_x.tolist()}, output {f_out})")
         shifts[name] = sh
     d = np.floor(arrays.law_param * 2.0 ** (f_in + g) + 0.5)
     acc_hi = (1 << (fp.accumulator_bits - 1)) - 1
     delta = int(min(d, acc_hi))
     words = (fp.input[0], fp.states[0], fp.output[0], fp.accumulator_bits)
     return FixedCoefficients(ints, shifts, frac, f_in, f_out, f_x, words, g, delta, fp.rounding_code,
-                             fp.overflow_code, rel)
+                             fp.overflow_code, rel, negligible)
