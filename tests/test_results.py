@@ -100,6 +100,9 @@ def _make(kind):
         if kind == "CumulativePSD":
             return clegg.error_cpsd(clegg.Loop(systems.stage_plant(), C, 10e3,
                                                clegg.Sensor(noise=clegg.uniform_noise(700e-9, seed=1))), 0.5)
+        if kind in ("SignalRanges", "WordLengthChoice"):          # holds a FixedPoint and the ranges
+            ch = clegg.choose_fixed_point(_stage_loop(), [150.0], 30e-6, word_bits=24)
+            return ch if kind == "WordLengthChoice" else ch.ranges
     raise AssertionError(kind)
 
 
@@ -107,7 +110,7 @@ RESULT_TYPES = ["PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoo
                 "HBetaResult", "ThetaNResult", "SampledStability", "ClosedLoopHOSIDF", "DescribingResponse",
                 "DesignResult", "TRTuning", "RobustTRChoice", "FRFEstimate", "TFFit", "DegradedBand", "CumulativePSD",
                 "MonteCarloResult", "SampleTable", "MultitoneSensitivity", "SetPoint", "SetpointPerformance",
-                "SynthesisResult"]
+                "SynthesisResult", "SignalRanges", "WordLengthChoice"]
 TABULAR = {"MultitoneSensitivity",
            "PseudoSensitivity", "SweepResult", "SimulationResult", "OpenLoopResult", "LoopMargins", "ThetaNResult",
            "ClosedLoopHOSIDF", "DescribingResponse", "TRTuning", "FRFEstimate", "DegradedBand", "CumulativePSD",

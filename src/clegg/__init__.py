@@ -24,6 +24,8 @@ _EXPORTS = {
         "frf_estimate"),
     "design.synthesis": ("SynthesisResult", "SynthesisWarning", "synthesize"),
     "design.tuning": ("RobustTRChoice", "TRTuning", "tune_time_regularization"),
+    "design.wordlength": ("SignalRanges", "WordLengthChoice", "WordLengthWarning", "choose_fixed_point",
+        "signal_ranges"),
     "elements": ("ResetElement", "cglp", "cglp2", "clegg_integrator", "gfore", "gsore", "pi_ci"),
     "export": ("CExport", "ControllerState", "ControllerStepper", "OpCount", "export_c"),
     "frf": ("load_frf",),
@@ -81,6 +83,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and readers (``_EXPORTS``
     from .design.identify import FRFEstimate, IdentificationWarning, TFFit, chirp, excitation_kind, fit_tf, frf_estimate
     from .design.synthesis import SynthesisResult, SynthesisWarning, synthesize
     from .design.tuning import RobustTRChoice, TRTuning, tune_time_regularization
+    from .design.wordlength import SignalRanges, WordLengthChoice, WordLengthWarning, choose_fixed_point, signal_ranges
     from .elements import ResetElement, cglp, cglp2, clegg_integrator, gfore, gsore, pi_ci
     from .export import CExport, ControllerState, ControllerStepper, OpCount, export_c
     from .frf import load_frf
@@ -137,4 +140,5 @@ __all__ = [
     "IdentificationWarning",
     "ControllerStepper", "ControllerState", "export_c", "CExport", "OpCount",
     "ZeroCrossing", "ResetBand", "Hysteresis", "SectorReset", "FixedPoint",
+    "choose_fixed_point", "WordLengthChoice", "signal_ranges", "SignalRanges", "WordLengthWarning",
 ]
