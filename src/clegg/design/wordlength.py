@@ -190,8 +190,10 @@ def signal_ranges(loop, freqs_hz=None, amplitude=None, *, runs=None):
     >>> rg = clegg.signal_ranges(loop, [50.0], 30e-6)
     >>> rg.names
     ('e', 'u', 'x[0]', 'x[1]', 'x[2]', 'x[3]')
-    >>> bool(rg.u_max > 1e3 * rg.e_max), rg.u_mismatch     # u in the plant input's unit
-    (True, 0.0)
+    >>> rg.runs, rg.u_mismatch                  # the controller reproduces the run's u bit for bit
+    (('sine 50 Hz, amplitude 3e-05, 7400 samples',), 0.0)
+    >>> print(f"{rg.e_max * 1e6:.2f} um")       # the largest error, in the transient
+    9.84 um
     """
     if not isinstance(loop, Loop):
         raise TypeError(f"loop must be a clegg.Loop, got {type(loop).__name__}")
