@@ -185,7 +185,7 @@ def test_every_study_writes_figure_data_and_settings(paper):
     out, _ = paper
     for stem in ("sidf_mass", "sidf_stage", "loop_mass", "loop_stage", "mass_amplitude_map", "mass_band_law",
                  "mass_s_sigma", "mass_periods", "mass_tr_effects", "mass_k_study", "stage_10nm", "stage_80nm",
-                 "stage_noise_cpsd", "prediction_stage", "prediction_mass", "multitone", "reset_laws"):
+                 "stage_noise_cpsd", "prediction_stage", "prediction_mass", "multitone", "reset_laws", "fixed_point"):
         for ext in ("png", "svg", "csv", "json"):
             assert (out / f"{stem}.{ext}").stat().st_size > 0
 
@@ -313,3 +313,115 @@ def test_reset_law_finding_is_computed_from_the_rows():
     assert tie.startswith("a (and d, within 0.05 dB) gives the lowest")
     assert finding(rows[:1] + [row("c", -10.0, 3.5)]).startswith("no law with a steady state everywhere lowers")
     assert finding([row("zero crossing", -16.5, 3.5, settled=False)]).startswith("no law has a steady state")
+
+
+def test_report_has_the_fixed_point_study(paper):
+    """The stage's controller in fixed point: a row per (resolution, TR, word) and for double
+    precision, each with finite values; formats chosen with one bit of headroom do not overflow
+    (their ranges come from double runs of the same points). From 24 bits on S_sigma at the band
+    point is double's within 1 dB: the integer controller's u is double's within ~1e-7 of its
+    range at 32 bits (tests/test_wordlength.py), but in the quantized band a perturbation that
+    small can move the loop to another of its quasi-periodic orbits (TR alone moves the 10 Hz
+    point by about 0.5 dB), so 1 dB, the study's own threshold. At 12 bits the error's LSB (about
+    60 nm for a range of 46 um with one bit of headroom) is near the 80 nm encoder's step, and
+    S_sigma at 10 Hz rises by more than 3 dB (13 dB measured): the runs read the arithmetic. The
+    finding is recomputed from the rows."""
+    from clegg.paper import fixed_point as fx
+    out, _ = paper
+    v = json.loads((out / "summary.json").read_text())["fixed_point"]
+    rows = v["rows"]
+    words = list(fx.QUICK_WORDS)
+    assert v["words"] == words and v["resolutions_nm"] == list(fx.QUICK_RESOLUTIONS_NM)
+    assert [(r["nm"], r["tr"], r["word"]) for r in rows] == [
+        (nm, tr, w) for nm in fx.QUICK_RESOLUTIONS_NM for tr in ("no TR", f"TR - {fx.K_TR:g} f_c")
+        for w in ["double"] + words]
+    for r in rows:
+        assert np.isfinite(r["worst_band_db"]) and np.isfinite(r["peak_db"]) and r["overflows"] == 0, r
+        if r["word"] == "double":
+            assert r["change_db"] == 0.0 and r["frac_bits"] is None
+            continue
+        assert len(r["frac_bits"]) == 6                        # e, u and the four states
+        if r["word"] >= 24 and r["change_points"]:
+            assert abs(r["change_db"]) < 1.0 and abs(r["peak_vs_double_db"]) < 1.0, r
+        if r["word"] == 12:
+            assert r["change_db"] > 3.0, r
+    assert v["finding"] == fx.finding(rows)
+    text = (out / "index.html").read_text()
+    assert 'id="fig-fixed_point"' in text and 'id="fixed-point"' in text and 'href="#fixed-point"' in text
+    import html
+    assert html.escape(v["finding"][1:]) in text
+
+
+def _fx_rows(spec, f=(10.0, 20.0)):
+    """Rows at 80 nm from ``(word, S no TR per band point, S TR per band point, band no TR)``: every
+    point in steady state, the peak 3.7 dB, the worst and the largest change against double
+    taken over the two band points."""
+    rows = []
+    for tr, i in (("no TR", 1), ("TR - 2.5 f_c", 2)):
+        base = next(s[i] for s in spec if s[0] == "double")
+        for s in spec:
+            d = [a - b for a, b in zip(s[i], base)]
+            j = max(range(len(d)), key=lambda k: abs(d[k]))
+            rows.append({"nm": 80, "tr": tr, "word": s[0], "worst_band_db": max(s[i]),
+                         "worst_band_hz": f[s[i].index(max(s[i]))], "worst_band_vs_double_db": max(s[i]) - max(base),
+                         "band_points_converged": True, "change_db": d[j], "change_hz": f[j], "change_points": len(f),
+                         "peak_db": 3.7, "peak_hz": 150.0, "peak_vs_double_db": 0.0, "peak_converged": True,
+                         "band_hz": s[3] if tr == "no TR" else None, "overflows": 0, "converged": True,
+                         "band_freqs_hz": list(f), "band_s_db": list(s[i]), "band_converged": [True] * len(f),
+                         "frac_bits": None})
+    return rows
+
+
+def test_fixed_point_finding_is_computed_from_the_rows():
+    """Synthetic rows (oracle: by hand): the shortest word from which on every row is within
+    1 dB of double at every band point is named with the largest change there; shorter words are
+    named with theirs; TR's gain is the largest pointwise gain; a band nearer the experiment's
+    5-60 Hz or a TR gain 1 dB above double's counts as a move towards the experiment; the
+    overflows are summed."""
+    from clegg.paper.fixed_point import finding, holding_words, tr_gains
+    still = _fx_rows([("double", [-42.6, -30.0], [-43.1, -30.0], None), (12, [-30.0, -28.0], [-30.0, -28.0], None),
+                      (16, [-42.5, -30.0], [-43.0, -30.0], None), (32, [-42.6, -30.3], [-43.3, -30.0], None)])
+    g = tr_gains(still)
+    assert g[(80, "double")] == pytest.approx(0.5) and g[(80, 12)] == 0.0 and g[(80, 32)] == pytest.approx(0.7)
+    assert holding_words(still, 80) == [16, 32]
+    line = finding(still)
+    assert line.startswith("at 80 nm, words of 16 bits and more stay within 1 dB of double precision (S_sigma in the "
+                           "band -0.30 dB at most, 32 bits, no TR, 20 Hz; peak +0.00 dB) and change TR's gain "
+                           "(0.50 dB in double) by +0.20 dB at most (32 bits); shorter words move S_sigma in the band by "
+                           "up to +13.10 dB (12 bits, TR - 2.5 f_c, 10 Hz), TR's gain to 0.00 dB at 12 bits; "
+                           "band edges not measured (quick mode); 0 overflows in all the fixed-point runs; so fixed "
+                           "point moves neither the degraded band nor TR's gain towards the experiment's (5-60 Hz")
+    moved = _fx_rows([("double", [-42.6, -30.0], [-43.1, -30.0], [3.0, 15.0]),
+                      (12, [-38.0, -30.0], [-41.0, -30.0], [3.0, 45.0]),
+                      (32, [-42.6, -30.0], [-43.1, -30.0], [3.0, 15.0])])
+    moved[1]["overflows"] = 7
+    line = finding(moved)
+    assert "words of 32 bits and more stay within 1 dB" in line
+    assert "shorter words move S_sigma in the band by up to +4.60 dB (12 bits, no TR, 10 Hz), TR's gain to 3.00 dB " \
+           "at 12 bits" in line
+    assert "the degraded band (no TR) is 3-15 Hz in double, 3-45 Hz at 12 bits, 3-15 Hz at 32 bits; 7 overflows" in line
+    assert line.endswith("so fixed point moves the results towards the experiment's: the band closer to the "
+                         "experiment's 5-60 Hz at 12 bits; TR's gain 1 dB or more above double's at 12 bits")
+    assert finding([r for r in moved if r["word"] != 32]).startswith(
+        "at 80 nm, no word length of the study stays within 1 dB of double precision; shorter words")
+    unsettled = [dict(r, change_points=0, change_db=float("nan")) if r["word"] == 32 else r for r in still]
+    assert holding_words(unsettled, 80) == []                 # a word with no comparable point does not hold
+    # as read back from summary.json (NaN written as null): the same finding
+    from clegg.fileio import dumps_json
+    assert finding(json.loads(dumps_json(unsettled))) == finding(unsettled)
+
+
+def test_fixed_point_table_has_a_row_per_word():
+    """The table's rows from summary.json's data (NaN as null): one per word, double first."""
+    from clegg.fileio import dumps_json
+    from clegg.paper.report import _fixed_point_rows
+    rows = _fx_rows([("double", [-42.6, -30.0], [-43.1, -30.0], [3.0, 15.0]),
+                     (16, [-42.5, -30.0], [-43.0, -30.0], None)])
+    fx = {"rows": rows, "tr_gain_db": [{"nm": 80, "word": "double", "gain_db": 0.5},
+                                       {"nm": 80, "word": 16, "gain_db": 0.5}],
+          "resolutions_nm": [80], "words": [16]}
+    a, b = _fixed_point_rows(json.loads(dumps_json(fx)))
+    assert a["word [bits]"] == "double" and a["band, no TR [Hz]"] == "3-15" and b["band, no TR [Hz]"] == "-"
+    assert a["no TR: largest change [dB]"] == "-" and b["no TR: largest change [dB]"] == "+0.10 at 10 Hz"
+    assert b["TR gain [dB]"] == "0.50" and b["overflows (no TR / TR)"] == "0 / 0"
+    assert a["no TR: worst in band [dB]"] == "-30.00 at 20 Hz"

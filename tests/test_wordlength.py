@@ -244,3 +244,20 @@ CASES = [
 @pytest.mark.parametrize("call,exc,match", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
 def test_bad_input(call, exc, match):
     refuses(call, exc, match)
+
+
+@pytest.mark.parametrize("w", [16, 32])
+def test_chosen_format_does_not_overflow_in_the_closed_loop(run, w):
+    """The fixed-point loop simulated closed (the kernel reading ``Loop.arithmetic``) on the same
+    reference: no overflow with one bit of headroom (its signals differ from the double run's by
+    the controller's rounding, far less than a factor of 2); two fractional bits more overflow."""
+    loop, res = run
+    ch = clegg.choose_fixed_point(loop, runs=[res], word_bits=w, headroom_bits=1)
+    fx = clegg.simulate(loop.with_(arithmetic=ch.fixed_point), res.t, res.r)
+    assert fx.overflows == 0 and np.isnan(fx.first_overflow_s)
+    assert np.max(np.abs(fx.u)) <= ch.full_scale[1]
+    f = ch.frac_bits + 2
+    tight = ch.fixed_point.with_(input=(w, int(f[0])), output=(w, int(f[1])), states=(w, tuple(map(int, f[2:]))))
+    with pytest.warns(clegg.FixedPointOverflowWarning):
+        over = clegg.simulate(loop.with_(arithmetic=tight), res.t, res.r)
+    assert over.overflows > 0 and over.first_overflow_s >= 0

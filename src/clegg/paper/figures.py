@@ -213,3 +213,37 @@ def plot_reset_laws(curves, band_hz, peak_hz, title):
     a2.grid(True, which="both", alpha=0.3)
     a2.legend(fontsize=6, ncol=3, loc="upper right")
     return fig
+
+
+def plot_word_lengths(rows, gains, words, resolutions_nm, double, change_db, title):
+    """The word-length study: the largest change of S_sigma in the band against double precision
+    (top; dotted: the ``change_db`` threshold; a ringed point has overflows) and TR's gain (bottom;
+    dashed: double's), against the word length, from the rows and ``tr_gains`` of
+    ``fixed_point.compare_words``."""
+    fig, (a1, a2) = _figure(2, 1, height_ratios=[1.6, 1])
+    n = 0
+    for k, nm in enumerate(resolutions_nm):
+        for tr in dict.fromkeys(r["tr"] for r in rows if r["nm"] == nm):
+            rs = {r["word"]: r for r in rows if r["nm"] == nm and r["tr"] == tr}
+            w = [x for x in words if x in rs]
+            a1.plot(w, [rs[x]["change_db"] for x in w], marker="o" if tr == "no TR" else "s", color=f"C{n}",
+                    label=f"{nm} nm, {tr}")
+            ov = [x for x in w if rs[x]["overflows"] > 0]
+            if ov:
+                a1.plot(ov, [rs[x]["change_db"] for x in ov], "o", mfc="none", mec="k", ms=11, label="overflows")
+            n += 1
+        c = ("k", "C7")[k % 2]               # one colour per resolution, none of the panel above's
+        a2.plot(words, [gains[(nm, x)] for x in words], marker="o", color=c, label=f"{nm} nm")
+        a2.axhline(gains[(nm, double)], color=c, ls="--", lw=0.9)
+    for a, y in ((a1, change_db), (a1, -change_db)):
+        a.axhline(y, color="gray", ls=":", lw=0.9)
+    a1.set_title(title, fontsize=10)
+    a1.set_ylabel("largest change vs double [dB]")
+    a1.set_yscale("symlog", linthresh=1.0)
+    a2.set_ylabel("TR gain [dB]")
+    a2.set_xlabel("word length [bits]")
+    for a in (a1, a2):
+        a.set_xticks(list(words))
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    return fig

@@ -1,7 +1,7 @@
 """``clegg paper``: regenerate the paper's studies (claims 1-7).
 
 Each study is a small recipe in its own module (``controllers``, ``amplitude``, ``band_law``,
-``mass``, ``k_study``, ``stage``, ``prediction``, ``multitone``, ``reset_laws``): it builds loops from
+``mass``, ``k_study``, ``stage``, ``prediction``, ``multitone``, ``reset_laws``, ``fixed_point``): it builds loops from
 ``clegg.systems``, computes with the library and writes its figure (PNG, SVG), data (CSV), settings (JSON) and caption.
 ``run_paper`` runs them in order -- the amplitude map first, because it chooses the mass
 system's reference amplitude, which the paper does not state -- and writes ``index.html``
@@ -18,7 +18,7 @@ from pathlib import Path
 from ..fileio import write_json
 from ..progress import Stages
 from ..simulation import ConvergenceWarning, DivergenceWarning
-from . import amplitude, band_law, controllers, k_study, mass, multitone, prediction, reset_laws, stage
+from . import amplitude, band_law, controllers, fixed_point, k_study, mass, multitone, prediction, reset_laws, stage
 from .report import write_report
 
 #: How the report's mass-system amplitude is chosen (``amplitude.choose_amplitude``).
@@ -86,7 +86,8 @@ def run_paper(out: Path, quick=False, threads=None, quiet=False):
              "precision stage at 10 nm and 80 nm", "noise study",
              "frequency-domain prediction of S_sigma (closed-loop HOSIDF, exact orbit)",
              "sums of sines: mass and stage, two and three tones, with and without TR",
-             "reset laws on the mass loop: zero crossing, TR, bands, hysteresis"]
+             "reset laws on the mass loop: zero crossing, TR, bands, hysteresis",
+             "the stage's controller in fixed point: word lengths, with and without TR"]
     prog = _Progress(steps, quiet)
     timings, claims, studies = {}, [], []
     seen = []
@@ -137,11 +138,13 @@ def run_paper(out: Path, quick=False, threads=None, quiet=False):
         studies += st
         st, laws = timed(8, reset_laws.study_reset_laws, out, quick, threads, quant)
         studies += st
+        st, fixed = timed(9, fixed_point.study_fixed_point, out, quick, threads)
+        studies += st
     prog.close()
     summary = {"amplitude_m": A, "q_m": quant.sensor.q, "criterion": CRITERION, "ranges": amplitude.range_rows(amap),
                "band_law": law, "fc_design_hz": mass.design_fc_hz(), "fc_sidf_hz": fc_sidf, "timings_s": timings,
                "warnings": seen, "prediction": predicted,
-               "multitone": multi, "reset_laws": laws,
+               "multitone": multi, "reset_laws": laws, "fixed_point": fixed,
                "quick": quick}
     write_json(out / "claims.json", claims)
     write_json(out / "summary.json", summary)
