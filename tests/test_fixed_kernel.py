@@ -212,6 +212,9 @@ def test_thirty_two_bits_give_the_double_s_sigma():
     ref = clegg.pseudo_sensitivity(lp, f, A)
     got = clegg.pseudo_sensitivity(lf, f, A)
     assert (got.overflows == 0).all() and got.converged.all()
+    # each coefficient in its own binary point: |n| > 2**30 - 1 in a 32-bit word, half a step off
+    # at most (measured: 3.6e-10)
+    assert 0 < got.settings["coefficients"]["max_coefficient_error"] < 2.0 ** -30
     np.testing.assert_allclose(got.s_meas_db, ref.s_meas_db, atol=0.05)
     np.testing.assert_allclose(got.s_true_db, ref.s_true_db, atol=0.05)
 
@@ -281,8 +284,8 @@ def test_the_analyses_of_the_ideal_controller_refuse_a_fixed_point_loop(sixteen_
 
 @pytest.mark.filterwarnings("ignore:setpoint_performance:RuntimeWarning")   # the overflowing loop does not settle
 def test_sweep_multitone_and_setpoint_rows_carry_the_overflows():
-    """Every driver reports a fixed-point loop's overflows: a sweep's rows, the multitone result
-    and the set-point result (formats 8x too small: overflows; each warns)."""
+    """Every driver reports a fixed-point loop's overflows: a sweep's rows, Monte Carlo samples,
+    the multitone result and the set-point result (formats 8x too small: overflows; each warns)."""
     lp = mass(sensor=clegg.Sensor())
     t, r = sine(2000, 50.0)
     lf = lp.with_(arithmetic=formats(lp, [(t, r)], 12, shrink=8.0))
@@ -294,6 +297,10 @@ def test_sweep_multitone_and_setpoint_rows_carry_the_overflows():
     with pytest.warns(clegg.FixedPointOverflowWarning, match="multitone"):
         m = clegg.multitone_sensitivity(lf, [50.0, 120.0], [1e-3, 0.5e-3])
     assert m.overflows > 0 and (m.overflows_single > 0).all()
+    unc = clegg.Uncertainty(gain=clegg.Distribution.uniform(0.8, 1.2))
+    with pytest.warns(clegg.FixedPointOverflowWarning, match="monte_carlo"):
+        mc = clegg.monte_carlo(lf, unc, [50.0], 1e-3, n=3, progress=False)
+    assert (mc.samples.per_point["overflows"] > 0).all()
     sp = clegg.point_to_point(1e-3, v_max=0.05, a_max=2.0, j_max=500.0)     # formats of a 1 um sine: a 1 mm move
     lf = lp.with_(arithmetic=formats(lp, [sine(2000, 50.0, 1e-6)], 12))
     with pytest.warns(clegg.FixedPointOverflowWarning):
@@ -314,3 +321,33 @@ def test_the_command_fails_when_a_reported_run_overflowed(monkeypatch, capsys):
     assert cli.main(["check", "mass"]) == 1
     err = capsys.readouterr().err
     assert "clegg: failed: simulate: the fixed-point controller overflowed" in err
+
+
+def test_compile_kernels_of_a_fixed_point_loop_compiles_its_kernel(sixteen_bit):
+    from clegg.simulation import paths
+    lf = mass(arithmetic=sixteen_bit["quantized"])
+    done = clegg.simulation.compile_kernels(lf)
+    assert done in ([], ["the fixed-point simulation kernel (every order)"])
+    assert paths.is_ready((paths.FIXED, 0, 0, ()), None, None)
+
+
+def test_the_compile_notice_names_the_fixed_point_kernel():
+    from clegg.simulation import compile_notice
+    text = compile_notice.message(2, 4, "fixed", "fixed")
+    assert text.startswith("compiling the fixed-point simulation kernel") and "every plant and controller order" in text
+
+
+@pytest.mark.filterwarnings("ignore::clegg.FixedPointOverflowWarning")   # formats of a 10 Hz sine: a few at 150 Hz
+def test_a_batch_of_fixed_point_and_double_loops_runs_each_in_its_arithmetic(sixteen_bit):
+    """pseudo_sensitivity_batch with a fixed-point and a double loop of the same orders: two
+    kernel batches (LoopArrays.batch_key), each case equal to its own pseudo_sensitivity."""
+    lp = mass()
+    lf = lp.with_(arithmetic=sixteen_bit["quantized"])
+    f = [20.0, 150.0]
+    from clegg.simulation.metrics import pseudo_sensitivity_batch
+    both = pseudo_sensitivity_batch([(lf, f, 1e-3, "fixed"), (lp, f, 1e-3, "double")])
+    for got, loop in zip(both, (lf, lp)):
+        alone = clegg.pseudo_sensitivity(loop, f, 1e-3)
+        np.testing.assert_array_equal(got.s_meas, alone.s_meas)
+        np.testing.assert_array_equal(got.s_true, alone.s_true)
+    assert not np.array_equal(both[0].s_meas_band, both[1].s_meas_band)

@@ -19,6 +19,10 @@ from .pack import OVERFLOW_BOUND, LoopArrays, Packed, sampled_closed_loop  # noq
 STEPS_PER_CALL = 10_000_000
 #: Smallest slice a loop is advanced by in one call (keeps the per-call overhead negligible).
 MIN_SLICE = 4096
+#: Loop-steps of the fixed-point kernel per call are ``STEPS_PER_CALL`` divided by this: it runs
+#: a loop-step in about 26x the unrolled kernel's time (1.2e6 against 3.1e7 loop-steps per
+#: CPU-second on the mass loop), so that a call still takes about the same time.
+FIXED_STEP_COST = 25
 #: The compiled functions whose cache files are rebuilt when numba finds them damaged or compiled
 #: from other sources (``cache.ensure_fresh``; the files of a function's whole module are deleted,
 #: so one function of ``pack``, ``step`` and ``rng`` stands for theirs).
@@ -77,7 +81,7 @@ def advance(packed, idx, k_target, *, threads=None, generic=None, progress=None,
     _check_tables(packed, idx, target)
     threads = int(threads or numba.get_num_threads())
     L = packed.layout
-    order_key = (L.npl, L.nc)
+    order_key = _work_key(packed.fixed, (L.npl, L.nc))
     while True:
         k = packed.k[idx]
         live = (k < target) & ~packed.diverged[idx]
@@ -120,6 +124,12 @@ class _Call:
         return paths.is_ready(self.key, self.dispatcher, self.args)
 
 
+def _work_key(fixed, orders):
+    """The key the work of a batch is counted under (``paths.count``): its orders, or the
+    fixed-point kernel's own (whose work pays for no unrolled compile)."""
+    return (paths.FIXED,) if fixed else orders
+
+
 def _check_fixed(packed, generic, lanes):
     """Refuse a kernel that does not run fixed point for a fixed-point batch."""
     if packed.fixed and (generic is False or lanes):
@@ -139,17 +149,19 @@ def _fixed_call(packed, act, tgt, threads):
 
 def _call_fixed(packed, act, tgt, threads, zp, zc):
     """One fixed-point kernel call: every loop advanced by at most one time slice."""
-    k_stop, order, n_chunks = _slices(packed, act, tgt, threads)
+    k_stop, order, n_chunks = _slices(packed, act, tgt, threads, max(1, STEPS_PER_CALL // FIXED_STEP_COST))
     args = (packed.P, packed.IP, packed.S, packed.IS, packed.FP, packed.FS, packed.stats, packed.trace,
             packed.trace_reset, packed.r_tab, packed.d_tab, order, k_stop, n_chunks, zp, zc)
     with kernel_threads(n_chunks):
         call_rebuilding(fixed.run_batch_fixed, _DISPATCHERS, *args)
 
 
-def _slices(packed, act, tgt, threads):
+def _slices(packed, act, tgt, threads, steps_per_call=None):
     """``(k_stop, order, n_chunks)`` of one scalar or fixed-point call: every loop of ``act``
-    advanced by at most one time slice, the longest first."""
-    slice_ = max(MIN_SLICE, STEPS_PER_CALL // act.size)
+    advanced by at most one time slice (``steps_per_call`` loop-steps together, default
+    ``STEPS_PER_CALL``), the longest first."""
+    per_call = STEPS_PER_CALL if steps_per_call is None else steps_per_call
+    slice_ = max(MIN_SLICE, per_call // act.size)
     k_stop = packed.k.copy()
     k_stop[act] = np.minimum(tgt, packed.k[act] + slice_)
     todo = k_stop[act] - packed.k[act]
@@ -304,7 +316,7 @@ def simulate_traces(arrays, r, d=None, thresh=OVERFLOW_BOUND, *, generic=None, d
         generic = V.boolean("generic", generic)
     _check_fixed(pk, generic, None)
     act, tgt = np.zeros(1, np.int64), np.full(1, N, np.int64)
-    order_key = arrays.orders
+    order_key = _work_key(pk.fixed, arrays.orders)
     while pk.IS[0, pack.J_K] < N and pk.IS[0, pack.J_STATUS] != pack.DIVERGED:
         k0 = int(pk.IS[0, pack.J_K])
         _run(_choose_scalar(pk, act, tgt, 1, generic, N - k0 + paths.steps_run(order_key)))
@@ -329,6 +341,9 @@ def compile_kernels(loop, *, lanes=True):
     Without this, a loop whose orders have no compiled unrolled kernel runs on the generic
     kernel (the same numbers, about ``GENERIC_COST`` times the time per step), and the unrolled
     kernel is compiled by the first run long enough to pay for its compile.
+
+    A loop with ``arithmetic`` (fixed point) runs the fixed-point kernel only: it is compiled
+    instead (once for every order; ``lanes`` does not apply).
 
     Parameters
     ----------
@@ -358,6 +373,9 @@ def compile_kernels(loop, *, lanes=True):
     npl, nc = a.orders
     done = []
     before = len(paths.compiled())
+    if a.fixed is not None:   # a fixed-point loop runs one kernel only, the same for every order
+        advance(Packed([a], amp=[1.0], fT=[0.01], capacity=1), [0], 8, threads=1)
+        return ["the fixed-point simulation kernel (every order)"] if len(paths.compiled()) > before else []
     pk = Packed([a], amp=[1.0], fT=[0.01], capacity=1)
     advance(pk, [0], 8, threads=1, generic=False, lanes=False)
     if lanes:
