@@ -67,6 +67,51 @@ def test_fast_path_equals_generic_oracle_bit_for_bit(seed, orders, gamma, q, noi
         np.testing.assert_array_equal(x, y)
 
 
+def _eight_state_mass_loop(law):
+    """The paper's mass loop behind three lightly damped resonances (an 8-state plant), its
+    CgLp-PID (4 states), a quantizer, sensor noise and time regularization."""
+    P = systems.mass_plant()
+    for i in range(3):
+        w = 2e3 * (i + 1) * 2 * np.pi
+        P = P * control.tf([w * w], [1.0, 0.04 * w, w * w])
+    sensor = clegg.Sensor(clegg.Quantizer(q=2e-8), clegg.white_noise(5e-9, seed=11))
+    return clegg.Loop(P, systems.mass_controller(), 10e3, sensor, clegg.TimeRegularization(3e-4), reset_law=law)
+
+
+@pytest.mark.parametrize("law", [clegg.ZeroCrossing(), clegg.ResetBand(2e-8), clegg.SectorReset(0.1)])
+def test_generic_equals_unrolled_on_an_eight_state_plant(law):
+    """The generic kernel updates its state vectors in place through work buffers (views of
+    the packed buffers): on an 8-state plant it still evaluates the unrolled kernel's sums,
+    bit for bit (np.array_equal) -- traces, resets, a divergence record, and the state and
+    statistics of a run continued in slices on the generic kernel against one unrolled run."""
+    loop = _eight_state_mass_loop(law)
+    a = loop_arrays(loop)
+    assert a.orders == (8, 4)
+    N = 4000
+    t = np.arange(N) / loop.fs
+    r = 1e-6 * np.sin(2 * np.pi * 37.0 * t)
+    d = 1e-2 * np.sin(2 * np.pi * 3.0 * t)
+    fast = batch.simulate_traces(a, r, d, thresh=1.0, generic=False)
+    gen = batch.simulate_traces(a, r, d, thresh=1.0, generic=True)
+    assert fast[4] == -1 and fast[3].sum() > 10   # ran to the end, with resets
+    for x, y in zip(fast, gen):
+        np.testing.assert_array_equal(x, y)
+    # a threshold the output crosses: the same divergence sample and value
+    fast = batch.simulate_traces(a, r, d, thresh=0.5e-6, generic=False)
+    gen = batch.simulate_traces(a, r, d, thresh=0.5e-6, generic=True)
+    assert 0 < fast[4] < N
+    for x, y in zip(fast, gen):
+        np.testing.assert_array_equal(x, y)
+    one, stop = _sine_batch([loop, loop.with_(delay=1)], 37.0, 12, 14)
+    batch.advance(one, np.arange(2), stop, generic=False)
+    many, _ = _sine_batch([loop, loop.with_(delay=1)], 37.0, 12, 14)
+    batch.advance(many, np.arange(2), stop // 3, generic=True)
+    batch.advance(many, np.arange(2), stop, generic=True)
+    for name in ("S", "IS", "stats"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
+    assert (one.stats[:, :12, 2] >= 0).all() and one.stats[:, :12, 1].min() > 0
+
+
 def _sine_batch(loops, f, n_periods, cap):
     arrs = [loop_arrays(lp) for lp in loops]
     fT = np.array([f / lp.fs for lp in loops])

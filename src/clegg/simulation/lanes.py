@@ -4,21 +4,24 @@ structure-of-arrays lanes that LLVM vectorises (the batched fast path; docs/note
 It computes exactly what ``clegg.simulation.scalar.run_batch`` computes -- the same states,
 statistics, divergence records, bit for bit (fastmath off) -- from the same packed buffers, by
 the same per-sample contract (``clegg.simulation.step``: its branch-free forms
-``quantize_sel``, ``reset_test``, ``reset_map``, ``controller_update``, tested against the
-scalar ones). What differs is the schedule:
+``quantize_sel``, ``reset_test``, ``controller_update``, tested against the scalar ones, and
+``affine`` for the reset map). What differs is the schedule:
 
 * each thread owns ``LANES`` lanes; the loop in lane ``i`` keeps its parameters and state in
   row ``j`` of one flat buffer per kind (``W`` float, ``WI`` int) at ``W[j * LANES + i]``. Row
   offsets follow from the orders (tuple lengths, compile-time constants), so LLVM sees literal
   offsets and can prove the rows disjoint: the inner loops over the lanes vectorise;
 * the lane bodies have no branches (selects, ``&``) and ``error_model='numpy'`` (no division
-  check). Each sample is three passes over the lanes: (A) plant output, sensor, error, reset
-  decision, statistics; (B) the reset map, run only when some lane resets at that sample (it
-  is a third of the arithmetic, and resets are rare); (C) controller output and update, plant,
-  divergence test;
+  check). Each sample is three vectorised passes over the lanes and one lane by lane: (A1)
+  plant output, sensor, error, the statistics' maxima; (A2) the reset decision and count; (B)
+  the reset map, lane by lane in the lanes that reset at that sample only (their bits in a
+  mask that A2 builds: with 16 lanes some lane resets at many samples, and a vectorised pass
+  over every lane cost as much as A, its loads of the reset matrices sunk under the reset
+  condition into masked loads); (C) controller output and update, plant, divergence test;
 * work that is not per sample is done between *segments* (runs of 1024-2047 samples unless a
-  loop stops or the staged inputs run out): the exact sine at each lane's next multiple of ``SINE_RESYNC``
-  (selected in the lane pass at that sample), a loop reaching its stop sample and the next loop
+  loop stops or the staged inputs run out): the exact sine at each lane's next multiple of
+  ``SINE_RESYNC`` (written into the lane's state before that sample), a loop reaching its stop
+  sample and the next loop
   taking its lane, and the inputs staged ``INPUT_BLOCK`` samples ahead per lane -- sensor noise
   (``log``/``cos``, which LLVM cannot vectorise) and reference and disturbance table entries
   (gathers, which kept the passes from vectorising). Each lane keeps its own sample index, so a
@@ -29,10 +32,11 @@ scalar ones). What differs is the schedule:
   exhausted the busy lanes are gathered into the fewest groups of ``LANE_GROUP`` (the vector
   width) and only those are run, and when fewer than ``min_active`` lanes are busy the thread
   hands its loops back (the driver finishes them with the scalar kernel);
-* the two rare per-lane events inside a segment are found by reductions over the lanes and
-  handled after the sample: a completed input period (its statistics are written to ``stats``
-  and the next period started) and a divergence (the segment ends there, and the loop is
-  retired with the scalar kernel's record).
+* the rare per-lane events inside a segment are handled between samples: the sine's
+  re-synchronisation and a completed input period (its statistics are written to ``stats`` and
+  the next period started), both at samples known ahead (``_first_event``), and a divergence,
+  found by a reduction over the lanes (the segment ends there, and the loop is retired with the
+  scalar kernel's record).
 
 The lane kernel records no traces (single loops with traces go to the scalar kernel) and has
 only the tuple-specialised (unrolled) form; the generic oracle is the scalar kernel's.
@@ -46,8 +50,9 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+from llvmlite import ir
 from numba import njit
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 from . import pack as K
 from .pack import accumulate, close_run, diverges, open_period, period
@@ -59,7 +64,6 @@ from .step import (
     controller_update,
     noise,
     quantize_sel,
-    reset_map,
     reset_test,
     rng_from_int,
     sine_resync,
@@ -83,8 +87,8 @@ MIN_ACTIVE = 2
 # integer rows after the packed IP and IS blocks
 _NI = K.N_IPARAM                 # IS block starts here
 H_B = K.N_IPARAM + K.N_ISTATE    # index of the lane's loop in the batch, -1 if idle
-H_STOP, H_NEXT, H_DIV, H_RNG_END, H_RESET, H_RESYNC = range(H_B + 1, H_B + 7)
-N_IROWS = H_B + 7
+H_STOP, H_NEXT, H_DIV, H_RNG_END, H_RESYNC = range(H_B + 1, H_B + 6)
+N_IROWS = H_B + 6
 #: "Never" as a sample index.
 NEVER = 1 << 62
 
@@ -141,6 +145,23 @@ def _ov_store_lanes(buf, off, i, x):
     if is_tuple(x):
         body = "".join(f"    buf[off + {j * LANES} + i] = x[{j}]\n" for j in range(len(x)))
         return compile_source("def impl(buf, off, i, x):\n" + (body or "    pass\n"))
+
+
+def lowest_bit(m):
+    """Index of the lowest set bit of the nonzero integer ``m``."""
+    return (m & -m).bit_length() - 1
+
+
+@intrinsic
+def _cttz(typingctx, m):
+    def codegen(context, builder, sig, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+    return m(m), codegen
+
+
+@overload(lowest_bit, inline="always")
+def _ov_lowest_bit(m):
+    return lambda m: _cttz(m)
 
 
 # ----------------------------------------------------------------------------- lane bookkeeping
@@ -322,6 +343,18 @@ def _period_ends(WI, W, stats, t, npl, nc):
             _start_period(W, WI, i, stats, k1, npl, nc)
 
 
+@njit(cache=True)
+def _first_event(WI, nl, row, before, t0):
+    """The first sample ``t >= t0`` of a segment at which sample ``k + t + before`` of some lane
+    ``i < nl`` (``k`` its first sample) is the one in its integer row ``row`` (``NEVER`` if none)."""
+    first = NEVER
+    for i in range(nl):
+        t = WI[row * LANES + i] - before - WI[(_NI + K.J_K) * LANES + i]
+        if t0 <= t < first:
+            first = t
+    return first
+
+
 # ----------------------------------------------------------------------------- the lane loop
 
 @njit(cache=True, error_model="numpy")
@@ -330,9 +363,11 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
     second multiple of ``SINE_RESYNC``), or up to the first sample at which a lane diverges.
     Returns ``(samples done, whether a lane diverged)``.
 
-    Each sample runs in three passes over the lanes, each a vectorised loop: (A) output,
-    sensor, error, reset decision, statistics; (B) the reset map, only when some lane resets
-    at this sample; (C) controller output and update, plant, divergence test.
+    Each sample runs in passes over the lanes, vectorised loops but B: (A1) output, sensor,
+    error, the statistics' maxima; (A2) the reset decision, the reset count; (B) the reset map
+    in the lanes that reset; (C) controller output and update, plant, divergence test. Before
+    a sample, the lanes that re-synchronise their sine there take the exact values; after it,
+    the lanes whose next sample starts a period write the completed one (``_period_ends``).
     """
     npl = len(zp)
     nc = len(zc)
@@ -352,26 +387,27 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
     XC = (ST + L.XC) * LANES
     SS = ST + L.SS
     rec = stats.shape[1] > 0
+    # the samples of the segment at which some lane re-synchronises its sine (before the
+    # sample) or completes a period (after it): events, found ahead lane by lane
+    t_sync = _first_event(WI, nl, H_RESYNC, 0, 0)
+    t_period = _first_event(WI, nl, H_NEXT, 1, 0)
     for t in range(n):
-        n_reset = 0
-        n_period = 0
+        if t == t_sync:
+            for i in range(nl):
+                if WI[(_NI + K.J_K) * LANES + i] + t == WI[H_RESYNC * LANES + i]:
+                    W[(SS + K.S_SIN) * LANES + i] = W[GSN * LANES + i]
+                    W[(SS + K.S_COS) * LANES + i] = W[GCS * LANES + i]
+            t_sync = _first_event(WI, nl, H_RESYNC, 0, t + 1)
+        r_mask = 0
         n_div = 0
-        # ---------------------------------------------------- A: steps 1-3 up to the decision
+        # ---------------------------------------------------- A1: steps 1-2, the error
         for i in range(nl):
             Pc = load_lanes(W, PC, i, zp)
-            Tc = load_lanes(W, TC, i, zc)
             xp = load_lanes(W, XP, i, zp)
-            x = load_lanes(W, XC, i, zc)
             q = W[K.F_Q * LANES + i]
             qmode = WI[K.I_QMODE * LANES + i]
-            k = WI[(_NI + K.J_K) * LANES + i] + t
-            resync = k == WI[H_RESYNC * LANES + i]
             sn = W[(SS + K.S_SIN) * LANES + i]
             cs = W[(SS + K.S_COS) * LANES + i]
-            sn_exact = W[GSN * LANES + i]       # both loaded, then selected (no conditional load)
-            cs_exact = W[GCS * LANES + i]
-            sn = sn_exact if resync else sn
-            cs = cs_exact if resync else cs
             y = dot(Pc, xp)
             ym = y
             if len(zn) > 0:
@@ -387,6 +423,24 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
                 sn1 = sn if tab else sn1
                 cs1 = cs if tab else cs1
             e = r - ym
+            # per-period statistics (the period itself is started by _period_ends before its first
+            # sample): the scalar kernel's accumulate, selected where stats are recorded; its
+            # maxima here, its reset count in A2
+            cur_e = W[(SS + K.S_CUR_E) * LANES + i]
+            cur_em = W[(SS + K.S_CUR_EM) * LANES + i]
+            ce, cem, _ = accumulate(cur_e, cur_em, 0, r - y, e, False)
+            W[(SS + K.S_CUR_E) * LANES + i] = ce if rec else cur_e
+            W[(SS + K.S_CUR_EM) * LANES + i] = cem if rec else cur_em
+            W[GY * LANES + i] = y
+            W[GE * LANES + i] = e
+            W[(SS + K.S_SIN) * LANES + i] = sn1
+            W[(SS + K.S_COS) * LANES + i] = cs1
+        # ---------------------------------------------------- A2: step 3, the reset decision
+        for i in range(nl):
+            Tc = load_lanes(W, TC, i, zc)
+            x = load_lanes(W, XC, i, zc)
+            e = W[GE * LANES + i]
+            k = WI[(_NI + K.J_K) * LANES + i] + t
             if len(zl) > 0:  # some lane has another reset law than the zero crossing: each lane's own
                 w = dot_acc(W[K.F_WD * LANES + i] * e, load_lanes(W, WC, i, zc), x)
                 reset, last_sign, armed, k_last = reset_test(Tc, W[K.F_TD * LANES + i], w, WI[K.I_LAW * LANES + i],
@@ -402,33 +456,21 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
                                                              WI[(_NI + K.J_K_LAST) * LANES + i],
                                                              WI[K.I_HOLD * LANES + i])
             one = 1 if reset else 0
-            # per-period statistics (the period itself is started by _period_ends before its first
-            # sample): the scalar kernel's accumulate, selected where stats are recorded
-            cur_e = W[(SS + K.S_CUR_E) * LANES + i]
-            cur_em = W[(SS + K.S_CUR_EM) * LANES + i]
             cur_res = WI[(_NI + K.J_CUR_RES) * LANES + i]
-            ce, cem, cres = accumulate(cur_e, cur_em, cur_res, r - y, e, reset)
-            W[(SS + K.S_CUR_E) * LANES + i] = ce if rec else cur_e
-            W[(SS + K.S_CUR_EM) * LANES + i] = cem if rec else cur_em
-            WI[(_NI + K.J_CUR_RES) * LANES + i] = cres if rec else cur_res
-            n_period += 1 if k + 1 == WI[H_NEXT * LANES + i] else 0
-            W[GY * LANES + i] = y
-            W[GE * LANES + i] = e
+            WI[(_NI + K.J_CUR_RES) * LANES + i] = cur_res + one if rec else cur_res
             W[(SS + K.S_LAST_SIGN) * LANES + i] = last_sign
-            W[(SS + K.S_SIN) * LANES + i] = sn1
-            W[(SS + K.S_COS) * LANES + i] = cs1
             WI[(_NI + K.J_K_LAST) * LANES + i] = k_last
             WI[(_NI + K.J_RESETS) * LANES + i] += one
-            WI[H_RESET * LANES + i] = one
-            n_reset += one
+            r_mask |= one << i
         # ---------------------------------------------------- B: the reset map
-        if n_reset > 0:
-            for i in range(nl):
-                Rm = load_lanes_square(W, RM, i, zc)
-                Rn = load_lanes(W, RN, i, zc)
-                x = load_lanes(W, XC, i, zc)
-                x = reset_map(Rm, Rn, x, W[GE * LANES + i], WI[H_RESET * LANES + i] != 0)
-                store_lanes(W, XC, i, x)
+        # lane by lane, only in the lanes that reset (the bits of r_mask)
+        while r_mask != 0:
+            i = lowest_bit(r_mask)
+            r_mask &= r_mask - 1
+            Rm = load_lanes_square(W, RM, i, zc)
+            Rn = load_lanes(W, RN, i, zc)
+            x = load_lanes(W, XC, i, zc)
+            store_lanes(W, XC, i, affine(Rm, Rn, x, W[GE * LANES + i]))
         # ---------------------------------------------------- C: steps 4-5
         for i in range(nl):
             Pa = load_lanes_square(W, PA, i, zp)
@@ -453,8 +495,9 @@ def _segment(W, WI, IB, stats, n, nl, zp, zc, zn, zt, zl):
             W[(SS + K.S_U_PREV) * LANES + i] = u
         if n_div > 0:
             return t + 1, True
-        if n_period > 0 and t + 1 < n:
+        if t == t_period and t + 1 < n:
             _period_ends(WI, W, stats, t, npl, nc)
+            t_period = _first_event(WI, nl, H_NEXT, 1, t + 1)
     return n, False
 
 
@@ -539,8 +582,8 @@ def _run_share(c, n_chunks, P, IP, S, IS, stats, r_tab, d_tab, order, k_stop, bu
                 if k == WI[H_NEXT * LANES + i]:
                     _start_period(W, WI, i, stats, k, npl, nc)
                 # the next re-synchronisation of the sine, at a multiple of SINE_RESYNC: its
-                # exact values are selected in the lane pass at that sample; the segment ends
-                # before the one after it
+                # exact values replace the lane's sine before that sample (_segment); the
+                # segment ends before the one after it
                 kr = (k + SINE_RESYNC - 1) & ~np.int64(SINE_RESYNC - 1)
                 if WI[K.I_R_ROW * LANES + i] < 0 and kr != WI[H_RESYNC * LANES + i]:
                     sn, cs = sine_resync(kr, W[K.F_FT * LANES + i])

@@ -4,8 +4,10 @@ time, each advanced from its saved state up to its stop sample (``docs/notes/sam
 ``run_batch`` takes the packed buffers of ``clegg.simulation.pack`` and two shape markers
 ``zp``, ``zc`` that select the specialisation: zero tuples of the plant and controller orders
 (the fast path, every product unrolled by ``clegg.simulation.products``, compiled and cached
-once per order pair) or zero arrays (the generic path: the same code with loops, the oracle
-that tests compare the fast path with, bit for bit). The arithmetic of one sample is
+once per order pair) or zero arrays (the generic path: the same code with loops over views of
+the packed buffers, compiled once for all orders, the oracle that tests compare the fast path
+with, bit for bit; its states are updated in place in ``S`` through a work buffer per thread,
+so that a sample allocates nothing). The arithmetic of one sample is
 ``clegg.simulation.step``'s contract.
 """
 from __future__ import annotations
@@ -14,13 +16,14 @@ import numpy as np
 from numba import njit, prange
 
 from . import pack as K
-from .products import dot, load, load_square, store
-from .step import NOISE_NONE, controller_step, noise, plant_step, quantize, rng_from_int, sine_reference
+from .products import buffer, dot, load, load_square, store
+from .step import NOISE_NONE, controller_step_into, noise, plant_step, quantize, rng_from_int, sine_reference
 
 
 @njit(cache=True)
-def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp, zc):
-    """Advance loop ``b`` from sample ``IS[b, J_K]`` to ``k_stop`` (exclusive), or until it diverges."""
+def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, work, zp, zc):
+    """Advance loop ``b`` from sample ``IS[b, J_K]`` to ``k_stop`` (exclusive), or until it diverges.
+    ``work``: a float buffer of ``len(zp) + len(zc)`` entries that no other thread uses."""
     npl = len(zp)
     nc = len(zc)
     row = P[b]
@@ -59,6 +62,8 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
     SS = L.SS
     xp = load(st, L.XP, zp)
     x = load(st, L.XC, zc)
+    wp = buffer(work, 0, zp)        # work buffers of the state updates (views: updated in place)
+    wc = buffer(work, npl, zc)
     last_sign = st[SS + K.S_LAST_SIGN]
     armed = st[SS + K.S_ARMED]
     u_prev = st[SS + K.S_U_PREV]
@@ -92,8 +97,9 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
             r, sn, cs = sine_reference(k, fT, amp, sn, cs, cw, sw)
         e = r - ym
         # 3-4: controller
-        u, x, reset, last_sign, armed, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, x,
-                                                                e, last_sign, armed, k, k_last, hold_samples)
+        u, x, reset, last_sign, armed, k_last = controller_step_into(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law,
+                                                                     law_p, x, wc, e, last_sign, armed, k, k_last,
+                                                                     hold_samples)
         if reset:
             count += 1
         # 5: held input, plant
@@ -101,7 +107,7 @@ def run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp
         u_prev = u
         if d_row >= 0:
             ua = ua + d_tab[d_row, k]
-        xp = plant_step(Pa, Pb, xp, ua)
+        xp = plant_step(Pa, Pb, xp, ua, wp)
         if record:
             if dec == 1 or k % dec == 0:
                 kk = k // dec
@@ -146,8 +152,9 @@ def run_batch(P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, order, k_st
     """Advance the loops ``order`` (indices into the buffers) to their ``k_stop``, spread
     round-robin over ``n_chunks`` threads. Diverged loops are skipped."""
     nb = order.shape[0]
+    work = np.empty((n_chunks, len(zp) + len(zc)))
     for c in prange(n_chunks):
         for m in range(c, nb, n_chunks):
             b = order[m]
             if IS[b, K.J_STATUS] != K.DIVERGED:
-                run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop[b], zp, zc)
+                run_one(b, P, IP, S, IS, stats, trace, trace_reset, r_tab, d_tab, k_stop[b], work[c], zp, zc)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-from .products import affine, dot_acc, select
+from .products import affine, affine_update, dot_acc, scratch, select
 from .rng import splitmix, unit
 
 #: Noise kinds, as stored in the kernels' integer parameters.
@@ -190,17 +190,29 @@ def controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e, la
     """Steps 3-4 of the contract: trigger, reset law, reset, output, state update.
 
     Returns ``(u, x, reset, last_sign, armed, k_last)``; ``x`` is a tuple (fast path) or an array
-    (generic path), matrices are flat row-major. The reset element's output ``Wd e + Wc x`` is
-    computed only for ``LAW_SECTOR``, the one law that reads it.
+    (the per-sample stepper; updated in place and returned), matrices likewise, flat row-major.
+    The reset element's output ``Wd e + Wc x`` is computed only for ``LAW_SECTOR``, the one law
+    that reads it.
     """
+    return controller_step_into(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, scratch(x), e, last_sign,
+                                armed, k, k_last, hold_samples)
+
+
+@njit(cache=True, inline="always")
+def controller_step_into(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, work, e, last_sign, armed, k, k_last,
+                         hold_samples):
+    """``controller_step`` with the work buffer ``work`` of the state updates, allocated once by
+    the caller (``products.scratch`` for an array, ``products.buffer`` for a view): an array or
+    a view ``x`` (the generic kernel) is updated in place (``products.affine_update``), so that
+    no sample allocates; a tuple is a value. The same sums either way."""
     v = dot_acc(Td * e, Tc, x)
     w = dot_acc(Wd * e, Wc, x) if law == LAW_SECTOR else 0.0
     reset, last_sign, armed = reset_decision(v, w, law, delta, last_sign, armed, k, k_last, hold_samples)
     if reset:
-        x = affine(Rm, Rn, x, e)
+        x = affine_update(Rm, Rn, x, e, work)
         k_last = k
     u = dot_acc(Kd * e, Kc, x)
-    x = affine(Ka, Kb, x, e)
+    x = affine_update(Ka, Kb, x, e, work)
     return u, x, reset, last_sign, armed, k_last
 
 
@@ -241,9 +253,10 @@ def controller_step_sel(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, delta, x, e
 
 
 @njit(cache=True, inline="always")
-def plant_step(Pa, Pb, xp, ua):
-    """Step 5: exact ZOH update of the plant state under the held input ``ua``."""
-    return affine(Pa, Pb, xp, ua)
+def plant_step(Pa, Pb, xp, ua, work):
+    """Step 5: exact ZOH update of the plant state under the held input ``ua`` (a view or an
+    array ``xp`` in place, through the work buffer ``work``: ``products.affine_update``)."""
+    return affine_update(Pa, Pb, xp, ua, work)
 
 
 def rng_state(seed):
