@@ -25,15 +25,16 @@ import threading
 
 from .. import _validate as V
 
-#: CPU time per loop-step of the generic scalar kernel, relative to the unrolled one: 8.6-17
-#: (2.1-2.4e6 against 1.8-4.1e7 loop-steps per CPU-second for 8- down to 2-state plants with
-#: 4-6-state controllers; it allocates its state vectors at every sample;
-#: ``benchmarks/compile_times.py --rates``). The figure of the larger orders, whose compiles cost most.
-GENERIC_COST = 10.0
+#: CPU time per loop-step of the generic scalar kernel, relative to the unrolled one: 2.2-2.5
+#: (0.74-1.9e7 against 1.9-4.5e7 loop-steps per CPU-second for 8- down to 2-state plants with
+#: 4-6-state controllers, AMD EPYC; ``benchmarks/compile_times.py --rates``). The figure of the
+#: larger orders, whose compiles cost most.
+GENERIC_COST = 2.5
 #: ... of the lane kernel, relative to the unrolled scalar kernel, by the CPU's widest vectors:
-#: 1.25-1.42x its loop-steps per CPU-second on an AVX2 machine, 2.9x with AVX-512
-#: (``benchmarks/lanes.py``; the lower figure of each).
-LANES_COST = {"avx512f": 1 / 2.9, "avx2": 1 / 1.25}
+#: 2.4-2.7x its loop-steps per CPU-second on the S_sigma sweeps on an AVX2 machine (AMD EPYC),
+#: 2.9x with AVX-512 (``benchmarks/lanes.py``; the lower figure of each; 1.4-1.6x with Gaussian
+#: sensor noise on both).
+LANES_COST = {"avx512f": 1 / 2.9, "avx2": 1 / 2.4}
 #: ... on a CPU with neither.
 LANES_COST_OTHER = 1.0
 #: ``auto``: ``choose`` weighs compiles against the work; ``fast``: the fastest path is always
@@ -42,8 +43,8 @@ POLICIES = ("auto", "fast")
 #: Loop-steps per CPU-second of the unrolled scalar kernel on the machine whose compile times
 #: ``compile_notice.estimate_s`` quotes (1.8-4.1e7; ``benchmarks/compile_times.py --rates``):
 #: converts a compile into the loop-steps it costs, so that the rule holds whatever the machine's
-#: speed. With it, the unrolled kernel pays from ~4e7 loop-steps of a 2 + 4-state loop (~1e8 for
-#: 8 + 6), the lane kernel (AVX2) from ~6e9.
+#: speed. With it, the unrolled kernel pays from ~2.5e8 loop-steps of a 2 + 4-state loop (~6e8 for
+#: 8 + 6), the lane kernel (AVX2) from ~2e9.
 UNROLLED_STEPS_PER_S = 3e7
 
 GENERIC, UNROLLED, LANES = "generic", "unrolled", "lanes"
