@@ -21,10 +21,9 @@ the same per-sample contract (``clegg.simulation.step``: its branch-free forms
 * work that is not per sample is done between *segments* (runs of 1024-2047 samples unless a
   loop stops or the staged inputs run out): the exact sine at each lane's next multiple of
   ``SINE_RESYNC`` (written into the lane's state before that sample), a loop reaching its stop
-  sample and the next loop
-  taking its lane, and the inputs staged ``INPUT_BLOCK`` samples ahead per lane -- sensor noise
-  (``log``/``cos``, which LLVM cannot vectorise) and reference and disturbance table entries
-  (gathers, which kept the passes from vectorising). Each lane keeps its own sample index, so a
+  sample and the next loop taking its lane, and the inputs staged ``INPUT_BLOCK`` samples ahead
+  per lane -- sensor noise (``log``/``cos``, which LLVM cannot vectorise) and reference and
+  disturbance table entries (gathers, which kept the passes from vectorising). Each lane keeps its own sample index, so a
   loop may start or resume at any sample, and a loop stopped between segments is saved exactly
   as the scalar kernel saves it;
 * lanes are persistent: the lane of a loop that ends takes the next loop of the thread's share
@@ -71,7 +70,8 @@ from .step import (
 )
 
 #: Loops per thread advanced together (a literal for LLVM: 16 vectorises, with 256-bit vectors
-#: by default on AVX-512 machines too; 8 would be unrolled before the vectoriser runs).
+#: by default on AVX-512 machines too; 8 would be unrolled before the vectoriser runs; 32 ran
+#: no faster on AVX2; at most 63, the lanes that reset at a sample being bits of an int64).
 LANES = 16
 #: Samples of sensor noise and table entries staged ahead per lane (scalar ``log``/``cos``
 #: calls and gathers, outside the vectorised passes).
