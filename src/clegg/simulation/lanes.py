@@ -23,9 +23,9 @@ the same per-sample contract (``clegg.simulation.step``: its branch-free forms
   ``SINE_RESYNC`` (written into the lane's state before that sample), a loop reaching its stop
   sample and the next loop taking its lane, and the inputs staged ``INPUT_BLOCK`` samples ahead
   per lane -- sensor noise (``log``/``cos``, which LLVM cannot vectorise) and reference and
-  disturbance table entries (gathers, which kept the passes from vectorising). Each lane keeps its own sample index, so a
-  loop may start or resume at any sample, and a loop stopped between segments is saved exactly
-  as the scalar kernel saves it;
+  disturbance table entries (gathers, which kept the passes from vectorising). Each lane keeps
+  its own sample index, so a loop may start or resume at any sample, and a loop stopped between
+  segments is saved exactly as the scalar kernel saves it;
 * lanes are persistent: the lane of a loop that ends takes the next loop of the thread's share
   of the batch at once, so lanes do not idle behind the longest loop; once the share is
   exhausted the busy lanes are gathered into the fewest groups of ``LANE_GROUP`` (the vector
