@@ -57,7 +57,7 @@ def _trace_ranges(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, hold_sampl
     armed = 0.0
     k_last = NO_RESET_YET
     for k in range(e.shape[0]):
-        x0 = xs
+        x0 = xs.copy()     # controller_step updates an array state in place
         u[k], xs, reset, ls, armed, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, x0,
                                                              e[k], ls, armed, k, k_last, hold_samples)
         for i in range(n):

@@ -24,7 +24,7 @@ from numba import njit, prange
 from ..arithmetic import FixedPointOverflowWarning, FixedPointWarning
 from . import pack as K
 from .fixed_step import COEFFICIENTS, controller_step_fixed
-from .products import dot, load, load_square
+from .products import buffer, dot, load, load_square
 from .step import NOISE_NONE, noise, plant_step, quantize, rng_from_int, sine_reference
 
 
@@ -92,7 +92,7 @@ def _ints(row, a, n):
 
 
 @njit(cache=True)
-def run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_tab, k_stop, zp, zc):
+def run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_tab, k_stop, work, zp, zc):
     """Advance loop ``b`` from sample ``IS[b, J_K]`` to ``k_stop`` (exclusive), or until it diverges."""
     npl = zp.shape[0]
     nc = zc.shape[0]
@@ -136,7 +136,8 @@ def run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_t
     d_row = IP[b, K.I_D_ROW]
     dec = IP[b, K.I_DECIMATE]
     SS = L.SS
-    xp = load(st, L.XP, zp)
+    xp = load(st, L.XP, zp)          # a view of the state row: the plant step updates it in place
+    wp = buffer(work, 0, zp)         # the plant step's work buffer (the caller's: a view keeps no reference)
     X = np.empty(nc, np.int64)
     for i in range(nc):
         X[i] = np.int64(st[L.XC + i])
@@ -189,7 +190,7 @@ def run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_t
         u_prev = u
         if d_row >= 0:
             ua = ua + d_tab[d_row, k]
-        xp = plant_step(Pa, Pb, xp, ua)
+        xp = plant_step(Pa, Pb, xp, ua, wp)
         if record:
             if dec == 1 or k % dec == 0:
                 kk = k // dec
@@ -238,8 +239,10 @@ def run_batch_fixed(P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_ta
     """Advance the loops ``order`` (indices into the buffers) to their ``k_stop``, spread
     round-robin over ``n_chunks`` threads. Diverged loops are skipped."""
     nb = order.shape[0]
+    work = np.empty((n_chunks, zp.shape[0]))     # one plant work buffer per thread
     for c in prange(n_chunks):
         for m in range(c, nb, n_chunks):
             b = order[m]
             if IS[b, K.J_STATUS] != K.DIVERGED:
-                run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_tab, k_stop[b], zp, zc)
+                run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_tab, k_stop[b], work[c],
+                              zp, zc)
