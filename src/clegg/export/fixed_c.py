@@ -62,6 +62,12 @@ _LEFT_WRAP = """            /* the low bits of the exact product p 2^-sh */
             return r > (uint64_t)hi ? (int64_t)r - (int64_t)m : (int64_t)r;"""
 
 
+#: The input conversion's rounding to nearest, halves up, exact (``t + 0.5`` would itself round).
+_ROUND_UP = """if (t - (double)n >= 0.5) {
+            n += 1;                          /* halves up, exactly */
+        }"""
+
+
 def _terms(c0, s0, C, S, xs):
     """``[(c, sh, var)]`` of a row ``c0 e + C[0] x0 + ...`` with its nonzero integer coefficients."""
     out = [(int(c0), int(s0), "e")] + [(int(c), int(s), x) for c, s, x in zip(C, S, xs)]
@@ -240,7 +246,7 @@ def render(loop, a, fc, name):
         "shift_rounding": "rounded to nearest, halves up" if fp.rounding == "round" else "floored",
         "right_shift_operand": "p + ((int64_t)1 << (sh - 1))" if fp.rounding == "round" else "p",
         "input_rounding": "rounded to nearest (halves up)" if fp.rounding == "round" else "floored",
-        "input_offset": "t + 0.5" if fp.rounding == "round" else "t",
+        "input_round_up": _ROUND_UP if fp.rounding == "round" else "/* floored */",
         "in_scale": ct.literal(2.0 ** fc.f_in, "double"),
         **code,
     }

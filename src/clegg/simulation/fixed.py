@@ -24,13 +24,15 @@ from numba import njit, prange
 from ..arithmetic import FixedPointOverflowWarning, FixedPointWarning
 from . import pack as K
 from .fixed_step import COEFFICIENTS, controller_step_fixed
-from .products import buffer, dot, load, load_square
-from .step import NOISE_NONE, noise, plant_step, quantize, rng_from_int, sine_reference
+from .products import buffer, dot, load, load_square, store
+from .step import LAW_BAND, LAW_HYSTERESIS, NOISE_NONE, noise, plant_step, quantize, rng_from_int, sine_reference
 
 
 def zeroed_coefficients(arrays):
     """Names (``"Ka[0, 1]"``) of the nonzero coefficients of a fixed-point loop's discretized
-    controller (``LoopArrays.fixed``) whose integer is 0: the target drops those terms."""
+    controller (``LoopArrays.fixed``) whose integer is 0: the target drops those terms; and
+    ``"reset law delta"`` when a nonzero band or hysteresis ``delta`` is 0 at the trigger's scale
+    (the law is then the zero crossing)."""
     fc = arrays.fixed
     out = []
     for name in COEFFICIENTS:
@@ -42,6 +44,8 @@ def zeroed_coefficients(arrays):
         lost = (c != 0) & (q == 0) & ~np.asarray(fc.negligible[name])   # negligible terms vanish by design
         for idx in zip(*np.nonzero(lost)) if c.ndim else ([()] if lost else []):
             out.append(f"{name}[{', '.join(map(str, idx))}]" if idx else name)
+    if arrays.law in (LAW_BAND, LAW_HYSTERESIS) and arrays.law_param > 0 and fc.delta == 0:
+        out.append("reset law delta")
     return out
 
 
@@ -62,7 +66,7 @@ def warn_zeroed(arrays, stacklevel=3):
     z = zeroed_coefficients(arrays)
     if z:
         warnings.warn(f"arithmetic: {len(z)} nonzero coefficient(s) of the discretized controller round to 0 in "
-                      f"their coefficient words ({', '.join(z[:4])}{', ...' if len(z) > 4 else ''}): the "
+                      f"their words ({', '.join(z[:4])}{', ...' if len(z) > 4 else ''}): the "
                       "target drops those terms; widen coefficient_bits or leave coefficient_frac_bits = None",
                       FixedPointWarning, stacklevel=stacklevel)
 
@@ -211,8 +215,7 @@ def run_one_fixed(b, P, IP, S, IS, FP, FS, stats, trace, trace_reset, r_tab, d_t
         k += 1
     K.close_run(stats, b, k, fT, rec0, cur_p, cur_e, cur_em, cur_res, diverged)
     # ---------------------------------------------------------------- save the state
-    for i in range(npl):
-        st[L.XP + i] = xp[i]
+    store(st, L.XP, xp)              # (the view already is the state row: kept for the layout's sake)
     for i in range(nc):
         st[L.XC + i] = float(X[i])
     st[SS + K.S_LAST_SIGN] = last_sign

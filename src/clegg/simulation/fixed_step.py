@@ -78,12 +78,16 @@ def shift_fit(p, sh, rounding, word, overflow):
 @njit(cache=True, inline="always")
 def convert_input(e, frac, word, rounding, overflow):
     """``(E, overflows)``: the measured error ``e`` (float) in the input format, ``e 2**frac``
-    rounded by ``rounding`` and fitted. A non-finite ``e`` saturates (and counts)."""
+    rounded by ``rounding`` (halves up, exactly: ``floor(t) + (t - floor(t) >= 1/2)``) and fitted;
+    beyond ``2**62`` the value is clamped there first. An infinite ``e`` saturates, a NaN gives 0;
+    both count as an overflow."""
     t = e * 2.0 ** frac
     if not np.isfinite(t):
         hi = (np.int64(1) << (word - 1)) - 1
         return (np.int64(0) if np.isnan(t) else (hi if t > 0 else -hi - 1)), 1
-    n = np.floor(t) if rounding == FLOOR else np.floor(t + 0.5)
+    n = np.floor(t)
+    if rounding != FLOOR and t - n >= 0.5:    # exact: t + 0.5 would itself round
+        n += 1.0
     ov = 0
     if n > _CLAMP:
         n, ov = _CLAMP, 1
@@ -211,9 +215,9 @@ def coefficient_frac_bits(c, word):
         if v == 0.0:
             continue
         f = word - 2 - int(np.floor(np.log2(abs(v))))
-        while f > FRAC_BITS_RANGE[0] and abs(np.floor(v * 2.0 ** f + 0.5)) > hi:
+        while f > FRAC_BITS_RANGE[0] and abs(round_to_integer(v * 2.0 ** f, "round")) > hi:
             f -= 1
-        while f < FRAC_BITS_RANGE[1] and abs(np.floor(v * 2.0 ** (f + 1) + 0.5)) <= hi:
+        while f < FRAC_BITS_RANGE[1] and abs(round_to_integer(v * 2.0 ** (f + 1), "round")) <= hi:
             f += 1
         out[idx] = f
     return out
@@ -256,6 +260,14 @@ class FixedCoefficients:
     negligible: dict = None
 
 
+def round_to_integer(t, rounding):
+    """``t`` (floats) rounded to integers (floats): ``"round"`` to nearest with halves up, exactly
+    (``floor(t) + (t - floor(t) >= 1/2)``; ``floor(t + 0.5)`` would round ``t + 0.5`` itself), or
+    ``"floor"``."""
+    n = np.floor(t)
+    return n + ((t - n) >= 0.5) if rounding == "round" else n
+
+
 def fixed_coefficients(arrays, fp):
     """Quantize the discretized controller ``arrays`` (``LoopArrays``) to ``fp``
     (``FixedPoint``): a ``FixedCoefficients``.
@@ -296,8 +308,7 @@ def fixed_coefficients(arrays, fp):
         cap = MAX_SHIFT - base
         capped = (fc > cap) & (c != 0)
         fc = np.where(fc > cap, cap, fc).astype(np.int64)
-        n = np.floor(c * np.exp2(fc.astype(float)) + 0.5) if fp.rounding == "round" else \
-            np.floor(c * np.exp2(fc.astype(float)))
+        n = round_to_integer(c * np.exp2(fc.astype(float)), fp.rounding)
         bad = np.abs(n) > hi
         if np.any(bad):
             i = int(np.flatnonzero(np.ravel(bad))[0])
@@ -313,13 +324,15 @@ def fixed_coefficients(arrays, fp):
         if np.any(nz):
             rel = max(rel, float(np.max(np.abs(n[nz] * np.exp2(-fc[nz].astype(float)) - c[nz]) / np.abs(c[nz]))))
         sh = np.asarray(fc + base, np.int64)
+        # a zero integer multiplies to 0 whatever its shift: kept within the step's range, never refused
+        sh = np.where(n == 0, np.clip(sh, -MAX_SHIFT, MAX_SHIFT), sh).astype(np.int64)
         if np.any(sh < -MAX_SHIFT):
             i = int(np.flatnonzero(np.ravel(sh < -MAX_SHIFT))[0])
             raise ValueError(f"FixedPoint: the product with {name}[{i}] would be shifted left by "
                              f"{-int(np.ravel(sh)[i])} bits to its sum (at most {MAX_SHIFT}): the signals' "
                              f"fractional bits are too far apart (input {f_in}, states {f_x.tolist()}, output {f_out})")
         shifts[name] = sh
-    d = np.floor(arrays.law_param * 2.0 ** (f_in + g) + 0.5)
+    d = round_to_integer(arrays.law_param * 2.0 ** (f_in + g), "round")
     acc_hi = (1 << (fp.accumulator_bits - 1)) - 1
     delta = int(min(d, acc_hi))
     words = (fp.input[0], fp.states[0], fp.output[0], fp.accumulator_bits)
