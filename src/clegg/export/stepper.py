@@ -2,7 +2,7 @@
 plant models).
 
 ``ControllerStepper(loop).step(e)`` is steps 3-4 of the sampled loop's order-of-evaluation
-contract (``clegg.simulation.step``): it calls the kernel's own ``controller_step`` with the
+contract (``clegg.simulation.step``): it calls the kernel's own ``controller_step_into`` with the
 loop's discretized controller (``clegg.simulation.pack.loop_arrays``), so that fed with the
 ``e_meas`` trace of a ``clegg.simulate`` run it returns that run's ``u`` trace bit for bit.
 For a loop with ``arithmetic=FixedPoint(...)`` it calls the integer step
@@ -22,7 +22,7 @@ from ..simulation.batch import loop_arrays
 from ..simulation.cache import ensure_fresh
 from ..simulation.fixed_step import controller_step_fixed, fixed_coefficients, step_arguments
 from ..simulation.pack import NO_RESET_YET, OVERFLOW_BOUND, SIGNAL_HEADROOM, loop_gain
-from ..simulation.step import controller_step
+from ..simulation.step import controller_step_into
 
 # integer state: sample index of the next step, sample index of the last reset, overflows counted
 _K, _K_LAST, _OVERFLOWS = 0, 1, 2
@@ -32,7 +32,7 @@ COUNTS_RANGE = (-(2**31), 2**31 - 1)
 
 @njit(cache=True)
 def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, hold_samples, x, law_state, ist, e, u):
-    """Run ``controller_step`` over ``e`` into ``u``; the state (``x``, the law's state
+    """Run ``controller_step_into`` over ``e`` into ``u``; the state (``x``, the law's state
     ``law_state = [last_sign, armed]``, ``ist``) is updated in place, so that a run continues
     where the previous one stopped."""
     k = ist[_K]
@@ -40,9 +40,10 @@ def _advance(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, hold_samples, x
     ls = law_state[0]
     armed = law_state[1]
     xs = x.copy()
+    work = np.empty_like(xs)       # the state updates' work buffer, once per run
     for i in range(e.shape[0]):
-        u[i], xs, _, ls, armed, k_last = controller_step(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, xs, e[i],
-                                                         ls, armed, k, k_last, hold_samples)
+        u[i], xs, _, ls, armed, k_last = controller_step_into(Ka, Kb, Kc, Kd, Rm, Rn, Tc, Td, Wc, Wd, law, law_p, xs,
+                                                              work, e[i], ls, armed, k, k_last, hold_samples)
         k += 1
     x[:] = xs
     law_state[0] = ls
@@ -129,7 +130,7 @@ class ControllerStepper:
 
     Built from the loop's controller, ``fs``, time regularization (as the integer
     ``loop.hold_samples``), reset law, reset coordinates and arithmetic; the plant and sensor are
-    not used. Each sample runs the kernel's ``clegg.simulation.step.controller_step`` (reset
+    not used. Each sample runs the kernel's ``clegg.simulation.step.controller_step_into`` (reset
     trigger on the last nonzero sign, hold, reset map, output, Tustin update), so the outputs
     equal those of ``clegg.simulate`` bit for bit when fed its ``e_meas`` trace.
 

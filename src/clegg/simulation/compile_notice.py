@@ -14,7 +14,7 @@ and a loop that runs on the generic kernel because its unrolled kernel is not co
 once per process::
 
     clegg: running the generic simulation kernel for a 6-state plant and a 5-state controller:
-    its unrolled kernel runs 10.0x faster per step but is not compiled; worth it from ~7e+07
+    its unrolled kernel runs 2.5x faster per step but is not compiled; worth it from ~4e+08
     loop-steps (clegg.simulation.compile_kernels(loop) compiles it, ~21 s)
 
 (each one line).
