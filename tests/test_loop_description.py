@@ -30,8 +30,9 @@ def full_loop(mode="floor"):
                               post=clegg.pid(16.41, 94.25, 529.2, 1679.0),
                               name="test controller", params={"K": 16.41, "gamma": 0.3}, shaping=lead)
     sensor = clegg.Sensor(clegg.Quantizer(full_scale=1e-3, bits=9, mode=mode), clegg.uniform_noise(1e-7, seed=3))
-    fixed = clegg.FixedPoint(24, 12, input=(20, 30), states=(24, (30, 31, 32, 33, 34)), output=(24, 8),
-                             coefficient_frac_bits=10, accumulator_bits=48, guard_bits=8)
+    fixed = clegg.FixedPoint(24, 12, input=(20, 30), states=(24, (30, 31, 32, 33, 34, 35, 36)), output=(24, 8),
+                             coefficient_bits=30, coefficient_frac_bits=4, accumulator_bits=48,
+                             guard_bits=8)
     return clegg.Loop(systems.stage_plant(), C, 10e3, sensor, clegg.TimeRegularization(1e-3), arithmetic=fixed)
 
 
